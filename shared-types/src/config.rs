@@ -1,0 +1,558 @@
+//! The hawkeye configuration file: one TOML document shared by the supervisor and every stage.
+//!
+//! Every table is `deny_unknown_fields`, so a mistyped key is an error that names the key, the
+//! file and the line. Every key is optional; the defaults are the embedded
+//! `config/default.toml` (the simulated arena), which a unit test keeps equal to
+//! [`Config::default`]. `config/README.md` lists every key.
+
+use crate::messages::ArmorColor;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The embedded default configuration file.
+pub const DEFAULT_TOML: &str = include_str!("../../config/default.toml");
+
+/// Error loading a configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// File path.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or has an unknown or mistyped key.
+    #[error("invalid config file {path}: {message}")]
+    Parse {
+        /// File path (or `<embedded default>`).
+        path: String,
+        /// The parser's message: line, column, the offending key and what was expected.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("invalid config file {path}: key `{key}`: {message}")]
+    Invalid {
+        /// File path (or `<embedded default>`).
+        path: String,
+        /// Dotted key.
+        key: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+}
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Instance name; becomes the iceoryx2 file prefix. Default: "default".
+    pub instance: String,
+    /// Camera model and source.
+    pub camera: CameraConfig,
+    /// Hand-eye extrinsic (camera pose in the gimbal frame).
+    pub extrinsics: ExtrinsicsConfig,
+    /// The simulated arena (used when `camera.source = "sim"`).
+    pub sim: SimConfig,
+    /// Armor detector.
+    pub detector: DetectorConfig,
+    /// Tracking and ballistics.
+    pub predictor: PredictorConfig,
+    /// Process supervision.
+    pub supervisor: SupervisorConfig,
+    /// Per-stage process settings.
+    pub stages: StagesConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            instance: "default".into(),
+            camera: CameraConfig::default(),
+            extrinsics: ExtrinsicsConfig::default(),
+            sim: SimConfig::default(),
+            detector: DetectorConfig::default(),
+            predictor: PredictorConfig::default(),
+            supervisor: SupervisorConfig::default(),
+            stages: StagesConfig::default(),
+        }
+    }
+}
+
+/// Camera intrinsics, resolution and frame rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Frame source: "sim" (the simulated arena). Default: "sim".
+    pub source: String,
+    /// Width in pixels. Default: 1440.
+    pub width: u32,
+    /// Height in pixels. Default: 1080.
+    pub height: u32,
+    /// Frames per second, paced on absolute deadlines. Default: 100.
+    pub fps: f64,
+    /// Focal length x, pixels. Default: 1800.
+    pub fx: f64,
+    /// Focal length y, pixels. Default: 1800.
+    pub fy: f64,
+    /// Principal point x, pixels. Default: 720.
+    pub cx: f64,
+    /// Principal point y, pixels. Default: 540.
+    pub cy: f64,
+    /// Distortion k1, k2, p1, p2, k3 (OpenCV order). Default: all 0.
+    pub distortion: [f64; 5],
+    /// Exposure time, microseconds. Default: 2500.
+    pub exposure_us: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            source: "sim".into(),
+            width: 1440,
+            height: 1080,
+            fps: 100.0,
+            fx: 1800.0,
+            fy: 1800.0,
+            cx: 720.0,
+            cy: 540.0,
+            distortion: [0.0; 5],
+            exposure_us: 2500.0,
+        }
+    }
+}
+
+impl CameraConfig {
+    /// Bytes of one BGR frame.
+    pub fn frame_bytes(&self) -> usize {
+        self.width as usize * self.height as usize * 3
+    }
+}
+
+/// Camera pose in the gimbal frame (the hand-eye result).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExtrinsicsConfig {
+    /// Mounting error of the camera as roll, pitch, yaw about the gimbal axes, degrees, applied
+    /// after the nominal camera-looks-along-the-barrel axes. Default: [0, 0, 0].
+    pub rotation_rpy_deg: [f64; 3],
+    /// Camera optical centre in the gimbal frame, metres. Default: [0.08, 0.0, 0.05].
+    pub translation_m: [f64; 3],
+}
+
+impl Default for ExtrinsicsConfig {
+    fn default() -> Self {
+        ExtrinsicsConfig {
+            rotation_rpy_deg: [0.0; 3],
+            translation_m: [0.08, 0.0, 0.05],
+        }
+    }
+}
+
+/// Motion of the simulated target robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scenario {
+    /// Robot stands still.
+    Static,
+    /// Robot strafes sideways (sinusoidal: accelerations and direction changes).
+    Translate,
+    /// Robot spins in place.
+    Spin,
+}
+
+/// The simulated arena.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Target motion. Default: "static".
+    pub scenario: Scenario,
+    /// Distance from the gimbal to the robot centre along base +x, metres. Default: 3.0.
+    pub distance_m: f64,
+    /// Height of the plate centres relative to the gimbal, metres. Default: -0.1.
+    pub height_m: f64,
+    /// Lateral offset of the robot centre along base +y, metres. Default: 0.0.
+    pub lateral_m: f64,
+    /// Number on the plates (1–5). Default: 3.
+    pub label: u8,
+    /// Large plates (230 mm) instead of small (135 mm). Default: false.
+    pub large_plates: bool,
+    /// Radius of the plate ring, metres. Default: 0.25.
+    pub armor_radius_m: f64,
+    /// Spin rate in the "spin" scenario, rad/s (positive counter-clockwise). Default: 6.0.
+    pub spin_rad_s: f64,
+    /// Peak strafing speed in the "translate" scenario, m/s. Default: 1.0.
+    pub translate_speed_m_s: f64,
+    /// Strafing amplitude in the "translate" scenario, metres. Default: 0.6.
+    pub translate_amplitude_m: f64,
+    /// Colour of the target robot's light bars. Default: "red".
+    pub enemy_color: ArmorColor,
+    /// Bullet speed the simulated MCU reports, m/s. Default: 25.0.
+    pub bullet_speed_m_s: f64,
+    /// Gimbal yaw/pitch rate limit, rad/s. Default: 12.0.
+    pub gimbal_max_rate_rad_s: f64,
+    /// Gimbal response time constant, seconds. Default: 0.02.
+    pub gimbal_time_constant_s: f64,
+    /// Initial gimbal yaw, degrees (the loop must pull it onto the target). Default: 4.0.
+    pub initial_yaw_deg: f64,
+    /// Initial gimbal pitch, degrees. Default: 1.0.
+    pub initial_pitch_deg: f64,
+    /// Background grey level 0–255. Default: 24.
+    pub background: u8,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            scenario: Scenario::Static,
+            distance_m: 3.0,
+            height_m: -0.1,
+            lateral_m: 0.0,
+            label: 3,
+            large_plates: false,
+            armor_radius_m: 0.25,
+            spin_rad_s: 6.0,
+            translate_speed_m_s: 1.0,
+            translate_amplitude_m: 0.6,
+            enemy_color: ArmorColor::Red,
+            bullet_speed_m_s: 25.0,
+            gimbal_max_rate_rad_s: 12.0,
+            gimbal_time_constant_s: 0.02,
+            initial_yaw_deg: 4.0,
+            initial_pitch_deg: 1.0,
+            background: 24,
+        }
+    }
+}
+
+/// The classical light-bar detector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// Threshold on the enemy-colour channel for light-bar pixels, 0–255. Default: 150.
+    pub binary_threshold: u8,
+    /// Minimum mean (enemy − other) colour difference over a bar, 0–255. Default: 40.
+    pub color_margin: f64,
+    /// Minimum light-bar contour area, pixels. Default: 12.
+    pub min_light_area_px: f64,
+    /// Light-bar length/width ratio range. Default: [1.5, 20.0].
+    pub light_ratio: [f64; 2],
+    /// Maximum tilt of a light bar from vertical, degrees. Default: 40.
+    pub max_light_tilt_deg: f64,
+    /// Minimum ratio of the shorter to the longer bar of a pair. Default: 0.7.
+    pub min_bar_length_ratio: f64,
+    /// Bar-centre distance over mean bar length for small plates. Default: [1.6, 3.3].
+    pub small_center_ratio: [f64; 2],
+    /// Bar-centre distance over mean bar length for large plates. Default: [3.3, 5.6].
+    pub large_center_ratio: [f64; 2],
+    /// Maximum angle of the line joining the bar centres from horizontal, degrees. Default: 35.
+    pub max_pair_angle_deg: f64,
+    /// Minimum number-classifier score to accept a label, 0–1. Default: 0.55.
+    pub min_label_confidence: f64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig {
+            binary_threshold: 150,
+            color_margin: 40.0,
+            min_light_area_px: 12.0,
+            light_ratio: [1.5, 20.0],
+            max_light_tilt_deg: 40.0,
+            min_bar_length_ratio: 0.7,
+            small_center_ratio: [1.6, 3.3],
+            large_center_ratio: [3.3, 5.6],
+            max_pair_angle_deg: 35.0,
+            min_label_confidence: 0.55,
+        }
+    }
+}
+
+/// Tracking, ballistics and fire control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PredictorConfig {
+    /// Bullet speed used when the MCU reports none, m/s. Default: 25.0.
+    pub bullet_speed_m_s: f64,
+    /// Gravity, m/s². Default: 9.8.
+    pub gravity_m_s2: f64,
+    /// Fixed delay from sending a command to the projectile leaving (MCU, actuation), ms.
+    /// Default: 5.0.
+    pub system_delay_ms: f64,
+    /// White-acceleration spectral density of the constant-velocity filter, (m/s²)². Default: 4.0.
+    pub process_noise: f64,
+    /// Position measurement noise (standard deviation), metres. Default: 0.02.
+    pub measurement_noise_m: f64,
+    /// A track not seen for this long is dropped, ms. Default: 300.
+    pub lost_timeout_ms: f64,
+    /// Maximum distance between a measurement and a track's prediction to match, metres.
+    /// Default: 0.35.
+    pub match_distance_m: f64,
+    /// Updates a track needs before the predictor fires at it. Default: 8.
+    pub fire_min_updates: u32,
+}
+
+impl Default for PredictorConfig {
+    fn default() -> Self {
+        PredictorConfig {
+            bullet_speed_m_s: 25.0,
+            gravity_m_s2: 9.8,
+            system_delay_ms: 5.0,
+            process_noise: 4.0,
+            measurement_noise_m: 0.02,
+            lost_timeout_ms: 300.0,
+            match_distance_m: 0.35,
+            fire_min_updates: 8,
+        }
+    }
+}
+
+/// Process supervision.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// A running stage that has not beaten for this long is killed and restarted, ms.
+    /// Default: 500.
+    pub heartbeat_deadline_ms: u64,
+    /// How often stages beat, ms. Default: 100.
+    pub heartbeat_period_ms: u64,
+    /// Time a freshly started stage has for its first beat, ms. Default: 5000.
+    pub startup_timeout_ms: u64,
+    /// Grace between SIGTERM and SIGKILL when stopping a stage, ms. Default: 1000.
+    pub stop_grace_ms: u64,
+    /// First restart delay, ms; doubles per consecutive failure. Default: 100.
+    pub backoff_initial_ms: u64,
+    /// Restart delay cap, ms. Default: 5000.
+    pub backoff_max_ms: u64,
+    /// More than this many restarts within `restart_window_s` stops the pipeline with a
+    /// non-zero exit. Default: 5.
+    pub max_restarts: u32,
+    /// Window of the restart-intensity limit, seconds. Default: 30.
+    pub restart_window_s: f64,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        SupervisorConfig {
+            heartbeat_deadline_ms: 500,
+            heartbeat_period_ms: 100,
+            startup_timeout_ms: 5000,
+            stop_grace_ms: 1000,
+            backoff_initial_ms: 100,
+            backoff_max_ms: 5000,
+            max_restarts: 5,
+            restart_window_s: 30.0,
+        }
+    }
+}
+
+/// When a stage that exited is restarted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Restart after any exit (and after a missed heartbeat).
+    Always,
+    /// Restart after a non-zero exit, a signal or a missed heartbeat.
+    OnFailure,
+    /// Never restart; the pipeline keeps running without the stage.
+    Never,
+}
+
+/// Process settings of one stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StageConfig {
+    /// Restart policy. Default: "always".
+    pub restart: RestartPolicy,
+    /// Program to run instead of the `hawkeye-<stage>` binary beside `hawkeye`. Default: "".
+    pub program: String,
+    /// Extra arguments. Default: [].
+    pub args: Vec<String>,
+}
+
+impl Default for StageConfig {
+    fn default() -> Self {
+        StageConfig {
+            restart: RestartPolicy::Always,
+            program: String::new(),
+            args: Vec::new(),
+        }
+    }
+}
+
+/// Process settings of the three stages.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StagesConfig {
+    /// Sensor stage.
+    pub sensor: StageConfig,
+    /// Detector stage.
+    pub detector: StageConfig,
+    /// Predictor stage.
+    pub predictor: StageConfig,
+}
+
+impl Config {
+    /// Parses a TOML document; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        cfg.validate(origin)?;
+        Ok(cfg)
+    }
+
+    /// Loads `path`, or the embedded default when `None`.
+    pub fn load(path: Option<&Path>) -> Result<Config, ConfigError> {
+        match path {
+            None => Config::from_toml_str(DEFAULT_TOML, "<embedded default>"),
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
+                    path: p.to_path_buf(),
+                    source,
+                })?;
+                Config::from_toml_str(&text, &p.display().to_string())
+            }
+        }
+    }
+
+    /// The configuration as a TOML document (what the supervisor hands its stages).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |key: &str, message: String| {
+            Err(ConfigError::Invalid {
+                path: origin.to_string(),
+                key: key.to_string(),
+                message,
+            })
+        };
+        if crate::services::validate_instance(&self.instance).is_err() {
+            return bad(
+                "instance",
+                format!("{:?}: use 1-32 characters from [A-Za-z0-9_-]", self.instance),
+            );
+        }
+        let c = &self.camera;
+        if c.source != "sim" {
+            return bad(
+                "camera.source",
+                format!("{:?} is not a known source; use \"sim\"", c.source),
+            );
+        }
+        if !(16..=8192).contains(&c.width) || !(16..=8192).contains(&c.height) {
+            return bad(
+                "camera.width",
+                format!("{}x{} is outside 16..=8192 pixels", c.width, c.height),
+            );
+        }
+        if !(c.fps.is_finite() && c.fps > 0.0 && c.fps <= 1000.0) {
+            return bad("camera.fps", format!("{} must be in (0, 1000]", c.fps));
+        }
+        if !(c.fx > 0.0 && c.fy > 0.0 && c.fx.is_finite() && c.fy.is_finite()) {
+            return bad("camera.fx", "focal lengths must be positive".into());
+        }
+        let s = &self.sim;
+        if !(1..=5).contains(&s.label) {
+            return bad("sim.label", format!("{} must be 1..=5", s.label));
+        }
+        if !(s.distance_m > 0.5 && s.distance_m < 30.0) {
+            return bad("sim.distance_m", format!("{} must be in (0.5, 30)", s.distance_m));
+        }
+        if !(s.bullet_speed_m_s > 5.0 && s.bullet_speed_m_s < 40.0) {
+            return bad(
+                "sim.bullet_speed_m_s",
+                format!("{} must be in (5, 40)", s.bullet_speed_m_s),
+            );
+        }
+        let p = &self.predictor;
+        if !(p.bullet_speed_m_s > 5.0 && p.bullet_speed_m_s < 40.0) {
+            return bad(
+                "predictor.bullet_speed_m_s",
+                format!("{} must be in (5, 40)", p.bullet_speed_m_s),
+            );
+        }
+        let sv = &self.supervisor;
+        if sv.heartbeat_period_ms == 0 || sv.heartbeat_deadline_ms <= sv.heartbeat_period_ms {
+            return bad(
+                "supervisor.heartbeat_deadline_ms",
+                format!(
+                    "{} must be larger than supervisor.heartbeat_period_ms ({})",
+                    sv.heartbeat_deadline_ms, sv.heartbeat_period_ms
+                ),
+            );
+        }
+        if sv.backoff_initial_ms == 0 || sv.backoff_max_ms < sv.backoff_initial_ms {
+            return bad(
+                "supervisor.backoff_max_ms",
+                "backoff_initial_ms must be > 0 and <= backoff_max_ms".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// Process settings of a stage.
+    pub fn stage(&self, stage: crate::messages::StageId) -> &StageConfig {
+        use crate::messages::StageId;
+        match stage {
+            StageId::Sensor => &self.stages.sensor,
+            StageId::Detector => &self.stages.detector,
+            StageId::Predictor => &self.stages.predictor,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_default_file_equals_the_rust_defaults() {
+        let parsed = Config::load(None).unwrap();
+        assert_eq!(parsed, Config::default());
+    }
+
+    #[test]
+    fn unknown_key_error_names_the_key_the_file_and_the_line() {
+        let text = "instance = \"x\"\n[camera]\nfps = 100.0\nfsp = 3\n";
+        let err = Config::from_toml_str(text, "/etc/hawkeye/robot.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("/etc/hawkeye/robot.toml"), "{err}");
+        assert!(err.contains("fsp"), "{err}");
+        assert!(err.contains("line 4"), "{err}");
+    }
+
+    #[test]
+    fn mistyped_value_is_rejected_with_its_location() {
+        let err = Config::from_toml_str("[sim]\ndistance_m = \"far\"\n", "a.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("line 2") && err.contains("a.toml"), "{err}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_key() {
+        let err = Config::from_toml_str("[camera]\nfps = 0.0\n", "b.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("camera.fps"), "{err}");
+        let err = Config::from_toml_str("instance = \"a b\"\n", "b.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("`instance`"), "{err}");
+    }
+
+    #[test]
+    fn serialised_config_parses_back_to_itself() {
+        let mut c = Config::default();
+        c.sim.scenario = Scenario::Spin;
+        c.stages.detector.restart = RestartPolicy::Never;
+        let back = Config::from_toml_str(&c.to_toml(), "roundtrip").unwrap();
+        assert_eq!(back, c);
+    }
+}

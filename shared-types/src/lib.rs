@@ -1,0 +1,21 @@
+//! Shared vocabulary of every hawkeye process: the zero-copy message types, the one function per
+//! iceoryx2 service that builds it, the monotonic clock, the configuration and the stage runtime
+//! (heartbeat, termination, node set-up) that every stage binary uses.
+//!
+//! ```
+//! use hawkeye_shared::messages::{ArmorList, Armor};
+//! let mut list = ArmorList::default();
+//! assert!(list.push(Armor::default()));
+//! assert_eq!(list.armors().len(), 1);
+//! ```
+#![warn(missing_docs)]
+
+pub mod clock;
+pub mod config;
+pub mod frames;
+pub mod glyphs;
+pub mod messages;
+pub mod services;
+pub mod stage;
+
+pub use config::Config;

@@ -1,0 +1,425 @@
+//! Message types that cross process boundaries through iceoryx2 shared memory.
+//!
+//! All are `#[repr(C)]`, `Copy`, contain no pointers and carry an explicit `type_name`, so that any
+//! process built from this crate agrees on their layout. Units: metres, radians, seconds unless a
+//! field name says otherwise; times are CLOCK_MONOTONIC nanoseconds (see [`crate::clock`]).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Time each stage touched the data of one frame, CLOCK_MONOTONIC nanoseconds; 0 = not yet.
+///
+/// Carried forward from the frame header into the armor list and the aim command, so every hop
+/// of every frame is measurable in production.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::StageStamps")]
+pub struct StageStamps {
+    /// Exposure instant of the frame.
+    pub captured_ns: u64,
+    /// Frame handed to shared memory (after `send`).
+    pub published_ns: u64,
+    /// Detector took the frame.
+    pub detector_start_ns: u64,
+    /// Detector finished the armor list.
+    pub detector_end_ns: u64,
+    /// Predictor took the armor list.
+    pub predictor_start_ns: u64,
+    /// Predictor finished the aim command.
+    pub predictor_end_ns: u64,
+    /// Sensor wrote the aim command to the MCU.
+    pub sent_ns: u64,
+}
+
+/// Pixel layout of a frame payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum PixelFormat {
+    /// 3 bytes per pixel, blue green red.
+    Bgr8 = 0,
+    /// 1 byte per pixel, Bayer RGGB mosaic.
+    BayerRg8 = 1,
+    /// 1 byte per pixel, grey.
+    Mono8 = 2,
+}
+
+impl PixelFormat {
+    /// Bytes per pixel of the layout.
+    pub fn bytes_per_pixel(self) -> u32 {
+        match self {
+            PixelFormat::Bgr8 => 3,
+            PixelFormat::BayerRg8 | PixelFormat::Mono8 => 1,
+        }
+    }
+
+    /// Decodes the wire value; `None` for an unknown layout.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(PixelFormat::Bgr8),
+            1 => Some(PixelFormat::BayerRg8),
+            2 => Some(PixelFormat::Mono8),
+            _ => None,
+        }
+    }
+}
+
+/// Aim mode requested by the MCU (wire values of the serial protocol).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum AimMode {
+    /// Vision off.
+    Idle = 0,
+    /// Armor auto-aim.
+    Armor = 1,
+    /// Small power rune.
+    SmallRune = 2,
+    /// Big power rune.
+    BigRune = 3,
+}
+
+/// Colour of light bars; wire values 0 red, 1 blue.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[repr(u8)]
+pub enum ArmorColor {
+    /// Red team.
+    Red = 0,
+    /// Blue team.
+    Blue = 1,
+}
+
+impl ArmorColor {
+    /// Decodes the wire value (anything but 1 is red).
+    pub fn from_u8(v: u8) -> Self {
+        if v == 1 {
+            ArmorColor::Blue
+        } else {
+            ArmorColor::Red
+        }
+    }
+}
+
+/// Armor plate label; wire values match the AimCommand `target` field of the serial protocol.
+pub mod label {
+    /// Not a plate (classifier rejected it) or no target.
+    pub const NONE: u8 = 0;
+    /// Hero.
+    pub const HERO: u8 = 1;
+    /// Outpost.
+    pub const OUTPOST: u8 = 6;
+    /// Sentry.
+    pub const SENTRY: u8 = 7;
+    /// Base.
+    pub const BASE: u8 = 8;
+    /// Power rune.
+    pub const RUNE: u8 = 9;
+}
+
+/// Plate size class; wire values 0 small (135 mm), 1 large (230 mm).
+pub mod plate_size {
+    /// Small plate, 135 mm between light bars.
+    pub const SMALL: u8 = 0;
+    /// Large plate, 230 mm between light bars.
+    pub const LARGE: u8 = 1;
+}
+
+/// User header of every `camera/frame` sample; the payload is `height * stride` bytes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::FrameHeader")]
+pub struct FrameHeader {
+    /// Frame counter of the sensor; one per capture deadline, so a gap means a lost frame.
+    pub seq: u64,
+    /// Stage timestamps; the sensor fills `captured_ns` and `published_ns`.
+    pub stamps: StageStamps,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Bytes per row.
+    pub stride: u32,
+    /// [`PixelFormat`] as u32.
+    pub pixel_format: u32,
+    /// Exposure time in microseconds.
+    pub exposure_us: f32,
+    /// Gimbal attitude at the capture instant, unit quaternion `[w, x, y, z]` rotating gimbal-frame
+    /// vectors into the base frame.
+    pub attitude: [f32; 4],
+    /// Bullet speed in m/s reported by the MCU (0 = unknown).
+    pub bullet_speed: f32,
+    /// [`AimMode`] as u8.
+    pub mode: u8,
+    /// Enemy [`ArmorColor`] as u8.
+    pub enemy_color: u8,
+    /// Reserved, zero.
+    pub reserved: [u8; 2],
+}
+
+/// Gimbal state as the MCU reports it (`mcu/state`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::GimbalState")]
+pub struct GimbalState {
+    /// Host CLOCK_MONOTONIC time (ns) the state refers to.
+    pub host_time_ns: u64,
+    /// MCU clock in microseconds (wraps).
+    pub mcu_time_us: u32,
+    /// Attitude `[w, x, y, z]`: gimbal frame to base frame.
+    pub attitude: [f32; 4],
+    /// Yaw rate about base +z, rad/s.
+    pub yaw_rate: f32,
+    /// Pitch rate, positive barrel rising, rad/s.
+    pub pitch_rate: f32,
+    /// Bullet speed of the last shot, m/s.
+    pub bullet_speed: f32,
+    /// [`AimMode`] as u8.
+    pub mode: u8,
+    /// Enemy [`ArmorColor`] as u8.
+    pub enemy_color: u8,
+    /// Bit 0: reset tracker.
+    pub flags: u8,
+    /// Reserved, zero.
+    pub reserved: u8,
+}
+
+/// One detected armor plate.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::Armor")]
+pub struct Armor {
+    /// Light-bar end points in pixels: left top, left bottom, right bottom, right top.
+    pub corners: [[f32; 2]; 4],
+    /// Plate label (see [`label`]); 0 when the classifier rejected the number.
+    pub label: u8,
+    /// [`ArmorColor`] as u8.
+    pub color: u8,
+    /// Plate size (see [`plate_size`]).
+    pub size: u8,
+    /// Reserved, zero.
+    pub reserved: u8,
+    /// Classifier confidence in 0..=1.
+    pub confidence: f32,
+    /// Plate centre in the camera frame (x right, y down, z forward), metres.
+    pub position: [f32; 3],
+    /// Plate orientation in the camera frame, quaternion `[w, x, y, z]` rotating plate-frame
+    /// vectors (x right, y down, z into the plate) into the camera frame.
+    pub orientation: [f32; 4],
+    /// RMS reprojection error of the PnP solution, pixels.
+    pub reprojection_error_px: f32,
+}
+
+/// Maximum number of armors in one [`ArmorList`].
+pub const MAX_ARMORS: usize = 16;
+
+/// The detector's output for one frame (`detector/armors`); published for every processed frame,
+/// empty ones too.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::ArmorList")]
+pub struct ArmorList {
+    /// Sequence number of the frame the list was detected in.
+    pub frame_seq: u64,
+    /// Stamps carried forward from the frame, plus the detector's.
+    pub stamps: StageStamps,
+    /// Gimbal attitude at the frame's capture, `[w, x, y, z]` gimbal to base.
+    pub attitude: [f32; 4],
+    /// Bullet speed from the frame header, m/s (0 = unknown).
+    pub bullet_speed: f32,
+    /// Enemy colour the detector looked for.
+    pub enemy_color: u8,
+    /// Aim mode of the frame.
+    pub mode: u8,
+    /// Reserved, zero.
+    pub reserved: [u8; 2],
+    /// Number of valid entries in `armors`.
+    pub count: u32,
+    /// Detected plates; only the first `count` are valid.
+    pub armors: [Armor; MAX_ARMORS],
+}
+
+impl ArmorList {
+    /// The valid armors.
+    pub fn armors(&self) -> &[Armor] {
+        &self.armors[..(self.count as usize).min(MAX_ARMORS)]
+    }
+
+    /// Appends an armor; returns false (and drops it) when the list is full.
+    pub fn push(&mut self, armor: Armor) -> bool {
+        let n = self.count as usize;
+        if n >= MAX_ARMORS {
+            return false;
+        }
+        self.armors[n] = armor;
+        self.count += 1;
+        true
+    }
+}
+
+/// Tracking state of an [`AimCommand`] (wire values of the serial protocol).
+pub mod track_state {
+    /// No target.
+    pub const LOST: u8 = 0;
+    /// Tracking a target.
+    pub const TRACKING: u8 = 1;
+    /// Tracking a spinning target.
+    pub const SPINNING: u8 = 2;
+}
+
+/// The predictor's command to the gimbal (`predictor/aim`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::AimCommand")]
+pub struct AimCommand {
+    /// Sequence number of the frame this command was computed from.
+    pub frame_seq: u64,
+    /// Stamps carried forward, plus the predictor's.
+    pub stamps: StageStamps,
+    /// Absolute yaw in the base frame, radians, counter-clockwise seen from above.
+    pub yaw: f32,
+    /// Absolute pitch in the base frame, radians, positive barrel up.
+    pub pitch: f32,
+    /// Yaw feed-forward, rad/s.
+    pub yaw_velocity: f32,
+    /// Pitch feed-forward, rad/s.
+    pub pitch_velocity: f32,
+    /// Distance to the aim point, metres.
+    pub distance: f32,
+    /// Predicted flight time of the projectile, seconds.
+    pub flight_time: f32,
+    /// 1 = fire.
+    pub fire: u8,
+    /// Target label (see [`label`]); 0 none.
+    pub target: u8,
+    /// See [`track_state`].
+    pub track_state: u8,
+    /// Reserved, zero.
+    pub reserved: u8,
+}
+
+/// Stage identity in heartbeats and status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[repr(u8)]
+pub enum StageId {
+    /// Camera and MCU link.
+    Sensor = 0,
+    /// Armor detection.
+    Detector = 1,
+    /// Tracking, ballistics, fire control.
+    Predictor = 2,
+}
+
+impl StageId {
+    /// All stages in start order.
+    pub const ALL: [StageId; 3] = [StageId::Sensor, StageId::Detector, StageId::Predictor];
+
+    /// Lower-case stage name, as used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            StageId::Sensor => "sensor",
+            StageId::Detector => "detector",
+            StageId::Predictor => "predictor",
+        }
+    }
+
+    /// Parses a stage name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// Decodes the heartbeat value.
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| *s as u8 == v)
+    }
+}
+
+/// Number of generic counters in a [`Heartbeat`].
+pub const HEARTBEAT_COUNTERS: usize = 8;
+
+/// Liveness message every stage publishes on `hawkeye/health` at least every heartbeat period.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::Heartbeat")]
+pub struct Heartbeat {
+    /// CLOCK_MONOTONIC time of the beat, ns.
+    pub time_ns: u64,
+    /// Process id of the stage.
+    pub pid: u32,
+    /// [`StageId`] as u8.
+    pub stage: u8,
+    /// Reserved, zero.
+    pub reserved: [u8; 3],
+    /// Stage counters; meaning per stage in [`counter`].
+    pub counters: [u64; HEARTBEAT_COUNTERS],
+}
+
+/// Indices into [`Heartbeat::counters`].
+pub mod counter {
+    /// Inputs (frames, lists) taken.
+    pub const INPUTS: usize = 0;
+    /// Outputs published.
+    pub const OUTPUTS: usize = 1;
+    /// Inputs rejected as malformed (bad header, NaN values).
+    pub const REJECTED: usize = 2;
+    /// Recoverable errors (failed loan, failed send).
+    pub const ERRORS: usize = 3;
+    /// Sensor: capture deadlines missed (frames not produced).
+    pub const MISSED_DEADLINES: usize = 4;
+}
+
+/// Simulated-arena score of one aim command (`sim/score`), published by the sim sensor: where a
+/// projectile fired with that command at the instant it arrived would pass the target plate.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::AimScore")]
+pub struct AimScore {
+    /// Frame the command was computed from.
+    pub frame_seq: u64,
+    /// Closest approach of the projectile to the nearest plate centre, metres.
+    pub miss_m: f32,
+    /// 1 when the projectile passes within the plate's half-width and half-height.
+    pub on_plate: u8,
+    /// 1 when the command carried a target (track_state != lost).
+    pub had_target: u8,
+    /// Reserved, zero.
+    pub reserved: [u8; 2],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn armor_list_refuses_more_than_capacity() {
+        let mut l = ArmorList::default();
+        for _ in 0..MAX_ARMORS {
+            assert!(l.push(Armor::default()));
+        }
+        assert!(!l.push(Armor::default()));
+        assert_eq!(l.armors().len(), MAX_ARMORS);
+    }
+
+    #[test]
+    fn corrupt_count_never_reads_past_the_array() {
+        let l = ArmorList {
+            count: 1000,
+            ..Default::default()
+        };
+        assert_eq!(l.armors().len(), MAX_ARMORS);
+    }
+
+    #[test]
+    fn stage_names_round_trip() {
+        for s in StageId::ALL {
+            assert_eq!(StageId::from_name(s.name()), Some(s));
+            assert_eq!(StageId::from_u8(s as u8), Some(s));
+        }
+        assert_eq!(StageId::from_name("detecter"), None);
+    }
+
+    #[test]
+    fn pixel_formats_round_trip() {
+        for f in [PixelFormat::Bgr8, PixelFormat::BayerRg8, PixelFormat::Mono8] {
+            assert_eq!(PixelFormat::from_u32(f as u32), Some(f));
+        }
+        assert_eq!(PixelFormat::from_u32(7), None);
+    }
+}

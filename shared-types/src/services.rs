@@ -1,0 +1,291 @@
+//! Every iceoryx2 service hawkeye uses, built by exactly one function each.
+//!
+//! iceoryx2 treats settings given on `open` as minimums and rejects a service opened with
+//! different types, so every process must build a service the same way: they all call these.
+//! The instance name becomes the iceoryx2 file prefix, so two pipelines (or two parallel tests)
+//! never see each other's shared memory.
+
+use crate::messages::{AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, Heartbeat};
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+/// The iceoryx2 service flavour used everywhere (inter-process, single-threaded ports).
+pub type Ipc = ipc::Service;
+
+/// Service names.
+pub mod names {
+    /// Full camera frames: `[u8]` payload with a [`FrameHeader`](crate::messages::FrameHeader).
+    pub const CAMERA_FRAME: &str = "camera/frame";
+    /// Frame headers only, one per captured frame, for monitors and recorders of timing.
+    pub const CAMERA_META: &str = "camera/meta";
+    /// Gimbal state from the MCU.
+    pub const MCU_STATE: &str = "mcu/state";
+    /// Detector output.
+    pub const DETECTOR_ARMORS: &str = "detector/armors";
+    /// Predictor output.
+    pub const PREDICTOR_AIM: &str = "predictor/aim";
+    /// Stage heartbeats.
+    pub const HEALTH: &str = "hawkeye/health";
+    /// Simulated-arena score of each aim command.
+    pub const SIM_SCORE: &str = "sim/score";
+}
+
+/// Subscribers a frame publisher serves: the detector plus one tool (recorder, viewer).
+/// Each one costs `buffer + borrowed` = 2 frames of shared memory.
+pub const FRAME_MAX_SUBSCRIBERS: usize = 2;
+
+/// Error opening or creating a service or port, with the service name.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// The instance name cannot be used as a file prefix.
+    #[error("instance name {0:?} is not usable: use 1-32 characters from [A-Za-z0-9_-]")]
+    InvalidInstance(String),
+    /// The service name was rejected by iceoryx2.
+    #[error("invalid service name {0:?}")]
+    InvalidName(String),
+    /// iceoryx2 refused to open or create the service.
+    #[error("cannot open service {name:?}: {reason} (another hawkeye build with different message types may be running on this instance; stop it or use another --instance)")]
+    Open {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// iceoryx2 refused to create a port or node.
+    #[error("cannot create {what}: {reason}")]
+    Port {
+        /// What was being created.
+        what: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+}
+
+/// Checks an instance name: 1–32 characters from `[A-Za-z0-9_-]`.
+pub fn validate_instance(instance: &str) -> Result<(), ServiceError> {
+    let ok = !instance.is_empty()
+        && instance.len() <= 32
+        && instance
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(ServiceError::InvalidInstance(instance.to_string()))
+    }
+}
+
+/// The file prefix of an instance in /dev/shm and /tmp/iceoryx2.
+pub fn instance_prefix(instance: &str) -> String {
+    format!("hawkeye_{instance}_")
+}
+
+/// iceoryx2 configuration of an instance: the default with the instance prefix.
+pub fn iceoryx_config(instance: &str) -> Result<Config, ServiceError> {
+    validate_instance(instance)?;
+    let mut cfg = Config::default();
+    cfg.global.prefix = FileName::new(instance_prefix(instance).as_bytes())
+        .map_err(|_| ServiceError::InvalidInstance(instance.to_string()))?;
+    Ok(cfg)
+}
+
+/// Creates the node of one process in an instance. Signals SIGINT/SIGTERM are handled by
+/// iceoryx2 and reported through `Node::wait` and waitsets.
+pub fn create_node(instance: &str, node_name: &str) -> Result<Node<Ipc>, ServiceError> {
+    let cfg = iceoryx_config(instance)?;
+    let name = NodeName::new(node_name).map_err(|e| ServiceError::Port {
+        what: format!("node {node_name:?}"),
+        reason: format!("{e:?}"),
+    })?;
+    NodeBuilder::new()
+        .name(&name)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<Ipc>()
+        .map_err(|e| ServiceError::Port {
+            what: format!("node {node_name:?}"),
+            reason: e.to_string(),
+        })
+}
+
+fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
+    ServiceName::new(name).map_err(|_| ServiceError::InvalidName(name.to_string()))
+}
+
+fn open_err(name: &str, e: impl std::fmt::Display) -> ServiceError {
+    ServiceError::Open {
+        name: name.to_string(),
+        reason: e.to_string(),
+    }
+}
+
+/// Port factory of the `camera/frame` service.
+pub type FrameService = publish_subscribe::PortFactory<Ipc, [u8], FrameHeader>;
+/// Port factory of a fixed-size message service.
+pub type TopicService<T> = publish_subscribe::PortFactory<Ipc, T, ()>;
+/// Port factory of a wake-up event service.
+pub type EventService = event::PortFactory<Ipc>;
+
+/// `camera/frame`: latest wins (buffer 1, safe overflow), no history, at most
+/// [`FRAME_MAX_SUBSCRIBERS`] subscribers borrowing one frame each, so one publisher of a
+/// 1440×1080×3 frame costs 5 chunks (23 MB) instead of iceoryx2's default 33 (147 MiB).
+pub fn frame_service(node: &Node<Ipc>) -> Result<FrameService, ServiceError> {
+    let name = names::CAMERA_FRAME;
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<FrameHeader>()
+        .max_publishers(2)
+        .max_subscribers(FRAME_MAX_SUBSCRIBERS)
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(1)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_err(name, e))
+}
+
+/// The frame publisher: one loaned sample at a time, `frame_bytes` preallocated statically.
+pub fn frame_publisher(
+    service: &FrameService,
+    frame_bytes: usize,
+) -> Result<iceoryx2::port::publisher::Publisher<Ipc, [u8], FrameHeader>, ServiceError> {
+    service
+        .publisher_builder()
+        .initial_max_slice_len(frame_bytes)
+        .allocation_strategy(AllocationStrategy::Static)
+        .max_loaned_samples(1)
+        .create()
+        .map_err(|e| ServiceError::Port {
+            what: "frame publisher".into(),
+            reason: e.to_string(),
+        })
+}
+
+/// The frame subscriber: buffer 1, so a slow reader always gets the newest frame.
+pub fn frame_subscriber(
+    service: &FrameService,
+) -> Result<iceoryx2::port::subscriber::Subscriber<Ipc, [u8], FrameHeader>, ServiceError> {
+    service
+        .subscriber_builder()
+        .buffer_size(1)
+        .create()
+        .map_err(|e| ServiceError::Port {
+            what: "frame subscriber".into(),
+            reason: e.to_string(),
+        })
+}
+
+/// Shape of a small fixed-size topic.
+struct TopicQos {
+    max_publishers: usize,
+    max_subscribers: usize,
+    max_buffer: usize,
+}
+
+fn topic<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    qos: TopicQos,
+) -> Result<TopicService<T>, ServiceError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .subscriber_max_buffer_size(qos.max_buffer)
+        .subscriber_max_borrowed_samples(2)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_err(name, e))
+}
+
+/// `camera/meta`: every frame header, deep buffer, for the latency monitor and gap counter.
+pub fn meta_service(node: &Node<Ipc>) -> Result<TopicService<FrameHeader>, ServiceError> {
+    topic(node, names::CAMERA_META, TopicQos { max_publishers: 2, max_subscribers: 4, max_buffer: 256 })
+}
+
+/// `mcu/state`: gimbal states, ~1 kHz, buffer deep enough for one frame interval.
+pub fn state_service(node: &Node<Ipc>) -> Result<TopicService<GimbalState>, ServiceError> {
+    topic(node, names::MCU_STATE, TopicQos { max_publishers: 2, max_subscribers: 4, max_buffer: 32 })
+}
+
+/// `detector/armors`: one list per processed frame.
+pub fn armors_service(node: &Node<Ipc>) -> Result<TopicService<ArmorList>, ServiceError> {
+    topic(node, names::DETECTOR_ARMORS, TopicQos { max_publishers: 2, max_subscribers: 4, max_buffer: 64 })
+}
+
+/// `predictor/aim`: one command per armor list.
+pub fn aim_service(node: &Node<Ipc>) -> Result<TopicService<AimCommand>, ServiceError> {
+    topic(node, names::PREDICTOR_AIM, TopicQos { max_publishers: 2, max_subscribers: 4, max_buffer: 64 })
+}
+
+/// `hawkeye/health`: stage heartbeats.
+pub fn health_service(node: &Node<Ipc>) -> Result<TopicService<Heartbeat>, ServiceError> {
+    topic(node, names::HEALTH, TopicQos { max_publishers: 8, max_subscribers: 2, max_buffer: 64 })
+}
+
+/// `sim/score`: per-command score of the simulated arena.
+pub fn score_service(node: &Node<Ipc>) -> Result<TopicService<AimScore>, ServiceError> {
+    topic(node, names::SIM_SCORE, TopicQos { max_publishers: 2, max_subscribers: 2, max_buffer: 256 })
+}
+
+/// The wake-up event paired with a topic (same name): publishers notify after `send`,
+/// subscribers attach a listener to a waitset or wait on it.
+pub fn wakeup_event(node: &Node<Ipc>, topic_name: &str) -> Result<EventService, ServiceError> {
+    node.service_builder(&service_name(topic_name)?)
+        .event()
+        .max_notifiers(4)
+        .max_listeners(4)
+        .open_or_create()
+        .map_err(|e| open_err(topic_name, e))
+}
+
+/// Removes the resources of every dead node of an instance (processes that died without
+/// cleaning up). Returns how many were removed.
+pub fn clean_dead_nodes(instance: &str) -> Result<usize, ServiceError> {
+    let cfg = iceoryx_config(instance)?;
+    let mut removed = 0;
+    let _ = Node::<Ipc>::list(&cfg, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                removed += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    Ok(removed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn instance_names_are_checked() {
+        assert!(validate_instance("default").is_ok());
+        assert!(validate_instance("test-17_a").is_ok());
+        for bad in ["", "a/b", "white space", "ünï", &"x".repeat(33)] {
+            let err = validate_instance(bad).unwrap_err().to_string();
+            assert!(err.contains("[A-Za-z0-9_-]"), "{err}");
+        }
+    }
+
+    #[test]
+    fn every_service_opens_twice_with_the_same_builder() {
+        let instance = format!("unit{}", std::process::id());
+        let node = create_node(&instance, "unit").unwrap();
+        let a = frame_service(&node).unwrap();
+        let b = frame_service(&node).unwrap();
+        let _pubr = frame_publisher(&a, 1024).unwrap();
+        let _sub = frame_subscriber(&b).unwrap();
+        meta_service(&node).unwrap();
+        meta_service(&node).unwrap();
+        state_service(&node).unwrap();
+        armors_service(&node).unwrap();
+        aim_service(&node).unwrap();
+        health_service(&node).unwrap();
+        score_service(&node).unwrap();
+        wakeup_event(&node, names::CAMERA_FRAME).unwrap();
+        wakeup_event(&node, names::CAMERA_FRAME).unwrap();
+    }
+}

@@ -1,0 +1,184 @@
+//! The stage runtime every stage binary shares: argument parsing, logging, the node, heartbeats,
+//! counters and the wait loop that ends on SIGINT/SIGTERM.
+
+use crate::clock::monotonic_ns;
+use crate::config::{Config, ConfigError};
+use crate::messages::{Heartbeat, StageId, HEARTBEAT_COUNTERS};
+use crate::services::{self, Ipc, ServiceError};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Command line every stage binary takes.
+#[derive(Debug, Clone, clap::Parser)]
+pub struct StageArgs {
+    /// Configuration file (TOML); the embedded default when absent.
+    #[arg(long, value_name = "PATH")]
+    pub config: Option<PathBuf>,
+    /// Instance name, overriding the file's `instance`.
+    #[arg(long, value_name = "NAME")]
+    pub instance: Option<String>,
+}
+
+impl StageArgs {
+    /// Loads the configuration these arguments name.
+    pub fn load_config(&self) -> Result<Config, ConfigError> {
+        let mut cfg = Config::load(self.config.as_deref())?;
+        if let Some(i) = &self.instance {
+            if services::validate_instance(i).is_err() {
+                return Err(ConfigError::Invalid {
+                    path: "--instance".into(),
+                    key: "instance".into(),
+                    message: format!("{i:?}: use 1-32 characters from [A-Za-z0-9_-]"),
+                });
+            }
+            cfg.instance = i.clone();
+        }
+        Ok(cfg)
+    }
+}
+
+/// Sets up tracing to stderr; the filter comes from `HAWKEYE_LOG` (e.g. `debug`), default `info`.
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("HAWKEYE_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// A running stage: its node, heartbeat publisher and counters.
+pub struct StageRuntime {
+    /// Which stage this is.
+    pub stage: StageId,
+    /// The configuration in effect.
+    pub config: Config,
+    /// The stage's iceoryx2 node.
+    pub node: Node<Ipc>,
+    health: Publisher<Ipc, Heartbeat, ()>,
+    /// Counters reported in every heartbeat (see [`crate::messages::counter`]).
+    pub counters: [u64; HEARTBEAT_COUNTERS],
+    last_beat_ns: u64,
+    period_ns: u64,
+}
+
+impl StageRuntime {
+    /// Creates the node and heartbeat publisher and sends the first heartbeat.
+    pub fn start(stage: StageId, config: Config) -> Result<Self, ServiceError> {
+        let node = services::create_node(&config.instance, &format!("hawkeye-{}", stage.name()))?;
+        let health = services::health_service(&node)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| ServiceError::Port {
+                what: "heartbeat publisher".into(),
+                reason: e.to_string(),
+            })?;
+        let period_ns = config.supervisor.heartbeat_period_ms.max(1) * 1_000_000;
+        let mut rt = StageRuntime {
+            stage,
+            config,
+            node,
+            health,
+            counters: [0; HEARTBEAT_COUNTERS],
+            last_beat_ns: 0,
+            period_ns,
+        };
+        rt.beat();
+        Ok(rt)
+    }
+
+    /// Publishes a heartbeat now.
+    pub fn beat(&mut self) {
+        let now = monotonic_ns();
+        self.last_beat_ns = now;
+        let hb = Heartbeat {
+            time_ns: now,
+            pid: std::process::id(),
+            stage: self.stage as u8,
+            reserved: [0; 3],
+            counters: self.counters,
+        };
+        if let Err(e) = self.health.send_copy(hb) {
+            tracing::warn!("heartbeat not sent: {e}");
+        }
+    }
+
+    /// Publishes a heartbeat if a heartbeat period has passed since the last.
+    pub fn beat_if_due(&mut self) {
+        if monotonic_ns().saturating_sub(self.last_beat_ns) >= self.period_ns {
+            self.beat();
+        }
+    }
+
+    /// Adds `n` to counter `idx`.
+    pub fn count(&mut self, idx: usize, n: u64) {
+        if let Some(c) = self.counters.get_mut(idx) {
+            *c += n;
+        }
+    }
+
+    /// True once SIGINT or SIGTERM was received.
+    pub fn stop_requested(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
+    }
+
+    /// Heartbeat period.
+    pub fn heartbeat_period(&self) -> Duration {
+        Duration::from_nanos(self.period_ns)
+    }
+
+    /// Runs until SIGINT/SIGTERM: calls `on_wakeup` each time `listener` is notified (after
+    /// draining its notifications) and beats at least every heartbeat period.
+    pub fn run_on_events(
+        &mut self,
+        listener: &Listener<Ipc>,
+        mut on_wakeup: impl FnMut(&mut StageRuntime),
+    ) -> Result<(), ServiceError> {
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<Ipc>()
+            .map_err(|e| ServiceError::Port {
+                what: "waitset".into(),
+                reason: format!("{e:?}"),
+            })?;
+        let attach_err = |e: iceoryx2::waitset::WaitSetAttachmentError| ServiceError::Port {
+            what: "waitset attachment".into(),
+            reason: format!("{e:?}"),
+        };
+        let event_guard = waitset.attach_notification(listener).map_err(attach_err)?;
+        let tick_guard = waitset
+            .attach_interval(self.heartbeat_period() / 2)
+            .map_err(attach_err)?;
+        loop {
+            let result = waitset.wait_and_process(|id| {
+                if id.has_event_from(&event_guard) {
+                    let _ = listener.try_wait(|_| {});
+                    on_wakeup(self);
+                }
+                if id.has_event_from(&tick_guard) {
+                    self.beat_if_due();
+                }
+                self.beat_if_due();
+                CallbackProgression::Continue
+            });
+            match result {
+                Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
+                    tracing::info!("{} stopping on signal", self.stage.name());
+                    return Ok(());
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    return Err(ServiceError::Port {
+                        what: "waitset run".into(),
+                        reason: format!("{e:?}"),
+                    })
+                }
+            }
+        }
+    }
+}
