@@ -1,0 +1,65 @@
+//! The arena: target robot, simulated gimbal, camera and renderer, advanced in lock-step by the
+//! sensor stage. Times are arena seconds since the arena started.
+
+use crate::camera::Pinhole;
+use crate::gimbal::SimGimbal;
+use crate::render::Renderer;
+use crate::robot::Robot;
+use crate::score::{score_shot, ShotScore};
+use hawkeye_shared::frames::camera_to_gimbal;
+use hawkeye_shared::Config;
+use nalgebra::{Isometry3, Translation3};
+
+/// The whole simulated world.
+#[derive(Debug)]
+pub struct Arena {
+    /// The target robot.
+    pub robot: Robot,
+    /// The gimbal carrying the camera.
+    pub gimbal: SimGimbal,
+    /// The renderer.
+    pub renderer: Renderer,
+    camera_to_gimbal: Isometry3<f64>,
+    gravity: f64,
+}
+
+impl Arena {
+    /// An arena as configured, at time 0.
+    pub fn new(cfg: &Config) -> Self {
+        let s = &cfg.sim;
+        Arena {
+            robot: Robot::new(s),
+            gimbal: SimGimbal::new(
+                s.initial_yaw_deg.to_radians(),
+                s.initial_pitch_deg.to_radians(),
+                s.gimbal_time_constant_s,
+                s.gimbal_max_rate_rad_s,
+            ),
+            renderer: Renderer::new(Pinhole::from_config(&cfg.camera), s.background),
+            camera_to_gimbal: camera_to_gimbal(&cfg.extrinsics),
+            gravity: cfg.predictor.gravity_m_s2,
+        }
+    }
+
+    /// Advances the gimbal to time `t`.
+    pub fn advance_to(&mut self, t: f64) {
+        self.gimbal.advance_to(t);
+    }
+
+    /// Camera pose in the base frame (camera → base) for the current gimbal attitude.
+    pub fn camera_to_base(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(Translation3::identity(), self.gimbal.attitude()) * self.camera_to_gimbal
+    }
+
+    /// Renders the view at time `t` into a BGR8 buffer with rows of `stride` bytes.
+    pub fn render(&mut self, t: f64, buf: &mut [u8], stride: usize) {
+        let world_to_camera = self.camera_to_base().inverse();
+        let plates = self.robot.plates(t);
+        self.renderer.render(buf, stride, &world_to_camera, &plates);
+    }
+
+    /// Scores a shot fired at time `t` with the given absolute yaw and pitch (radians).
+    pub fn score(&self, t: f64, yaw: f64, pitch: f64, speed: f64) -> ShotScore {
+        score_shot(&self.robot, t, yaw, pitch, speed, self.gravity)
+    }
+}
