@@ -200,6 +200,8 @@ pub struct SimConfig {
     pub initial_pitch_deg: f64,
     /// Background grey level 0–255. Default: 24.
     pub background: u8,
+    /// Delay between the MCU receiving a command and the projectile leaving, ms. Default: 5.0.
+    pub fire_delay_ms: f64,
 }
 
 impl Default for SimConfig {
@@ -222,6 +224,7 @@ impl Default for SimConfig {
             initial_yaw_deg: 4.0,
             initial_pitch_deg: 1.0,
             background: 24,
+            fire_delay_ms: 5.0,
         }
     }
 }
@@ -291,6 +294,9 @@ pub struct PredictorConfig {
     pub match_distance_m: f64,
     /// Updates a track needs before the predictor fires at it. Default: 8.
     pub fire_min_updates: u32,
+    /// Maximum weight of the Moore vote on a track's number ("Inertia"): a new number must be
+    /// seen this many frames in a row to replace an established one. Default: 10.
+    pub label_inertia: u32,
 }
 
 impl Default for PredictorConfig {
@@ -304,6 +310,7 @@ impl Default for PredictorConfig {
             lost_timeout_ms: 300.0,
             match_distance_m: 0.35,
             fire_min_updates: 8,
+            label_inertia: 10,
         }
     }
 }

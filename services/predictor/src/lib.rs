@@ -1,0 +1,20 @@
+//! The predictor stage: from timestamped armor lists (camera frame) to aim commands (base frame).
+//!
+//! Camera → gimbal through the hand-eye extrinsic, gimbal → base through the attitude at capture
+//! ([`chain`]); greedy inter-frame matching and Moore-vote number correction with a weight cap
+//! ("Inertia") feeding one constant-velocity Kalman filter per plate ([`tracker`]); gravity
+//! ballistics with flight-time and latency compensation ([`ballistics`]); target choice and fire
+//! control ([`predictor`]).
+//!
+//! ```
+//! use hawkeye_predictor::ballistics::solve_pitch;
+//! let (pitch, t) = solve_pitch(3.0, 0.0, 25.0, 9.8).unwrap();
+//! assert!(pitch > 0.0 && t > 0.12 && t < 0.13);
+//! ```
+#![warn(missing_docs)]
+
+pub mod ballistics;
+pub mod chain;
+pub mod predictor;
+pub mod stage;
+pub mod tracker;

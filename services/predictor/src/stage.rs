@@ -1,0 +1,62 @@
+//! The predictor stage loop: one aim command per armor list.
+
+use crate::predictor::Predictor;
+use anyhow::{Context, Result};
+use hawkeye_shared::clock::monotonic_ns;
+use hawkeye_shared::messages::counter;
+use hawkeye_shared::services::{self, names};
+use hawkeye_shared::stage::StageRuntime;
+
+/// Runs the predictor until SIGINT/SIGTERM.
+pub fn run(rt: &mut StageRuntime) -> Result<()> {
+    let node = &rt.node;
+    let lists = services::armors_service(node)?
+        .subscriber_builder()
+        .buffer_size(16)
+        .create()
+        .context("creating the detector/armors subscriber")?;
+    let list_event = services::wakeup_event(node, names::DETECTOR_ARMORS)?
+        .listener_builder()
+        .create()
+        .context("creating the detector/armors listener")?;
+    let aims = services::aim_service(node)?
+        .publisher_builder()
+        .create()
+        .context("creating the predictor/aim publisher")?;
+    let aim_event = services::wakeup_event(node, names::PREDICTOR_AIM)?
+        .notifier_builder()
+        .create()
+        .context("creating the predictor/aim notifier")?;
+    let mut predictor = Predictor::new(&rt.config);
+    let mut warned = false;
+    tracing::info!("predictor ready");
+    rt.run_on_events(&list_event, |rt| {
+        while let Ok(Some(sample)) = lists.receive() {
+            let start = monotonic_ns();
+            let list = *sample.payload();
+            drop(sample);
+            rt.count(counter::INPUTS, 1);
+            let (mut cmd, rejection) = predictor.update(&list, start);
+            if let Some(why) = rejection {
+                rt.count(counter::REJECTED, 1);
+                if !warned {
+                    tracing::warn!("frame {}: unusable input ({why:?}); holding aim", list.frame_seq);
+                    warned = true;
+                }
+            }
+            cmd.stamps.predictor_start_ns = start;
+            cmd.stamps.predictor_end_ns = monotonic_ns();
+            match aims.send_copy(cmd) {
+                Ok(_) => {
+                    let _ = aim_event.notify();
+                    rt.count(counter::OUTPUTS, 1);
+                }
+                Err(e) => {
+                    rt.count(counter::ERRORS, 1);
+                    tracing::warn!("cannot publish aim command: {e}");
+                }
+            }
+        }
+    })?;
+    Ok(())
+}

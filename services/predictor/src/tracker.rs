@@ -1,0 +1,312 @@
+//! Plate tracks in the base frame: greedy inter-frame matching, Moore-vote number correction with
+//! a weight cap ("Inertia"), and one constant-velocity Kalman filter per track.
+//! Positions in metres, velocities m/s, times in seconds.
+
+use nalgebra::{Matrix3, Matrix3x6, Matrix6, Point3, Vector3, Vector6};
+
+/// Constant-velocity Kalman filter on `[x, y, z, vx, vy, vz]` with position measurements.
+#[derive(Debug, Clone)]
+pub struct CvFilter {
+    /// State estimate.
+    pub x: Vector6<f64>,
+    /// State covariance.
+    pub p: Matrix6<f64>,
+    /// Time of the estimate, seconds.
+    pub t: f64,
+    q: f64,
+    r: f64,
+}
+
+impl CvFilter {
+    /// Starts a filter at a measured position, velocity unknown.
+    pub fn new(pos: &Point3<f64>, t: f64, process_noise: f64, meas_sigma: f64) -> Self {
+        let mut p = Matrix6::zeros();
+        for i in 0..3 {
+            p[(i, i)] = meas_sigma * meas_sigma;
+            p[(i + 3, i + 3)] = 4.0;
+        }
+        CvFilter {
+            x: Vector6::new(pos.x, pos.y, pos.z, 0.0, 0.0, 0.0),
+            p,
+            t,
+            q: process_noise,
+            r: meas_sigma * meas_sigma,
+        }
+    }
+
+    /// Propagates to time `t` (no-op for earlier times).
+    pub fn predict(&mut self, t: f64) {
+        let dt = t - self.t;
+        if dt <= 0.0 {
+            return;
+        }
+        let mut f = Matrix6::identity();
+        for i in 0..3 {
+            f[(i, i + 3)] = dt;
+        }
+        // White-acceleration process noise.
+        let (q11, q12, q22) = (dt.powi(3) / 3.0, dt.powi(2) / 2.0, dt);
+        let mut q = Matrix6::zeros();
+        for i in 0..3 {
+            q[(i, i)] = q11 * self.q;
+            q[(i, i + 3)] = q12 * self.q;
+            q[(i + 3, i)] = q12 * self.q;
+            q[(i + 3, i + 3)] = q22 * self.q;
+        }
+        self.x = f * self.x;
+        self.p = f * self.p * f.transpose() + q;
+        self.t = t;
+    }
+
+    /// Fuses a position measurement (Joseph form keeps the covariance symmetric positive).
+    pub fn update(&mut self, z: &Point3<f64>) {
+        let mut h = Matrix3x6::zeros();
+        for i in 0..3 {
+            h[(i, i)] = 1.0;
+        }
+        let r = Matrix3::identity() * self.r;
+        let s = h * self.p * h.transpose() + r;
+        let Some(s_inv) = s.try_inverse() else {
+            return;
+        };
+        let k = self.p * h.transpose() * s_inv;
+        let innovation = z.coords - h * self.x;
+        self.x += k * innovation;
+        let i_kh = Matrix6::identity() - k * h;
+        self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
+    }
+
+    /// Estimated position.
+    pub fn position(&self) -> Point3<f64> {
+        Point3::new(self.x[0], self.x[1], self.x[2])
+    }
+
+    /// Estimated velocity.
+    pub fn velocity(&self) -> Vector3<f64> {
+        Vector3::new(self.x[3], self.x[4], self.x[5])
+    }
+
+    /// Position extrapolated `dt` seconds past the estimate.
+    pub fn position_after(&self, dt: f64) -> Point3<f64> {
+        self.position() + self.velocity() * dt
+    }
+}
+
+/// Moore majority vote with a weight cap: the number shown is replaced only after the cap's worth
+/// of contrary votes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LabelVote {
+    /// Current label.
+    pub label: u8,
+    weight: u32,
+    cap: u32,
+}
+
+impl LabelVote {
+    /// Starts a vote with one observation.
+    pub fn new(label: u8, cap: u32) -> Self {
+        LabelVote {
+            label,
+            weight: 1,
+            cap: cap.max(1),
+        }
+    }
+
+    /// Adds an observation; label 0 (classifier unsure) does not vote.
+    pub fn observe(&mut self, label: u8) {
+        if label == 0 {
+            return;
+        }
+        if label == self.label {
+            self.weight = (self.weight + 1).min(self.cap);
+        } else if self.weight <= 1 {
+            self.label = label;
+            self.weight = 1;
+        } else {
+            self.weight -= 1;
+        }
+    }
+}
+
+/// A tracked plate.
+#[derive(Debug, Clone)]
+pub struct Track {
+    /// Track id, unique within a predictor.
+    pub id: u32,
+    /// The filter.
+    pub filter: CvFilter,
+    /// Number vote.
+    pub vote: LabelVote,
+    /// Measurements fused so far.
+    pub updates: u32,
+    /// Time of the last measurement, seconds.
+    pub last_seen: f64,
+}
+
+/// One measurement: a plate position in the base frame and its classified number.
+#[derive(Debug, Clone, Copy)]
+pub struct Measurement {
+    /// Position, base frame, metres.
+    pub position: Point3<f64>,
+    /// Label (0 = unsure).
+    pub label: u8,
+}
+
+/// Tracker settings.
+#[derive(Debug, Clone, Copy)]
+pub struct TrackerParams {
+    /// Process noise of the filters.
+    pub process_noise: f64,
+    /// Measurement sigma, metres.
+    pub meas_sigma: f64,
+    /// Matching gate, metres.
+    pub gate: f64,
+    /// Drop a track unseen for this long, seconds.
+    pub lost_timeout: f64,
+    /// Vote weight cap.
+    pub inertia: u32,
+}
+
+/// All tracks.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    params: TrackerParams,
+    /// Live tracks.
+    pub tracks: Vec<Track>,
+    next_id: u32,
+}
+
+impl Tracker {
+    /// An empty tracker.
+    pub fn new(params: TrackerParams) -> Self {
+        Tracker {
+            params,
+            tracks: Vec::new(),
+            next_id: 1,
+        }
+    }
+
+    /// Drops all tracks.
+    pub fn reset(&mut self) {
+        self.tracks.clear();
+    }
+
+    /// Fuses the measurements of one frame taken at time `t`: drops stale tracks, predicts the
+    /// rest to `t`, matches greedily by ascending distance within the gate, updates matched
+    /// tracks and starts new ones for the unmatched measurements.
+    pub fn step(&mut self, t: f64, measurements: &[Measurement]) {
+        let timeout = self.params.lost_timeout;
+        self.tracks.retain(|tr| t - tr.last_seen <= timeout);
+        for tr in &mut self.tracks {
+            tr.filter.predict(t);
+        }
+        let mut edges: Vec<(f64, usize, usize)> = Vec::new();
+        for (mi, m) in measurements.iter().enumerate() {
+            for (ti, tr) in self.tracks.iter().enumerate() {
+                let d = (tr.filter.position() - m.position).norm();
+                if d <= self.params.gate {
+                    edges.push((d, mi, ti));
+                }
+            }
+        }
+        edges.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut m_used = vec![false; measurements.len()];
+        let mut t_used = vec![false; self.tracks.len()];
+        for (_, mi, ti) in edges {
+            if m_used[mi] || t_used[ti] {
+                continue;
+            }
+            m_used[mi] = true;
+            t_used[ti] = true;
+            let tr = &mut self.tracks[ti];
+            tr.filter.update(&measurements[mi].position);
+            tr.vote.observe(measurements[mi].label);
+            tr.updates += 1;
+            tr.last_seen = t;
+        }
+        for (mi, m) in measurements.iter().enumerate() {
+            if m_used[mi] {
+                continue;
+            }
+            self.tracks.push(Track {
+                id: self.next_id,
+                filter: CvFilter::new(&m.position, t, self.params.process_noise, self.params.meas_sigma),
+                vote: LabelVote::new(m.label, self.params.inertia),
+                updates: 1,
+                last_seen: t,
+            });
+            self.next_id += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> TrackerParams {
+        TrackerParams {
+            process_noise: 4.0,
+            meas_sigma: 0.02,
+            gate: 0.35,
+            lost_timeout: 0.3,
+            inertia: 5,
+        }
+    }
+
+    #[test]
+    fn filter_learns_a_constant_velocity() {
+        let mut f = CvFilter::new(&Point3::new(3.0, 0.0, 0.0), 0.0, 4.0, 0.01);
+        for k in 1..=100 {
+            let t = k as f64 * 0.01;
+            f.predict(t);
+            f.update(&Point3::new(3.0, 1.5 * t, 0.0));
+        }
+        assert!((f.velocity().y - 1.5).abs() < 0.05, "{}", f.velocity());
+        assert!((f.position_after(0.1).y - 1.65).abs() < 0.01);
+    }
+
+    #[test]
+    fn vote_needs_inertia_contrary_frames_to_change() {
+        let mut v = LabelVote::new(3, 5);
+        for _ in 0..10 {
+            v.observe(3);
+        }
+        for _ in 0..4 {
+            v.observe(5);
+        }
+        assert_eq!(v.label, 3, "four flickers must not flip an established number");
+        for _ in 0..2 {
+            v.observe(5);
+        }
+        assert_eq!(v.label, 5);
+        v.observe(0);
+        assert_eq!(v.label, 5);
+    }
+
+    #[test]
+    fn greedy_matching_keeps_two_plates_apart() {
+        let mut tr = Tracker::new(params());
+        let a = |y: f64| Measurement { position: Point3::new(3.0, y, 0.0), label: 3 };
+        tr.step(0.0, &[a(0.0), a(0.5)]);
+        let ids: Vec<u32> = tr.tracks.iter().map(|t| t.id).collect();
+        for k in 1..20 {
+            let dy = k as f64 * 0.01;
+            tr.step(k as f64 * 0.01, &[a(0.5 + dy), a(dy)]);
+        }
+        assert_eq!(tr.tracks.len(), 2);
+        assert_eq!(tr.tracks.iter().map(|t| t.id).collect::<Vec<_>>(), ids);
+        assert!(tr.tracks.iter().all(|t| t.updates == 20));
+        assert!(tr.tracks[0].filter.position().y < 0.3);
+    }
+
+    #[test]
+    fn unseen_tracks_expire() {
+        let mut tr = Tracker::new(params());
+        tr.step(0.0, &[Measurement { position: Point3::new(3.0, 0.0, 0.0), label: 1 }]);
+        tr.step(0.2, &[]);
+        assert_eq!(tr.tracks.len(), 1);
+        tr.step(0.5, &[]);
+        assert!(tr.tracks.is_empty());
+    }
+}
