@@ -441,7 +441,10 @@ impl Config {
         if crate::services::validate_instance(&self.instance).is_err() {
             return bad(
                 "instance",
-                format!("{:?}: use 1-32 characters from [A-Za-z0-9_-]", self.instance),
+                format!(
+                    "{:?}: use 1-32 characters from [A-Za-z0-9_-]",
+                    self.instance
+                ),
             );
         }
         let c = &self.camera;
@@ -468,7 +471,10 @@ impl Config {
             return bad("sim.label", format!("{} must be 1..=5", s.label));
         }
         if !(s.distance_m > 0.5 && s.distance_m < 30.0) {
-            return bad("sim.distance_m", format!("{} must be in (0.5, 30)", s.distance_m));
+            return bad(
+                "sim.distance_m",
+                format!("{} must be in (0.5, 30)", s.distance_m),
+            );
         }
         if !(s.bullet_speed_m_s > 5.0 && s.bullet_speed_m_s < 40.0) {
             return bad(

@@ -201,32 +201,80 @@ fn topic<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
 
 /// `camera/meta`: every frame header, deep buffer, for the latency monitor and gap counter.
 pub fn meta_service(node: &Node<Ipc>) -> Result<TopicService<FrameHeader>, ServiceError> {
-    topic(node, names::CAMERA_META, TopicQos { max_publishers: 2, max_subscribers: 4, max_buffer: 256 })
+    topic(
+        node,
+        names::CAMERA_META,
+        TopicQos {
+            max_publishers: 2,
+            max_subscribers: 4,
+            max_buffer: 256,
+        },
+    )
 }
 
 /// `mcu/state`: gimbal states, ~1 kHz, buffer deep enough for one frame interval.
 pub fn state_service(node: &Node<Ipc>) -> Result<TopicService<GimbalState>, ServiceError> {
-    topic(node, names::MCU_STATE, TopicQos { max_publishers: 2, max_subscribers: 4, max_buffer: 32 })
+    topic(
+        node,
+        names::MCU_STATE,
+        TopicQos {
+            max_publishers: 2,
+            max_subscribers: 4,
+            max_buffer: 32,
+        },
+    )
 }
 
 /// `detector/armors`: one list per processed frame.
 pub fn armors_service(node: &Node<Ipc>) -> Result<TopicService<ArmorList>, ServiceError> {
-    topic(node, names::DETECTOR_ARMORS, TopicQos { max_publishers: 2, max_subscribers: 4, max_buffer: 64 })
+    topic(
+        node,
+        names::DETECTOR_ARMORS,
+        TopicQos {
+            max_publishers: 2,
+            max_subscribers: 4,
+            max_buffer: 64,
+        },
+    )
 }
 
 /// `predictor/aim`: one command per armor list.
 pub fn aim_service(node: &Node<Ipc>) -> Result<TopicService<AimCommand>, ServiceError> {
-    topic(node, names::PREDICTOR_AIM, TopicQos { max_publishers: 2, max_subscribers: 4, max_buffer: 64 })
+    topic(
+        node,
+        names::PREDICTOR_AIM,
+        TopicQos {
+            max_publishers: 2,
+            max_subscribers: 4,
+            max_buffer: 64,
+        },
+    )
 }
 
 /// `hawkeye/health`: stage heartbeats.
 pub fn health_service(node: &Node<Ipc>) -> Result<TopicService<Heartbeat>, ServiceError> {
-    topic(node, names::HEALTH, TopicQos { max_publishers: 8, max_subscribers: 2, max_buffer: 64 })
+    topic(
+        node,
+        names::HEALTH,
+        TopicQos {
+            max_publishers: 8,
+            max_subscribers: 2,
+            max_buffer: 64,
+        },
+    )
 }
 
 /// `sim/score`: per-command score of the simulated arena.
 pub fn score_service(node: &Node<Ipc>) -> Result<TopicService<AimScore>, ServiceError> {
-    topic(node, names::SIM_SCORE, TopicQos { max_publishers: 2, max_subscribers: 2, max_buffer: 256 })
+    topic(
+        node,
+        names::SIM_SCORE,
+        TopicQos {
+            max_publishers: 2,
+            max_subscribers: 2,
+            max_buffer: 256,
+        },
+    )
 }
 
 /// The wake-up event paired with a topic (same name): publishers notify after `send`,
@@ -287,5 +335,15 @@ mod tests {
         score_service(&node).unwrap();
         wakeup_event(&node, names::CAMERA_FRAME).unwrap();
         wakeup_event(&node, names::CAMERA_FRAME).unwrap();
+        drop(node);
+        // iceoryx2 keeps a 16-byte management file per prefix; leave nothing behind.
+        for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+            if e.file_name()
+                .to_string_lossy()
+                .starts_with(&instance_prefix(&instance))
+            {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
     }
 }

@@ -65,7 +65,12 @@ pub struct StageRuntime {
     pub counters: [u64; HEARTBEAT_COUNTERS],
     last_beat_ns: u64,
     period_ns: u64,
+    supervisor: Option<nix::unistd::Pid>,
 }
+
+/// Environment variable the supervisor sets on its stages; a supervised stage exits when its
+/// supervisor dies (so a SIGKILLed supervisor leaves no orphans behind).
+pub const SUPERVISED_ENV: &str = "HAWKEYE_SUPERVISED";
 
 impl StageRuntime {
     /// Creates the node and heartbeat publisher and sends the first heartbeat.
@@ -87,6 +92,7 @@ impl StageRuntime {
             counters: [0; HEARTBEAT_COUNTERS],
             last_beat_ns: 0,
             period_ns,
+            supervisor: std::env::var_os(SUPERVISED_ENV).map(|_| nix::unistd::getppid()),
         };
         rt.beat();
         Ok(rt)
@@ -122,9 +128,20 @@ impl StageRuntime {
         }
     }
 
-    /// True once SIGINT or SIGTERM was received.
+    /// True once SIGINT or SIGTERM was received, or, for a supervised stage, once the
+    /// supervisor is gone.
     pub fn stop_requested(&self) -> bool {
-        self.node.wait(Duration::ZERO).is_err()
+        self.node.wait(Duration::ZERO).is_err() || self.orphaned()
+    }
+
+    fn orphaned(&self) -> bool {
+        let gone = self
+            .supervisor
+            .is_some_and(|pid| nix::unistd::getppid() != pid);
+        if gone {
+            tracing::warn!("{}: supervisor is gone; exiting", self.stage.name());
+        }
+        gone
     }
 
     /// Heartbeat period.
@@ -162,6 +179,9 @@ impl StageRuntime {
                 }
                 if id.has_event_from(&tick_guard) {
                     self.beat_if_due();
+                    if self.orphaned() {
+                        return CallbackProgression::Stop;
+                    }
                 }
                 self.beat_if_due();
                 CallbackProgression::Continue
@@ -171,6 +191,7 @@ impl StageRuntime {
                     tracing::info!("{} stopping on signal", self.stage.name());
                     return Ok(());
                 }
+                Ok(WaitSetRunResult::StopRequest) => return Ok(()),
                 Ok(_) => {}
                 Err(e) => {
                     return Err(ServiceError::Port {

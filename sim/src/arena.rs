@@ -48,7 +48,8 @@ impl Arena {
 
     /// Camera pose in the base frame (camera → base) for the current gimbal attitude.
     pub fn camera_to_base(&self) -> Isometry3<f64> {
-        Isometry3::from_parts(Translation3::identity(), self.gimbal.attitude()) * self.camera_to_gimbal
+        Isometry3::from_parts(Translation3::identity(), self.gimbal.attitude())
+            * self.camera_to_gimbal
     }
 
     /// Renders the view at time `t` into a BGR8 buffer with rows of `stride` bytes.

@@ -263,8 +263,8 @@ impl PlateInCamera {
 mod tests {
     use super::*;
     use crate::robot::Robot;
-    use hawkeye_shared::config::{CameraConfig, SimConfig};
     use hawkeye_shared::config::ExtrinsicsConfig;
+    use hawkeye_shared::config::{CameraConfig, SimConfig};
     use hawkeye_shared::frames::camera_to_gimbal;
 
     fn setup() -> (Renderer, Isometry3<f64>, Vec<PlatePose>) {

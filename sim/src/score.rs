@@ -29,8 +29,19 @@ pub struct ShotScore {
 
 /// Scores a projectile fired at time `t_fire` (arena seconds) with the given yaw and pitch
 /// (radians, base frame) and muzzle speed (m/s) under gravity `g` (m/s²).
-pub fn score_shot(robot: &Robot, t_fire: f64, yaw: f64, pitch: f64, speed: f64, g: f64) -> ShotScore {
-    let dir = Vector3::new(pitch.cos() * yaw.cos(), pitch.cos() * yaw.sin(), pitch.sin());
+pub fn score_shot(
+    robot: &Robot,
+    t_fire: f64,
+    yaw: f64,
+    pitch: f64,
+    speed: f64,
+    g: f64,
+) -> ShotScore {
+    let dir = Vector3::new(
+        pitch.cos() * yaw.cos(),
+        pitch.cos() * yaw.sin(),
+        pitch.sin(),
+    );
     let reach = robot.center(t_fire).coords.norm() + 1.0;
     let mut best = ShotScore {
         miss_m: f64::INFINITY,

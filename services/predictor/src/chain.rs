@@ -20,7 +20,11 @@ impl Chain {
     }
 
     /// Base-frame position of a camera-frame point seen with gimbal attitude `attitude`.
-    pub fn camera_to_base(&self, p_camera: &Point3<f64>, attitude: &UnitQuaternion<f64>) -> Point3<f64> {
+    pub fn camera_to_base(
+        &self,
+        p_camera: &Point3<f64>,
+        attitude: &UnitQuaternion<f64>,
+    ) -> Point3<f64> {
         attitude * (self.camera_to_gimbal * p_camera)
     }
 }

@@ -85,7 +85,11 @@ impl Predictor {
             .armors()
             .iter()
             .filter_map(|a| {
-                let p = Point3::new(a.position[0] as f64, a.position[1] as f64, a.position[2] as f64);
+                let p = Point3::new(
+                    a.position[0] as f64,
+                    a.position[1] as f64,
+                    a.position[2] as f64,
+                );
                 if !(p.coords.iter().all(|v| v.is_finite()) && p.z > 0.0) {
                     rejection = Some(Rejection::BadArmor);
                     return None;
@@ -123,11 +127,13 @@ impl Predictor {
             return (cmd, rejection);
         };
 
-        let speed = if list.bullet_speed.is_finite() && list.bullet_speed > 5.0 && list.bullet_speed < 40.0 {
-            list.bullet_speed as f64
-        } else {
-            self.cfg.bullet_speed_m_s
-        };
+        let speed =
+            if list.bullet_speed.is_finite() && list.bullet_speed > 5.0 && list.bullet_speed < 40.0
+            {
+                list.bullet_speed as f64
+            } else {
+                self.cfg.bullet_speed_m_s
+            };
         let g = self.cfg.gravity_m_s2;
         // Latency from the estimate's time (the capture) to the projectile leaving.
         let lead = now_ns.saturating_sub(list.stamps.captured_ns) as f64 * 1e-9
@@ -205,7 +211,10 @@ mod tests {
         let cam = camera_to_gimbal(&cfg.extrinsics).inverse() * (att.inverse() * p);
         let mut l = ArmorList {
             frame_seq: seq,
-            stamps: StageStamps { captured_ns: t_ns, ..Default::default() },
+            stamps: StageStamps {
+                captured_ns: t_ns,
+                ..Default::default()
+            },
             attitude: quat_to_wire(&att),
             bullet_speed: 25.0,
             ..Default::default()
@@ -226,13 +235,23 @@ mod tests {
         let mut cmd = AimCommand::default();
         for k in 0..20u64 {
             let t = 1_000_000_000 + k * 10_000_000;
-            cmd = pr.update(&list_with_plate(&cfg, target, k, t), t + 3_000_000).0;
+            cmd = pr
+                .update(&list_with_plate(&cfg, target, k, t), t + 3_000_000)
+                .0;
         }
         assert_eq!(cmd.track_state, track_state::TRACKING);
         assert_eq!(cmd.target, 3);
-        assert!((cmd.yaw as f64 - 0.2f64.atan2(3.0)).abs() < 2e-3, "yaw {}", cmd.yaw);
+        assert!(
+            (cmd.yaw as f64 - 0.2f64.atan2(3.0)).abs() < 2e-3,
+            "yaw {}",
+            cmd.yaw
+        );
         let (pitch, _) = solve_pitch((3.0f64 * 3.0 + 0.04).sqrt(), -0.1, 25.0, 9.8).unwrap();
-        assert!((cmd.pitch as f64 - pitch).abs() < 2e-3, "pitch {} vs {pitch}", cmd.pitch);
+        assert!(
+            (cmd.pitch as f64 - pitch).abs() < 2e-3,
+            "pitch {} vs {pitch}",
+            cmd.pitch
+        );
         assert!(cmd.distance > 2.9 && cmd.distance < 3.1);
     }
 
@@ -244,7 +263,9 @@ mod tests {
         for k in 0..60u64 {
             let t = 1_000_000_000 + k * 10_000_000;
             let y = 1.0 * k as f64 * 0.01;
-            cmd = pr.update(&list_with_plate(&cfg, Point3::new(3.0, y, 0.0), k, t), t).0;
+            cmd = pr
+                .update(&list_with_plate(&cfg, Point3::new(3.0, y, 0.0), k, t), t)
+                .0;
         }
         // At the last frame the plate is at y = 0.59; it moves 1 m/s, so the aim point leads by
         // (system delay 5 ms + flight ≈ 0.12 s) · 1 m/s ≈ 0.125 m.

@@ -40,7 +40,10 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
             if let Some(why) = rejection {
                 rt.count(counter::REJECTED, 1);
                 if !warned {
-                    tracing::warn!("frame {}: unusable input ({why:?}); holding aim", list.frame_seq);
+                    tracing::warn!(
+                        "frame {}: unusable input ({why:?}); holding aim",
+                        list.frame_seq
+                    );
                     warned = true;
                 }
             }

@@ -230,7 +230,12 @@ impl Tracker {
             }
             self.tracks.push(Track {
                 id: self.next_id,
-                filter: CvFilter::new(&m.position, t, self.params.process_noise, self.params.meas_sigma),
+                filter: CvFilter::new(
+                    &m.position,
+                    t,
+                    self.params.process_noise,
+                    self.params.meas_sigma,
+                ),
                 vote: LabelVote::new(m.label, self.params.inertia),
                 updates: 1,
                 last_seen: t,
@@ -275,7 +280,10 @@ mod tests {
         for _ in 0..4 {
             v.observe(5);
         }
-        assert_eq!(v.label, 3, "four flickers must not flip an established number");
+        assert_eq!(
+            v.label, 3,
+            "four flickers must not flip an established number"
+        );
         for _ in 0..2 {
             v.observe(5);
         }
@@ -287,7 +295,10 @@ mod tests {
     #[test]
     fn greedy_matching_keeps_two_plates_apart() {
         let mut tr = Tracker::new(params());
-        let a = |y: f64| Measurement { position: Point3::new(3.0, y, 0.0), label: 3 };
+        let a = |y: f64| Measurement {
+            position: Point3::new(3.0, y, 0.0),
+            label: 3,
+        };
         tr.step(0.0, &[a(0.0), a(0.5)]);
         let ids: Vec<u32> = tr.tracks.iter().map(|t| t.id).collect();
         for k in 1..20 {
@@ -303,7 +314,13 @@ mod tests {
     #[test]
     fn unseen_tracks_expire() {
         let mut tr = Tracker::new(params());
-        tr.step(0.0, &[Measurement { position: Point3::new(3.0, 0.0, 0.0), label: 1 }]);
+        tr.step(
+            0.0,
+            &[Measurement {
+                position: Point3::new(3.0, 0.0, 0.0),
+                label: 1,
+            }],
+        );
         tr.step(0.2, &[]);
         assert_eq!(tr.tracks.len(), 1);
         tr.step(0.5, &[]);

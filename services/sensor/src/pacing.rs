@@ -74,13 +74,21 @@ mod tests {
         assert_eq!(c.poll(500), Tick::WaitUntil(1_000));
         assert_eq!(
             c.poll(1_200),
-            Tick::Frame { seq: 0, deadline_ns: 1_000, skipped: 0 }
+            Tick::Frame {
+                seq: 0,
+                deadline_ns: 1_000,
+                skipped: 0
+            }
         );
         assert_eq!(c.poll(1_300), Tick::WaitUntil(10_001_000));
         // Slightly late: still the next frame, deadline unchanged (no drift).
         assert_eq!(
             c.poll(10_400_000),
-            Tick::Frame { seq: 1, deadline_ns: 10_001_000, skipped: 0 }
+            Tick::Frame {
+                seq: 1,
+                deadline_ns: 10_001_000,
+                skipped: 0
+            }
         );
     }
 
@@ -91,7 +99,11 @@ mod tests {
         // Stalled 35 ms: frames 1, 2 missed, frame 3 is the latest due.
         assert_eq!(
             c.poll(35_000_000),
-            Tick::Frame { seq: 3, deadline_ns: 30_000_000, skipped: 2 }
+            Tick::Frame {
+                seq: 3,
+                deadline_ns: 30_000_000,
+                skipped: 2
+            }
         );
         assert_eq!(c.poll(35_000_001), Tick::WaitUntil(40_000_000));
     }

@@ -83,7 +83,10 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                         .all(|v| v.is_finite())
                     {
                         rt.count(counter::REJECTED, 1);
-                        tracing::warn!("aim command for frame {} has non-finite values; ignored", cmd.frame_seq);
+                        tracing::warn!(
+                            "aim command for frame {} has non-finite values; ignored",
+                            cmd.frame_seq
+                        );
                         continue;
                     }
                     arena.advance_to(now_t);
@@ -95,7 +98,12 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                     );
                     let had_target = cmd.track_state != track_state::LOST;
                     let s = if had_target {
-                        arena.score(now_t + fire_delay_s, cmd.yaw as f64, cmd.pitch as f64, bullet_speed)
+                        arena.score(
+                            now_t + fire_delay_s,
+                            cmd.yaw as f64,
+                            cmd.pitch as f64,
+                            bullet_speed,
+                        )
                     } else {
                         let (yaw, pitch) = yaw_pitch_of(&arena.gimbal.attitude());
                         arena.score(now_t + fire_delay_s, yaw, pitch, bullet_speed)
@@ -110,7 +118,11 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                 }
                 continue;
             }
-            Tick::Frame { seq, deadline_ns, skipped } => (seq, deadline_ns, skipped),
+            Tick::Frame {
+                seq,
+                deadline_ns,
+                skipped,
+            } => (seq, deadline_ns, skipped),
         };
         if skipped > 0 {
             rt.count(counter::MISSED_DEADLINES, skipped);

@@ -1,0 +1,236 @@
+//! Pairing light bars into armor-plate candidates.
+//!
+//! Two bars of the enemy colour form a plate when they are of similar length, their centres are
+//! about one plate width apart (measured in bar lengths, which makes the test independent of the
+//! distance), the line joining them is near horizontal and no other bar lies between them.
+//! Coordinates are image pixels (x right, y down).
+
+use crate::light_bar::LightBar;
+use hawkeye_shared::config::DetectorConfig;
+use hawkeye_shared::messages::{label, plate_size, ArmorColor};
+
+/// A pair of light bars that passed the geometric tests.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairCandidate {
+    /// Index of the left bar (smaller x) in the bar list the pair was made from.
+    pub left: usize,
+    /// Index of the right bar in the bar list.
+    pub right: usize,
+    /// Plate size (see [`plate_size`]).
+    pub size: u8,
+    /// Light-bar end points in pixels in the order of `messages::Armor`: left top, left bottom,
+    /// right bottom, right top.
+    pub corners: [[f32; 2]; 4],
+    /// Bar-centre distance over mean bar length (dimensionless).
+    pub center_ratio: f32,
+    /// Ranking cost; smaller is better. [`select_disjoint`] keeps the cheapest pairs first.
+    pub cost: f32,
+    /// Plate label from the number classifier; `label::NONE` until classified or when rejected.
+    pub label: u8,
+    /// Classifier confidence in 0..=1; 0 until classified.
+    pub confidence: f32,
+}
+
+/// Appends to `out` (after clearing it) every pair of `bars` of colour `enemy` that passes the
+/// pairing tests of `cfg`.
+pub fn find_pairs(
+    bars: &[LightBar],
+    enemy: ArmorColor,
+    cfg: &DetectorConfig,
+    out: &mut Vec<PairCandidate>,
+) {
+    out.clear();
+    for i in 0..bars.len() {
+        for j in i + 1..bars.len() {
+            if bars[i].color != enemy || bars[j].color != enemy {
+                continue;
+            }
+            let (l, r) = if bars[i].center[0] <= bars[j].center[0] {
+                (i, j)
+            } else {
+                (j, i)
+            };
+            if let Some(c) = pair(bars, l, r, cfg) {
+                out.push(c);
+            }
+        }
+    }
+}
+
+fn pair(bars: &[LightBar], l: usize, r: usize, cfg: &DetectorConfig) -> Option<PairCandidate> {
+    let (a, b) = (&bars[l], &bars[r]);
+    let (short, long) = if a.length <= b.length {
+        (a.length, b.length)
+    } else {
+        (b.length, a.length)
+    };
+    if long <= 0.0 {
+        return None;
+    }
+    let length_ratio = short / long;
+    if f64::from(length_ratio) < cfg.min_bar_length_ratio {
+        return None;
+    }
+    let dx = b.center[0] - a.center[0];
+    let dy = b.center[1] - a.center[1];
+    let distance = dx.hypot(dy);
+    let mean_length = 0.5 * (a.length + b.length);
+    let center_ratio = distance / mean_length;
+    let cr = f64::from(center_ratio);
+    let in_range = |r: [f64; 2]| cr >= r[0] && cr <= r[1];
+    let size = if in_range(cfg.small_center_ratio) {
+        plate_size::SMALL
+    } else if in_range(cfg.large_center_ratio) {
+        plate_size::LARGE
+    } else {
+        return None;
+    };
+    let angle_deg = dy.abs().atan2(dx.abs()).to_degrees();
+    if f64::from(angle_deg) > cfg.max_pair_angle_deg {
+        return None;
+    }
+    let corners = [a.top, a.bottom, b.bottom, b.top];
+    let blocked = bars
+        .iter()
+        .enumerate()
+        .any(|(k, o)| k != l && k != r && inside_convex_quad(&corners, o.center));
+    if blocked {
+        return None;
+    }
+    // Prefer tight pairs of equal bars that line up: the smaller centre ratio wins between
+    // pairs sharing a bar (a plate's own bars are closer than bars of neighbouring plates).
+    let cost = center_ratio + 2.0 * (1.0 - length_ratio) + angle_deg.to_radians();
+    Some(PairCandidate {
+        left: l,
+        right: r,
+        size,
+        corners,
+        center_ratio,
+        cost,
+        label: label::NONE,
+        confidence: 0.0,
+    })
+}
+
+/// Whether `p` lies strictly inside the convex quadrilateral `q` (vertices in order, either
+/// winding).
+pub fn inside_convex_quad(q: &[[f32; 2]; 4], p: [f32; 2]) -> bool {
+    let mut sign = 0.0f32;
+    for k in 0..4 {
+        let a = q[k];
+        let b = q[(k + 1) % 4];
+        let cross = (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+        if cross == 0.0 {
+            return false;
+        }
+        if sign == 0.0 {
+            sign = cross.signum();
+        } else if cross.signum() != sign {
+            return false;
+        }
+    }
+    true
+}
+
+/// Sorts `cands` by cost and keeps the cheapest pairs that share no bar with a cheaper kept
+/// pair; `used` is scratch (one flag per bar of the list the pairs index).
+pub fn select_disjoint(cands: &mut Vec<PairCandidate>, used: &mut Vec<bool>) {
+    cands.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    used.clear();
+    let n = cands
+        .iter()
+        .map(|c| c.left.max(c.right) + 1)
+        .max()
+        .unwrap_or(0);
+    used.resize(n, false);
+    cands.retain(|c| {
+        if used[c.left] || used[c.right] {
+            false
+        } else {
+            used[c.left] = true;
+            used[c.right] = true;
+            true
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bar(x: f32, y: f32, len: f32) -> LightBar {
+        LightBar::from_end_points(
+            [x, y - len / 2.0],
+            [x, y + len / 2.0],
+            len / 5.0,
+            ArmorColor::Red,
+        )
+    }
+
+    fn pairs(bars: &[LightBar]) -> Vec<PairCandidate> {
+        let mut out = Vec::new();
+        find_pairs(bars, ArmorColor::Red, &DetectorConfig::default(), &mut out);
+        out
+    }
+
+    #[test]
+    fn two_bars_a_small_plate_apart_make_a_small_plate_with_ordered_corners() {
+        let bars = [bar(300.0, 100.0, 30.0), bar(225.0, 100.0, 30.0)];
+        let p = pairs(&bars);
+        assert_eq!(p.len(), 1);
+        assert_eq!(p[0].size, plate_size::SMALL);
+        assert_eq!((p[0].left, p[0].right), (1, 0));
+        assert_eq!(
+            p[0].corners,
+            [[225.0, 85.0], [225.0, 115.0], [300.0, 115.0], [300.0, 85.0]]
+        );
+        let p = pairs(&[bar(100.0, 100.0, 30.0), bar(220.0, 100.0, 30.0)]);
+        assert_eq!(p.len(), 1);
+        assert_eq!(p[0].size, plate_size::LARGE);
+    }
+
+    #[test]
+    fn unequal_steep_far_or_blocked_pairs_are_rejected() {
+        assert!(pairs(&[bar(100.0, 100.0, 30.0), bar(175.0, 100.0, 15.0)]).is_empty());
+        assert!(pairs(&[bar(100.0, 100.0, 30.0), bar(150.0, 160.0, 30.0)]).is_empty());
+        assert!(pairs(&[bar(100.0, 100.0, 30.0), bar(400.0, 100.0, 30.0)]).is_empty());
+        assert!(pairs(&[bar(100.0, 100.0, 30.0), bar(110.0, 100.0, 30.0)]).is_empty());
+        // A bar between the two blocks the large pair; the two small pairs remain.
+        let p = pairs(&[
+            bar(100.0, 100.0, 30.0),
+            bar(160.0, 100.0, 30.0),
+            bar(220.0, 100.0, 30.0),
+        ]);
+        assert_eq!(p.len(), 2, "{p:?}");
+        assert!(p.iter().all(|c| c.size == plate_size::SMALL));
+    }
+
+    #[test]
+    fn shared_bars_go_to_the_tighter_pair() {
+        // Plate A: 100/175, plate B: 260/335; the gap pair 175/260 is tighter than neither.
+        let bars = [
+            bar(100.0, 100.0, 30.0),
+            bar(175.0, 100.0, 30.0),
+            bar(262.0, 100.0, 30.0),
+            bar(337.0, 100.0, 30.0),
+        ];
+        let mut p = pairs(&bars);
+        assert_eq!(p.len(), 3);
+        let mut used = Vec::new();
+        select_disjoint(&mut p, &mut used);
+        let mut kept: Vec<_> = p.iter().map(|c| (c.left, c.right)).collect();
+        kept.sort();
+        assert_eq!(kept, vec![(0, 1), (2, 3)]);
+    }
+
+    #[test]
+    fn quad_containment_is_strict_and_winding_independent() {
+        let q = [[0.0, 0.0], [0.0, 10.0], [10.0, 10.0], [10.0, 0.0]];
+        assert!(inside_convex_quad(&q, [5.0, 5.0]));
+        assert!(!inside_convex_quad(&q, [15.0, 5.0]));
+        assert!(!inside_convex_quad(&q, [0.0, 5.0]));
+        let mut r = q;
+        r.reverse();
+        assert!(inside_convex_quad(&r, [5.0, 5.0]));
+    }
+}

@@ -1,0 +1,42 @@
+//! hawkeye's classical armor detector: finds the light bars of the enemy colour in a BGR8 frame,
+//! pairs them into plates, reads the number sticker and solves each plate's pose.
+//!
+//! Pipeline per frame ([`Detector::detect`]): [`light_bar`] (threshold the enemy colour channel,
+//! contours, shape and colour tests) → [`armor`] (pairing) → [`number`] (sticker
+//! classification) → [`pnp`] (pose in the camera frame). The frame is read in place from the
+//! caller's bytes (e.g. iceoryx2 shared memory); scratch images are kept between frames.
+//! [`stage`] is the process around it: frames in on `camera/frame`, lists out on
+//! `detector/armors`.
+//!
+//! ```
+//! use hawkeye_detector::Detector;
+//! use hawkeye_shared::config::Config;
+//! use hawkeye_shared::messages::{ArmorColor, ArmorList};
+//!
+//! let cfg = Config::default();
+//! let mut detector = Detector::new(&cfg.detector, &cfg.camera)?;
+//! let (width, height) = (320u32, 240u32);
+//! let frame = vec![24u8; (width * height * 3) as usize]; // an empty grey arena
+//! let mut list = ArmorList::default();
+//! detector.detect(&frame, width, height, width * 3, ArmorColor::Red, &mut list)?;
+//! assert!(list.armors().is_empty());
+//! // A buffer that does not match the geometry is an error, not a panic.
+//! assert!(detector.detect(&frame[1..], width, height, width * 3, ArmorColor::Red, &mut list).is_err());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![warn(missing_docs)]
+
+pub mod armor;
+pub mod detector;
+pub mod light_bar;
+pub mod number;
+pub mod pnp;
+pub mod stage;
+
+#[cfg(test)]
+mod test_scene;
+
+pub use detector::{DetectError, Detector, DetectorError};
+pub use light_bar::LightBar;
+pub use number::{Classification, NumberClassifier, TemplateClassifier};
+pub use pnp::{PlatePose, PnpSolver};

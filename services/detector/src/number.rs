@@ -1,0 +1,289 @@
+//! Number classification: which robot a plate candidate belongs to, or none.
+//!
+//! The sticker between the light bars is warped into a small upright patch with the homography
+//! fixed by the four light-bar end points and compared against the glyphs of
+//! [`hawkeye_shared::glyphs`]. [`NumberClassifier`] is the seam where a learned model (ONNX) can
+//! replace the [`TemplateClassifier`].
+//!
+//! Plate frame: x right, y down, metres, origin at the plate centre; the light-bar end points are
+//! at x = ±plate_width/2, y = ±LIGHT_BAR_LENGTH_M/2 and the sticker covers
+//! x ∈ [−0.025, 0.025], y ∈ [−0.035, 0.035] (5×7 cells of 1 cm).
+
+use hawkeye_shared::frames::{plate_width_m, LIGHT_BAR_LENGTH_M};
+use hawkeye_shared::glyphs::{self, GLYPH_H, GLYPH_W};
+use hawkeye_shared::messages::{label, plate_size};
+use opencv::core::{self, Mat, Point2f, Scalar, Size, Vector};
+use opencv::imgproc;
+use opencv::prelude::*;
+
+/// Patch pixels per glyph cell.
+pub const CELL_PX: usize = 4;
+/// Width of the number patch, pixels.
+pub const PATCH_W: usize = GLYPH_W * CELL_PX;
+/// Height of the number patch, pixels.
+pub const PATCH_H: usize = GLYPH_H * CELL_PX;
+/// Half-width of the sticker in the plate frame, metres.
+pub const STICKER_HALF_W_M: f64 = 0.025;
+/// Half-height of the sticker in the plate frame, metres.
+pub const STICKER_HALF_H_M: f64 = 0.035;
+/// Labels with a sticker glyph.
+pub const GLYPH_LABELS: std::ops::RangeInclusive<u8> = 1..=8;
+
+/// Result of classifying one plate candidate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Classification {
+    /// Plate label (see [`label`]); [`label::NONE`] when rejected.
+    pub label: u8,
+    /// Score of the label in 0..=1 (for a rejection: the best score found).
+    pub confidence: f32,
+}
+
+/// Classifies the number of a plate candidate.
+pub trait NumberClassifier {
+    /// Classifies the plate whose light-bar end points are `corners` (pixels; left top, left
+    /// bottom, right bottom, right top) and whose size is `size` (see [`plate_size`]).
+    /// `image` is the 8-bit single-channel frame the sticker is read from (the enemy colour
+    /// channel: the white sticker is bright in every channel).
+    fn classify(
+        &mut self,
+        image: &Mat,
+        corners: &[[f32; 2]; 4],
+        size: u8,
+    ) -> opencv::Result<Classification>;
+}
+
+/// Whether a label can appear on a plate of a size: large plates carry 1 (hero), 3–5
+/// (balance infantry) and 8 (base); small plates carry 2–7 (engineer, infantry, outpost,
+/// sentry). Label 0 fits every size.
+pub fn label_fits_size(lbl: u8, size: u8) -> bool {
+    match lbl {
+        label::NONE => true,
+        1 | label::BASE => size == plate_size::LARGE,
+        2 | label::OUTPOST | label::SENTRY => size == plate_size::SMALL,
+        3..=5 => true,
+        _ => false,
+    }
+}
+
+/// Maps plate-frame (x, y) metres into number-patch pixel coordinates (pixel centres at integer
+/// coordinates, so the sticker's outer edge lands on the patch border).
+fn plate_to_patch(x: f64, y: f64) -> Point2f {
+    let u = (x + STICKER_HALF_W_M) / (2.0 * STICKER_HALF_W_M) * PATCH_W as f64 - 0.5;
+    let v = (y + STICKER_HALF_H_M) / (2.0 * STICKER_HALF_H_M) * PATCH_H as f64 - 0.5;
+    Point2f::new(u as f32, v as f32)
+}
+
+/// Warps the sticker of a plate candidate into `patch` (PATCH_W × PATCH_H, type of `image`).
+pub fn warp_sticker(
+    image: &Mat,
+    corners: &[[f32; 2]; 4],
+    size: u8,
+    patch: &mut Mat,
+) -> opencv::Result<()> {
+    let hw = plate_width_m(size) / 2.0;
+    let hl = LIGHT_BAR_LENGTH_M / 2.0;
+    let src: Vector<Point2f> = corners.iter().map(|c| Point2f::new(c[0], c[1])).collect();
+    let dst: Vector<Point2f> = [(-hw, -hl), (-hw, hl), (hw, hl), (hw, -hl)]
+        .iter()
+        .map(|&(x, y)| plate_to_patch(x, y))
+        .collect();
+    let m = imgproc::get_perspective_transform(&src, &dst, core::DECOMP_LU)?;
+    imgproc::warp_perspective(
+        image,
+        patch,
+        &m,
+        Size::new(PATCH_W as i32, PATCH_H as i32),
+        imgproc::INTER_LINEAR,
+        core::BORDER_CONSTANT,
+        Scalar::all(0.0),
+    )
+}
+
+/// Template classifier: Otsu-binarised patch against the rendered glyphs, normalised
+/// cross-correlation.
+pub struct TemplateClassifier {
+    /// Zero-mean, unit-norm templates of labels 1..=8.
+    templates: Vec<(u8, [f32; PATCH_W * PATCH_H])>,
+    min_confidence: f32,
+    patch: Mat,
+    binary: Mat,
+}
+
+impl TemplateClassifier {
+    /// A classifier accepting labels whose score reaches `min_confidence` (0..=1).
+    pub fn new(min_confidence: f64) -> Self {
+        let templates = GLYPH_LABELS
+            .filter_map(|l| glyphs::glyph(l).map(|g| (l, normalised(&render_glyph(&g)))))
+            .collect();
+        TemplateClassifier {
+            templates,
+            min_confidence: min_confidence as f32,
+            patch: Mat::default(),
+            binary: Mat::default(),
+        }
+    }
+
+    /// The binarised patch of the last classification (PATCH_W × PATCH_H, 0/255).
+    pub fn last_patch(&self) -> &Mat {
+        &self.binary
+    }
+
+    /// Best-matching label and its score for a binarised patch (row-major, PATCH_W × PATCH_H).
+    pub fn score_patch(&self, patch: &[u8]) -> (u8, f32) {
+        let mut p = [0f32; PATCH_W * PATCH_H];
+        for (d, s) in p.iter_mut().zip(patch) {
+            *d = f32::from(*s);
+        }
+        let p = normalised(&p);
+        let mut best = (label::NONE, 0.0f32);
+        for (l, t) in &self.templates {
+            let score: f32 = t.iter().zip(p.iter()).map(|(a, b)| a * b).sum();
+            if score > best.1 {
+                best = (*l, score);
+            }
+        }
+        best
+    }
+}
+
+impl NumberClassifier for TemplateClassifier {
+    fn classify(
+        &mut self,
+        image: &Mat,
+        corners: &[[f32; 2]; 4],
+        size: u8,
+    ) -> opencv::Result<Classification> {
+        warp_sticker(image, corners, size, &mut self.patch)?;
+        imgproc::threshold(
+            &self.patch,
+            &mut self.binary,
+            0.0,
+            255.0,
+            imgproc::THRESH_BINARY | imgproc::THRESH_OTSU,
+        )?;
+        let (lbl, score) = self.score_patch(self.binary.data_bytes()?);
+        let label = if score >= self.min_confidence {
+            lbl
+        } else {
+            label::NONE
+        };
+        Ok(Classification {
+            label,
+            confidence: score.clamp(0.0, 1.0),
+        })
+    }
+}
+
+/// A glyph rendered at the patch scale: 1 for inked cells, 0 elsewhere, row-major.
+fn render_glyph(g: &[u8; GLYPH_H]) -> [f32; PATCH_W * PATCH_H] {
+    let mut t = [0f32; PATCH_W * PATCH_H];
+    for v in 0..PATCH_H {
+        for u in 0..PATCH_W {
+            if glyphs::inked(g, u / CELL_PX, v / CELL_PX) {
+                t[v * PATCH_W + u] = 1.0;
+            }
+        }
+    }
+    t
+}
+
+/// Subtracts the mean and scales to unit norm; all zeros for a constant input.
+fn normalised(x: &[f32; PATCH_W * PATCH_H]) -> [f32; PATCH_W * PATCH_H] {
+    let mean = x.iter().sum::<f32>() / x.len() as f32;
+    let mut out = [0f32; PATCH_W * PATCH_H];
+    let mut norm = 0.0f32;
+    for (o, v) in out.iter_mut().zip(x) {
+        *o = v - mean;
+        norm += *o * *o;
+    }
+    let norm = norm.sqrt();
+    if norm > 1e-6 {
+        out.iter_mut().for_each(|o| *o /= norm);
+    } else {
+        out = [0.0; PATCH_W * PATCH_H];
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn glyph_patch(l: u8) -> Vec<u8> {
+        render_glyph(&glyphs::glyph(l).unwrap())
+            .iter()
+            .map(|v| if *v > 0.5 { 255 } else { 0 })
+            .collect()
+    }
+
+    #[test]
+    fn every_glyph_matches_itself_best() {
+        let c = TemplateClassifier::new(0.55);
+        for l in GLYPH_LABELS {
+            let (got, score) = c.score_patch(&glyph_patch(l));
+            assert_eq!(got, l);
+            assert!((score - 1.0).abs() < 1e-4, "{l}: {score}");
+        }
+    }
+
+    #[test]
+    fn a_blank_patch_scores_zero() {
+        let c = TemplateClassifier::new(0.55);
+        assert_eq!(c.score_patch(&[255; PATCH_W * PATCH_H]), (label::NONE, 0.0));
+    }
+
+    #[test]
+    fn sizes_and_labels_must_agree() {
+        assert!(label_fits_size(1, plate_size::LARGE));
+        assert!(!label_fits_size(1, plate_size::SMALL));
+        assert!(!label_fits_size(label::BASE, plate_size::SMALL));
+        for l in [2, label::OUTPOST, label::SENTRY] {
+            assert!(!label_fits_size(l, plate_size::LARGE));
+            assert!(label_fits_size(l, plate_size::SMALL));
+        }
+        for l in 3..=5 {
+            assert!(label_fits_size(l, plate_size::LARGE) && label_fits_size(l, plate_size::SMALL));
+        }
+        assert!(label_fits_size(label::NONE, plate_size::LARGE));
+    }
+
+    #[test]
+    fn an_upright_sticker_is_warped_onto_the_whole_patch() {
+        // Image: plate 100 px per metre... use 1000 px/m: bars at ±67.5 px, ±28 px around (200, 100).
+        let s = 1000.0f32;
+        let (cx, cy) = (200.0f32, 100.0f32);
+        let hw = 0.0675 * s;
+        let hl = 0.028 * s;
+        let corners = [
+            [cx - hw, cy - hl],
+            [cx - hw, cy + hl],
+            [cx + hw, cy + hl],
+            [cx + hw, cy - hl],
+        ];
+        // Paint the "4" glyph with 10 px cells centred at (cx, cy).
+        let mut img =
+            Mat::new_rows_cols_with_default(200, 400, core::CV_8UC1, Scalar::all(40.0)).unwrap();
+        let g = glyphs::glyph(4).unwrap();
+        for r in 0..GLYPH_H {
+            for c in 0..GLYPH_W {
+                if glyphs::inked(&g, c, r) {
+                    let x = (cx - 25.0) as i32 + 10 * c as i32;
+                    let y = (cy - 35.0) as i32 + 10 * r as i32;
+                    imgproc::rectangle(
+                        &mut img,
+                        core::Rect::new(x, y, 10, 10),
+                        Scalar::all(200.0),
+                        -1,
+                        imgproc::LINE_8,
+                        0,
+                    )
+                    .unwrap();
+                }
+            }
+        }
+        let mut c = TemplateClassifier::new(0.55);
+        let r = c.classify(&img, &corners, plate_size::SMALL).unwrap();
+        assert_eq!(r.label, 4, "{r:?}");
+        assert!(r.confidence > 0.9, "{r:?}");
+    }
+}

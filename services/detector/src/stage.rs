@@ -1,0 +1,445 @@
+//! The detector stage: takes the newest frame from `camera/frame`, detects, publishes one
+//! [`ArmorList`] per processed frame on `detector/armors` and notifies its wake-up event.
+//!
+//! Counters: [`counter::INPUTS`] every frame sample taken, [`counter::OUTPUTS`] every list sent,
+//! [`counter::REJECTED`] frames with an unusable header, [`counter::ERRORS`] failed receives,
+//! loans, sends, notifications and detections.
+
+use crate::detector::Detector;
+use anyhow::{anyhow, Context};
+use hawkeye_shared::clock::monotonic_ns;
+use hawkeye_shared::messages::{counter, ArmorColor, ArmorList, FrameHeader, PixelFormat};
+use hawkeye_shared::services::{self, names, Ipc};
+use hawkeye_shared::stage::StageRuntime;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::sample::Sample;
+use tracing::{info, warn};
+
+/// Frames processed in one wake-up at most, so heartbeats and termination requests are served
+/// even if frames arrive faster than they are detected (the remaining notifications wake the
+/// stage again).
+const MAX_FRAMES_PER_WAKEUP: usize = 4;
+
+/// Why a frame sample was not processed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum FrameReject {
+    /// `pixel_format` is not a known [`PixelFormat`].
+    #[error("unknown pixel format {0}")]
+    UnknownPixelFormat(u32),
+    /// The frame is not BGR8.
+    #[error("pixel format {0:?} is not Bgr8")]
+    NotBgr8(PixelFormat),
+    /// Width or height is 0, or the stride is shorter than a row of pixels.
+    #[error("frame geometry {width}x{height} with stride {stride} is not usable")]
+    Geometry {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+        /// Bytes per row.
+        stride: u32,
+    },
+    /// The payload is not `height * stride` bytes.
+    #[error("payload is {len} bytes but the header says {expected} (height x stride)")]
+    PayloadSize {
+        /// Payload bytes.
+        len: usize,
+        /// `height * stride`.
+        expected: u64,
+    },
+}
+
+impl FrameReject {
+    /// Bit of this kind of rejection in the warned-once mask.
+    fn bit(&self) -> u32 {
+        match self {
+            FrameReject::UnknownPixelFormat(_) => 1 << 0,
+            FrameReject::NotBgr8(_) => 1 << 1,
+            FrameReject::Geometry { .. } => 1 << 2,
+            FrameReject::PayloadSize { .. } => 1 << 3,
+        }
+    }
+}
+
+/// Checks that a frame header describes a BGR8 image that exactly fills `payload_len` bytes.
+pub fn check_frame(header: &FrameHeader, payload_len: usize) -> Result<(), FrameReject> {
+    match PixelFormat::from_u32(header.pixel_format) {
+        None => return Err(FrameReject::UnknownPixelFormat(header.pixel_format)),
+        Some(PixelFormat::Bgr8) => {}
+        Some(other) => return Err(FrameReject::NotBgr8(other)),
+    }
+    let (width, height, stride) = (header.width, header.height, header.stride);
+    let row = u64::from(width) * u64::from(PixelFormat::Bgr8.bytes_per_pixel());
+    if width == 0 || height == 0 || u64::from(stride) < row {
+        return Err(FrameReject::Geometry {
+            width,
+            height,
+            stride,
+        });
+    }
+    let expected = u64::from(height) * u64::from(stride);
+    if payload_len as u64 != expected {
+        return Err(FrameReject::PayloadSize {
+            len: payload_len,
+            expected,
+        });
+    }
+    Ok(())
+}
+
+/// The armor list of a frame before detection: frame identity, stamps (plus
+/// `detector_start_ns`), attitude, bullet speed, enemy colour and mode copied from the header.
+pub fn list_for_frame(header: &FrameHeader, detector_start_ns: u64) -> ArmorList {
+    let mut stamps = header.stamps;
+    stamps.detector_start_ns = detector_start_ns;
+    ArmorList {
+        frame_seq: header.seq,
+        stamps,
+        attitude: header.attitude,
+        bullet_speed: header.bullet_speed,
+        enemy_color: ArmorColor::from_u8(header.enemy_color) as u8,
+        mode: header.mode,
+        ..ArmorList::default()
+    }
+}
+
+// Warned-once bits of failures other than frame rejections.
+const WARN_RECEIVE: u32 = 1 << 8;
+const WARN_LOAN: u32 = 1 << 9;
+const WARN_SEND: u32 = 1 << 10;
+const WARN_NOTIFY: u32 = 1 << 11;
+const WARN_DETECT: u32 = 1 << 12;
+
+struct DetectorStage {
+    subscriber: Subscriber<Ipc, [u8], FrameHeader>,
+    publisher: Publisher<Ipc, ArmorList, ()>,
+    notifier: Notifier<Ipc>,
+    detector: Detector,
+    warned: u32,
+}
+
+/// Runs the detector stage until SIGINT/SIGTERM.
+pub fn run(rt: &mut StageRuntime) -> anyhow::Result<()> {
+    let (mut stage, listener) = DetectorStage::open(rt)?;
+    info!(
+        "detector ready on instance {:?}: {} -> {}",
+        rt.config.instance,
+        names::CAMERA_FRAME,
+        names::DETECTOR_ARMORS
+    );
+    rt.run_on_events(&listener, |rt| stage.on_wakeup(rt))?;
+    Ok(())
+}
+
+type FrameSample = Sample<Ipc, [u8], FrameHeader>;
+
+impl DetectorStage {
+    /// Opens the ports and builds the detector; also returns the frame wake-up listener.
+    fn open(rt: &StageRuntime) -> anyhow::Result<(Self, Listener<Ipc>)> {
+        let node = &rt.node;
+        let frames = services::frame_service(node)?;
+        let subscriber = services::frame_subscriber(&frames)?;
+        let listener = services::wakeup_event(node, names::CAMERA_FRAME)?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow!("cannot create the {} listener: {e}", names::CAMERA_FRAME))?;
+        let publisher = services::armors_service(node)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| {
+                anyhow!(
+                    "cannot create the {} publisher: {e}",
+                    names::DETECTOR_ARMORS
+                )
+            })?;
+        let notifier = services::wakeup_event(node, names::DETECTOR_ARMORS)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow!("cannot create the {} notifier: {e}", names::DETECTOR_ARMORS))?;
+        let detector = Detector::new(&rt.config.detector, &rt.config.camera)
+            .context("cannot set up the detector")?;
+        let stage = DetectorStage {
+            subscriber,
+            publisher,
+            notifier,
+            detector,
+            warned: 0,
+        };
+        Ok((stage, listener))
+    }
+
+    /// Warns about a kind of failure the first time it happens.
+    fn warn_once(&mut self, bit: u32, message: impl FnOnce() -> String) {
+        if self.warned & bit == 0 {
+            self.warned |= bit;
+            warn!("{} (further ones are only counted)", message());
+        }
+    }
+
+    fn on_wakeup(&mut self, rt: &mut StageRuntime) {
+        for _ in 0..MAX_FRAMES_PER_WAKEUP {
+            let Some(frame) = self.take_newest(rt) else {
+                return;
+            };
+            self.process(rt, frame);
+            rt.beat_if_due();
+        }
+    }
+
+    /// Receives until the subscriber is empty and returns the newest sample. The subscriber may
+    /// borrow only one frame, so an older sample is released before the newer is taken.
+    fn take_newest(&mut self, rt: &mut StageRuntime) -> Option<FrameSample> {
+        let mut newest: Option<FrameSample> = None;
+        loop {
+            if newest.is_some() && !matches!(self.subscriber.has_samples(), Ok(true)) {
+                return newest;
+            }
+            drop(newest.take());
+            match self.subscriber.receive() {
+                Ok(Some(s)) => {
+                    rt.count(counter::INPUTS, 1);
+                    newest = Some(s);
+                }
+                Ok(None) => return None,
+                Err(e) => {
+                    rt.count(counter::ERRORS, 1);
+                    self.warn_once(WARN_RECEIVE, || format!("cannot receive a frame: {e:?}"));
+                    return None;
+                }
+            }
+        }
+    }
+
+    fn process(&mut self, rt: &mut StageRuntime, frame: FrameSample) {
+        let header = *frame.user_header();
+        if let Err(reject) = check_frame(&header, frame.payload().len()) {
+            rt.count(counter::REJECTED, 1);
+            self.warn_once(reject.bit(), || {
+                format!("frame {} rejected: {reject}", header.seq)
+            });
+            return;
+        }
+        let start = monotonic_ns();
+        let sample = match self.publisher.loan_uninit() {
+            Ok(s) => s,
+            Err(e) => {
+                rt.count(counter::ERRORS, 1);
+                self.warn_once(WARN_LOAN, || format!("cannot loan an armor list: {e:?}"));
+                return;
+            }
+        };
+        let mut sample = sample.write_payload(list_for_frame(&header, start));
+        let list = sample.payload_mut();
+        let enemy = ArmorColor::from_u8(header.enemy_color);
+        let result = self.detector.detect(
+            frame.payload(),
+            header.width,
+            header.height,
+            header.stride,
+            enemy,
+            list,
+        );
+        drop(frame);
+        if let Err(e) = result {
+            list.count = 0;
+            rt.count(counter::ERRORS, 1);
+            self.warn_once(WARN_DETECT, || {
+                format!("detection failed on frame {}: {e}", header.seq)
+            });
+        }
+        list.stamps.detector_end_ns = monotonic_ns();
+        match sample.send() {
+            Ok(_) => rt.count(counter::OUTPUTS, 1),
+            Err(e) => {
+                rt.count(counter::ERRORS, 1);
+                self.warn_once(WARN_SEND, || format!("cannot send an armor list: {e:?}"));
+                return;
+            }
+        }
+        if let Err(e) = self.notifier.notify() {
+            rt.count(counter::ERRORS, 1);
+            self.warn_once(WARN_NOTIFY, || {
+                format!("cannot notify {}: {e:?}", names::DETECTOR_ARMORS)
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header() -> FrameHeader {
+        FrameHeader {
+            seq: 42,
+            width: 1440,
+            height: 1080,
+            stride: 4320,
+            pixel_format: PixelFormat::Bgr8 as u32,
+            attitude: [1.0, 0.0, 0.0, 0.0],
+            bullet_speed: 25.0,
+            mode: 1,
+            enemy_color: 1,
+            ..FrameHeader::default()
+        }
+    }
+
+    #[test]
+    fn consistent_bgr_frames_pass_the_header_check() {
+        assert_eq!(check_frame(&header(), 4320 * 1080), Ok(()));
+        let padded = FrameHeader {
+            stride: 4352,
+            ..header()
+        };
+        assert_eq!(check_frame(&padded, 4352 * 1080), Ok(()));
+    }
+
+    #[test]
+    fn inconsistent_headers_are_rejected_by_kind() {
+        let h = header();
+        assert!(matches!(
+            check_frame(
+                &FrameHeader {
+                    pixel_format: 9,
+                    ..h
+                },
+                4320 * 1080
+            ),
+            Err(FrameReject::UnknownPixelFormat(9))
+        ));
+        assert!(matches!(
+            check_frame(
+                &FrameHeader {
+                    pixel_format: PixelFormat::Mono8 as u32,
+                    ..h
+                },
+                4320 * 1080
+            ),
+            Err(FrameReject::NotBgr8(PixelFormat::Mono8))
+        ));
+        assert!(matches!(
+            check_frame(&FrameHeader { stride: 1440, ..h }, 1440 * 1080),
+            Err(FrameReject::Geometry { .. })
+        ));
+        assert!(matches!(
+            check_frame(&FrameHeader { width: 0, ..h }, 4320 * 1080),
+            Err(FrameReject::Geometry { .. })
+        ));
+        let e = check_frame(&h, 100).unwrap_err();
+        assert!(matches!(
+            e,
+            FrameReject::PayloadSize {
+                len: 100,
+                expected: 4_665_600
+            }
+        ));
+        assert!(e.to_string().contains("4665600"), "{e}");
+    }
+
+    /// Publishes frames through iceoryx2 on a private instance, wakes the stage and reads the
+    /// lists it publishes.
+    #[test]
+    fn frames_in_shared_memory_become_published_armor_lists() {
+        use crate::test_scene::{render, Plate};
+        use hawkeye_shared::config::Config;
+        use hawkeye_shared::messages::{plate_size, StageId};
+        use opencv::prelude::*;
+
+        let cfg = Config {
+            instance: format!("dettest{}", std::process::id()),
+            ..Config::default()
+        };
+        let mut rt = StageRuntime::start(StageId::Detector, cfg.clone()).unwrap();
+        let (mut stage, _listener) = DetectorStage::open(&rt).unwrap();
+
+        let node = services::create_node(&cfg.instance, "fake-sensor").unwrap();
+        let frames = services::frame_service(&node).unwrap();
+        let bytes = cfg.camera.frame_bytes();
+        let publisher = services::frame_publisher(&frames, bytes).unwrap();
+        let lists = services::armors_service(&node)
+            .unwrap()
+            .subscriber_builder()
+            .create()
+            .unwrap();
+
+        let plate = Plate::new(plate_size::SMALL, 3, ArmorColor::Blue, [0.1, 0.1, 3.0], 0.0);
+        let img = render(&cfg.camera, &[plate]);
+        let send = |h: FrameHeader, payload: &[u8]| {
+            let mut s = publisher
+                .loan_slice_uninit(payload.len())
+                .unwrap()
+                .write_from_slice(payload);
+            *s.user_header_mut() = h;
+            s.send().unwrap();
+        };
+        let mut h = header();
+        h.stamps.captured_ns = 123;
+        send(h, img.data_bytes().unwrap());
+        stage.on_wakeup(&mut rt);
+        let got = lists.receive().unwrap().expect("a list for the frame");
+        let list = *got.payload();
+        assert_eq!(list.frame_seq, 42);
+        assert_eq!(list.count, 1, "{:?}", list.armors());
+        assert_eq!(list.armors()[0].label, 3);
+        assert_eq!(list.stamps.captured_ns, 123);
+        assert!(list.stamps.detector_start_ns > 0);
+        assert!(list.stamps.detector_end_ns >= list.stamps.detector_start_ns);
+        assert_eq!(list.enemy_color, ArmorColor::Blue as u8);
+        drop(got);
+
+        // Red enemy: an empty list is still published.
+        send(
+            FrameHeader {
+                seq: 43,
+                enemy_color: 0,
+                ..h
+            },
+            img.data_bytes().unwrap(),
+        );
+        stage.on_wakeup(&mut rt);
+        let list = *lists.receive().unwrap().unwrap().payload();
+        assert_eq!((list.frame_seq, list.count), (43, 0));
+
+        // A header that does not match its payload is rejected and nothing is published.
+        send(
+            FrameHeader {
+                seq: 44,
+                stride: 4000,
+                ..h
+            },
+            img.data_bytes().unwrap(),
+        );
+        stage.on_wakeup(&mut rt);
+        assert!(lists.receive().unwrap().is_none());
+        assert_eq!(rt.counters[counter::INPUTS], 3);
+        assert_eq!(rt.counters[counter::OUTPUTS], 2);
+        assert_eq!(rt.counters[counter::REJECTED], 1);
+        assert_eq!(rt.counters[counter::ERRORS], 0);
+    }
+
+    #[test]
+    fn the_list_carries_the_frame_identity_forward() {
+        let mut h = header();
+        h.stamps.captured_ns = 5;
+        h.stamps.published_ns = 7;
+        let l = list_for_frame(&h, 11);
+        assert_eq!(l.frame_seq, 42);
+        assert_eq!(
+            (
+                l.stamps.captured_ns,
+                l.stamps.published_ns,
+                l.stamps.detector_start_ns
+            ),
+            (5, 7, 11)
+        );
+        assert_eq!(l.enemy_color, ArmorColor::Blue as u8);
+        assert_eq!(
+            (l.mode, l.bullet_speed, l.attitude),
+            (1, 25.0, [1.0, 0.0, 0.0, 0.0])
+        );
+        assert_eq!(l.count, 0);
+    }
+}

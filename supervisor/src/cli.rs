@@ -1,0 +1,174 @@
+//! The `hawkeye` command line.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// hawkeye: RoboMaster auto-aim vision. Runs the sensor, detector and predictor stages as
+/// supervised processes over iceoryx2 shared memory.
+#[derive(Debug, Parser)]
+#[command(name = "hawkeye", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options naming a pipeline instance.
+#[derive(Debug, Clone, Args)]
+pub struct InstanceArgs {
+    /// Configuration file (TOML); the embedded default (simulated arena) when absent.
+    #[arg(long, value_name = "PATH", global = true)]
+    pub config: Option<PathBuf>,
+    /// Instance name (iceoryx2 prefix); overrides the file's `instance`.
+    #[arg(long, value_name = "NAME", global = true)]
+    pub instance: Option<String>,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Lifecycle: start the pipeline and supervise it until stopped.
+    Run(RunArgs),
+    /// Monitoring: show the stages of a running pipeline.
+    Status(StatusArgs),
+    /// Lifecycle: restart one stage of a running pipeline.
+    Restart(RestartArgs),
+    /// Lifecycle: stop a running pipeline.
+    Stop(StopArgs),
+    /// Setup: print the configuration in effect as TOML.
+    Config(ConfigArgs),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// Internal: the receiving side of `bench transport`.
+    #[command(hide = true)]
+    BenchPeer(crate::bench::transport::PeerArgs),
+}
+
+/// `hawkeye run`.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Instance selection.
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// Stop after this many seconds (default: run until SIGINT/SIGTERM or `hawkeye stop`).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Print exactly one JSON summary object on stdout when the run ends:
+    /// {"instance","duration_s","fps_target","frames_published","frames_detected","aim_commands",
+    /// "sensor_seq_gaps","e2e_us":{"p50","p99","max"},"hops_us":{...},"stages":[{"name","restarts"}],
+    /// "shm_bytes",...}
+    #[arg(long)]
+    pub json: bool,
+    /// Override `camera.fps`.
+    #[arg(long, value_name = "F")]
+    pub fps: Option<f64>,
+}
+
+/// `hawkeye status`.
+#[derive(Debug, Clone, Args)]
+pub struct StatusArgs {
+    /// Instance selection.
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// Print JSON: {"instance","supervisor_pid","stages":[{"name","pid","state","restarts",
+    /// "last_downtime_ms","uptime_s","heartbeat_age_ms",...}],...}
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye restart`.
+#[derive(Debug, Clone, Args)]
+pub struct RestartArgs {
+    /// Stage to restart: sensor, detector or predictor.
+    pub stage: String,
+    /// Instance selection.
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+}
+
+/// `hawkeye stop`.
+#[derive(Debug, Clone, Args)]
+pub struct StopArgs {
+    /// Instance selection.
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+}
+
+/// `hawkeye config`.
+#[derive(Debug, Clone, Args)]
+pub struct ConfigArgs {
+    /// Instance selection.
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+}
+
+/// `hawkeye bench ...`.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// iceoryx2 against a copying Unix-socket transport, two processes, 1 KiB to 16 MiB.
+    Transport(BenchTransportArgs),
+    /// The real pipeline for a while; prints the same summary as `run --json`.
+    Pipeline(BenchPipelineArgs),
+}
+
+/// `hawkeye bench transport`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchTransportArgs {
+    /// Samples per payload size.
+    #[arg(long, default_value_t = 300)]
+    pub samples: usize,
+    /// Print JSON: {"results":[{"transport","bytes","samples","p50_us","p99_us","max_us"}]}
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye bench pipeline`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchPipelineArgs {
+    /// Instance selection.
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// Frame rate.
+    #[arg(long, default_value_t = 100.0)]
+    pub fps: f64,
+    /// Seconds to run.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Print the JSON summary (same shape as `run --json`).
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn cli_definition_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn run_flags_parse() {
+        let cli = Cli::try_parse_from([
+            "hawkeye",
+            "run",
+            "--duration",
+            "3",
+            "--json",
+            "--instance",
+            "t1",
+        ])
+        .unwrap();
+        match cli.command {
+            Command::Run(a) => {
+                assert_eq!(a.duration, Some(3.0));
+                assert!(a.json);
+                assert_eq!(a.instance.instance.as_deref(), Some("t1"));
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}

@@ -1,0 +1,306 @@
+//! The production monitor: subscribes to the pipeline's topics and keeps histograms of
+//! capture→aim latency and of each hop (from the stamps every message carries), counts gaps in
+//! the sensor's frame sequence, frames the detector skipped, and the arena's aim scores.
+
+use anyhow::Result;
+use hawkeye_shared::clock::monotonic_ns;
+use hawkeye_shared::messages::{AimCommand, AimScore, ArmorList, FrameHeader};
+use hawkeye_shared::services::{self, Ipc};
+use hdrhistogram::Histogram;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use serde::Serialize;
+use std::collections::VecDeque;
+
+/// Percentiles of one histogram, microseconds (or millimetres for misses).
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+fn hist() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 60_000_000, 3).expect("valid histogram bounds")
+}
+
+fn percentiles(h: &Histogram<u64>) -> Percentiles {
+    if h.is_empty() {
+        return Percentiles::default();
+    }
+    Percentiles {
+        p50: h.value_at_quantile(0.5) as f64,
+        p99: h.value_at_quantile(0.99) as f64,
+        max: h.max() as f64,
+    }
+}
+
+/// Frame-sequence bookkeeping: counts missing numbers, treats a jump back as a restart.
+#[derive(Debug, Default, Clone)]
+pub struct SeqCounter {
+    last: Option<u64>,
+    /// Numbers skipped.
+    pub gaps: u64,
+}
+
+impl SeqCounter {
+    /// Records a sequence number.
+    pub fn see(&mut self, seq: u64) {
+        if let Some(last) = self.last {
+            if seq > last + 1 {
+                self.gaps += seq - last - 1;
+            }
+        }
+        self.last = Some(seq);
+    }
+}
+
+/// Latency hop histograms.
+pub struct Hops {
+    /// Capture → aim published.
+    pub e2e: Histogram<u64>,
+    /// Capture → detector start.
+    pub capture_to_detector: Histogram<u64>,
+    /// Detector start → end.
+    pub detector: Histogram<u64>,
+    /// Detector end → predictor start.
+    pub detector_to_predictor: Histogram<u64>,
+    /// Predictor start → end.
+    pub predictor: Histogram<u64>,
+}
+
+/// The monitor.
+pub struct Monitor {
+    meta: Subscriber<Ipc, FrameHeader, ()>,
+    lists: Subscriber<Ipc, ArmorList, ()>,
+    aims: Subscriber<Ipc, AimCommand, ()>,
+    scores: Subscriber<Ipc, AimScore, ()>,
+    /// Frames the sensor published.
+    pub frames_published: u64,
+    /// Armor lists the detector published.
+    pub frames_detected: u64,
+    /// Aim commands the predictor published.
+    pub aim_commands: u64,
+    /// Sensor sequence.
+    pub sensor_seq: SeqCounter,
+    /// Detector sequence (gaps = frames skipped by the detector).
+    pub detector_seq: SeqCounter,
+    /// Latency histograms, microseconds.
+    pub hops: Hops,
+    /// Scored commands that had a target.
+    pub shots: u64,
+    /// Scored commands that would have hit the plate.
+    pub hits: u64,
+    /// Miss distance histogram, millimetres.
+    pub miss_mm: Histogram<u64>,
+    recent_frames: VecDeque<u64>,
+}
+
+impl Monitor {
+    /// Subscribes to the instance's topics through `node`.
+    pub fn new(node: &Node<Ipc>) -> Result<Self> {
+        Ok(Monitor {
+            meta: services::meta_service(node)?
+                .subscriber_builder()
+                .buffer_size(256)
+                .create()?,
+            lists: services::armors_service(node)?
+                .subscriber_builder()
+                .buffer_size(64)
+                .create()?,
+            aims: services::aim_service(node)?
+                .subscriber_builder()
+                .buffer_size(64)
+                .create()?,
+            scores: services::score_service(node)?
+                .subscriber_builder()
+                .buffer_size(256)
+                .create()?,
+            frames_published: 0,
+            frames_detected: 0,
+            aim_commands: 0,
+            sensor_seq: SeqCounter::default(),
+            detector_seq: SeqCounter::default(),
+            hops: Hops {
+                e2e: hist(),
+                capture_to_detector: hist(),
+                detector: hist(),
+                detector_to_predictor: hist(),
+                predictor: hist(),
+            },
+            shots: 0,
+            hits: 0,
+            miss_mm: hist(),
+            recent_frames: VecDeque::new(),
+        })
+    }
+
+    /// Drains every subscriber.
+    pub fn poll(&mut self) {
+        let now = monotonic_ns();
+        while let Ok(Some(s)) = self.meta.receive() {
+            self.frames_published += 1;
+            self.sensor_seq.see(s.payload().seq);
+            self.recent_frames.push_back(now);
+        }
+        while self
+            .recent_frames
+            .front()
+            .is_some_and(|t| now - t > 1_000_000_000)
+        {
+            self.recent_frames.pop_front();
+        }
+        while let Ok(Some(s)) = self.lists.receive() {
+            self.frames_detected += 1;
+            let l = s.payload();
+            self.detector_seq.see(l.frame_seq);
+            let st = l.stamps;
+            record(
+                &mut self.hops.capture_to_detector,
+                st.captured_ns,
+                st.detector_start_ns,
+            );
+            record(
+                &mut self.hops.detector,
+                st.detector_start_ns,
+                st.detector_end_ns,
+            );
+        }
+        while let Ok(Some(s)) = self.aims.receive() {
+            self.aim_commands += 1;
+            let st = s.payload().stamps;
+            record(
+                &mut self.hops.detector_to_predictor,
+                st.detector_end_ns,
+                st.predictor_start_ns,
+            );
+            record(
+                &mut self.hops.predictor,
+                st.predictor_start_ns,
+                st.predictor_end_ns,
+            );
+            record(&mut self.hops.e2e, st.captured_ns, st.predictor_end_ns);
+        }
+        while let Ok(Some(s)) = self.scores.receive() {
+            let sc = s.payload();
+            if sc.had_target == 1 {
+                self.shots += 1;
+                self.hits += sc.on_plate as u64;
+                let _ = self
+                    .miss_mm
+                    .record(((sc.miss_m as f64 * 1000.0).max(1.0)) as u64);
+            }
+        }
+    }
+
+    /// Frames published in the last second.
+    pub fn fps(&self) -> usize {
+        self.recent_frames.len()
+    }
+
+    /// Capture→aim percentiles, µs.
+    pub fn e2e(&self) -> Percentiles {
+        percentiles(&self.hops.e2e)
+    }
+
+    /// Summary of the hops, µs.
+    pub fn hops_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "capture_to_detector": percentiles(&self.hops.capture_to_detector),
+            "detector": percentiles(&self.hops.detector),
+            "detector_to_predictor": percentiles(&self.hops.detector_to_predictor),
+            "predictor": percentiles(&self.hops.predictor),
+        })
+    }
+
+    /// Summary of the arena's scores.
+    pub fn aim_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "scored": self.shots,
+            "on_plate": self.hits,
+            "miss_mm": percentiles(&self.miss_mm),
+        })
+    }
+}
+
+fn record(h: &mut Histogram<u64>, from_ns: u64, to_ns: u64) {
+    if from_ns > 0 && to_ns >= from_ns {
+        let _ = h.record(((to_ns - from_ns) / 1_000).max(1));
+    }
+}
+
+/// Bytes of /dev/shm files belonging to an instance (apparent size).
+pub fn shm_bytes(instance: &str) -> u64 {
+    let prefix = services::instance_prefix(instance);
+    std::fs::read_dir("/dev/shm")
+        .map(|it| {
+            it.filter_map(|e| e.ok())
+                .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+                .filter_map(|e| e.metadata().ok())
+                .map(|m| m.len())
+                .sum()
+        })
+        .unwrap_or(0)
+}
+
+/// Removes an instance's leftover files in /dev/shm when none of its nodes is alive.
+pub fn remove_shm_if_unused(instance: &str) -> usize {
+    let Ok(cfg) = services::iceoryx_config(instance) else {
+        return 0;
+    };
+    let mut alive = 0;
+    let _ = Node::<Ipc>::list(&cfg, |state| {
+        if matches!(state, NodeState::Alive(_)) {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    });
+    if alive > 0 {
+        return 0;
+    }
+    let prefix = services::instance_prefix(instance);
+    let mut n = 0;
+    if let Ok(it) = std::fs::read_dir("/dev/shm") {
+        for e in it.filter_map(|e| e.ok()) {
+            if e.file_name().to_string_lossy().starts_with(&prefix)
+                && std::fs::remove_file(e.path()).is_ok()
+            {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sequence_gaps_are_counted_and_restarts_are_not() {
+        let mut s = SeqCounter::default();
+        for q in [0, 1, 2, 5, 6] {
+            s.see(q);
+        }
+        assert_eq!(s.gaps, 2);
+        for q in [0, 1, 2] {
+            s.see(q);
+        }
+        assert_eq!(s.gaps, 2);
+    }
+
+    #[test]
+    fn empty_histograms_report_zeros() {
+        assert_eq!(percentiles(&hist()), Percentiles::default());
+        let mut h = hist();
+        for v in 1..=100 {
+            h.record(v).unwrap();
+        }
+        let p = percentiles(&h);
+        assert_eq!(p.p50 as u64, 50);
+        assert_eq!(p.max as u64, 100);
+    }
+}

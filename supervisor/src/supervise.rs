@@ -1,0 +1,429 @@
+//! One-for-one supervision of the stage processes: spawn (each in its own process group), reap at
+//! once, liveness by heartbeat deadline, per-stage restart policy with exponential backoff, and a
+//! restart-intensity limit that stops everything.
+
+use anyhow::{Context, Result};
+use hawkeye_shared::config::{RestartPolicy, SupervisorConfig};
+use hawkeye_shared::messages::{Heartbeat, StageId, HEARTBEAT_COUNTERS};
+use hawkeye_shared::services::{self, Ipc};
+use hawkeye_shared::stage::SUPERVISED_ENV;
+use hawkeye_shared::Config;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use nix::sys::signal::{killpg, Signal};
+use nix::unistd::Pid;
+use std::collections::VecDeque;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// Life-cycle state of a stage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageState {
+    /// Spawned, no heartbeat yet.
+    Starting,
+    /// Beating.
+    Running,
+    /// Dead, waiting for its restart.
+    Backoff,
+    /// Not running and not coming back (policy or stop).
+    Stopped,
+}
+
+impl StageState {
+    /// Name used in status output.
+    pub fn name(self) -> &'static str {
+        match self {
+            StageState::Starting => "starting",
+            StageState::Running => "running",
+            StageState::Backoff => "backoff",
+            StageState::Stopped => "stopped",
+        }
+    }
+}
+
+/// A supervised stage process.
+#[derive(Debug)]
+pub struct StageProc {
+    /// Which stage.
+    pub id: StageId,
+    policy: RestartPolicy,
+    program: PathBuf,
+    args: Vec<String>,
+    child: Option<Child>,
+    /// Current state.
+    pub state: StageState,
+    /// Restarts so far.
+    pub restarts: u32,
+    failures_in_a_row: u32,
+    spawned_at: Instant,
+    first_beat_at: Option<Instant>,
+    last_beat: Option<Instant>,
+    died_at: Option<Instant>,
+    restart_at: Option<Instant>,
+    /// Downtime of the last restart, ms (death seen or kill → first heartbeat of the new process).
+    pub last_downtime_ms: Option<f64>,
+    /// Counters of the last heartbeat.
+    pub counters: [u64; HEARTBEAT_COUNTERS],
+}
+
+impl StageProc {
+    /// Process id while a process exists.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(|c| c.id())
+    }
+}
+
+/// Why supervision ended on its own.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// A stage restarted more than `max_restarts` times within `restart_window_s`.
+    IntensityExceeded(String),
+    /// A stage refused its configuration (exit code 2): restarting cannot help.
+    ConfigError(String),
+}
+
+/// Exit code with which a stage says its configuration is unusable.
+pub const STAGE_EXIT_CONFIG: i32 = 2;
+
+/// The supervisor.
+pub struct Supervisor {
+    cfg: SupervisorConfig,
+    instance: String,
+    config_path: PathBuf,
+    /// The stages, in start order.
+    pub stages: Vec<StageProc>,
+    failures: VecDeque<Instant>,
+    health: Subscriber<Ipc, Heartbeat, ()>,
+}
+
+/// Directory holding the stage binaries: the one `hawkeye` itself lives in.
+pub fn stage_binary(stage: StageId) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the hawkeye executable")?;
+    let dir = exe
+        .parent()
+        .context("hawkeye executable has no directory")?;
+    Ok(dir.join(format!("hawkeye-{}", stage.name())))
+}
+
+impl Supervisor {
+    /// A supervisor for the configured stages; `config_path` is handed to every stage.
+    pub fn new(cfg: &Config, config_path: &Path, node: &Node<Ipc>) -> Result<Self> {
+        let mut stages = Vec::new();
+        for id in StageId::ALL {
+            let sc = cfg.stage(id);
+            let program = if sc.program.is_empty() {
+                stage_binary(id)?
+            } else {
+                PathBuf::from(&sc.program)
+            };
+            stages.push(StageProc {
+                id,
+                policy: sc.restart,
+                program,
+                args: sc.args.clone(),
+                child: None,
+                state: StageState::Stopped,
+                restarts: 0,
+                failures_in_a_row: 0,
+                spawned_at: Instant::now(),
+                first_beat_at: None,
+                last_beat: None,
+                died_at: None,
+                restart_at: None,
+                last_downtime_ms: None,
+                counters: [0; HEARTBEAT_COUNTERS],
+            });
+        }
+        let health = services::health_service(node)?
+            .subscriber_builder()
+            .buffer_size(64)
+            .create()
+            .context("creating the heartbeat subscriber")?;
+        Ok(Supervisor {
+            cfg: cfg.supervisor.clone(),
+            instance: cfg.instance.clone(),
+            config_path: config_path.to_path_buf(),
+            stages,
+            failures: VecDeque::new(),
+            health,
+        })
+    }
+
+    /// Spawns every stage.
+    pub fn start_all(&mut self) {
+        for i in 0..self.stages.len() {
+            self.spawn(i);
+        }
+    }
+
+    fn spawn(&mut self, i: usize) {
+        let _ = services::clean_dead_nodes(&self.instance);
+        let instance = self.instance.clone();
+        let config_path = self.config_path.clone();
+        let s = &mut self.stages[i];
+        s.spawned_at = Instant::now();
+        s.first_beat_at = None;
+        s.last_beat = None;
+        s.restart_at = None;
+        let spawned = Command::new(&s.program)
+            .arg("--config")
+            .arg(&config_path)
+            .arg("--instance")
+            .arg(&instance)
+            .args(&s.args)
+            .env(SUPERVISED_ENV, "1")
+            .stdin(Stdio::null())
+            .process_group(0)
+            .spawn();
+        match spawned {
+            Ok(child) => {
+                tracing::info!("started {} (pid {})", s.id.name(), child.id());
+                s.child = Some(child);
+                s.state = StageState::Starting;
+            }
+            Err(e) => {
+                tracing::error!(
+                    "cannot start {} from {}: {e}; build the stages with `cargo build --release --workspace` or fix stages.{}.program",
+                    s.id.name(),
+                    s.program.display(),
+                    s.id.name()
+                );
+                s.child = None;
+                s.died_at = Some(Instant::now());
+                s.state = StageState::Backoff;
+                self.after_death(i, false);
+            }
+        }
+    }
+
+    /// One supervision step: heartbeats, reaping, deadlines, due restarts.
+    pub fn tick(&mut self) -> Option<Outcome> {
+        let now = Instant::now();
+        while let Ok(Some(hb)) = self.health.receive() {
+            let hb = *hb.payload();
+            let Some(id) = StageId::from_u8(hb.stage) else {
+                continue;
+            };
+            if let Some(s) = self.stages.iter_mut().find(|s| s.id == id) {
+                if s.pid() != Some(hb.pid) {
+                    continue;
+                }
+                s.last_beat = Some(now);
+                s.counters = hb.counters;
+                if s.first_beat_at.is_none() {
+                    s.first_beat_at = Some(now);
+                    s.state = StageState::Running;
+                    if let Some(died) = s.died_at.take() {
+                        let ms = now.duration_since(died).as_secs_f64() * 1e3;
+                        s.last_downtime_ms = Some(ms);
+                        tracing::info!("{} is back after {ms:.1} ms", s.id.name());
+                    }
+                }
+            }
+        }
+        for i in 0..self.stages.len() {
+            // Reap.
+            let exited = match self.stages[i].child.as_mut().map(|c| c.try_wait()) {
+                Some(Ok(Some(status))) => Some(status),
+                _ => None,
+            };
+            if let Some(status) = exited {
+                let s = &mut self.stages[i];
+                s.child = None;
+                s.died_at = Some(now);
+                tracing::warn!("{} exited: {}", s.id.name(), describe(status));
+                if status.code() == Some(STAGE_EXIT_CONFIG) {
+                    s.state = StageState::Stopped;
+                    return Some(Outcome::ConfigError(format!(
+                        "{} refused its configuration (see its message above); fix the config and run again",
+                        s.id.name()
+                    )));
+                }
+                let failed = !status.success();
+                if let Some(o) = self.after_death(i, failed) {
+                    return Some(o);
+                }
+                continue;
+            }
+            // Liveness.
+            let s = &self.stages[i];
+            let deadline_missed = match (s.state, s.last_beat) {
+                (StageState::Running, Some(last)) => {
+                    now.duration_since(last) > Duration::from_millis(self.cfg.heartbeat_deadline_ms)
+                }
+                (StageState::Starting, _) => {
+                    now.duration_since(s.spawned_at)
+                        > Duration::from_millis(self.cfg.startup_timeout_ms)
+                }
+                _ => false,
+            };
+            if deadline_missed {
+                tracing::warn!(
+                    "{} missed its heartbeat deadline; killing pid {:?}",
+                    s.id.name(),
+                    s.pid()
+                );
+                self.kill(i);
+                self.stages[i].died_at = Some(now);
+                if let Some(o) = self.after_death(i, true) {
+                    return Some(o);
+                }
+                continue;
+            }
+            // Healthy long enough: forget earlier failures.
+            let s = &mut self.stages[i];
+            if let Some(first) = s.first_beat_at {
+                if now.duration_since(first) > Duration::from_millis(self.cfg.backoff_max_ms) {
+                    s.failures_in_a_row = 0;
+                }
+            }
+            // Due restart.
+            if s.state == StageState::Backoff && s.restart_at.is_some_and(|t| now >= t) {
+                s.restarts += 1;
+                self.spawn(i);
+            }
+        }
+        None
+    }
+
+    /// Decides what happens after stage `i` died.
+    fn after_death(&mut self, i: usize, failed: bool) -> Option<Outcome> {
+        let now = Instant::now();
+        let s = &mut self.stages[i];
+        let restart = match s.policy {
+            RestartPolicy::Always => true,
+            RestartPolicy::OnFailure => failed,
+            RestartPolicy::Never => false,
+        };
+        if !restart {
+            s.state = StageState::Stopped;
+            tracing::warn!(
+                "{} will not be restarted (policy {:?})",
+                s.id.name(),
+                s.policy
+            );
+            return None;
+        }
+        let window = Duration::from_secs_f64(self.cfg.restart_window_s.max(0.0));
+        self.failures.push_back(now);
+        while self
+            .failures
+            .front()
+            .is_some_and(|t| now.duration_since(*t) > window)
+        {
+            self.failures.pop_front();
+        }
+        if self.failures.len() as u32 > self.cfg.max_restarts {
+            let why = format!(
+                "more than {} restarts within {} s (last: {}); stopping the pipeline",
+                self.cfg.max_restarts,
+                self.cfg.restart_window_s,
+                s.id.name()
+            );
+            s.state = StageState::Stopped;
+            return Some(Outcome::IntensityExceeded(why));
+        }
+        let backoff = (self.cfg.backoff_initial_ms << s.failures_in_a_row.min(20))
+            .min(self.cfg.backoff_max_ms);
+        s.failures_in_a_row += 1;
+        s.state = StageState::Backoff;
+        s.restart_at = Some(now + Duration::from_millis(backoff));
+        tracing::info!("restarting {} in {backoff} ms", s.id.name());
+        None
+    }
+
+    fn kill(&mut self, i: usize) {
+        if let Some(mut child) = self.stages[i].child.take() {
+            let _ = killpg(Pid::from_raw(child.id() as i32), Signal::SIGKILL);
+            let _ = child.wait();
+        }
+    }
+
+    /// Stops stage `i`: SIGTERM to its group, the grace period, then SIGKILL; always reaped.
+    fn terminate(&mut self, i: usize) {
+        let grace = Duration::from_millis(self.cfg.stop_grace_ms);
+        if let Some(mut child) = self.stages[i].child.take() {
+            let pgid = Pid::from_raw(child.id() as i32);
+            let _ = killpg(pgid, Signal::SIGCONT);
+            let _ = killpg(pgid, Signal::SIGTERM);
+            let start = Instant::now();
+            loop {
+                match child.try_wait() {
+                    Ok(Some(_)) => break,
+                    Ok(None) if start.elapsed() < grace => {
+                        std::thread::sleep(Duration::from_millis(5))
+                    }
+                    _ => {
+                        tracing::warn!("{} ignored SIGTERM; killing", self.stages[i].id.name());
+                        let _ = killpg(pgid, Signal::SIGKILL);
+                        let _ = child.wait();
+                        break;
+                    }
+                }
+            }
+            // Anything else left in the group.
+            let _ = killpg(pgid, Signal::SIGKILL);
+        }
+    }
+
+    /// Restarts one stage on request: stops it and starts it again at once.
+    pub fn restart(&mut self, id: StageId) {
+        if let Some(i) = self.stages.iter().position(|s| s.id == id) {
+            self.terminate(i);
+            self.stages[i].died_at = Some(Instant::now());
+            self.stages[i].restarts += 1;
+            self.spawn(i);
+        }
+    }
+
+    /// Stops every stage in reverse start order.
+    pub fn stop_all(&mut self) {
+        for i in (0..self.stages.len()).rev() {
+            self.terminate(i);
+            self.stages[i].state = StageState::Stopped;
+        }
+        let _ = services::clean_dead_nodes(&self.instance);
+    }
+
+    /// True once every stage that should run has beaten at least once.
+    pub fn all_running(&self) -> bool {
+        self.stages.iter().all(|s| s.state == StageState::Running)
+    }
+
+    /// Status rows.
+    pub fn status_rows(&self) -> Vec<serde_json::Value> {
+        let now = Instant::now();
+        self.stages
+            .iter()
+            .map(|s| {
+                serde_json::json!({
+                    "name": s.id.name(),
+                    "pid": s.pid(),
+                    "state": s.state.name(),
+                    "restarts": s.restarts,
+                    "last_downtime_ms": s.last_downtime_ms,
+                    "uptime_s": s.first_beat_at.filter(|_| s.child.is_some())
+                        .map(|t| now.duration_since(s.spawned_at.min(t)).as_secs_f64()),
+                    "heartbeat_age_ms": s.last_beat.filter(|_| s.child.is_some())
+                        .map(|t| now.duration_since(t).as_secs_f64() * 1e3),
+                    "counters": {
+                        "inputs": s.counters[0], "outputs": s.counters[1],
+                        "rejected": s.counters[2], "errors": s.counters[3],
+                        "missed_deadlines": s.counters[4],
+                    },
+                })
+            })
+            .collect()
+    }
+}
+
+fn describe(status: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(sig)) => format!("killed by signal {sig}"),
+        _ => "unknown status".into(),
+    }
+}
