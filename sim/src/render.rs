@@ -167,9 +167,23 @@ impl Renderer {
         if r.x0 >= r.x1 || r.y0 >= r.y1 {
             return None;
         }
-        let normal = p.axes.column(2).into_owned();
-        let nc = normal.dot(&p.center);
-        let inv = p.axes.transpose();
+        // Plate-plane coordinates are a projective function of the pixel: with d(u, v) the ray,
+        // local_x = (n·c)(x_p·d)/(n·d) − x_p·c (same for y), and every dot product with d is
+        // linear in (u, v). Three linear forms per sample instead of a ray-plane solve.
+        let lin = |axis: Vector3<f64>| {
+            [
+                axis.x / self.cam.fx,
+                axis.y / self.cam.fy,
+                axis.z - axis.x * self.cam.cx / self.cam.fx - axis.y * self.cam.cy / self.cam.fy,
+            ]
+        };
+        let xa: Vector3<f64> = p.axes.column(0).into_owned();
+        let ya: Vector3<f64> = p.axes.column(1).into_owned();
+        let na: Vector3<f64> = p.axes.column(2).into_owned();
+        let (lx, ly, ln) = (lin(xa), lin(ya), lin(na));
+        let nc = na.dot(&p.center);
+        let (xc, yc) = (xa.dot(&p.center), ya.dot(&p.center));
+        let eval = |f: &[f64; 3], u: f64, v: f64| f[0] * u + f[1] * v + f[2];
         const OFFS: [(f64, f64); 4] = [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)];
         for y in r.y0..r.y1 {
             let row = &mut buf[y * stride..y * stride + self.row_bytes()];
@@ -177,13 +191,15 @@ impl Renderer {
                 let mut acc = [0u32; 3];
                 let mut hits = 0u32;
                 for (ox, oy) in OFFS {
-                    let d = self.cam.ray(x as f64 + ox, y as f64 + oy);
-                    let denom = normal.dot(&d);
-                    if denom.abs() < 1e-9 {
+                    let (u, v) = (x as f64 + ox, y as f64 + oy);
+                    let denom = eval(&ln, u, v);
+                    if denom.abs() < 1e-12 {
                         continue;
                     }
-                    let local = inv * (d * (nc / denom) - p.center);
-                    if let Some(c) = p.shade(local.x, local.y) {
+                    let t = nc / denom;
+                    let local_x = t * eval(&lx, u, v) - xc;
+                    let local_y = t * eval(&ly, u, v) - yc;
+                    if let Some(c) = p.shade(local_x, local_y) {
                         for k in 0..3 {
                             acc[k] += c[k] as u32;
                         }

@@ -723,8 +723,10 @@ fn to_us(ns: u64) -> f64 {
     (ns as f64 / 100.0).round() / 10.0
 }
 
+/// Histogram of the latencies in ns, 4 significant digits (at most 64 ns error below 1 ms, so
+/// the 0.1 µs of the report hold), values above 60 s clamped.
 fn summarize(transport: &str, bytes: usize, latencies_ns: &[u64]) -> Result<TransportResult> {
-    let mut hist = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3)
+    let mut hist = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 4)
         .context("cannot create the latency histogram")?;
     for &ns in latencies_ns {
         hist.saturating_record(ns.max(1));
@@ -864,9 +866,9 @@ fn size_label(bytes: usize) -> String {
     const MIB: usize = 1024 * 1024;
     if bytes == 1440 * 1080 * 3 {
         format!("{bytes} B (1440x1080x3)")
-    } else if bytes >= MIB && bytes % MIB == 0 {
+    } else if bytes >= MIB && bytes & (MIB - 1) == 0 {
         format!("{} MiB", bytes / MIB)
-    } else if bytes >= KIB && bytes % KIB == 0 {
+    } else if bytes >= KIB && bytes & (KIB - 1) == 0 {
         format!("{} KiB", bytes / KIB)
     } else {
         format!("{bytes} B")
@@ -887,7 +889,7 @@ impl TransportReport {
             "one-way latency, payload written by the sender -> checked by the receiver (separate processes)\n",
         );
         out.push_str(&format!(
-            "{:<22} {:<12} {:>8} {:>10} {:>10} {:>10} {:>18}\n",
+            "{:<24} {:<12} {:>8} {:>10} {:>10} {:>10} {:>18}\n",
             "payload", "transport", "samples", "p50 µs", "p99 µs", "max µs", "p50 unix/iceoryx2"
         ));
         for bytes in sizes {
@@ -903,7 +905,7 @@ impl TransportReport {
                     _ => String::new(),
                 };
                 out.push_str(&format!(
-                    "{:<22} {:<12} {:>8} {:>10.1} {:>10.1} {:>10.1} {:>18}\n",
+                    "{:<24} {:<12} {:>8} {:>10.1} {:>10.1} {:>10.1} {:>18}\n",
                     size_label(bytes),
                     r.transport,
                     r.samples,
@@ -929,14 +931,15 @@ mod tests {
             fill_payload(&mut buf, 7);
             check_payload(&buf, 7, 7).unwrap();
             for i in edge_indices(len).filter(|&i| i >= 8 && i < len - 8) {
-                let mut bad = buf.clone();
-                bad[i] ^= 0x01;
-                let err = check_payload(&bad, 7, 7).unwrap_err().to_string();
+                buf[i] ^= 0x01;
+                let err = check_payload(&buf, 7, 7).unwrap_err().to_string();
                 assert!(
                     err.contains("sample 7") && err.contains("checksum"),
                     "{err}"
                 );
+                buf[i] ^= 0x01;
             }
+            check_payload(&buf, 7, 7).unwrap();
         }
     }
 
@@ -1072,6 +1075,26 @@ mod tests {
         a.write_all(&frame).unwrap();
         let err = receiver.join().unwrap().unwrap_err().to_string();
         assert!(err.contains("sample 0"), "{err}");
+    }
+
+    #[test]
+    fn a_failing_peer_is_reaped_and_its_stderr_reported() {
+        // `/bin/sh bench-peer ...` fails at once: no such script.
+        let args = PeerArgs {
+            transport: UNIX.to_string(),
+            bytes: 1024,
+            samples: 1,
+            instance: "unused".to_string(),
+            socket: None,
+        };
+        let err = with_peer(Path::new("/bin/sh"), &args, |peer| peer.wait_ready()).unwrap_err();
+        let msg = format!("{err:#}");
+        assert!(msg.contains("exit status"), "{msg}");
+        assert!(
+            msg.contains("stderr") && msg.contains("bench-peer"),
+            "{msg}"
+        );
+        assert!(msg.contains("ready"), "{msg}");
     }
 
     #[test]

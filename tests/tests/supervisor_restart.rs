@@ -1,0 +1,109 @@
+//! Supervision: crashes, hangs and crash loops of single stages.
+
+use hawkeye_e2e::{all_running, stage, Harness};
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+use std::time::Duration;
+
+fn pid_of(status: &serde_json::Value, name: &str) -> i32 {
+    stage(status, name)["pid"].as_i64().expect("pid") as i32
+}
+
+/// SIGKILL of the detector: only the detector restarts, and the sensor's frame sequence has no
+/// gap (it never depended on the detector).
+#[test]
+fn killed_detector_is_restarted_alone_and_the_sensor_keeps_its_sequence() {
+    let mut h = Harness::new("kill");
+    let cfg = h.config("");
+    let run = h.spawn_run(&cfg, &["--duration", "6", "--json"]);
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("pipeline came up");
+    let old = pid_of(&s, "detector");
+    std::thread::sleep(Duration::from_millis(500));
+    kill(Pid::from_raw(old), Signal::SIGKILL).unwrap();
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(10), |s| {
+            stage(s, "detector")["restarts"] == 1 && all_running(s)
+        })
+        .expect("detector restarted");
+    assert_ne!(pid_of(&s, "detector"), old);
+    let downtime = stage(&s, "detector")["last_downtime_ms"].as_f64().expect("downtime");
+    assert!(downtime > 0.0, "{s}");
+    let out = h.wait_output(run, Duration::from_secs(30));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["sensor_seq_gaps"], 0, "{v}");
+    assert_eq!(stage(&v, "sensor")["restarts"], 0, "{v}");
+    assert_eq!(stage(&v, "predictor")["restarts"], 0, "{v}");
+    assert_eq!(stage(&v, "detector")["restarts"], 1, "{v}");
+}
+
+/// SIGSTOP of the predictor: it stops beating, so the supervisor kills and restarts it.
+#[test]
+fn stopped_predictor_is_killed_and_restarted_on_its_missed_heartbeat() {
+    let mut h = Harness::new("hang");
+    let cfg = h.config("[supervisor]\nheartbeat_deadline_ms = 400\n");
+    let _run = h.spawn_run(&cfg, &["--duration", "20"]);
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("pipeline came up");
+    let old = pid_of(&s, "predictor");
+    kill(Pid::from_raw(old), Signal::SIGSTOP).unwrap();
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(10), |s| {
+            stage(s, "predictor")["restarts"] == 1 && all_running(s)
+        })
+        .expect("predictor restarted");
+    assert_ne!(pid_of(&s, "predictor"), old);
+    // The stopped process is gone (killed and reaped), not left behind stopped.
+    assert!(kill(Pid::from_raw(old), None).is_err(), "old predictor {old} still exists");
+    assert_eq!(stage(&s, "detector")["restarts"], 0);
+}
+
+/// A stage that dies at start-up is restarted with backoff until the intensity limit stops the
+/// whole pipeline with a non-zero exit (so systemd restarts the tree).
+#[test]
+fn crash_looping_stage_hits_the_intensity_limit_and_the_supervisor_exits_non_zero() {
+    let mut h = Harness::new("loop");
+    let cfg = h.config(
+        "[supervisor]\nmax_restarts = 3\nbackoff_initial_ms = 50\n[stages.detector]\nprogram = \"/bin/false\"\n",
+    );
+    let run = h.spawn_run(&cfg, &["--json"]);
+    let started = std::time::Instant::now();
+    let out = h.wait_output(run, Duration::from_secs(30));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("more than 3 restarts"), "{stderr}");
+    // Backoff 50 + 100 + 200 ms before the fourth failure: not an instant storm.
+    assert!(started.elapsed() >= Duration::from_millis(350));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(stage(&v, "detector")["restarts"], 3, "{v}");
+    assert!(h.shm_files().is_empty(), "{:?}", h.shm_files());
+}
+
+/// A SIGKILLed supervisor leaves no orphans that block the next run of the same instance.
+#[test]
+fn after_the_supervisor_is_sigkilled_the_next_run_starts_clean() {
+    let mut h = Harness::new("sup");
+    let cfg = h.config("");
+    let first = h.spawn_run(&cfg, &[]);
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("pipeline came up");
+    let pids: Vec<i32> = ["sensor", "detector", "predictor"].iter().map(|n| pid_of(&s, n)).collect();
+    h.child(first).kill().unwrap();
+    let _ = h.child(first).wait();
+    // The stages notice their supervisor is gone and exit on their own.
+    let start = std::time::Instant::now();
+    while pids.iter().any(|p| kill(Pid::from_raw(*p), None).is_ok()) {
+        assert!(start.elapsed() < Duration::from_secs(5), "orphaned stages still alive");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let second = h.spawn_run(&cfg, &["--duration", "2", "--json"]);
+    let out = h.wait_output(second, Duration::from_secs(30));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["aim_commands"].as_u64().unwrap() > 50, "{v}");
+    assert!(h.shm_files().is_empty(), "{:?}", h.shm_files());
+}
