@@ -184,7 +184,8 @@ impl Renderer {
         let nc = na.dot(&p.center);
         let (xc, yc) = (xa.dot(&p.center), ya.dot(&p.center));
         let eval = |f: &[f64; 3], u: f64, v: f64| f[0] * u + f[1] * v + f[2];
-        const OFFS: [(f64, f64); 4] = [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)];
+        // Pixel centres sit on whole coordinates (the OpenCV / PnP convention).
+        const OFFS: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
         for y in r.y0..r.y1 {
             let row = &mut buf[y * stride..y * stride + self.row_bytes()];
             for x in r.x0..r.x1 {

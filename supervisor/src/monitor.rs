@@ -246,35 +246,6 @@ pub fn shm_bytes(instance: &str) -> u64 {
         .unwrap_or(0)
 }
 
-/// Removes an instance's leftover files in /dev/shm when none of its nodes is alive.
-pub fn remove_shm_if_unused(instance: &str) -> usize {
-    let Ok(cfg) = services::iceoryx_config(instance) else {
-        return 0;
-    };
-    let mut alive = 0;
-    let _ = Node::<Ipc>::list(&cfg, |state| {
-        if matches!(state, NodeState::Alive(_)) {
-            alive += 1;
-        }
-        CallbackProgression::Continue
-    });
-    if alive > 0 {
-        return 0;
-    }
-    let prefix = services::instance_prefix(instance);
-    let mut n = 0;
-    if let Ok(it) = std::fs::read_dir("/dev/shm") {
-        for e in it.filter_map(|e| e.ok()) {
-            if e.file_name().to_string_lossy().starts_with(&prefix)
-                && std::fs::remove_file(e.path()).is_ok()
-            {
-                n += 1;
-            }
-        }
-    }
-    n
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -68,7 +68,7 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
     let dir = paths::create_instance_dir(&instance)?;
     // A previous supervisor may have been SIGKILLed: remove what its processes left behind.
     let cleaned = services::clean_dead_nodes(&instance)?;
-    let stale = monitor::remove_shm_if_unused(&instance);
+    let stale = services::remove_shm_if_unused(&instance);
     if cleaned + stale > 0 {
         tracing::info!("cleaned {cleaned} dead node(s) and {stale} stale shared-memory file(s) of instance {instance}");
     }
@@ -175,7 +175,7 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
     drop(monitor);
     drop(node);
     let _ = services::clean_dead_nodes(&instance);
-    monitor::remove_shm_if_unused(&instance);
+    services::remove_shm_if_unused(&instance);
     let _ = std::fs::remove_file(&config_path);
     let _ = std::fs::remove_dir(&dir);
     match outcome {

@@ -115,10 +115,7 @@ impl Harness {
 
     /// `hawkeye status --json` of this instance, or `None` while it is not reachable.
     pub fn status(&self, config: &Path) -> Option<serde_json::Value> {
-        let out = self
-            .hawkeye(config, &["status", "--json"])
-            .output()
-            .ok()?;
+        let out = self.hawkeye(config, &["status", "--json"]).output().ok()?;
         if !out.status.success() {
             return None;
         }
@@ -183,7 +180,11 @@ fn collect(child: &mut Child) -> Output {
     if let Some(mut e) = child.stderr.take() {
         let _ = e.read_to_end(&mut stderr);
     }
-    Output { status, stdout, stderr }
+    Output {
+        status,
+        stdout,
+        stderr,
+    }
 }
 
 impl Drop for Harness {

@@ -10,10 +10,16 @@ fn restart_command_restarts_only_the_named_stage() {
     let mut h = Harness::new("rst");
     let cfg = h.config("");
     let _run = h.spawn_run(&cfg, &["--duration", "20"]);
-    let s = h.wait_status(&cfg, Duration::from_secs(20), all_running).expect("up");
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("up");
     let old = stage(&s, "detector")["pid"].clone();
     let out = h.hawkeye(&cfg, &["restart", "detector"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = h
         .wait_status(&cfg, Duration::from_secs(10), |s| {
             stage(s, "detector")["restarts"] == 1 && all_running(s)
@@ -34,12 +40,24 @@ fn stop_command_leaves_no_shared_memory_behind() {
     let mut h = Harness::new("stop");
     let cfg = h.config("");
     let run = h.spawn_run(&cfg, &[]);
-    h.wait_status(&cfg, Duration::from_secs(20), all_running).expect("up");
-    assert!(!h.shm_files().is_empty(), "a running pipeline has shared memory");
+    h.wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("up");
+    assert!(
+        !h.shm_files().is_empty(),
+        "a running pipeline has shared memory"
+    );
     let out = h.hawkeye(&cfg, &["stop"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let out = h.wait_output(run, Duration::from_secs(20));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(h.shm_files().is_empty(), "left behind: {:?}", h.shm_files());
     // And the instance is no longer reachable.
     let out = h.hawkeye(&cfg, &["status"]).output().unwrap();
@@ -52,7 +70,10 @@ fn stop_command_leaves_no_shared_memory_behind() {
 fn unknown_config_key_names_the_key_the_file_and_the_line() {
     let h = Harness::new("cfg");
     let cfg = h.config("[camera]\nfps = 100.0\nexposure = 3\n");
-    let out = h.hawkeye(&cfg, &["run", "--duration", "1"]).output().unwrap();
+    let out = h
+        .hawkeye(&cfg, &["run", "--duration", "1"])
+        .output()
+        .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("exposure"), "{stderr}");
@@ -64,11 +85,12 @@ fn unknown_config_key_names_the_key_the_file_and_the_line() {
 /// READY=1 reaches the NOTIFY_SOCKET once every stage has beaten.
 #[test]
 fn ready_is_sent_to_the_notify_socket() {
-    let mut h = Harness::new("ntf");
+    let h = Harness::new("ntf");
     let cfg = h.config("");
     let sock_path = h.dir.path().join("notify.sock");
     let sock = UnixDatagram::bind(&sock_path).unwrap();
-    sock.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    sock.set_read_timeout(Some(Duration::from_secs(20)))
+        .unwrap();
     let mut cmd = h.hawkeye(&cfg, &["run", "--duration", "3"]);
     cmd.env("NOTIFY_SOCKET", &sock_path)
         .stdout(std::process::Stdio::null())
@@ -85,7 +107,10 @@ fn ready_is_sent_to_the_notify_socket() {
         }
     }
     let _ = child.wait();
-    assert!(got.iter().any(|m| m.contains("READY=1")), "notifications: {got:?}");
+    assert!(
+        got.iter().any(|m| m.contains("READY=1")),
+        "notifications: {got:?}"
+    );
 }
 
 /// Another user is refused control with a clear message.
@@ -98,7 +123,8 @@ fn another_user_is_refused_control() {
     let mut h = Harness::new("uid");
     let cfg = h.config("");
     let _run = h.spawn_run(&cfg, &["--duration", "20"]);
-    h.wait_status(&cfg, Duration::from_secs(20), all_running).expect("up");
+    h.wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("up");
     // The other user needs a copy of the binary and the config it can read.
     let dir = tempfile::tempdir().unwrap();
     let exe = dir.path().join("hawkeye");
@@ -112,7 +138,12 @@ fn another_user_is_refused_control() {
     for verb in [&["status"][..], &["stop"][..], &["restart", "detector"][..]] {
         let out = std::process::Command::new(&exe)
             .args(verb)
-            .args(["--config", conf.to_str().unwrap(), "--instance", &h.instance])
+            .args([
+                "--config",
+                conf.to_str().unwrap(),
+                "--instance",
+                &h.instance,
+            ])
             .uid(65534)
             .gid(65534)
             .output()
@@ -123,5 +154,8 @@ fn another_user_is_refused_control() {
     }
     // The pipeline is untouched.
     let s = h.status(&cfg).expect("still running");
-    assert!(all_running(&s) && stage(&s, "detector")["restarts"] == 0, "{s}");
+    assert!(
+        all_running(&s) && stage(&s, "detector")["restarts"] == 0,
+        "{s}"
+    );
 }

@@ -10,7 +10,11 @@ fn run_json(h: &mut Harness, extra: &str, seconds: &str) -> serde_json::Value {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "hawkeye run failed: {stderr}");
     let text = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(text.lines().count(), 1, "exactly one JSON object on stdout: {text}");
+    assert_eq!(
+        text.lines().count(),
+        1,
+        "exactly one JSON object on stdout: {text}"
+    );
     serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"))
 }
 
@@ -27,13 +31,30 @@ fn static_target_is_hit_and_the_summary_has_every_field() {
     let mut h = Harness::new("static");
     let v = run_json(&mut h, "", "4");
     for key in [
-        "instance", "duration_s", "fps_target", "frames_published", "frames_detected",
-        "aim_commands", "sensor_seq_gaps", "e2e_us", "hops_us", "stages", "shm_bytes",
+        "instance",
+        "duration_s",
+        "fps_target",
+        "frames_published",
+        "frames_detected",
+        "aim_commands",
+        "sensor_seq_gaps",
+        "e2e_us",
+        "hops_us",
+        "stages",
+        "shm_bytes",
     ] {
         assert!(v.get(key).is_some(), "missing {key} in {v}");
     }
-    for hop in ["capture_to_detector", "detector", "detector_to_predictor", "predictor"] {
-        assert!(v["hops_us"][hop]["p50"].as_f64().unwrap() > 0.0, "{hop}: {v}");
+    for hop in [
+        "capture_to_detector",
+        "detector",
+        "detector_to_predictor",
+        "predictor",
+    ] {
+        assert!(
+            v["hops_us"][hop]["p50"].as_f64().unwrap() > 0.0,
+            "{hop}: {v}"
+        );
     }
     assert_eq!(v["instance"], h.instance.as_str());
     assert!(v["frames_published"].as_u64().unwrap() > 200, "{v}");
@@ -44,7 +65,11 @@ fn static_target_is_hit_and_the_summary_has_every_field() {
     // Frame memory is sized to a few frames, not iceoryx2's 147 MiB default.
     let shm = v["shm_bytes"].as_u64().unwrap();
     assert!(shm > 4_665_600 && shm < 40_000_000, "shm {shm}");
-    assert!(h.shm_files().is_empty(), "left in /dev/shm: {:?}", h.shm_files());
+    assert!(
+        h.shm_files().is_empty(),
+        "left in /dev/shm: {:?}",
+        h.shm_files()
+    );
 }
 
 /// A robot strafing at 1 m/s: the predictor leads it by latency plus flight time.

@@ -28,10 +28,16 @@ fn killed_detector_is_restarted_alone_and_the_sensor_keeps_its_sequence() {
         })
         .expect("detector restarted");
     assert_ne!(pid_of(&s, "detector"), old);
-    let downtime = stage(&s, "detector")["last_downtime_ms"].as_f64().expect("downtime");
+    let downtime = stage(&s, "detector")["last_downtime_ms"]
+        .as_f64()
+        .expect("downtime");
     assert!(downtime > 0.0, "{s}");
     let out = h.wait_output(run, Duration::from_secs(30));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["sensor_seq_gaps"], 0, "{v}");
     assert_eq!(stage(&v, "sensor")["restarts"], 0, "{v}");
@@ -57,7 +63,10 @@ fn stopped_predictor_is_killed_and_restarted_on_its_missed_heartbeat() {
         .expect("predictor restarted");
     assert_ne!(pid_of(&s, "predictor"), old);
     // The stopped process is gone (killed and reaped), not left behind stopped.
-    assert!(kill(Pid::from_raw(old), None).is_err(), "old predictor {old} still exists");
+    assert!(
+        kill(Pid::from_raw(old), None).is_err(),
+        "old predictor {old} still exists"
+    );
     assert_eq!(stage(&s, "detector")["restarts"], 0);
 }
 
@@ -91,18 +100,28 @@ fn after_the_supervisor_is_sigkilled_the_next_run_starts_clean() {
     let s = h
         .wait_status(&cfg, Duration::from_secs(20), all_running)
         .expect("pipeline came up");
-    let pids: Vec<i32> = ["sensor", "detector", "predictor"].iter().map(|n| pid_of(&s, n)).collect();
+    let pids: Vec<i32> = ["sensor", "detector", "predictor"]
+        .iter()
+        .map(|n| pid_of(&s, n))
+        .collect();
     h.child(first).kill().unwrap();
     let _ = h.child(first).wait();
     // The stages notice their supervisor is gone and exit on their own.
     let start = std::time::Instant::now();
     while pids.iter().any(|p| kill(Pid::from_raw(*p), None).is_ok()) {
-        assert!(start.elapsed() < Duration::from_secs(5), "orphaned stages still alive");
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "orphaned stages still alive"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     let second = h.spawn_run(&cfg, &["--duration", "2", "--json"]);
     let out = h.wait_output(second, Duration::from_secs(30));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["aim_commands"].as_u64().unwrap() > 50, "{v}");
     assert!(h.shm_files().is_empty(), "{:?}", h.shm_files());

@@ -398,6 +398,31 @@ mod tests {
     }
 
     #[test]
+    fn every_label_is_read_and_labels_must_fit_the_plate_size() {
+        for label in 1..=8u8 {
+            let size = if label == 1 || label == 8 {
+                LARGE
+            } else {
+                SMALL
+            };
+            let p = Plate::new(size, label, Blue, [0.2, 0.05, 2.5], -25.0);
+            let out = detect_in(&[p], Blue);
+            assert_eq!(out.count, 1, "label {label}: {:?}", out.armors());
+            check(&out.armors()[0], &p, 1.0);
+        }
+        // A "2" on a large plate, a "1" on a small one: found, but not labelled.
+        for (size, label) in [(LARGE, 2), (SMALL, 1)] {
+            let p = Plate::new(size, label, Red, [0.0, 0.1, 3.0], 0.0);
+            let out = detect_in(&[p], Red);
+            assert_eq!(out.count, 1, "{:?}", out.armors());
+            assert_eq!(
+                (out.armors()[0].size, out.armors()[0].label),
+                (size, label::NONE)
+            );
+        }
+    }
+
+    #[test]
     fn empty_frame_gives_an_empty_list() {
         let mut out = detect_in(&[], Red);
         assert_eq!(out.count, 0);
@@ -529,6 +554,8 @@ mod tests {
                 vec![Plate::new(SMALL, 3, Red, [0.0, 0.05, 1.0], 0.0)],
             ),
         ];
+        // One core, as in production next to the other stages.
+        opencv::core::set_num_threads(1).unwrap();
         let mut det = Detector::new(&DetectorConfig::default(), &cam).unwrap();
         let mut out = ArmorList::default();
         for (name, plates) in scenes {
@@ -544,44 +571,6 @@ mod tests {
             }
             let ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(n);
             println!("{name}: {ms:.3} ms/frame, {} armors", out.count);
-        }
-    }
-}
-
-#[cfg(test)]
-mod debug_tests {
-    use super::*;
-    use crate::test_scene::{render, Plate};
-    use hawkeye_shared::messages::plate_size::SMALL;
-    use hawkeye_shared::messages::ArmorColor::Red;
-    use opencv::prelude::*;
-
-    #[test]
-    #[ignore]
-    fn dump() {
-        let cam = CameraConfig::default();
-        for (yaw, x, z) in [(0.0, 0.0, 3.0), (40.0, -0.3, 3.0), (20.0, 0.1, 8.0)] {
-            let p = Plate::new(SMALL, 3, Red, [x, 0.1, z], yaw);
-            let img = render(&cam, &[p]);
-            let mut det = Detector::new(&DetectorConfig::default(), &cam).unwrap();
-            let mut out = ArmorList::default();
-            det.detect(img.data_bytes().unwrap(), 1440, 1080, 4320, Red, &mut out)
-                .unwrap();
-            println!("yaw {yaw} z {z} truth {:?}", p.corners(&cam));
-            for b in det.light_bars() {
-                println!("  bar {b:?}");
-            }
-            for a in out.armors() {
-                println!("  armor {a:?}");
-            }
-            let c = p.corners(&cam);
-            let (x, y) = (c[0][0].round() as i32, c[0][1].round() as i32);
-            for yy in y - 3..y + 4 {
-                let row: Vec<u8> = (x - 5..x + 6)
-                    .map(|xx| img.at_2d::<opencv::core::Vec3b>(yy, xx).unwrap()[2])
-                    .collect();
-                println!("  y {yy}: {row:?}");
-            }
         }
     }
 }

@@ -24,7 +24,8 @@ pub struct LightBar {
     pub bottom: [f32; 2],
     /// Centre of the bar, pixels.
     pub center: [f32; 2],
-    /// Distance from `top` to `bottom`, pixels (blob extent, pixel squares included).
+    /// Distance from `top` to `bottom`, pixels (the blob's extent along its axis, whole
+    /// pixels included).
     pub length: f32,
     /// Extent across the bar, pixels.
     pub width: f32,

@@ -249,7 +249,8 @@ mod tests {
 
     #[test]
     fn an_upright_sticker_is_warped_onto_the_whole_patch() {
-        // Image: plate 100 px per metre... use 1000 px/m: bars at ±67.5 px, ±28 px around (200, 100).
+        // A fronto-parallel plate at 1000 px per metre: bar ends at x ±67.5 px, y ±28 px
+        // around (200, 100).
         let s = 1000.0f32;
         let (cx, cy) = (200.0f32, 100.0f32);
         let hw = 0.0675 * s;

@@ -113,7 +113,8 @@ impl PnpSolver {
             &mut core::no_array(),
         )?;
         let mut poses = [None, None];
-        for k in 0..(n.max(0) as usize).min(2) {
+        let found = (n.max(0) as usize).min(2);
+        for (k, slot) in poses.iter_mut().enumerate().take(found) {
             let rvec = self.rvecs.get(k)?;
             let tvec = self.tvecs.get(k)?;
             let r = vec3(&rvec)?;
@@ -137,7 +138,7 @@ impl PnpSolver {
                 .zip(self.image.iter())
                 .map(|(a, b)| (a.x - b.x).powi(2) + (a.y - b.y).powi(2))
                 .sum();
-            poses[k] = Some(PlatePose {
+            *slot = Some(PlatePose {
                 position: t,
                 orientation: UnitQuaternion::from_scaled_axis(r),
                 reprojection_error_px: (sq / 4.0).sqrt(),
@@ -224,5 +225,26 @@ mod tests {
             assert!(angle < 0.02, "{size} {yaw_deg}: {angle} rad");
             assert!(pose.reprojection_error_px < 0.01, "{pose:?}");
         }
+    }
+
+    #[test]
+    fn ambiguous_solutions_prefer_the_backward_lean_and_clear_ones_the_smaller_error() {
+        let pose = |pitch_deg: f64, err: f64| PlatePose {
+            position: Vector3::new(0.0, 0.0, 5.0),
+            orientation: UnitQuaternion::from_axis_angle(
+                &Vector3::x_axis(),
+                -f64::to_radians(pitch_deg),
+            ),
+            reprojection_error_px: err,
+        };
+        let lean_back = pose(15.0, 0.3);
+        let lean_forward = pose(-12.0, 0.1);
+        // Within the ambiguity margin: the nominal lean wins despite its larger error.
+        assert_eq!(choose(lean_forward, lean_back), lean_back);
+        assert_eq!(choose(lean_back, lean_forward), lean_back);
+        // A clearly better fit wins regardless of the prior.
+        let clear = pose(-12.0, 0.01);
+        let poor = pose(15.0, 0.01 + AMBIGUITY_RMS_PX + 0.1);
+        assert_eq!(choose(poor, clear), clear);
     }
 }

@@ -352,6 +352,8 @@ mod tests {
             instance: format!("dettest{}", std::process::id()),
             ..Config::default()
         };
+        // Declared first, dropped last: removes the instance's files once every port is gone.
+        let _cleanup = ShmCleanup(cfg.instance.clone());
         let mut rt = StageRuntime::start(StageId::Detector, cfg.clone()).unwrap();
         let (mut stage, _listener) = DetectorStage::open(&rt).unwrap();
 
@@ -417,7 +419,24 @@ mod tests {
         assert_eq!(rt.counters[counter::INPUTS], 3);
         assert_eq!(rt.counters[counter::OUTPUTS], 2);
         assert_eq!(rt.counters[counter::REJECTED], 1);
+
+        // Two frames before a wake-up: only the newest is detected.
+        send(FrameHeader { seq: 45, ..h }, img.data_bytes().unwrap());
+        send(FrameHeader { seq: 46, ..h }, img.data_bytes().unwrap());
+        stage.on_wakeup(&mut rt);
+        let list = *lists.receive().unwrap().unwrap().payload();
+        assert_eq!((list.frame_seq, list.count), (46, 1));
+        assert!(lists.receive().unwrap().is_none());
+        assert_eq!(rt.counters[counter::OUTPUTS], 3);
         assert_eq!(rt.counters[counter::ERRORS], 0);
+    }
+
+    struct ShmCleanup(String);
+
+    impl Drop for ShmCleanup {
+        fn drop(&mut self) {
+            hawkeye_shared::services::remove_shm_if_unused(&self.0);
+        }
     }
 
     #[test]

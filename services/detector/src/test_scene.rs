@@ -65,7 +65,7 @@ impl Plate {
             * Rotation3::from_axis_angle(&Vector3::x_axis(), -PLATE_PITCH_RAD)
     }
 
-    fn to_camera(&self, x: f64, y: f64) -> Point3<f64> {
+    fn in_camera(&self, x: f64, y: f64) -> Point3<f64> {
         self.rotation() * Point3::new(x, y, 0.0) + self.position
     }
 
@@ -74,7 +74,7 @@ impl Plate {
         let hw = plate_width_m(self.size) / 2.0;
         let hl = LIGHT_BAR_LENGTH_M / 2.0;
         [(-hw, -hl), (-hw, hl), (hw, hl), (hw, -hl)].map(|(x, y)| {
-            let p = project(cam, &self.to_camera(x, y));
+            let p = project(cam, &self.in_camera(x, y));
             [p[0] as f32, p[1] as f32]
         })
     }
@@ -94,7 +94,7 @@ impl Plate {
         let pts: Vector<Point> = [(x[0], y[0]), (x[0], y[1]), (x[1], y[1]), (x[1], y[0])]
             .iter()
             .map(|&(px, py)| {
-                let p = project(cam, &self.to_camera(px, py));
+                let p = project(cam, &self.in_camera(px, py));
                 // Full pixel k spans sub-pixels S·k … S·k + S − 1, whose centres lie at
                 // k − 0.5 + (j + 0.5) / S: full-resolution u is S·u + (S − 1)/2.
                 let s = f64::from(1 << SHIFT);
@@ -120,7 +120,7 @@ impl Plate {
         let ex = plate_width_m(self.size) / 2.0 + 0.015;
         let ey = PLATE_HEIGHT_M / 2.0;
         let pts = [(-ex, -ey), (-ex, ey), (ex, ey), (ex, -ey)]
-            .map(|(x, y)| project(cam, &self.to_camera(x, y)));
+            .map(|(x, y)| project(cam, &self.in_camera(x, y)));
         let x0 = (pts
             .iter()
             .map(|p| p[0])
