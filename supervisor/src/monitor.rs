@@ -60,6 +60,8 @@ impl SeqCounter {
 
 /// Latency hop histograms.
 pub struct Hops {
+    /// Capture → frame published by the sensor (render and send).
+    pub capture_to_publish: Histogram<u64>,
     /// Capture → aim published.
     pub e2e: Histogram<u64>,
     /// Capture → detector start.
@@ -125,6 +127,7 @@ impl Monitor {
             sensor_seq: SeqCounter::default(),
             detector_seq: SeqCounter::default(),
             hops: Hops {
+                capture_to_publish: hist(),
                 e2e: hist(),
                 capture_to_detector: hist(),
                 detector: hist(),
@@ -143,7 +146,13 @@ impl Monitor {
         let now = monotonic_ns();
         while let Ok(Some(s)) = self.meta.receive() {
             self.frames_published += 1;
-            self.sensor_seq.see(s.payload().seq);
+            let h = s.payload();
+            self.sensor_seq.see(h.seq);
+            record(
+                &mut self.hops.capture_to_publish,
+                h.stamps.captured_ns,
+                h.stamps.published_ns,
+            );
             self.recent_frames.push_back(now);
         }
         while self
@@ -209,6 +218,7 @@ impl Monitor {
     /// Summary of the hops, µs.
     pub fn hops_json(&self) -> serde_json::Value {
         serde_json::json!({
+            "capture_to_publish": percentiles(&self.hops.capture_to_publish),
             "capture_to_detector": percentiles(&self.hops.capture_to_detector),
             "detector": percentiles(&self.hops.detector),
             "detector_to_predictor": percentiles(&self.hops.detector_to_predictor),

@@ -11,7 +11,30 @@ use hawkeye_shared::messages::{
 use hawkeye_shared::services::{self, names};
 use hawkeye_shared::stage::StageRuntime;
 use hawkeye_sim::Arena;
-use std::time::Duration;
+
+/// Cycle of the simulated MCU link (gimbal state out, aim commands in), ns.
+const MCU_CYCLE_NS: u64 = 1_000_000;
+
+fn gimbal_state(
+    arena: &Arena,
+    host_time_ns: u64,
+    t: f64,
+    bullet_speed: f64,
+    cfg: &hawkeye_shared::Config,
+) -> GimbalState {
+    GimbalState {
+        host_time_ns,
+        mcu_time_us: (t * 1e6) as u32,
+        attitude: quat_to_wire(&arena.gimbal.attitude()),
+        yaw_rate: arena.gimbal.yaw_rate as f32,
+        pitch_rate: arena.gimbal.pitch_rate as f32,
+        bullet_speed: bullet_speed as f32,
+        mode: AimMode::Armor as u8,
+        enemy_color: cfg.sim.enemy_color as u8,
+        flags: 0,
+        reserved: 0,
+    }
+}
 
 /// Runs the sensor until SIGINT/SIGTERM.
 pub fn run(rt: &mut StageRuntime) -> Result<()> {
@@ -52,6 +75,7 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
     let mut arena = Arena::new(&cfg);
     let start_ns = monotonic_ns() + 5_000_000;
     let mut clock = FrameClock::new(start_ns, cam.fps);
+    let mut next_state_ns = start_ns;
     let to_s = |ns: u64| ns.saturating_sub(start_ns) as f64 * 1e-9;
     let fire_delay_s = cfg.sim.fire_delay_ms * 1e-3;
     let bullet_speed = cfg.sim.bullet_speed_m_s;
@@ -67,12 +91,26 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         rt.beat_if_due();
         let (seq, deadline_ns, skipped) = match clock.poll(monotonic_ns()) {
             Tick::WaitUntil(due) => {
-                // Take aim commands while waiting; wake a little early, then sleep exactly.
+                // The simulated MCU link runs a 1 kHz cycle: sleep on absolute deadlines (never
+                // on a socket timeout, whose jiffy granularity would make frames late by
+                // milliseconds), then take the aim commands that arrived and report the gimbal.
                 let now = monotonic_ns();
-                if due > now + 300_000 {
-                    let _ = aim_event.timed_wait(|_| {}, Duration::from_nanos(due - now - 200_000));
-                } else {
-                    sleep_until_ns(due);
+                let wake = due.min(now + MCU_CYCLE_NS);
+                sleep_until_ns(wake);
+                let _ = aim_event.try_wait(|_| {});
+                let now = monotonic_ns();
+                if now >= next_state_ns {
+                    // Keep the 1 kHz grid; after a stall, resume from now instead of bursting.
+                    next_state_ns = (next_state_ns + MCU_CYCLE_NS).max(now);
+                    let now_t = to_s(monotonic_ns());
+                    arena.advance_to(now_t);
+                    let _ = state.send_copy(gimbal_state(
+                        &arena,
+                        monotonic_ns(),
+                        now_t,
+                        bullet_speed,
+                        &cfg,
+                    ));
                 }
                 while let Ok(Some(sample)) = aims.receive() {
                     let cmd: AimCommand = *sample.payload();
@@ -177,18 +215,6 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         }
         let _ = frame_event.notify();
         let _ = meta.send_copy(header);
-        let _ = state.send_copy(GimbalState {
-            host_time_ns: deadline_ns,
-            mcu_time_us: (t * 1e6) as u32,
-            attitude,
-            yaw_rate: arena.gimbal.yaw_rate as f32,
-            pitch_rate: arena.gimbal.pitch_rate as f32,
-            bullet_speed: bullet_speed as f32,
-            mode: AimMode::Armor as u8,
-            enemy_color: cfg.sim.enemy_color as u8,
-            flags: 0,
-            reserved: 0,
-        });
         rt.count(counter::OUTPUTS, 1);
     }
     tracing::info!("sensor stopping");
