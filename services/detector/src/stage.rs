@@ -123,6 +123,8 @@ struct DetectorStage {
 
 /// Runs the detector stage until SIGINT/SIGTERM.
 pub fn run(rt: &mut StageRuntime) -> anyhow::Result<()> {
+    // One OpenCV thread: the stages share the cores, and a frame is cheap enough for one.
+    opencv::core::set_num_threads(1)?;
     let (mut stage, listener) = DetectorStage::open(rt)?;
     info!(
         "detector ready on instance {:?}: {} -> {}",
