@@ -159,3 +159,35 @@ fn another_user_is_refused_control() {
         "{s}"
     );
 }
+
+/// SIGTERM (what systemd sends) stops the stages, removes the shared memory and exits 0.
+#[test]
+fn sigterm_stops_the_pipeline_cleanly_with_exit_zero() {
+    let mut h = Harness::new("term");
+    let cfg = h.config("");
+    let run = h.spawn_run(&cfg, &["--json"]);
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("up");
+    let stage_pids: Vec<i32> = ["sensor", "detector", "predictor"]
+        .iter()
+        .map(|n| stage(&s, n)["pid"].as_i64().unwrap() as i32)
+        .collect();
+    let pid = nix::unistd::Pid::from_raw(h.child(run).id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+    let out = h.wait_output(run, Duration::from_secs(20));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["frames_published"].as_u64().unwrap() > 0, "{v}");
+    for p in stage_pids {
+        assert!(
+            nix::sys::signal::kill(nix::unistd::Pid::from_raw(p), None).is_err(),
+            "stage {p} survived"
+        );
+    }
+    assert!(h.shm_files().is_empty(), "left behind: {:?}", h.shm_files());
+}

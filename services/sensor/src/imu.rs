@@ -1008,11 +1008,6 @@ mod tests {
             self.base_host_ns + (mcu_us - self.base_mcu_us) as f64 * 1000.0 * (1.0 + DRIFT)
         }
 
-        /// True `host − mcu` at MCU time `mcu_us`, ns.
-        fn true_offset_ns(&self, mcu_us: u64) -> f64 {
-            self.true_host_ns(mcu_us) - mcu_us as f64 * 1000.0
-        }
-
         /// Receipt delay: 50 µs floor + uniform up to 1.95 ms, 2 % spikes of 15–17 ms, ns.
         fn delay_ns(&mut self) -> f64 {
             if self.rng.uniform() < 0.02 {
@@ -1062,8 +1057,11 @@ mod tests {
         }
 
         fn offset_error_ns(&self, est: &AttitudeEstimator) -> f64 {
+            // The clock's unwrapped time continues across resets, so compare against it.
             let newest = self.next_mcu_us - 1000;
-            est.clock().offset_ns().unwrap() as f64 - self.true_offset_ns(newest)
+            let unwrapped_ns = est.clock().newest_mcu_us().unwrap() as f64 * 1000.0;
+            let truth = self.true_host_ns(newest) - unwrapped_ns;
+            est.clock().offset_ns().unwrap() as f64 - truth
         }
     }
 

@@ -976,8 +976,13 @@ impl SerialBenchReport {
         let _ = writeln!(s, "  garbage            {:>12} bytes", self.garbage_bytes);
         let _ = writeln!(
             s,
-            "  corrupted          {:>12} bytes (rate {:e} per byte)",
-            self.corrupted_bytes, self.corruption_rate
+            "  corrupted          {:>12} bytes (rate {} per byte)",
+            self.corrupted_bytes,
+            if self.corruption_rate == 0.0 {
+                "0".to_owned()
+            } else {
+                format!("{:e}", self.corruption_rate)
+            }
         );
         let _ = writeln!(s, "  frames sent        {:>12}", self.frames_sent);
         let _ = writeln!(s, "  frames uncorrupted {:>12}", self.frames_uncorrupted);
