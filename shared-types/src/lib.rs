@@ -15,6 +15,7 @@ pub mod config;
 pub mod frames;
 pub mod glyphs;
 pub mod messages;
+pub mod protocol;
 pub mod services;
 pub mod stage;
 

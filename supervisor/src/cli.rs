@@ -110,6 +110,26 @@ pub enum BenchCommand {
     Transport(BenchTransportArgs),
     /// The real pipeline for a while; prints the same summary as `run --json`.
     Pipeline(BenchPipelineArgs),
+    /// MCU serial parser: throughput, and frames recovered / falsely accepted from a corrupted
+    /// stream.
+    Serial(BenchSerialArgs),
+}
+
+/// `hawkeye bench serial`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchSerialArgs {
+    /// Bytes of framed stream to parse (at least 10^7 for a throughput figure).
+    #[arg(long, default_value_t = 10_000_000)]
+    pub bytes: usize,
+    /// Probability that a byte is corrupted.
+    #[arg(long, default_value_t = 1e-4)]
+    pub corruption: f64,
+    /// Seed of the stream generator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print JSON: {"mb_per_s","frames_sent","frames_recovered","false_accepts",...}
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `hawkeye bench transport`.

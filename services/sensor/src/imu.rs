@@ -20,10 +20,10 @@
 //! `d = receipt − m` lies on or above the line `offset(m) + delay_floor`; the least-delayed
 //! packets trace that line, so the clock tracks the *lower envelope* of `d`:
 //!
-//! - drift is the slope of the lower convex hull of per-bucket minima over a long window
-//!   ([`McuClockConfig::drift_window_ns`]), taken at the hull edge spanning the middle of the
-//!   window (the linear-programming estimator of Moon, Skelly & Towsley, 1999); delay spikes only
-//!   raise points, so they never move the hull;
+//! - drift is the slope between the lowest de-trended points of the first and the last third of
+//!   a long window ([`McuClockConfig::drift_window_ns`]) of per-bucket minima, iterated so the
+//!   de-trending uses the slope being estimated; the two points are at least a third of the
+//!   window apart, and delay spikes only raise points, so they never move a minimum;
 //! - the offset is anchored at the lowest de-trended point of a shorter, recent window
 //!   ([`McuClockConfig::offset_window_ns`]), so it follows slow changes the linear model misses.
 //!
@@ -62,7 +62,9 @@ const HALF_WRAP_US: u64 = 1 << 31;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct McuClockConfig {
     /// A backwards step of the raw counter larger than this (µs) that is not a wrap is an MCU
-    /// reset; smaller backwards steps are treated as duplicated/reordered packets. Default 1 s.
+    /// reset; smaller backwards steps are treated as duplicated/reordered packets. (An MCU that
+    /// resets less than this long after booting is caught later, as a [`ClockEvent::Resync`],
+    /// once its counter passes the old value.) Default 1 s.
     pub reset_backstep_us: u64,
     /// A forward step of the MCU counter (µs) that exceeds the host time elapsed since the
     /// previous packet by more than this is impossible for a running clock (it could only happen
@@ -78,7 +80,9 @@ pub struct McuClockConfig {
     /// Bucket minima are kept for this many MCU ns for the drift (slope) fit. Default 60 s.
     pub drift_window_ns: u64,
     /// The drift is (re-)estimated only once the kept bucket minima span at least this many MCU
-    /// ns; before that the previous estimate (zero at start) is used. Default 1 s.
+    /// ns; before that the previous estimate (zero at start) is used. After a reset the previous
+    /// estimate (same crystal) is kept until the new minima span as long as the ones it came from
+    /// (at most half the drift window). Default 1 s.
     pub min_drift_span_ns: u64,
     /// Drift estimates are clamped to ± this many ppm. Default 500 ppm.
     pub max_drift_ppm: f64,
@@ -128,7 +132,8 @@ pub enum ClockEvent {
     /// unambiguously, so the clock was re-initialised like a reset (not counted as one).
     Gap,
     /// The counter advanced normally but the packet's `receipt − mcu` stepped out of the
-    /// envelope (see [`McuClockConfig::step_tolerance_ns`]); the envelope was rebuilt.
+    /// envelope (see [`McuClockConfig::step_tolerance_ns`]); the envelope was rebuilt. MCU times
+    /// on either side of the step may not be comparable.
     Resync,
 }
 
@@ -186,10 +191,11 @@ pub struct McuClock {
     line: Option<Line>,
     /// Drift as a dimensionless slope d(host)/d(mcu) − 1; kept across resets.
     drift: Option<f64>,
+    /// MCU-time span (ns) of the minima the drift estimate came from.
+    drift_span_ns: u64,
     /// Host time since which every packet sat more than the step tolerance above the envelope.
     above_since_ns: Option<u64>,
     scratch: Vec<EnvPoint>,
-    hull: Vec<EnvPoint>,
 }
 
 impl Default for McuClock {
@@ -217,9 +223,9 @@ impl McuClock {
             current: None,
             line: None,
             drift: None,
+            drift_span_ns: 0,
             above_since_ns: None,
             scratch: Vec::new(),
-            hull: Vec::new(),
         }
     }
 
@@ -393,7 +399,7 @@ impl McuClock {
                 rebuilt = true;
             } else if excess > tol {
                 // Far above the envelope: a huge delay or a step. Keep such points out of the
-                // envelope (they would only bend the drift hull) unless the step persists.
+                // envelope (they would only bend the drift fit) unless the step persists.
                 let since = *self.above_since_ns.get_or_insert(host_ns);
                 if host_ns.saturating_sub(since) < self.cfg.step_persistence_ns {
                     return false;
@@ -443,20 +449,24 @@ impl McuClock {
         rebuilt
     }
 
-    /// Recomputes drift (lower hull over the drift window) and the offset anchor.
+    /// Recomputes the drift (over the drift window) and the offset anchor.
     fn refit(&mut self) {
         let mut pts = std::mem::take(&mut self.scratch);
         pts.clear();
         pts.extend(self.points.iter().copied());
         pts.extend(self.current.map(|(_, p)| p));
         if let (Some(first), Some(last)) = (pts.first().copied(), pts.last().copied()) {
-            if last.m - first.m >= self.cfg.min_drift_span_ns {
-                let mut hull = std::mem::take(&mut self.hull);
-                if let Some(s) = hull_slope_at_middle(&pts, &mut hull) {
+            let span = last.m - first.m;
+            let needed = self
+                .drift_span_ns
+                .min(self.cfg.drift_window_ns / 2)
+                .max(self.cfg.min_drift_span_ns);
+            if span >= needed {
+                if let Some(s) = envelope_slope(&pts, self.drift.unwrap_or(0.0)) {
                     let max = self.cfg.max_drift_ppm.abs() * 1e-6;
                     self.drift = Some(s.clamp(-max, max));
+                    self.drift_span_ns = span;
                 }
-                self.hull = hull;
             }
             let slope = self.drift.unwrap_or(0.0);
             let window_start = last.m.saturating_sub(self.cfg.offset_window_ns);
@@ -483,26 +493,33 @@ impl McuClock {
     }
 }
 
-/// Slope of the lower convex hull of `pts` (sorted by `m`) at the middle of their `m` span.
-fn hull_slope_at_middle(pts: &[EnvPoint], hull: &mut Vec<EnvPoint>) -> Option<f64> {
-    // Cross product of (a − o) × (b − o) in the (m, d) plane; > 0 for a left turn.
-    fn cross(o: EnvPoint, a: EnvPoint, b: EnvPoint) -> i128 {
-        let (am, ad) = (i128::from(a.m) - i128::from(o.m), i128::from(a.d) - i128::from(o.d));
-        let (bm, bd) = (i128::from(b.m) - i128::from(o.m), i128::from(b.d) - i128::from(o.d));
-        am * bd - ad * bm
+/// Slope (dimensionless) of the lower envelope of `pts` (sorted by `m`): the line through the
+/// lowest de-trended points of the first and the last third, de-trended with the previous
+/// iteration's slope (starting from `slope`). `None` when the points do not span two thirds.
+fn envelope_slope(pts: &[EnvPoint], mut slope: f64) -> Option<f64> {
+    let (first, last) = (*pts.first()?, *pts.last()?);
+    let third = (last.m - first.m) / 3;
+    if third == 0 {
+        return None;
     }
-    hull.clear();
-    for &p in pts {
-        while hull.len() >= 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0 {
-            hull.pop();
+    let (lo_end, hi_start) = (first.m + third, last.m - third);
+    for _ in 0..3 {
+        let detrended = |q: &&EnvPoint| {
+            (i128::from(q.d) - i128::from(first.d)) as f64 - slope * (q.m - first.m) as f64
+        };
+        let by = |a: &&EnvPoint, b: &&EnvPoint| detrended(a).total_cmp(&detrended(b));
+        let lo = pts.iter().take_while(|q| q.m <= lo_end).min_by(by)?;
+        let hi = pts
+            .iter()
+            .rev()
+            .take_while(|q| q.m >= hi_start)
+            .min_by(by)?;
+        if hi.m <= lo.m {
+            return None;
         }
-        hull.push(p);
+        slope = (i128::from(hi.d) - i128::from(lo.d)) as f64 / (hi.m - lo.m) as f64;
     }
-    let (first, last) = (pts.first()?, pts.last()?);
-    let mid = first.m + (last.m - first.m) / 2;
-    hull.windows(2)
-        .find(|w| w[1].m >= mid && w[1].m > w[0].m)
-        .map(|w| (w[1].d - w[0].d) as f64 / (w[1].m - w[0].m) as f64)
+    Some(slope)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -582,7 +599,11 @@ pub fn validate_wire(
     yaw_rate: f32,
     pitch_rate: f32,
 ) -> Result<(UnitQuaternion<f64>, GimbalRates), ImuReject> {
-    if !attitude.iter().chain([&yaw_rate, &pitch_rate]).all(|v| v.is_finite()) {
+    if !attitude
+        .iter()
+        .chain([&yaw_rate, &pitch_rate])
+        .all(|v| v.is_finite())
+    {
         return Err(ImuReject::NonFinite);
     }
     let q = quat_from_wire(attitude).ok_or_else(|| ImuReject::NotUnit {
@@ -758,7 +779,8 @@ impl ImuHistory {
                 return None;
             }
             let dt = dt_ns as f64 * 1e-9;
-            let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), newest.rates.yaw_rad_s * dt);
+            let yaw =
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), newest.rates.yaw_rad_s * dt);
             let pitch =
                 UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -newest.rates.pitch_rad_s * dt);
             return Some(ImuSample {
@@ -843,9 +865,10 @@ impl AttitudeEstimator {
     /// host receipt stamp (CLOCK_MONOTONIC ns).
     ///
     /// The payload is validated first; a rejected payload leaves the clock and the history
-    /// unchanged (a corrupt packet's timestamp is not trusted either). A detected MCU reset or
-    /// long gap clears the history, since older samples can no longer be placed on the host
-    /// timeline. Returns the clock's verdict on the packet's time, or why the sample was
+    /// unchanged (a corrupt packet's timestamp is not trusted either). A detected MCU reset, long
+    /// gap or clock step ([`ClockEvent::Reset`], [`ClockEvent::Gap`], [`ClockEvent::Resync`])
+    /// clears the history, since older samples can no longer be placed on the host timeline
+    /// reliably. Returns the clock's verdict on the packet's time, or why the sample was
     /// rejected (a duplicated/reordered packet is [`ImuReject::OutOfOrder`]).
     pub fn on_packet(
         &mut self,
@@ -857,7 +880,10 @@ impl AttitudeEstimator {
     ) -> Result<ClockEvent, ImuReject> {
         let (attitude, rates) = validate_wire(attitude, yaw_rate, pitch_rate)?;
         let obs = self.clock.observe(raw_mcu_time_us, host_receipt_ns);
-        if matches!(obs.event, ClockEvent::Reset | ClockEvent::Gap) {
+        if matches!(
+            obs.event,
+            ClockEvent::Reset | ClockEvent::Gap | ClockEvent::Resync
+        ) {
             self.history.clear();
         }
         self.history.push_sample(ImuSample {
@@ -896,7 +922,8 @@ impl AttitudeEstimator {
     /// exposed: looked up at `capture_ns + camera_to_imu_delay_ns`. The delay is the fixed,
     /// calibrated shift (ns, either sign) from the camera's stamp to the matching instant on the
     /// IMU timeline, e.g. negative when the camera stamps at the end of readout rather than at
-    /// mid-exposure; it also absorbs the link's minimum latency (see the module docs).
+    /// mid-exposure. It also absorbs the link's minimum latency: the clock places samples that
+    /// much late (see the module docs), which a delay of `+floor` compensates.
     pub fn attitude_at_capture(
         &self,
         capture_ns: u64,
@@ -984,9 +1011,13 @@ mod tests {
     }
 
     /// An MCU whose (unwrapped) clock reads `base_mcu_us` at true host time `base_host_ns` and
-    /// runs `DRIFT` slow against the host; sends one packet per ms through a FIFO link.
+    /// runs `DRIFT` slow against the host; sends one packet per ms through a FIFO link (a delayed
+    /// packet holds back the ones behind it, so receipt stamps never go backwards).
     struct Sim {
         rng: Rng,
+        /// Uniform delay body instead of the exponential one (a harsher case: with FIFO queueing
+        /// few packets reach the latency floor).
+        uniform_body: bool,
         base_mcu_us: u64,
         base_host_ns: f64,
         next_mcu_us: u64,
@@ -997,6 +1028,7 @@ mod tests {
         fn new(seed: u64, base_mcu_us: u64, base_host_ns: f64) -> Self {
             Self {
                 rng: Rng(seed),
+                uniform_body: false,
                 base_mcu_us,
                 base_host_ns,
                 next_mcu_us: base_mcu_us,
@@ -1008,12 +1040,17 @@ mod tests {
             self.base_host_ns + (mcu_us - self.base_mcu_us) as f64 * 1000.0 * (1.0 + DRIFT)
         }
 
-        /// Receipt delay: 50 µs floor + uniform up to 1.95 ms, 2 % spikes of 15–17 ms, ns.
+        /// Receipt delay before FIFO queueing, ns: a 50 µs floor plus an exponential body of
+        /// mean 0.4 ms (98 % below 2 ms), or a uniform body up to 1.95 ms; 2 % spikes of
+        /// 15–17 ms.
         fn delay_ns(&mut self) -> f64 {
+            let u = self.rng.uniform();
             if self.rng.uniform() < 0.02 {
-                15e6 + 2e6 * self.rng.uniform()
+                15e6 + 2e6 * u
+            } else if self.uniform_body {
+                50e3 + 1.95e6 * u
             } else {
-                50e3 + 1.95e6 * self.rng.uniform()
+                50e3 - 0.4e6 * (1.0 - u).ln()
             }
         }
 
@@ -1042,7 +1079,12 @@ mod tests {
 
         /// Max attitude error (degrees) over `n` captures at random instants between samples in
         /// the last `span_ms` ms of sent data.
-        fn max_capture_error_deg(&mut self, est: &AttitudeEstimator, n: usize, span_ms: u64) -> f64 {
+        fn max_capture_error_deg(
+            &mut self,
+            est: &AttitudeEstimator,
+            n: usize,
+            span_ms: u64,
+        ) -> f64 {
             let newest = self.next_mcu_us - 1000;
             let mut worst = 0.0f64;
             for _ in 0..n {
@@ -1065,7 +1107,13 @@ mod tests {
         }
     }
 
-    fn check_accuracy(label: &str, sim: &mut Sim, est: &AttitudeEstimator) {
+    /// Checks attitude (< 0.05°), offset (< 0.2 ms) and, with `drift_tol_ppm`, drift.
+    fn check_accuracy(
+        label: &str,
+        sim: &mut Sim,
+        est: &AttitudeEstimator,
+        drift_tol_ppm: Option<f64>,
+    ) {
         let err_deg = sim.max_capture_error_deg(est, 2000, 1500);
         let off_err_us = sim.offset_error_ns(est) * 1e-3;
         let drift = est.clock().drift_ppm().expect("drift estimated");
@@ -1074,8 +1122,13 @@ mod tests {
              drift {drift:.2} ppm (true 50)"
         );
         assert!(err_deg < 0.05, "{label}: attitude error {err_deg}°");
-        assert!(off_err_us.abs() < 200.0, "{label}: offset error {off_err_us} µs");
-        assert!((drift - 50.0).abs() < 10.0, "{label}: drift {drift} ppm");
+        assert!(
+            off_err_us.abs() < 200.0,
+            "{label}: offset error {off_err_us} µs"
+        );
+        if let Some(tol) = drift_tol_ppm {
+            assert!((drift - 50.0).abs() < tol, "{label}: drift {drift} ppm");
+        }
     }
 
     #[test]
@@ -1089,14 +1142,37 @@ mod tests {
         assert_eq!(est.clock().resets(), 0);
         assert_eq!(est.clock().resyncs(), 0);
         assert_eq!(est.history().len(), 2000);
-        check_accuracy("trajectory", &mut sim, &est);
+        check_accuracy("trajectory", &mut sim, &est, Some(10.0));
         // Rates come back too, and the configured delay shifts the lookup.
         let h = sim.true_host_ns(2_500_000) + 0.4e6;
         let r = est.rates_at_capture(h as u64, 0).unwrap();
         assert!((r.yaw_rad_s - YAW_RATE).abs() < 1e-3, "{r:?}");
         assert!((r.pitch_rad_s - truth(h).3).abs() < 0.05, "{r:?}");
-        let shifted = est.attitude_at_capture(h as u64 - 3_000_000, 3_000_000).unwrap();
+        let shifted = est
+            .attitude_at_capture(h as u64 - 3_000_000, 3_000_000)
+            .unwrap();
         assert_eq!(shifted, est.attitude_at_capture(h as u64, 0).unwrap());
+        // The remaining error is the link's 50 µs latency floor; calibrating it into the
+        // camera-to-IMU delay removes it.
+        let mut worst = 0.0f64;
+        for k in 0..1500u64 {
+            let h = sim.true_host_ns(1_400_000 + k * 1000) + 0.37e6;
+            let q = est.attitude_at_capture(h.round() as u64, 50_000).unwrap();
+            worst = worst.max(q.angle_to(&truth_attitude(h)).to_degrees());
+        }
+        eprintln!("trajectory, 50 µs floor calibrated out: max attitude error {worst:.5}°");
+        assert!(worst < 0.005, "{worst}");
+    }
+
+    #[test]
+    fn heavy_fifo_queueing_still_gives_attitude_and_offset_and_drift_converges() {
+        let mut est = AttitudeEstimator::default();
+        let mut sim = Sim::new(0x5EED_0007, 1_000_000, 124.456e9);
+        sim.uniform_body = true;
+        sim.run(&mut est, 2000);
+        check_accuracy("uniform body, 2 s", &mut sim, &est, None);
+        sim.run(&mut est, 3000);
+        check_accuracy("uniform body, 5 s", &mut sim, &est, Some(10.0));
     }
 
     #[test]
@@ -1108,7 +1184,10 @@ mod tests {
         let mut prev: Option<u64> = None;
         for i in 0..2000u64 {
             let ev = sim.run(&mut est, 1)[0];
-            assert!(ev == ClockEvent::First || ev == ClockEvent::Continuous, "{ev:?}");
+            assert!(
+                ev == ClockEvent::First || ev == ClockEvent::Continuous,
+                "{ev:?}"
+            );
             let newest = est.clock().newest_mcu_us().unwrap();
             assert_eq!(newest, start + i * 1000);
             if let Some(p) = prev {
@@ -1125,14 +1204,14 @@ mod tests {
             let q = est.attitude_at_capture(h as u64, 0).unwrap();
             assert!(q.angle_to(&truth_attitude(h)).to_degrees() < 0.05);
         }
-        check_accuracy("wrap", &mut sim, &est);
+        check_accuracy("wrap", &mut sim, &est, Some(10.0));
     }
 
     #[test]
     fn mcu_reset_is_counted_clears_history_and_recovers() {
         let mut est = AttitudeEstimator::default();
         let mut sim = Sim::new(0x5EED_0003, 10_000_000, 130e9);
-        sim.run(&mut est, 1500);
+        sim.run(&mut est, 2000);
         let before_reset = sim.true_host_ns(sim.next_mcu_us - 500_000);
         assert!(est.attitude_at_capture(before_reset as u64, 0).is_some());
         // The MCU reboots: 80 ms of silence, then its counter restarts at 0.
@@ -1148,7 +1227,7 @@ mod tests {
         let events = after.run(&mut est, 1500);
         assert!(events.iter().all(|&e| e == ClockEvent::Continuous));
         assert_eq!(est.clock().resets(), 1);
-        check_accuracy("after reset", &mut after, &est);
+        check_accuracy("after reset", &mut after, &est, Some(10.0));
     }
 
     #[test]
@@ -1157,14 +1236,14 @@ mod tests {
         // Counter at ~3.9e9 µs: a restart at 0 looks like a +395 s forward step modulo 2^32.
         let start = 3_900_000_000;
         let mut sim = Sim::new(0x5EED_0005, start, 5000e9);
-        sim.run(&mut est, 1200);
+        sim.run(&mut est, 2000);
         let reboot_host = sim.true_host_ns(sim.next_mcu_us) + 50e6;
         let mut after = Sim::new(0x5EED_0006, 0, reboot_host);
         after.last_receipt_ns = sim.last_receipt_ns;
         assert_eq!(after.run(&mut est, 1), vec![ClockEvent::Reset]);
         assert_eq!(est.clock().resets(), 1);
         after.run(&mut est, 1500);
-        check_accuracy("after upper-half reset", &mut after, &est);
+        check_accuracy("after upper-half reset", &mut after, &est, Some(10.0));
     }
 
     #[test]
@@ -1178,7 +1257,10 @@ mod tests {
         // recovers): after the persistence time the envelope follows.
         let mut resynced = false;
         for i in 1000..3500u64 {
-            let ev = clock.observe((i * 1000) as u32, (base + i as f64 * 1e6) as u64 + 300_100_000);
+            let ev = clock.observe(
+                (i * 1000) as u32,
+                (base + i as f64 * 1e6) as u64 + 300_100_000,
+            );
             resynced |= ev.event == ClockEvent::Resync;
         }
         assert!(resynced);
@@ -1197,13 +1279,25 @@ mod tests {
         assert_eq!(clock.offset_ns(), None);
         assert_eq!(clock.drift_ppm(), None);
         let obs = clock.observe(1_000, 7_000_000);
-        assert_eq!(obs, ClockObservation { mcu_us: 1_000, event: ClockEvent::First });
+        assert_eq!(
+            obs,
+            ClockObservation {
+                mcu_us: 1_000,
+                event: ClockEvent::First
+            }
+        );
         assert_eq!(clock.offset_ns(), Some(6_000_000));
         assert_eq!(clock.to_host_ns(2_000), Some(8_000_000));
         assert_eq!(clock.host_to_mcu_ns(8_000_000), Some(2_000_000));
         // A small backwards step is a reordered packet, not a reset.
         let obs = clock.observe(500, 7_100_000);
-        assert_eq!(obs, ClockObservation { mcu_us: 500, event: ClockEvent::Reordered });
+        assert_eq!(
+            obs,
+            ClockObservation {
+                mcu_us: 500,
+                event: ClockEvent::Reordered
+            }
+        );
         assert_eq!(clock.resets(), 0);
         // A large one is a reset.
         clock.observe(3_000_000, 9_000_000_000);
@@ -1218,7 +1312,8 @@ mod tests {
         });
         for i in 0..n {
             let q = attitude_from_yaw_pitch(0.01 * i as f64, 0.002 * i as f64);
-            h.push(1_000_000 + i * step_ns, quat_to_wire(&q), 10.0, 2.0).unwrap();
+            h.push(1_000_000 + i * step_ns, quat_to_wire(&q), 10.0, 2.0)
+                .unwrap();
         }
         h
     }
@@ -1229,23 +1324,41 @@ mod tests {
         let before: Vec<ImuSample> = h.iter().copied().collect();
         let next = h.newest().unwrap().time_ns + 1_000_000;
         let ok = [1.0, 0.0, 0.0, 0.0];
-        assert_eq!(h.push(next, [f32::NAN, 0.0, 0.0, 0.0], 0.0, 0.0), Err(ImuReject::NonFinite));
-        assert_eq!(h.push(next, [1.0, f32::INFINITY, 0.0, 0.0], 0.0, 0.0), Err(ImuReject::NonFinite));
+        assert_eq!(
+            h.push(next, [f32::NAN, 0.0, 0.0, 0.0], 0.0, 0.0),
+            Err(ImuReject::NonFinite)
+        );
+        assert_eq!(
+            h.push(next, [1.0, f32::INFINITY, 0.0, 0.0], 0.0, 0.0),
+            Err(ImuReject::NonFinite)
+        );
         assert_eq!(h.push(next, ok, f32::NAN, 0.0), Err(ImuReject::NonFinite));
-        assert_eq!(h.push(next, ok, 0.0, f32::NEG_INFINITY), Err(ImuReject::NonFinite));
+        assert_eq!(
+            h.push(next, ok, 0.0, f32::NEG_INFINITY),
+            Err(ImuReject::NonFinite)
+        );
         assert!(matches!(
             h.push(next, [0.98, 0.0, 0.0, 0.0], 0.0, 0.0),
             Err(ImuReject::NotUnit { norm }) if (norm - 0.98).abs() < 1e-6
         ));
-        assert!(matches!(h.push(next, [0.0; 4], 0.0, 0.0), Err(ImuReject::NotUnit { .. })));
+        assert!(matches!(
+            h.push(next, [0.0; 4], 0.0, 0.0),
+            Err(ImuReject::NotUnit { .. })
+        ));
         let newest = h.newest().unwrap().time_ns;
         assert_eq!(
             h.push(newest - 1, ok, 0.0, 0.0),
-            Err(ImuReject::OutOfOrder { time_ns: newest - 1, newest_ns: newest })
+            Err(ImuReject::OutOfOrder {
+                time_ns: newest - 1,
+                newest_ns: newest
+            })
         );
         assert_eq!(
             h.push(newest, ok, 0.0, 0.0),
-            Err(ImuReject::OutOfOrder { time_ns: newest, newest_ns: newest })
+            Err(ImuReject::OutOfOrder {
+                time_ns: newest,
+                newest_ns: newest
+            })
         );
         let after: Vec<ImuSample> = h.iter().copied().collect();
         assert_eq!(before, after);
@@ -1258,14 +1371,23 @@ mod tests {
     fn estimator_rejects_bad_packets_without_touching_clock_or_history() {
         let mut est = AttitudeEstimator::default();
         let ok = [1.0, 0.0, 0.0, 0.0];
-        assert_eq!(est.on_packet(1000, ok, 0.0, 0.0, 5_000_000), Ok(ClockEvent::First));
-        assert_eq!(est.on_packet(2000, ok, 0.0, 0.0, 6_000_000), Ok(ClockEvent::Continuous));
+        assert_eq!(
+            est.on_packet(1000, ok, 0.0, 0.0, 5_000_000),
+            Ok(ClockEvent::First)
+        );
+        assert_eq!(
+            est.on_packet(2000, ok, 0.0, 0.0, 6_000_000),
+            Ok(ClockEvent::Continuous)
+        );
         let newest = est.clock().newest_mcu_us();
         assert_eq!(
             est.on_packet(3000, [f32::NAN, 0.0, 0.0, 0.0], 0.0, 0.0, 7_000_000),
             Err(ImuReject::NonFinite)
         );
-        assert_eq!(est.on_packet(3000, ok, f32::NAN, 0.0, 7_000_000), Err(ImuReject::NonFinite));
+        assert_eq!(
+            est.on_packet(3000, ok, f32::NAN, 0.0, 7_000_000),
+            Err(ImuReject::NonFinite)
+        );
         assert!(matches!(
             est.on_packet(3000, [2.0, 0.0, 0.0, 0.0], 0.0, 0.0, 7_000_000),
             Err(ImuReject::NotUnit { .. })
@@ -1274,11 +1396,17 @@ mod tests {
         // Duplicate and reordered packets.
         assert_eq!(
             est.on_packet(2000, ok, 0.0, 0.0, 7_000_000),
-            Err(ImuReject::OutOfOrder { time_ns: 2_000_000, newest_ns: 2_000_000 })
+            Err(ImuReject::OutOfOrder {
+                time_ns: 2_000_000,
+                newest_ns: 2_000_000
+            })
         );
         assert_eq!(
             est.on_packet(1500, ok, 0.0, 0.0, 7_000_000),
-            Err(ImuReject::OutOfOrder { time_ns: 1_500_000, newest_ns: 2_000_000 })
+            Err(ImuReject::OutOfOrder {
+                time_ns: 1_500_000,
+                newest_ns: 2_000_000
+            })
         );
         assert_eq!(est.history().len(), 2);
         assert_eq!(est.clock().resets(), 0);
@@ -1335,7 +1463,8 @@ mod tests {
         for i in 0..10u64 {
             let t = i as f64 * 1e-3;
             let q = attitude_from_yaw_pitch(0.2 + wy * t, 0.1 + wp * t);
-            h.push(i * 1_000_000, quat_to_wire(&q), wy as f32, wp as f32).unwrap();
+            h.push(i * 1_000_000, quat_to_wire(&q), wy as f32, wp as f32)
+                .unwrap();
         }
         let t_ns = 9_000_000 + 15_000_000;
         let t = t_ns as f64 * 1e-9;

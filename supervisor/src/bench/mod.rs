@@ -2,7 +2,7 @@
 
 pub mod transport;
 
-use crate::cli::{BenchPipelineArgs, BenchTransportArgs};
+use crate::cli::{BenchPipelineArgs, BenchSerialArgs, BenchTransportArgs};
 use crate::run::{load_config, run_pipeline, RunOptions};
 use anyhow::{Context, Result};
 use hawkeye_shared::Config;
@@ -42,4 +42,18 @@ pub fn execute_pipeline(args: BenchPipelineArgs) -> Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     }
     Ok(code)
+}
+
+/// `hawkeye bench serial`.
+pub fn execute_serial(args: BenchSerialArgs) -> Result<ExitCode> {
+    if !(0.0..=1.0).contains(&args.corruption) {
+        anyhow::bail!("--corruption {} must be within 0..=1", args.corruption);
+    }
+    let report = hawkeye_shared::protocol::bench_parser(args.bytes, args.corruption, args.seed);
+    if args.json {
+        println!("{}", report.to_json());
+    } else {
+        println!("{}", report.to_table());
+    }
+    Ok(ExitCode::SUCCESS)
 }

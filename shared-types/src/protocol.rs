@@ -33,6 +33,11 @@
 //! resumes at the next byte, so a valid frame that starts inside a rejected one is still found.
 //! [`decode_frame`] is the one-shot, non-scanning form.
 //!
+//! Latency caveat, inherent in length-prefixed framing: a 0xA5 inside garbage or a corrupted
+//! frame passes the header CRC-8 by chance (1 in 256) and, if its `data_len` is plausible and its
+//! `cmd_id` unknown, the parser must wait for that many bytes (at most [`MAX_FRAME_LEN`]) before
+//! the CRC-16 rejects it; valid frames behind it are then returned late, never lost.
+//!
 //! # Not this module's job
 //!
 //! - **Value checking.** Fields decode bit-exactly as sent: a NaN quaternion, an out-of-range
@@ -1349,7 +1354,7 @@ mod tests {
         assert!(p.buffered() <= p.capacity());
     }
 
-    fn arb_f32() -> impl Strategy<Value = f32> {
+    fn arb_f32() -> BoxedStrategy<f32> {
         prop_oneof![
             6 => any::<u32>().prop_map(f32::from_bits),
             2 => any::<f32>(),
@@ -1358,9 +1363,10 @@ mod tests {
             1 => Just(f32::NEG_INFINITY),
             1 => Just(-0.0f32),
         ]
+        .boxed()
     }
 
-    fn arb_gimbal() -> impl Strategy<Value = GimbalStatePacket> {
+    fn arb_gimbal() -> BoxedStrategy<GimbalStatePacket> {
         (
             any::<u32>(),
             prop::array::uniform7(arb_f32()),
@@ -1380,9 +1386,10 @@ mod tests {
                 flags: b[2],
                 reserved: b[3],
             })
+            .boxed()
     }
 
-    fn arb_aim() -> impl Strategy<Value = AimCommandPacket> {
+    fn arb_aim() -> BoxedStrategy<AimCommandPacket> {
         (
             any::<u32>(),
             prop::array::uniform5(arb_f32()),
@@ -1400,10 +1407,11 @@ mod tests {
                 reserved: b[3],
                 distance: f[4],
             })
+            .boxed()
     }
 
     /// A valid frame and its wire bytes: GimbalState, AimCommand or an unknown cmd_id.
-    fn arb_wire_frame() -> impl Strategy<Value = (Frame, Vec<u8>)> {
+    fn arb_wire_frame() -> BoxedStrategy<(Frame, Vec<u8>)> {
         prop_oneof![
             4 => (any::<u8>(), arb_gimbal()).prop_map(|(seq, packet)| {
                 (Frame::GimbalState { seq, packet }, packet.encode(seq))
@@ -1423,11 +1431,12 @@ mod tests {
                     (Frame::Unknown { seq, cmd_id, len }, bytes)
                 }),
         ]
+        .boxed()
     }
 
     /// Adversarial noise pieces: random bytes, valid frames, truncated frames, bit-flipped
     /// frames, headers with a valid CRC-8 and a garbage body, wrong-length known frames.
-    fn arb_noise_piece() -> impl Strategy<Value = Vec<u8>> {
+    fn arb_noise_piece() -> BoxedStrategy<Vec<u8>> {
         prop_oneof![
             prop::collection::vec(any::<u8>(), 0..64),
             prop::collection::vec(prop_oneof![Just(SOF), any::<u8>()], 0..32),
@@ -1465,6 +1474,7 @@ mod tests {
                     v
                 }),
         ]
+        .boxed()
     }
 
     // ---------- CRCs and layout ----------
@@ -1679,6 +1689,23 @@ mod tests {
     }
 
     #[test]
+    fn false_header_delays_but_never_loses_the_next_frame() {
+        // A stray 0xA5 whose header passes the CRC-8 (data_len 100); its cmd_id comes from the
+        // next frame's first bytes (0x24A5, unknown), so the parser must wait for 109 bytes.
+        let mut fake = vec![SOF, 100, 0, 0];
+        fake.push(crc8(&fake));
+        let good = gimbal_sample().encode(1);
+        let mut p = FrameParser::new();
+        p.push(&fake);
+        p.push(&good);
+        assert_eq!(p.next_frame_with_offset(), None);
+        p.push(&[0u8; 100]);
+        let (at, f) = p.next_frame_with_offset().unwrap();
+        assert_eq!((at, f.seq()), (5, 1));
+        assert_eq!(p.stats().crc16_errors, 1);
+    }
+
+    #[test]
     fn wrong_length_for_known_cmd_is_rejected() {
         let mut s = Vec::new();
         write_frame(&mut s, CMD_GIMBAL_STATE, 0, &[0; 28]); // CRC-valid, but 28 ≠ 36
@@ -1693,6 +1720,15 @@ mod tests {
         assert_eq!(frames.len(), 1);
         assert_eq!(frames[0].seq(), 5);
         assert_eq!(p.stats().bad_length, 3);
+        // Rejected as soon as cmd_id is known, not after waiting for the claimed 200 bytes.
+        let mut hdr = vec![SOF, 200, 0, 0];
+        hdr.push(crc8(&hdr));
+        hdr.extend_from_slice(&CMD_GIMBAL_STATE.to_le_bytes());
+        let mut p = FrameParser::new();
+        p.push(&hdr);
+        p.push(&gimbal_sample().encode(8));
+        assert_eq!(p.next_frame().map(|f| f.seq()), Some(8));
+        assert_eq!(p.stats().bad_length, 1);
     }
 
     #[test]
@@ -1836,6 +1872,13 @@ mod tests {
     // ---------- properties ----------
 
     proptest! {
+        // No regression files are written into the source tree; a failure prints its minimal
+        // input, which can be pinned as a unit test.
+        #![proptest_config(ProptestConfig {
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+
         /// (1) Any packet values, any seq: encode → parse gives the same frame, bit for bit.
         #[test]
         fn prop_round_trip_any_values(
@@ -1906,6 +1949,9 @@ mod tests {
                 let mut s = bytes.clone();
                 s[bit / 8] ^= 1 << (bit % 8);
                 s.extend(&next_bytes);
+                // Padding resolves any pending candidate (a false header with a valid CRC-8
+                // inside the flipped frame waits for up to MAX_FRAME_LEN bytes).
+                s.extend([0u8; MAX_FRAME_LEN]);
                 let (got, p) = run_chunked(&s, &[13]);
                 prop_assert!(same(&got, &reference_scan(&s)));
                 prop_assert!(got.iter().all(|(at, _)| *at != 0), "flipped frame accepted");
@@ -1934,9 +1980,12 @@ mod tests {
             let k = cut.index(bytes.len());
             let mut s = bytes[..k].to_vec();
             s.extend(&next_bytes);
+            // Padding resolves the truncated frame's pending candidate, which waits for its
+            // claimed length (up to MAX_FRAME_LEN bytes) before its CRC-16 can fail.
+            s.extend([0u8; MAX_FRAME_LEN]);
             let expect = vec![(k as u64, next)];
-            // The head of a truncated frame waits for bytes taken from `next`; with probability
-            // ~2^-16 those happen to complete a CRC-valid frame. Filter exactly those cases.
+            // The truncated head's CRC-16 is checked over bytes taken from `next` and padding;
+            // with probability ~2^-16 they happen to match. Filter exactly those cases.
             prop_assume!(same(&reference_scan(&s), &expect));
             let (got, p) = run_chunked(&s, &[chunk]);
             prop_assert!(same(&got, &expect), "got {:?}", got);
