@@ -59,6 +59,8 @@ pub struct Config {
     pub detector: DetectorConfig,
     /// Tracking and ballistics.
     pub predictor: PredictorConfig,
+    /// The serial link to the gimbal MCU.
+    pub serial: SerialConfig,
     /// Process supervision.
     pub supervisor: SupervisorConfig,
     /// Per-stage process settings.
@@ -74,6 +76,7 @@ impl Default for Config {
             sim: SimConfig::default(),
             detector: DetectorConfig::default(),
             predictor: PredictorConfig::default(),
+            serial: SerialConfig::default(),
             supervisor: SupervisorConfig::default(),
             stages: StagesConfig::default(),
         }
@@ -202,6 +205,12 @@ pub struct SimConfig {
     pub background: u8,
     /// Delay between the MCU receiving a command and the projectile leaving, ms. Default: 5.0.
     pub fire_delay_ms: f64,
+    /// Rate of the simulated MCU's GimbalState packets, Hz. Default: 1000.
+    pub imu_rate_hz: f64,
+    /// Standard deviation of the simulated IMU attitude noise, degrees. Default: 0.02.
+    pub imu_noise_deg: f64,
+    /// Drift of the simulated MCU clock against the host clock, ppm. Default: 30.
+    pub mcu_clock_drift_ppm: f64,
 }
 
 impl Default for SimConfig {
@@ -225,6 +234,9 @@ impl Default for SimConfig {
             initial_pitch_deg: 1.0,
             background: 24,
             fire_delay_ms: 5.0,
+            imu_rate_hz: 1000.0,
+            imu_noise_deg: 0.02,
+            mcu_clock_drift_ppm: 30.0,
         }
     }
 }
@@ -311,6 +323,40 @@ impl Default for PredictorConfig {
             match_distance_m: 0.35,
             fire_min_updates: 8,
             label_inertia: 10,
+        }
+    }
+}
+
+/// The serial link to the gimbal MCU.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SerialConfig {
+    /// Serial device (e.g. "/dev/ttyACM0"), or "sim": the simulated arena's MCU behind a
+    /// pseudo-terminal, spoken to by the same serial code. Default: "sim".
+    pub device: String,
+    /// Baud rate (ignored by USB CDC devices). Default: 115200.
+    pub baud: u32,
+    /// Fixed delay of the camera exposure relative to the IMU clock, ms (positive: the IMU
+    /// sample describing the exposure is stamped later than the exposure). Default: 0.0.
+    pub camera_to_imu_delay_ms: f64,
+    /// First reconnect delay after the device is lost, ms; doubles up to `reconnect_max_ms`.
+    /// Default: 100.
+    pub reconnect_initial_ms: u64,
+    /// Reconnect delay cap, ms. Default: 2000.
+    pub reconnect_max_ms: u64,
+    /// Bullet speeds outside (5, this] m/s are rejected as corrupt. Default: 40.0.
+    pub max_bullet_speed_m_s: f64,
+}
+
+impl Default for SerialConfig {
+    fn default() -> Self {
+        SerialConfig {
+            device: "sim".into(),
+            baud: 115_200,
+            camera_to_imu_delay_ms: 0.0,
+            reconnect_initial_ms: 100,
+            reconnect_max_ms: 2000,
+            max_bullet_speed_m_s: 40.0,
         }
     }
 }
@@ -480,6 +526,19 @@ impl Config {
             return bad(
                 "sim.bullet_speed_m_s",
                 format!("{} must be in (5, 40)", s.bullet_speed_m_s),
+            );
+        }
+        if !(s.imu_rate_hz >= 50.0 && s.imu_rate_hz <= 5000.0) {
+            return bad("sim.imu_rate_hz", format!("{} must be in [50, 5000]", s.imu_rate_hz));
+        }
+        let sr = &self.serial;
+        if sr.device.is_empty() {
+            return bad("serial.device", "must be \"sim\" or a device path such as /dev/ttyACM0".into());
+        }
+        if !sr.camera_to_imu_delay_ms.is_finite() || sr.camera_to_imu_delay_ms.abs() > 100.0 {
+            return bad(
+                "serial.camera_to_imu_delay_ms",
+                format!("{} must be within ±100 ms", sr.camera_to_imu_delay_ms),
             );
         }
         let p = &self.predictor;

@@ -16,6 +16,7 @@ pub mod frames;
 pub mod glyphs;
 pub mod messages;
 pub mod protocol;
+pub mod rng;
 pub mod services;
 pub mod stage;
 

@@ -9,14 +9,15 @@ use crate::score::{score_shot, ShotScore};
 use hawkeye_shared::frames::camera_to_gimbal;
 use hawkeye_shared::Config;
 use nalgebra::{Isometry3, Translation3};
+use std::sync::{Arc, Mutex, MutexGuard};
 
 /// The whole simulated world.
 #[derive(Debug)]
 pub struct Arena {
     /// The target robot.
     pub robot: Robot,
-    /// The gimbal carrying the camera.
-    pub gimbal: SimGimbal,
+    /// The gimbal carrying the camera, shared with the simulated MCU that drives it.
+    pub gimbal: Arc<Mutex<SimGimbal>>,
     /// The renderer.
     pub renderer: Renderer,
     camera_to_gimbal: Isometry3<f64>,
@@ -29,31 +30,38 @@ impl Arena {
         let s = &cfg.sim;
         Arena {
             robot: Robot::new(s),
-            gimbal: SimGimbal::new(
+            gimbal: Arc::new(Mutex::new(SimGimbal::new(
                 s.initial_yaw_deg.to_radians(),
                 s.initial_pitch_deg.to_radians(),
                 s.gimbal_time_constant_s,
                 s.gimbal_max_rate_rad_s,
-            ),
+            ))),
             renderer: Renderer::new(Pinhole::from_config(&cfg.camera), s.background),
             camera_to_gimbal: camera_to_gimbal(&cfg.extrinsics),
             gravity: cfg.predictor.gravity_m_s2,
         }
     }
 
+    /// The gimbal, locked (a poisoned lock is taken over: the gimbal state stays usable).
+    pub fn gimbal(&self) -> MutexGuard<'_, SimGimbal> {
+        self.gimbal.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     /// Advances the gimbal to time `t`.
     pub fn advance_to(&mut self, t: f64) {
-        self.gimbal.advance_to(t);
+        self.gimbal().advance_to(t);
     }
 
     /// Camera pose in the base frame (camera → base) for the current gimbal attitude.
     pub fn camera_to_base(&self) -> Isometry3<f64> {
-        Isometry3::from_parts(Translation3::identity(), self.gimbal.attitude())
-            * self.camera_to_gimbal
+        let attitude = self.gimbal().attitude();
+        Isometry3::from_parts(Translation3::identity(), attitude) * self.camera_to_gimbal
     }
 
-    /// Renders the view at time `t` into a BGR8 buffer with rows of `stride` bytes.
+    /// Renders the view at time `t` (the gimbal advanced to `t` first) into a BGR8 buffer with
+    /// rows of `stride` bytes.
     pub fn render(&mut self, t: f64, buf: &mut [u8], stride: usize) {
+        self.advance_to(t);
         let world_to_camera = self.camera_to_base().inverse();
         let plates = self.robot.plates(t);
         self.renderer.render(buf, stride, &world_to_camera, &plates);

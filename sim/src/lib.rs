@@ -20,6 +20,7 @@
 pub mod arena;
 pub mod camera;
 pub mod gimbal;
+pub mod mcu;
 pub mod render;
 pub mod robot;
 pub mod score;

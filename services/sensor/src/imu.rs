@@ -420,7 +420,7 @@ impl McuClock {
         }
 
         let bucket = m / self.cfg.bucket_ns;
-        let mut refit = below;
+        let mut refit = false;
         match self.current {
             None => {
                 self.current = Some((bucket, p));
@@ -444,13 +444,17 @@ impl McuClock {
             Some(_) => {}
         }
         if refit || self.line.is_none() {
-            self.refit();
+            self.refit_drift();
+            self.reanchor();
+        } else if below {
+            // A new lowest point: only the anchor can have moved.
+            self.reanchor();
         }
         rebuilt
     }
 
-    /// Recomputes the drift (over the drift window) and the offset anchor.
-    fn refit(&mut self) {
+    /// Re-estimates the drift over the drift window (at bucket closes).
+    fn refit_drift(&mut self) {
         let mut pts = std::mem::take(&mut self.scratch);
         pts.clear();
         pts.extend(self.points.iter().copied());
@@ -468,28 +472,37 @@ impl McuClock {
                     self.drift_span_ns = span;
                 }
             }
-            let slope = self.drift.unwrap_or(0.0);
-            let window_start = last.m.saturating_sub(self.cfg.offset_window_ns);
-            // Lowest de-trended point (relative to the newest m) of the recent window.
-            let detrended = |q: &EnvPoint| {
-                let dm = i128::from(q.m) - i128::from(last.m);
-                i128::from(q.d) - (slope * dm as f64).round() as i128
-            };
-            let anchor = pts
-                .iter()
-                .filter(|q| q.m >= window_start)
-                .min_by_key(|q| detrended(q))
-                .copied()
-                .unwrap_or(last);
-            self.line = Some(Line {
-                m_a: anchor.m,
-                d_a: anchor.d,
-                slope,
-            });
-        } else {
-            self.line = None;
         }
         self.scratch = pts;
+    }
+
+    /// Re-anchors the line at the lowest de-trended point of the offset window.
+    fn reanchor(&mut self) {
+        let Some((_, last)) = self.current else {
+            self.line = None;
+            return;
+        };
+        let slope = self.drift.unwrap_or(0.0);
+        let window_start = last.m.saturating_sub(self.cfg.offset_window_ns);
+        // De-trended relative to the newest point's m.
+        let detrended = |q: &EnvPoint| {
+            let dm = i128::from(q.m) - i128::from(last.m);
+            i128::from(q.d) - (slope * dm as f64).round() as i128
+        };
+        let anchor = self
+            .points
+            .iter()
+            .rev()
+            .take_while(|q| q.m >= window_start)
+            .chain(std::iter::once(&last))
+            .min_by_key(|q| detrended(q))
+            .copied()
+            .unwrap_or(last);
+        self.line = Some(Line {
+            m_a: anchor.m,
+            d_a: anchor.d,
+            slope,
+        });
     }
 }
 

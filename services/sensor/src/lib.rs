@@ -7,5 +7,6 @@
 //! scored on `sim/score`.
 #![warn(missing_docs)]
 
+pub mod imu;
 pub mod pacing;
 pub mod stage;

@@ -1,0 +1,259 @@
+//! The simulated gimbal MCU: speaks hawkeye's serial protocol (`docs/protocol.md`) exactly as a
+//! robot's MCU does. It reports the gimbal attitude with IMU noise on its own drifting clock,
+//! moves the gimbal by the AimCommands it receives, and scores each command by flying a
+//! projectile with it.
+
+use crate::gimbal::SimGimbal;
+use crate::robot::Robot;
+use crate::score::{score_shot, ShotScore};
+use hawkeye_shared::frames::quat_to_wire;
+use hawkeye_shared::messages::{track_state, AimMode};
+use hawkeye_shared::protocol::{Frame, FrameParser, GimbalStatePacket};
+use hawkeye_shared::rng::SplitMix64;
+use hawkeye_shared::Config;
+use nalgebra::{UnitQuaternion, Vector3};
+use std::io::{ErrorKind, Read, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::sync::{Arc, Mutex};
+
+/// Counters of the simulated MCU.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct McuStats {
+    /// GimbalState frames written.
+    pub frames_tx: u64,
+    /// GimbalState frames dropped because the host side did not read (buffer full).
+    pub frames_dropped: u64,
+    /// AimCommand frames received.
+    pub commands_rx: u64,
+    /// Frames the MCU's parser rejected.
+    pub parse_errors: u64,
+}
+
+/// The outcome of one received aim command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandOutcome {
+    /// The projectile's score.
+    pub score: ShotScore,
+    /// Whether the command carried a target.
+    pub had_target: bool,
+}
+
+/// The simulated MCU's state.
+pub struct SimMcu {
+    gimbal: Arc<Mutex<SimGimbal>>,
+    robot: Robot,
+    parser: FrameParser,
+    tx_seq: u8,
+    boot_offset_us: u64,
+    drift: f64,
+    noise_rad: f64,
+    rng: SplitMix64,
+    bullet_speed: f64,
+    fire_delay_s: f64,
+    gravity: f64,
+    enemy_color: u8,
+    /// Counters.
+    pub stats: McuStats,
+}
+
+impl SimMcu {
+    /// An MCU driving `gimbal` in the configured arena; `seed` makes the noise repeatable.
+    pub fn new(cfg: &Config, gimbal: Arc<Mutex<SimGimbal>>, seed: u64) -> Self {
+        let mut rng = SplitMix64(seed);
+        SimMcu {
+            gimbal,
+            robot: Robot::new(&cfg.sim),
+            parser: FrameParser::new(),
+            tx_seq: 0,
+            // The MCU booted some time before the arena started.
+            boot_offset_us: 1_000_000 + rng.below(100_000_000),
+            drift: cfg.sim.mcu_clock_drift_ppm * 1e-6,
+            noise_rad: cfg.sim.imu_noise_deg.to_radians(),
+            rng,
+            bullet_speed: cfg.sim.bullet_speed_m_s,
+            fire_delay_s: cfg.sim.fire_delay_ms * 1e-3,
+            gravity: cfg.predictor.gravity_m_s2,
+            enemy_color: cfg.sim.enemy_color as u8,
+            stats: McuStats::default(),
+        }
+    }
+
+    fn gimbal(&self) -> std::sync::MutexGuard<'_, SimGimbal> {
+        self.gimbal.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// MCU clock (µs, wrapping like the wire field) at arena time `t` seconds.
+    pub fn mcu_time_us(&self, t: f64) -> u32 {
+        (self.boot_offset_us as f64 + t * (1.0 + self.drift) * 1e6) as u64 as u32
+    }
+
+    /// Appends the GimbalState frame for arena time `t` (the gimbal advanced to `t`).
+    pub fn state_frame(&mut self, t: f64, out: &mut Vec<u8>) {
+        let (attitude, yaw_rate, pitch_rate) = {
+            let mut g = self.gimbal();
+            g.advance_to(t);
+            (g.attitude(), g.yaw_rate, g.pitch_rate)
+        };
+        let noise = Vector3::new(self.rng.gaussian(), self.rng.gaussian(), self.rng.gaussian())
+            * self.noise_rad;
+        let measured = attitude * UnitQuaternion::from_scaled_axis(noise);
+        let [q_w, q_x, q_y, q_z] = quat_to_wire(&measured);
+        let packet = GimbalStatePacket {
+            mcu_time_us: self.mcu_time_us(t),
+            q_w,
+            q_x,
+            q_y,
+            q_z,
+            yaw_rate: yaw_rate as f32,
+            pitch_rate: pitch_rate as f32,
+            bullet_speed: self.bullet_speed as f32,
+            mode: AimMode::Armor as u8,
+            enemy_color: self.enemy_color,
+            flags: 0,
+            reserved: 0,
+        };
+        packet.encode_into(self.tx_seq, out);
+        self.tx_seq = self.tx_seq.wrapping_add(1);
+    }
+
+    /// Takes bytes from the host at arena time `t`: every complete AimCommand moves the gimbal
+    /// and is scored.
+    pub fn receive(&mut self, bytes: &[u8], t: f64) -> Vec<CommandOutcome> {
+        let before = self.parser.stats().crc8_errors + self.parser.stats().crc16_errors;
+        self.parser.push(bytes);
+        let mut outcomes = Vec::new();
+        while let Some(frame) = self.parser.next_frame() {
+            let Frame::AimCommand { packet: c, .. } = frame else { continue };
+            self.stats.commands_rx += 1;
+            let vals = [c.yaw, c.pitch, c.yaw_velocity, c.pitch_velocity];
+            if !vals.iter().all(|v| v.is_finite()) {
+                continue;
+            }
+            let (yaw, pitch) = {
+                let mut g = self.gimbal();
+                g.advance_to(t);
+                g.command(c.yaw as f64, c.pitch as f64, c.yaw_velocity as f64, c.pitch_velocity as f64);
+                hawkeye_shared::frames::yaw_pitch_of(&g.attitude())
+            };
+            let had_target = c.track_state != track_state::LOST;
+            let (sy, sp) = if had_target { (c.yaw as f64, c.pitch as f64) } else { (yaw, pitch) };
+            let score = score_shot(&self.robot, t + self.fire_delay_s, sy, sp, self.bullet_speed, self.gravity);
+            outcomes.push(CommandOutcome { score, had_target });
+        }
+        let after = self.parser.stats().crc8_errors + self.parser.stats().crc16_errors;
+        self.stats.parse_errors += after - before;
+        outcomes
+    }
+}
+
+/// Runs the MCU on a serial port (in hawkeye: the master side of a pseudo-terminal) until `stop`
+/// is set: a GimbalState every `1 / imu_rate_hz` on absolute deadlines, AimCommands read in
+/// between. Arena time is CLOCK_MONOTONIC since `start_ns`. Outcomes of commands go to `outcomes`.
+pub fn run_on_port<P: Read + Write>(
+    mut port: P,
+    mut mcu: SimMcu,
+    start_ns: u64,
+    imu_rate_hz: f64,
+    stop: Arc<AtomicBool>,
+    outcomes: Option<Sender<CommandOutcome>>,
+) -> McuStats {
+    use hawkeye_shared::clock::{monotonic_ns, sleep_until_ns};
+    let period = (1e9 / imu_rate_hz.max(1.0)) as u64;
+    let mut next = start_ns.max(monotonic_ns());
+    let mut buf = [0u8; 1024];
+    let mut out = Vec::with_capacity(64);
+    while !stop.load(Ordering::Relaxed) {
+        sleep_until_ns(next);
+        next += period;
+        let now = monotonic_ns();
+        if now > next + 10 * period {
+            next = now;
+        }
+        let t = now.saturating_sub(start_ns) as f64 * 1e-9;
+        loop {
+            match port.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    for o in mcu.receive(&buf[..n], t) {
+                        if let Some(tx) = &outcomes {
+                            let _ = tx.send(o);
+                        }
+                    }
+                }
+                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => break,
+                // The host closed its side (EIO on a pty master): keep ticking, it may reopen.
+                Err(_) => break,
+            }
+        }
+        out.clear();
+        mcu.state_frame(t, &mut out);
+        match port.write(&out) {
+            Ok(n) if n == out.len() => mcu.stats.frames_tx += 1,
+            _ => mcu.stats.frames_dropped += 1,
+        }
+    }
+    mcu.stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hawkeye_shared::protocol::AimCommandPacket;
+
+    fn mcu() -> (SimMcu, Arc<Mutex<SimGimbal>>) {
+        let cfg = Config::default();
+        let g = Arc::new(Mutex::new(SimGimbal::new(0.0, 0.0, 0.02, 12.0)));
+        (SimMcu::new(&cfg, g.clone(), 1), g)
+    }
+
+    #[test]
+    fn state_frames_parse_back_with_a_unit_quaternion_and_advancing_clock() {
+        let (mut m, _) = mcu();
+        let mut bytes = Vec::new();
+        m.state_frame(0.0, &mut bytes);
+        m.state_frame(0.001, &mut bytes);
+        let mut p = FrameParser::new();
+        p.push(&bytes);
+        let frames: Vec<_> = p.frames().collect();
+        assert_eq!(frames.len(), 2);
+        let times: Vec<u32> = frames
+            .iter()
+            .map(|f| match f {
+                Frame::GimbalState { packet, .. } => {
+                    let n = (packet.q_w.powi(2) + packet.q_x.powi(2) + packet.q_y.powi(2) + packet.q_z.powi(2)).sqrt();
+                    assert!((n - 1.0).abs() < 1e-5);
+                    packet.mcu_time_us
+                }
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        let dt = times[1].wrapping_sub(times[0]);
+        assert!((1000..=1001).contains(&dt), "{dt}");
+    }
+
+    #[test]
+    fn aim_commands_move_the_gimbal_and_are_scored() {
+        let (mut m, g) = mcu();
+        let cmd = AimCommandPacket {
+            latency_us: 3000,
+            yaw: 0.1,
+            pitch: 0.05,
+            yaw_velocity: 0.0,
+            pitch_velocity: 0.0,
+            fire: 1,
+            target: 3,
+            track_state: track_state::TRACKING,
+            reserved: 0,
+            distance: 3.0,
+        };
+        let mut bytes = cmd.encode(0);
+        bytes.extend_from_slice(&[0x55, 0xA5, 0x01]); // trailing garbage
+        let out = m.receive(&bytes, 0.0);
+        assert_eq!(out.len(), 1);
+        assert!(out[0].had_target && !out[0].score.on_plate);
+        let mut g = g.lock().unwrap();
+        g.advance_to(0.5);
+        assert!((g.yaw - 0.1).abs() < 1e-3 && (g.pitch - 0.05).abs() < 1e-3);
+    }
+}
