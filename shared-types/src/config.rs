@@ -529,11 +529,17 @@ impl Config {
             );
         }
         if !(s.imu_rate_hz >= 50.0 && s.imu_rate_hz <= 5000.0) {
-            return bad("sim.imu_rate_hz", format!("{} must be in [50, 5000]", s.imu_rate_hz));
+            return bad(
+                "sim.imu_rate_hz",
+                format!("{} must be in [50, 5000]", s.imu_rate_hz),
+            );
         }
         let sr = &self.serial;
         if sr.device.is_empty() {
-            return bad("serial.device", "must be \"sim\" or a device path such as /dev/ttyACM0".into());
+            return bad(
+                "serial.device",
+                "must be \"sim\" or a device path such as /dev/ttyACM0".into(),
+            );
         }
         if !sr.camera_to_imu_delay_ms.is_finite() || sr.camera_to_imu_delay_ms.abs() > 100.0 {
             return bad(

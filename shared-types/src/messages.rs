@@ -150,8 +150,17 @@ pub struct FrameHeader {
     pub mode: u8,
     /// Enemy [`ArmorColor`] as u8.
     pub enemy_color: u8,
+    /// See [`frame_flags`].
+    pub flags: u8,
     /// Reserved, zero.
-    pub reserved: [u8; 2],
+    pub reserved: u8,
+}
+
+/// Bits of [`FrameHeader::flags`] and [`ArmorList::frame_flags`].
+pub mod frame_flags {
+    /// `attitude` is the IMU attitude interpolated to the capture instant. When clear (no IMU
+    /// data: MCU unplugged, clock not yet locked) the attitude must not be used.
+    pub const ATTITUDE_VALID: u8 = 1;
 }
 
 /// Gimbal state as the MCU reports it (`mcu/state`).
@@ -228,8 +237,10 @@ pub struct ArmorList {
     pub enemy_color: u8,
     /// Aim mode of the frame.
     pub mode: u8,
+    /// The frame's [`frame_flags`].
+    pub frame_flags: u8,
     /// Reserved, zero.
-    pub reserved: [u8; 2],
+    pub reserved: u8,
     /// Number of valid entries in `armors`.
     pub count: u32,
     /// Detected plates; only the first `count` are valid.
@@ -332,7 +343,7 @@ impl StageId {
 }
 
 /// Number of generic counters in a [`Heartbeat`].
-pub const HEARTBEAT_COUNTERS: usize = 8;
+pub const HEARTBEAT_COUNTERS: usize = 16;
 
 /// Liveness message every stage publishes on `hawkeye/health` at least every heartbeat period.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -363,6 +374,22 @@ pub mod counter {
     pub const ERRORS: usize = 3;
     /// Sensor: capture deadlines missed (frames not produced).
     pub const MISSED_DEADLINES: usize = 4;
+    /// Sensor: frames published without a valid attitude (no IMU data for the capture instant).
+    pub const NO_ATTITUDE: usize = 5;
+    /// Sensor: 1 while the MCU serial device is open.
+    pub const SERIAL_CONNECTED: usize = 8;
+    /// Sensor: frames received from the MCU.
+    pub const SERIAL_FRAMES_RX: usize = 9;
+    /// Sensor: frames sent to the MCU.
+    pub const SERIAL_FRAMES_TX: usize = 10;
+    /// Sensor: header or body CRC failures.
+    pub const SERIAL_CRC_ERRORS: usize = 11;
+    /// Sensor: bytes discarded while resynchronising.
+    pub const SERIAL_BYTES_DISCARDED: usize = 12;
+    /// Sensor: GimbalState packets dropped for bad values (NaN, non-unit quaternion, bullet speed).
+    pub const SERIAL_REJECTED_VALUES: usize = 13;
+    /// Sensor: times the device was (re)opened after being lost.
+    pub const SERIAL_RECONNECTS: usize = 14;
 }
 
 /// Simulated-arena score of one aim command (`sim/score`), published by the sim sensor: where a

@@ -95,8 +95,11 @@ impl SimMcu {
             g.advance_to(t);
             (g.attitude(), g.yaw_rate, g.pitch_rate)
         };
-        let noise = Vector3::new(self.rng.gaussian(), self.rng.gaussian(), self.rng.gaussian())
-            * self.noise_rad;
+        let noise = Vector3::new(
+            self.rng.gaussian(),
+            self.rng.gaussian(),
+            self.rng.gaussian(),
+        ) * self.noise_rad;
         let measured = attitude * UnitQuaternion::from_scaled_axis(noise);
         let [q_w, q_x, q_y, q_z] = quat_to_wire(&measured);
         let packet = GimbalStatePacket {
@@ -124,7 +127,9 @@ impl SimMcu {
         self.parser.push(bytes);
         let mut outcomes = Vec::new();
         while let Some(frame) = self.parser.next_frame() {
-            let Frame::AimCommand { packet: c, .. } = frame else { continue };
+            let Frame::AimCommand { packet: c, .. } = frame else {
+                continue;
+            };
             self.stats.commands_rx += 1;
             let vals = [c.yaw, c.pitch, c.yaw_velocity, c.pitch_velocity];
             if !vals.iter().all(|v| v.is_finite()) {
@@ -133,12 +138,28 @@ impl SimMcu {
             let (yaw, pitch) = {
                 let mut g = self.gimbal();
                 g.advance_to(t);
-                g.command(c.yaw as f64, c.pitch as f64, c.yaw_velocity as f64, c.pitch_velocity as f64);
+                g.command(
+                    c.yaw as f64,
+                    c.pitch as f64,
+                    c.yaw_velocity as f64,
+                    c.pitch_velocity as f64,
+                );
                 hawkeye_shared::frames::yaw_pitch_of(&g.attitude())
             };
             let had_target = c.track_state != track_state::LOST;
-            let (sy, sp) = if had_target { (c.yaw as f64, c.pitch as f64) } else { (yaw, pitch) };
-            let score = score_shot(&self.robot, t + self.fire_delay_s, sy, sp, self.bullet_speed, self.gravity);
+            let (sy, sp) = if had_target {
+                (c.yaw as f64, c.pitch as f64)
+            } else {
+                (yaw, pitch)
+            };
+            let score = score_shot(
+                &self.robot,
+                t + self.fire_delay_s,
+                sy,
+                sp,
+                self.bullet_speed,
+                self.gravity,
+            );
             outcomes.push(CommandOutcome { score, had_target });
         }
         let after = self.parser.stats().crc8_errors + self.parser.stats().crc16_errors;
@@ -165,12 +186,14 @@ pub fn run_on_port<P: Read + Write>(
     let mut out = Vec::with_capacity(64);
     while !stop.load(Ordering::Relaxed) {
         sleep_until_ns(next);
+        // An MCU samples its IMU on a hardware timer: the packet describes the scheduled
+        // instant, however late this thread woke to send it.
+        let t = next.saturating_sub(start_ns) as f64 * 1e-9;
         next += period;
         let now = monotonic_ns();
         if now > next + 10 * period {
             next = now;
         }
-        let t = now.saturating_sub(start_ns) as f64 * 1e-9;
         loop {
             match port.read(&mut buf) {
                 Ok(0) => break,
@@ -181,7 +204,14 @@ pub fn run_on_port<P: Read + Write>(
                         }
                     }
                 }
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => break,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                    ) =>
+                {
+                    break
+                }
                 // The host closed its side (EIO on a pty master): keep ticking, it may reopen.
                 Err(_) => break,
             }
@@ -194,6 +224,23 @@ pub fn run_on_port<P: Read + Write>(
         }
     }
     mcu.stats
+}
+
+/// A pseudo-terminal pair for the simulated MCU: the master for the MCU, and the slave's path
+/// for the link to open like any serial device.
+pub fn sim_pty() -> serialport::Result<(serialport::TTYPort, String)> {
+    use serialport::{SerialPort, TTYPort};
+    use std::time::Duration;
+    let (mut master, slave) = TTYPort::pair()?;
+    master.set_timeout(Duration::ZERO)?;
+    let name = slave.name().ok_or_else(|| {
+        serialport::Error::new(
+            serialport::ErrorKind::Unknown,
+            "pseudo-terminal without a name",
+        )
+    })?;
+    drop(slave);
+    Ok((master, name))
 }
 
 #[cfg(test)]
@@ -221,7 +268,11 @@ mod tests {
             .iter()
             .map(|f| match f {
                 Frame::GimbalState { packet, .. } => {
-                    let n = (packet.q_w.powi(2) + packet.q_x.powi(2) + packet.q_y.powi(2) + packet.q_z.powi(2)).sqrt();
+                    let n = (packet.q_w.powi(2)
+                        + packet.q_x.powi(2)
+                        + packet.q_y.powi(2)
+                        + packet.q_z.powi(2))
+                    .sqrt();
                     assert!((n - 1.0).abs() < 1e-5);
                     packet.mcu_time_us
                 }

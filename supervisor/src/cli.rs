@@ -37,6 +37,9 @@ pub enum Command {
     Stop(StopArgs),
     /// Setup: print the configuration in effect as TOML.
     Config(ConfigArgs),
+    /// Tools: run the simulated MCU alone behind a pseudo-terminal (for testing other programs
+    /// against hawkeye's serial protocol).
+    SimMcu(SimMcuArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -99,6 +102,17 @@ pub struct StopArgs {
 #[derive(Debug, Clone, Args)]
 pub struct ConfigArgs {
     /// Instance selection.
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+}
+
+/// `hawkeye sim-mcu`.
+#[derive(Debug, Clone, Args)]
+pub struct SimMcuArgs {
+    /// Path of the symlink to create, pointing at the pseudo-terminal's slave side.
+    #[arg(long, value_name = "PATH")]
+    pub link: PathBuf,
+    /// Instance selection (the config's `sim` and `serial` tables are used).
     #[command(flatten)]
     pub instance: InstanceArgs,
 }

@@ -8,6 +8,7 @@ mod control;
 mod monitor;
 mod paths;
 mod run;
+mod sim_mcu;
 mod supervise;
 
 use clap::Parser;
@@ -27,6 +28,7 @@ fn main() -> ExitCode {
             print!("{}", c.to_toml());
             ExitCode::SUCCESS
         }),
+        Command::SimMcu(a) => sim_mcu::execute(a),
         Command::Bench(cli::BenchCommand::Transport(a)) => bench::execute_transport(a),
         Command::Bench(cli::BenchCommand::Pipeline(a)) => bench::execute_pipeline(a),
         Command::Bench(cli::BenchCommand::Serial(a)) => bench::execute_serial(a),

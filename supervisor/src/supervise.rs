@@ -4,7 +4,7 @@
 
 use anyhow::{Context, Result};
 use hawkeye_shared::config::{RestartPolicy, SupervisorConfig};
-use hawkeye_shared::messages::{Heartbeat, StageId, HEARTBEAT_COUNTERS};
+use hawkeye_shared::messages::{counter, Heartbeat, StageId, HEARTBEAT_COUNTERS};
 use hawkeye_shared::services::{self, Ipc};
 use hawkeye_shared::stage::SUPERVISED_ENV;
 use hawkeye_shared::Config;
@@ -96,6 +96,7 @@ pub struct Supervisor {
     pub stages: Vec<StageProc>,
     failures: VecDeque<Instant>,
     health: Subscriber<Ipc, Heartbeat, ()>,
+    serial_device: String,
 }
 
 /// Directory holding the stage binaries: the one `hawkeye` itself lives in.
@@ -148,6 +149,7 @@ impl Supervisor {
             stages,
             failures: VecDeque::new(),
             health,
+            serial_device: cfg.serial.device.clone(),
         })
     }
 
@@ -398,7 +400,7 @@ impl Supervisor {
         self.stages
             .iter()
             .map(|s| {
-                serde_json::json!({
+                let mut row = serde_json::json!({
                     "name": s.id.name(),
                     "pid": s.pid(),
                     "state": s.state.name(),
@@ -411,9 +413,24 @@ impl Supervisor {
                     "counters": {
                         "inputs": s.counters[0], "outputs": s.counters[1],
                         "rejected": s.counters[2], "errors": s.counters[3],
-                        "missed_deadlines": s.counters[4],
+                        "missed_deadlines": s.counters[counter::MISSED_DEADLINES],
+                        "no_attitude": s.counters[counter::NO_ATTITUDE],
                     },
-                })
+                });
+                if s.id == StageId::Sensor {
+                    let c = &s.counters;
+                    row["serial"] = serde_json::json!({
+                        "device": self.serial_device,
+                        "connected": c[counter::SERIAL_CONNECTED] == 1 && s.child.is_some(),
+                        "frames_rx": c[counter::SERIAL_FRAMES_RX],
+                        "frames_tx": c[counter::SERIAL_FRAMES_TX],
+                        "crc_errors": c[counter::SERIAL_CRC_ERRORS],
+                        "bytes_discarded": c[counter::SERIAL_BYTES_DISCARDED],
+                        "rejected_values": c[counter::SERIAL_REJECTED_VALUES],
+                        "reconnects": c[counter::SERIAL_RECONNECTS],
+                    });
+                }
+                row
             })
             .collect()
     }

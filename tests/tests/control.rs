@@ -167,7 +167,9 @@ fn sigterm_stops_the_pipeline_cleanly_with_exit_zero() {
     let cfg = h.config("");
     let run = h.spawn_run(&cfg, &["--json"]);
     let s = h
-        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .wait_status(&cfg, Duration::from_secs(20), |s| {
+            all_running(s) && s["frames_published"].as_u64() > Some(10)
+        })
         .expect("up");
     let stage_pids: Vec<i32> = ["sensor", "detector", "predictor"]
         .iter()

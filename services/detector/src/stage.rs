@@ -102,6 +102,7 @@ pub fn list_for_frame(header: &FrameHeader, detector_start_ns: u64) -> ArmorList
         bullet_speed: header.bullet_speed,
         enemy_color: ArmorColor::from_u8(header.enemy_color) as u8,
         mode: header.mode,
+        frame_flags: header.flags,
         ..ArmorList::default()
     }
 }

@@ -6,7 +6,7 @@ use crate::chain::Chain;
 use crate::tracker::{Measurement, Track, Tracker, TrackerParams};
 use hawkeye_shared::config::PredictorConfig;
 use hawkeye_shared::frames::{plate_width_m, quat_from_wire, yaw_pitch_of};
-use hawkeye_shared::messages::{track_state, AimCommand, ArmorList};
+use hawkeye_shared::messages::{frame_flags, track_state, AimCommand, ArmorList};
 use hawkeye_shared::Config;
 use nalgebra::Point3;
 
@@ -15,6 +15,8 @@ use nalgebra::Point3;
 pub enum Rejection {
     /// The attitude quaternion is NaN or not unit.
     BadAttitude,
+    /// The sensor had no IMU attitude for the frame's capture instant.
+    NoAttitude,
     /// An armor position is not finite (that armor is skipped).
     BadArmor,
 }
@@ -70,6 +72,9 @@ impl Predictor {
             track_state: track_state::LOST,
             ..Default::default()
         };
+        if list.frame_flags & frame_flags::ATTITUDE_VALID == 0 {
+            return (cmd, Some(Rejection::NoAttitude));
+        }
         let Some(attitude) = quat_from_wire(list.attitude) else {
             return (cmd, Some(Rejection::BadAttitude));
         };
@@ -217,6 +222,7 @@ mod tests {
             },
             attitude: quat_to_wire(&att),
             bullet_speed: 25.0,
+            frame_flags: frame_flags::ATTITUDE_VALID,
             ..Default::default()
         };
         l.push(Armor {
@@ -284,6 +290,18 @@ mod tests {
         assert_eq!(why, Some(Rejection::BadAttitude));
         assert_eq!(cmd.track_state, track_state::LOST);
         assert!(cmd.yaw.is_finite() && cmd.pitch.is_finite());
+    }
+
+    #[test]
+    fn a_frame_without_imu_attitude_is_not_used() {
+        let cfg = Config::default();
+        let mut pr = Predictor::new(&cfg);
+        let mut l = list_with_plate(&cfg, Point3::new(3.0, 0.0, 0.0), 0, 1_000);
+        l.frame_flags = 0;
+        let (cmd, why) = pr.update(&l, 2_000);
+        assert_eq!(why, Some(Rejection::NoAttitude));
+        assert_eq!(cmd.track_state, track_state::LOST);
+        assert!(pr.tracks().is_empty());
     }
 
     #[test]

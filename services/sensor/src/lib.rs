@@ -8,5 +8,6 @@
 #![warn(missing_docs)]
 
 pub mod imu;
+pub mod link;
 pub mod pacing;
 pub mod stage;

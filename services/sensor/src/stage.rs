@@ -1,38 +1,74 @@
-//! The sensor stage loop with the simulated arena as camera and MCU.
+//! The sensor stage loop. With `camera.source = "sim"` the simulated arena is the camera; with
+//! `serial.device = "sim"` its MCU runs on a thread behind a pseudo-terminal and is spoken to
+//! through the same [`McuLink`] a robot uses.
 
+use crate::imu::{AttitudeEstimator, AttitudeEstimatorConfig};
+use crate::link::McuLink;
 use crate::pacing::{FrameClock, Tick};
 use anyhow::{Context, Result};
 use hawkeye_shared::clock::{monotonic_ns, sleep_until_ns};
-use hawkeye_shared::frames::{quat_to_wire, yaw_pitch_of};
+use hawkeye_shared::frames::quat_to_wire;
 use hawkeye_shared::messages::{
-    counter, track_state, AimCommand, AimMode, AimScore, FrameHeader, GimbalState, PixelFormat,
-    StageStamps,
+    counter, frame_flags, AimCommand, AimScore, FrameHeader, GimbalState, PixelFormat, StageStamps,
 };
+use hawkeye_shared::protocol::{AimCommandPacket, GimbalStatePacket};
 use hawkeye_shared::services::{self, names};
 use hawkeye_shared::stage::StageRuntime;
+use hawkeye_sim::mcu::{run_on_port, sim_pty, CommandOutcome, SimMcu};
 use hawkeye_sim::Arena;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::sync::Arc;
 
-/// Cycle of the simulated MCU link (gimbal state out, aim commands in), ns.
-const MCU_CYCLE_NS: u64 = 1_000_000;
+/// Cycle of the MCU link (poll for GimbalState, write AimCommands), ns.
+const LINK_CYCLE_NS: u64 = 1_000_000;
+/// Head start of the simulated MCU before the first frame, so the clock mapping has locked.
+const MCU_HEAD_START_NS: u64 = 60_000_000;
 
-fn gimbal_state(
-    arena: &Arena,
-    host_time_ns: u64,
-    t: f64,
-    bullet_speed: f64,
-    cfg: &hawkeye_shared::Config,
-) -> GimbalState {
+/// The simulated MCU thread, stopped on drop.
+struct SimMcuThread {
+    stop: Arc<AtomicBool>,
+    handle: Option<std::thread::JoinHandle<()>>,
+    outcomes: mpsc::Receiver<CommandOutcome>,
+}
+
+impl Drop for SimMcuThread {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn to_gimbal_state(p: &GimbalStatePacket, host_time_ns: u64) -> GimbalState {
     GimbalState {
         host_time_ns,
-        mcu_time_us: (t * 1e6) as u32,
-        attitude: quat_to_wire(&arena.gimbal.attitude()),
-        yaw_rate: arena.gimbal.yaw_rate as f32,
-        pitch_rate: arena.gimbal.pitch_rate as f32,
-        bullet_speed: bullet_speed as f32,
-        mode: AimMode::Armor as u8,
-        enemy_color: cfg.sim.enemy_color as u8,
-        flags: 0,
+        mcu_time_us: p.mcu_time_us,
+        attitude: [p.q_w, p.q_x, p.q_y, p.q_z],
+        yaw_rate: p.yaw_rate,
+        pitch_rate: p.pitch_rate,
+        bullet_speed: p.bullet_speed,
+        mode: p.mode,
+        enemy_color: p.enemy_color,
+        flags: p.flags,
         reserved: 0,
+    }
+}
+
+fn to_packet(cmd: &AimCommand, now_ns: u64) -> AimCommandPacket {
+    AimCommandPacket {
+        latency_us: (now_ns.saturating_sub(cmd.stamps.captured_ns) / 1_000).min(u32::MAX as u64)
+            as u32,
+        yaw: cmd.yaw,
+        pitch: cmd.pitch,
+        yaw_velocity: cmd.yaw_velocity,
+        pitch_velocity: cmd.pitch_velocity,
+        fire: cmd.fire,
+        target: cmd.target,
+        track_state: cmd.track_state,
+        reserved: 0,
+        distance: cmd.distance,
     }
 }
 
@@ -73,14 +109,53 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         .context("creating the predictor/aim listener")?;
 
     let mut arena = Arena::new(&cfg);
-    let start_ns = monotonic_ns() + 5_000_000;
+    let mcu_start_ns = monotonic_ns();
+    let start_ns = mcu_start_ns + MCU_HEAD_START_NS;
+    // Arena time is measured from the MCU's start, so both threads share one time base.
+    let to_s = |ns: u64| ns.saturating_sub(mcu_start_ns) as f64 * 1e-9;
+
+    let (device, sim_mcu) = if cfg.serial.device == "sim" {
+        let (master, slave_path) =
+            sim_pty().context("creating the simulated MCU's pseudo-terminal")?;
+        let mcu = SimMcu::new(
+            &cfg,
+            arena.gimbal.clone(),
+            0x5EED ^ u64::from(std::process::id()),
+        );
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = mpsc::channel();
+        let rate = cfg.sim.imu_rate_hz;
+        let thread_stop = stop.clone();
+        let handle = std::thread::Builder::new()
+            .name("sim-mcu".into())
+            .spawn(move || {
+                run_on_port(master, mcu, mcu_start_ns, rate, thread_stop, Some(tx));
+            })
+            .context("starting the simulated MCU thread")?;
+        tracing::info!("simulated MCU on {slave_path}");
+        (
+            slave_path,
+            Some(SimMcuThread {
+                stop,
+                handle: Some(handle),
+                outcomes: rx,
+            }),
+        )
+    } else {
+        (cfg.serial.device.clone(), None)
+    };
+    let mut link = McuLink::new(&device, &cfg.serial);
+    let mut estimator = AttitudeEstimator::new(AttitudeEstimatorConfig::default());
+    let imu_delay_ns = (cfg.serial.camera_to_imu_delay_ms * 1e6) as i64;
+    let mut last_attitude = [1.0f32, 0.0, 0.0, 0.0];
+    let mut bullet_speed = cfg.predictor.bullet_speed_m_s as f32;
+    let mut enemy_color = cfg.sim.enemy_color as u8;
+    let mut mode = hawkeye_shared::messages::AimMode::Armor as u8;
+    let mut warned_no_attitude = false;
+
     let mut clock = FrameClock::new(start_ns, cam.fps);
-    let mut next_state_ns = start_ns;
-    let to_s = |ns: u64| ns.saturating_sub(start_ns) as f64 * 1e-9;
-    let fire_delay_s = cfg.sim.fire_delay_ms * 1e-3;
-    let bullet_speed = cfg.sim.bullet_speed_m_s;
     tracing::info!(
-        "sensor: simulated arena, {}x{} at {} fps, scenario {:?}",
+        "sensor: simulated arena, {}x{} at {} fps, scenario {:?}, MCU on {device}",
         cam.width,
         cam.height,
         cam.fps,
@@ -88,87 +163,91 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
     );
 
     while !rt.stop_requested() {
-        rt.beat_if_due();
         let (seq, deadline_ns, skipped) = match clock.poll(monotonic_ns()) {
+            Tick::Frame {
+                seq,
+                deadline_ns,
+                skipped,
+            } => (seq, deadline_ns, skipped),
             Tick::WaitUntil(due) => {
-                // The simulated MCU link runs a 1 kHz cycle: sleep on absolute deadlines (never
-                // on a socket timeout, whose jiffy granularity would make frames late by
-                // milliseconds), then take the aim commands that arrived and report the gimbal.
+                // The link cycle: sleep on absolute deadlines (a socket timeout's jiffy
+                // granularity would make frames late by milliseconds), then serve the MCU.
+                sleep_until_ns(due.min(monotonic_ns() + LINK_CYCLE_NS));
                 let now = monotonic_ns();
-                let wake = due.min(now + MCU_CYCLE_NS);
-                sleep_until_ns(wake);
+                link.poll(now, |p| {
+                    match estimator.on_packet(
+                        p.mcu_time_us,
+                        [p.q_w, p.q_x, p.q_y, p.q_z],
+                        p.yaw_rate,
+                        p.pitch_rate,
+                        now,
+                    ) {
+                        Ok(_) => {
+                            if p.bullet_speed > 0.0 {
+                                bullet_speed = p.bullet_speed;
+                            }
+                            enemy_color = p.enemy_color;
+                            mode = p.mode;
+                            let _ = state.send_copy(to_gimbal_state(p, now));
+                        }
+                        Err(e) => tracing::debug!("IMU sample refused: {e}"),
+                    }
+                });
                 let _ = aim_event.try_wait(|_| {});
-                let now = monotonic_ns();
-                if now >= next_state_ns {
-                    // Keep the 1 kHz grid; after a stall, resume from now instead of bursting.
-                    next_state_ns = (next_state_ns + MCU_CYCLE_NS).max(now);
-                    let now_t = to_s(monotonic_ns());
-                    arena.advance_to(now_t);
-                    let _ = state.send_copy(gimbal_state(
-                        &arena,
-                        monotonic_ns(),
-                        now_t,
-                        bullet_speed,
-                        &cfg,
-                    ));
-                }
                 while let Ok(Some(sample)) = aims.receive() {
                     let cmd: AimCommand = *sample.payload();
                     drop(sample);
-                    let now_t = to_s(monotonic_ns());
                     if ![cmd.yaw, cmd.pitch, cmd.yaw_velocity, cmd.pitch_velocity]
                         .iter()
                         .all(|v| v.is_finite())
                     {
                         rt.count(counter::REJECTED, 1);
                         tracing::warn!(
-                            "aim command for frame {} has non-finite values; ignored",
+                            "aim command for frame {} has non-finite values; not sent",
                             cmd.frame_seq
                         );
                         continue;
                     }
-                    arena.advance_to(now_t);
-                    arena.gimbal.command(
-                        cmd.yaw as f64,
-                        cmd.pitch as f64,
-                        cmd.yaw_velocity as f64,
-                        cmd.pitch_velocity as f64,
-                    );
-                    let had_target = cmd.track_state != track_state::LOST;
-                    let s = if had_target {
-                        arena.score(
-                            now_t + fire_delay_s,
-                            cmd.yaw as f64,
-                            cmd.pitch as f64,
-                            bullet_speed,
-                        )
-                    } else {
-                        let (yaw, pitch) = yaw_pitch_of(&arena.gimbal.attitude());
-                        arena.score(now_t + fire_delay_s, yaw, pitch, bullet_speed)
-                    };
-                    let _ = scores.send_copy(AimScore {
-                        frame_seq: cmd.frame_seq,
-                        miss_m: s.miss_m.min(1e3) as f32,
-                        on_plate: s.on_plate as u8,
-                        had_target: had_target as u8,
-                        reserved: [0; 2],
-                    });
+                    link.send(&to_packet(&cmd, monotonic_ns()), monotonic_ns());
                 }
+                if let Some(m) = &sim_mcu {
+                    while let Ok(o) = m.outcomes.try_recv() {
+                        let _ = scores.send_copy(AimScore {
+                            frame_seq: 0,
+                            miss_m: o.score.miss_m.min(1e3) as f32,
+                            on_plate: o.score.on_plate as u8,
+                            had_target: o.had_target as u8,
+                            reserved: [0; 2],
+                        });
+                    }
+                }
+                report_link(rt, &link);
+                rt.beat_if_due();
                 continue;
             }
-            Tick::Frame {
-                seq,
-                deadline_ns,
-                skipped,
-            } => (seq, deadline_ns, skipped),
         };
         if skipped > 0 {
             rt.count(counter::MISSED_DEADLINES, skipped);
             tracing::warn!("sensor missed {skipped} frame deadline(s) before frame {seq}");
         }
-        let t = to_s(deadline_ns);
-        arena.advance_to(t);
-        let attitude = quat_to_wire(&arena.gimbal.attitude());
+        let attitude = estimator.attitude_at_capture(deadline_ns, imu_delay_ns);
+        let mut flags = 0;
+        match attitude {
+            Some(q) => {
+                last_attitude = quat_to_wire(&q);
+                flags |= frame_flags::ATTITUDE_VALID;
+                warned_no_attitude = false;
+            }
+            None => {
+                rt.count(counter::NO_ATTITUDE, 1);
+                if !warned_no_attitude {
+                    tracing::warn!(
+                        "no IMU attitude for frame {seq}: publishing it marked attitude-invalid"
+                    );
+                    warned_no_attitude = true;
+                }
+            }
+        }
 
         let mut sample = match frames.loan_slice_uninit(frame_bytes) {
             Ok(s) => s,
@@ -188,7 +267,8 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         // has not seen), or by an earlier render into the same chunk, whose bytes iceoryx2 hands
         // back unchanged (the renderer tracks chunks by address and only repaints what changed).
         let mut sample = unsafe { sample.assume_init() };
-        arena.render(t, sample.payload_mut(), stride);
+        // The camera sees through the true gimbal; the header carries what the IMU reported.
+        arena.render(to_s(deadline_ns), sample.payload_mut(), stride);
         let header = FrameHeader {
             seq,
             stamps: StageStamps {
@@ -201,11 +281,12 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
             stride: stride as u32,
             pixel_format: PixelFormat::Bgr8 as u32,
             exposure_us: cam.exposure_us as f32,
-            attitude,
-            bullet_speed: bullet_speed as f32,
-            mode: AimMode::Armor as u8,
-            enemy_color: cfg.sim.enemy_color as u8,
-            reserved: [0; 2],
+            attitude: last_attitude,
+            bullet_speed,
+            mode,
+            enemy_color,
+            flags,
+            reserved: 0,
         };
         *sample.user_header_mut() = header;
         if let Err(e) = sample.send() {
@@ -217,6 +298,18 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         let _ = meta.send_copy(header);
         rt.count(counter::OUTPUTS, 1);
     }
+    drop(sim_mcu);
     tracing::info!("sensor stopping");
     Ok(())
+}
+
+fn report_link(rt: &mut StageRuntime, link: &McuLink) {
+    let s = link.stats();
+    rt.counters[counter::SERIAL_CONNECTED] = s.connected as u64;
+    rt.counters[counter::SERIAL_FRAMES_RX] = s.frames_rx;
+    rt.counters[counter::SERIAL_FRAMES_TX] = s.frames_tx;
+    rt.counters[counter::SERIAL_CRC_ERRORS] = s.crc_errors;
+    rt.counters[counter::SERIAL_BYTES_DISCARDED] = s.bytes_discarded;
+    rt.counters[counter::SERIAL_REJECTED_VALUES] = s.rejected_values;
+    rt.counters[counter::SERIAL_RECONNECTS] = s.reconnects;
 }

@@ -1,0 +1,349 @@
+//! The serial link to the gimbal MCU: opens the device, reads and parses GimbalState frames,
+//! checks their values, writes AimCommand frames, and survives the device disappearing (unplug,
+//! EIO, missing at start): it logs once, retries with exponential backoff, and reports
+//! `connected = false` meanwhile. The same code talks to a robot's MCU and to the simulated one
+//! behind a pseudo-terminal.
+
+use hawkeye_shared::config::SerialConfig;
+use hawkeye_shared::frames::quat_from_wire;
+use hawkeye_shared::protocol::{AimCommandPacket, Frame, FrameParser, GimbalStatePacket};
+use serialport::TTYPort;
+use std::io::{ErrorKind, Read, Write};
+use std::time::Duration;
+
+/// Why a GimbalState packet's values were refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ValueReject {
+    /// The quaternion is not finite or not of unit norm (±1 %).
+    #[error("attitude quaternion is NaN or not unit")]
+    Attitude,
+    /// A rate is not finite.
+    #[error("yaw or pitch rate is not finite")]
+    Rates,
+    /// The bullet speed is NaN, negative or beyond the configured maximum (0 = no shot yet is
+    /// accepted).
+    #[error("bullet speed out of range")]
+    BulletSpeed,
+}
+
+/// Checks the values of a GimbalState packet.
+pub fn check_values(p: &GimbalStatePacket, max_bullet_speed: f64) -> Result<(), ValueReject> {
+    if quat_from_wire([p.q_w, p.q_x, p.q_y, p.q_z]).is_none() {
+        return Err(ValueReject::Attitude);
+    }
+    if !(p.yaw_rate.is_finite() && p.pitch_rate.is_finite()) {
+        return Err(ValueReject::Rates);
+    }
+    let v = p.bullet_speed as f64;
+    if !(v == 0.0 || (v > 5.0 && v <= max_bullet_speed)) {
+        return Err(ValueReject::BulletSpeed);
+    }
+    Ok(())
+}
+
+/// Link counters, as `hawkeye status` shows them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// The device is open.
+    pub connected: bool,
+    /// GimbalState frames accepted.
+    pub frames_rx: u64,
+    /// AimCommand frames written.
+    pub frames_tx: u64,
+    /// Header or body CRC failures.
+    pub crc_errors: u64,
+    /// Bytes discarded while resynchronising.
+    pub bytes_discarded: u64,
+    /// Packets dropped for bad values.
+    pub rejected_values: u64,
+    /// Successful opens after the device was lost.
+    pub reconnects: u64,
+}
+
+/// The link.
+pub struct McuLink {
+    device: String,
+    cfg: SerialConfig,
+    port: Option<TTYPort>,
+    parser: FrameParser,
+    tx_seq: u8,
+    frames_tx: u64,
+    frames_rx: u64,
+    rejected: u64,
+    reconnects: u64,
+    ever_open: bool,
+    retry_at_ns: u64,
+    backoff_ms: u64,
+    down_logged: bool,
+    buf: Vec<u8>,
+    out: Vec<u8>,
+}
+
+impl McuLink {
+    /// A link to `device`; nothing is opened until the first [`McuLink::poll`].
+    pub fn new(device: &str, cfg: &SerialConfig) -> Self {
+        McuLink {
+            device: device.to_string(),
+            cfg: cfg.clone(),
+            port: None,
+            parser: FrameParser::new(),
+            tx_seq: 0,
+            frames_tx: 0,
+            frames_rx: 0,
+            rejected: 0,
+            reconnects: 0,
+            ever_open: false,
+            retry_at_ns: 0,
+            backoff_ms: cfg.reconnect_initial_ms.max(1),
+            down_logged: false,
+            buf: vec![0; 4096],
+            out: Vec::with_capacity(64),
+        }
+    }
+
+    /// The device path.
+    pub fn device(&self) -> &str {
+        &self.device
+    }
+
+    /// Current counters.
+    pub fn stats(&self) -> LinkStats {
+        let p = self.parser.stats();
+        LinkStats {
+            connected: self.port.is_some(),
+            frames_rx: self.frames_rx,
+            frames_tx: self.frames_tx,
+            crc_errors: p.crc8_errors + p.crc16_errors,
+            bytes_discarded: p.bytes_discarded,
+            rejected_values: self.rejected,
+            reconnects: self.reconnects,
+        }
+    }
+
+    fn open(&mut self, now_ns: u64) {
+        let opened = serialport::new(&self.device, self.cfg.baud)
+            .timeout(Duration::ZERO)
+            .open_native();
+        match opened {
+            Ok(port) => {
+                tracing::info!("MCU link open on {}", self.device);
+                if self.ever_open {
+                    self.reconnects += 1;
+                }
+                self.ever_open = true;
+                self.port = Some(port);
+                self.parser.clear();
+                self.backoff_ms = self.cfg.reconnect_initial_ms.max(1);
+                self.down_logged = false;
+            }
+            Err(e) => {
+                if !self.down_logged {
+                    tracing::warn!(
+                        "cannot open MCU serial device {}: {e}; frames go on without gimbal attitude, retrying every ≤ {} ms (check the cable and serial.device)",
+                        self.device,
+                        self.cfg.reconnect_max_ms
+                    );
+                    self.down_logged = true;
+                }
+                self.schedule_retry(now_ns);
+            }
+        }
+    }
+
+    fn schedule_retry(&mut self, now_ns: u64) {
+        self.retry_at_ns = now_ns + self.backoff_ms * 1_000_000;
+        self.backoff_ms = (self.backoff_ms * 2).min(self.cfg.reconnect_max_ms.max(1));
+    }
+
+    fn lost(&mut self, now_ns: u64, why: &std::io::Error) {
+        tracing::warn!(
+            "MCU serial device {} lost ({why}); retrying with backoff",
+            self.device
+        );
+        self.down_logged = true;
+        self.port = None;
+        self.schedule_retry(now_ns);
+    }
+
+    /// Reads what arrived (opening or reopening the device when due) and calls `on_state` for
+    /// every GimbalState whose CRCs and values check, with the receipt time `now_ns`.
+    pub fn poll(&mut self, now_ns: u64, mut on_state: impl FnMut(&GimbalStatePacket)) {
+        if self.port.is_none() {
+            if now_ns < self.retry_at_ns {
+                return;
+            }
+            self.open(now_ns);
+        }
+        loop {
+            let Some(port) = self.port.as_mut() else {
+                return;
+            };
+            match port.read(&mut self.buf) {
+                Ok(0) => return,
+                Ok(n) => {
+                    self.parser.push(&self.buf[..n]);
+                    while let Some(frame) = self.parser.next_frame() {
+                        if let Frame::GimbalState { packet, .. } = frame {
+                            match check_values(&packet, self.cfg.max_bullet_speed_m_s) {
+                                Ok(()) => {
+                                    self.frames_rx += 1;
+                                    on_state(&packet);
+                                }
+                                Err(why) => {
+                                    if self.rejected == 0 {
+                                        tracing::warn!(
+                                            "GimbalState dropped: {why} (further ones are counted)"
+                                        );
+                                    }
+                                    self.rejected += 1;
+                                }
+                            }
+                        }
+                    }
+                    if n < self.buf.len() {
+                        return;
+                    }
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                    ) =>
+                {
+                    return
+                }
+                Err(e) => {
+                    self.lost(now_ns, &e);
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Writes one AimCommand; false when the link is down or the write failed (the frame is
+    /// dropped, never queued: a stale aim is worse than none).
+    pub fn send(&mut self, packet: &AimCommandPacket, now_ns: u64) -> bool {
+        let Some(port) = self.port.as_mut() else {
+            return false;
+        };
+        self.out.clear();
+        packet.encode_into(self.tx_seq, &mut self.out);
+        self.tx_seq = self.tx_seq.wrapping_add(1);
+        match port.write(&self.out) {
+            Ok(n) if n == self.out.len() => {
+                self.frames_tx += 1;
+                true
+            }
+            Ok(_) => false,
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => false,
+            Err(e) => {
+                self.lost(now_ns, &e);
+                false
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hawkeye_shared::clock::monotonic_ns;
+    use hawkeye_sim::mcu::sim_pty;
+
+    fn state(q_w: f32, speed: f32) -> GimbalStatePacket {
+        GimbalStatePacket {
+            mcu_time_us: 1,
+            q_w,
+            q_x: 0.0,
+            q_y: 0.0,
+            q_z: 0.0,
+            yaw_rate: 0.0,
+            pitch_rate: 0.0,
+            bullet_speed: speed,
+            mode: 1,
+            enemy_color: 0,
+            flags: 0,
+            reserved: 0,
+        }
+    }
+
+    #[test]
+    fn values_are_checked() {
+        assert_eq!(check_values(&state(1.0, 25.0), 40.0), Ok(()));
+        assert_eq!(check_values(&state(1.0, 0.0), 40.0), Ok(()));
+        assert_eq!(
+            check_values(&state(f32::NAN, 25.0), 40.0),
+            Err(ValueReject::Attitude)
+        );
+        assert_eq!(
+            check_values(&state(0.7, 25.0), 40.0),
+            Err(ValueReject::Attitude)
+        );
+        assert_eq!(
+            check_values(&state(1.0, 90.0), 40.0),
+            Err(ValueReject::BulletSpeed)
+        );
+        assert_eq!(
+            check_values(&state(1.0, f32::NAN), 40.0),
+            Err(ValueReject::BulletSpeed)
+        );
+        let mut p = state(1.0, 25.0);
+        p.yaw_rate = f32::INFINITY;
+        assert_eq!(check_values(&p, 40.0), Err(ValueReject::Rates));
+    }
+
+    #[test]
+    fn a_missing_device_is_retried_with_backoff_and_reported_down() {
+        let cfg = SerialConfig::default();
+        let mut link = McuLink::new("/dev/hawkeye-no-such-tty", &cfg);
+        let t0 = monotonic_ns();
+        link.poll(t0, |_| panic!("no data"));
+        assert!(!link.stats().connected);
+        // Not retried before the backoff has passed.
+        link.poll(t0 + 50_000_000, |_| panic!("no data"));
+        assert_eq!(link.retry_at_ns, t0 + 100_000_000);
+        link.poll(t0 + 100_000_000, |_| panic!("no data"));
+        assert_eq!(link.retry_at_ns, t0 + 300_000_000, "backoff doubled");
+        assert!(!link.send(&AimCommandPacket::default(), t0));
+    }
+
+    #[test]
+    fn frames_cross_a_pseudo_terminal_and_corrupt_ones_are_counted() {
+        let (mut master, name) = sim_pty().unwrap();
+        let mut link = McuLink::new(&name, &SerialConfig::default());
+        let t = monotonic_ns();
+        link.poll(t, |_| {});
+        assert!(link.stats().connected);
+        let mut bytes = state(1.0, 25.0).encode(0);
+        let mut bad = state(1.0, 25.0).encode(1);
+        bad[20] ^= 0x40; // body corrupted: CRC-16 fails
+        bytes.extend_from_slice(&bad);
+        bytes.extend_from_slice(&state(f32::NAN, 25.0).encode(2)); // CRC fine, value bad
+        bytes.extend_from_slice(&state(1.0, 24.0).encode(3));
+        master.write_all(&bytes).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        let mut got = Vec::new();
+        link.poll(t, |p| got.push(p.bullet_speed));
+        assert_eq!(got, vec![25.0, 24.0]);
+        let s = link.stats();
+        assert_eq!((s.frames_rx, s.rejected_values), (2, 1));
+        assert!(s.crc_errors >= 1);
+        // And commands reach the MCU side.
+        assert!(link.send(
+            &AimCommandPacket {
+                yaw: 0.5,
+                ..Default::default()
+            },
+            t
+        ));
+        std::thread::sleep(Duration::from_millis(20));
+        let mut buf = [0u8; 128];
+        let n = master.read(&mut buf).unwrap();
+        let mut p = FrameParser::new();
+        p.push(&buf[..n]);
+        match p.next_frame() {
+            Some(Frame::AimCommand { packet, .. }) => assert_eq!(packet.yaw, 0.5),
+            other => panic!("{other:?}"),
+        }
+    }
+}
