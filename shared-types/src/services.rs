@@ -5,7 +5,9 @@
 //! The instance name becomes the iceoryx2 file prefix, so two pipelines (or two parallel tests)
 //! never see each other's shared memory.
 
-use crate::messages::{AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, Heartbeat};
+use crate::messages::{
+    AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, Heartbeat, StageStamps,
+};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
@@ -28,6 +30,8 @@ pub mod names {
     pub const HEALTH: &str = "hawkeye/health";
     /// Simulated-arena score of each aim command.
     pub const SIM_SCORE: &str = "sim/score";
+    /// Stamps of every aim command the sensor wrote to the MCU (`sent_ns` filled).
+    pub const MCU_SENT: &str = "mcu/sent";
 }
 
 /// Subscribers a frame publisher serves: the detector plus one tool (recorder, viewer).
@@ -264,6 +268,19 @@ pub fn health_service(node: &Node<Ipc>) -> Result<TopicService<Heartbeat>, Servi
     )
 }
 
+/// `mcu/sent`: the full stamp chain of each aim command once it was written to the MCU.
+pub fn sent_service(node: &Node<Ipc>) -> Result<TopicService<StageStamps>, ServiceError> {
+    topic(
+        node,
+        names::MCU_SENT,
+        TopicQos {
+            max_publishers: 2,
+            max_subscribers: 4,
+            max_buffer: 256,
+        },
+    )
+}
+
 /// `sim/score`: per-command score of the simulated arena.
 pub fn score_service(node: &Node<Ipc>) -> Result<TopicService<AimScore>, ServiceError> {
     topic(
@@ -362,6 +379,7 @@ mod tests {
         aim_service(&node).unwrap();
         health_service(&node).unwrap();
         score_service(&node).unwrap();
+        sent_service(&node).unwrap();
         wakeup_event(&node, names::CAMERA_FRAME).unwrap();
         wakeup_event(&node, names::CAMERA_FRAME).unwrap();
         drop(node);

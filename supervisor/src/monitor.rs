@@ -4,7 +4,7 @@
 
 use anyhow::Result;
 use hawkeye_shared::clock::monotonic_ns;
-use hawkeye_shared::messages::{AimCommand, AimScore, ArmorList, FrameHeader};
+use hawkeye_shared::messages::{AimCommand, AimScore, ArmorList, FrameHeader, StageStamps};
 use hawkeye_shared::services::{self, Ipc};
 use hdrhistogram::Histogram;
 use iceoryx2::port::subscriber::Subscriber;
@@ -64,6 +64,8 @@ pub struct Hops {
     pub capture_to_publish: Histogram<u64>,
     /// Capture → aim published.
     pub e2e: Histogram<u64>,
+    /// Capture → aim command written to the MCU.
+    pub capture_to_sent: Histogram<u64>,
     /// Capture → detector start.
     pub capture_to_detector: Histogram<u64>,
     /// Detector start → end.
@@ -80,6 +82,7 @@ pub struct Monitor {
     lists: Subscriber<Ipc, ArmorList, ()>,
     aims: Subscriber<Ipc, AimCommand, ()>,
     scores: Subscriber<Ipc, AimScore, ()>,
+    sent: Subscriber<Ipc, StageStamps, ()>,
     /// Frames the sensor published.
     pub frames_published: u64,
     /// Armor lists the detector published.
@@ -121,6 +124,10 @@ impl Monitor {
                 .subscriber_builder()
                 .buffer_size(256)
                 .create()?,
+            sent: services::sent_service(node)?
+                .subscriber_builder()
+                .buffer_size(256)
+                .create()?,
             frames_published: 0,
             frames_detected: 0,
             aim_commands: 0,
@@ -129,6 +136,7 @@ impl Monitor {
             hops: Hops {
                 capture_to_publish: hist(),
                 e2e: hist(),
+                capture_to_sent: hist(),
                 capture_to_detector: hist(),
                 detector: hist(),
                 detector_to_predictor: hist(),
@@ -193,6 +201,10 @@ impl Monitor {
             );
             record(&mut self.hops.e2e, st.captured_ns, st.predictor_end_ns);
         }
+        while let Ok(Some(s)) = self.sent.receive() {
+            let st = s.payload();
+            record(&mut self.hops.capture_to_sent, st.captured_ns, st.sent_ns);
+        }
         while let Ok(Some(s)) = self.scores.receive() {
             let sc = s.payload();
             if sc.had_target == 1 {
@@ -223,6 +235,7 @@ impl Monitor {
             "detector": percentiles(&self.hops.detector),
             "detector_to_predictor": percentiles(&self.hops.detector_to_predictor),
             "predictor": percentiles(&self.hops.predictor),
+            "capture_to_sent": percentiles(&self.hops.capture_to_sent),
         })
     }
 

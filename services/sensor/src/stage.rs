@@ -94,6 +94,10 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         .publisher_builder()
         .create()
         .context("creating the mcu/state publisher")?;
+    let sent = services::sent_service(node)?
+        .publisher_builder()
+        .create()
+        .context("creating the mcu/sent publisher")?;
     let scores = services::score_service(node)?
         .publisher_builder()
         .create()
@@ -208,7 +212,12 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                         );
                         continue;
                     }
-                    link.send(&to_packet(&cmd, monotonic_ns()), monotonic_ns());
+                    let now = monotonic_ns();
+                    if link.send(&to_packet(&cmd, now), now) {
+                        let mut stamps = cmd.stamps;
+                        stamps.sent_ns = monotonic_ns();
+                        let _ = sent.send_copy(stamps);
+                    }
                 }
                 if let Some(m) = &sim_mcu {
                     while let Ok(o) = m.outcomes.try_recv() {
