@@ -626,6 +626,27 @@ mod tests {
     }
 
     #[test]
+    fn every_named_scenario_file_loads() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios");
+        let mut names = Vec::new();
+        for e in std::fs::read_dir(&dir).unwrap().flatten() {
+            let cfg = Config::load(Some(&e.path())).unwrap_or_else(|err| panic!("{err}"));
+            let name = e.file_name().to_string_lossy().into_owned();
+            let kind = format!("{:?}", cfg.sim.scenario).to_lowercase();
+            assert!(name.starts_with(&kind), "{name} runs scenario {kind}");
+            names.push(name);
+        }
+        for want in [
+            "static-3m.toml",
+            "translate-4m.toml",
+            "spin-7.toml",
+            "spin-14.toml",
+        ] {
+            assert!(names.iter().any(|n| n == want), "missing {want}");
+        }
+    }
+
+    #[test]
     fn serialised_config_parses_back_to_itself() {
         let mut c = Config::default();
         c.sim.scenario = Scenario::Spin;

@@ -136,7 +136,8 @@ impl Harness {
                     return Some(s);
                 }
             }
-            std::thread::sleep(Duration::from_millis(50));
+            // Each poll starts a process: keep it light for the pipeline under test.
+            std::thread::sleep(Duration::from_millis(100));
         }
         None
     }

@@ -39,7 +39,8 @@ fn killed_detector_is_restarted_alone_and_the_sensor_keeps_its_sequence() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["sensor_seq_gaps"], 0, "{v}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(v["sensor_seq_gaps"], 0, "{v}\n{stderr}");
     assert_eq!(stage(&v, "sensor")["restarts"], 0, "{v}");
     assert_eq!(stage(&v, "predictor")["restarts"], 0, "{v}");
     assert_eq!(stage(&v, "detector")["restarts"], 1, "{v}");

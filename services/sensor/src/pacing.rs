@@ -1,5 +1,7 @@
-//! Frame pacing on absolute deadlines: frame `k` is due at `start + k · period`; a frame whose
-//! deadline passed by more than a period is skipped (and counted), never produced late in a burst.
+//! Frame pacing on absolute deadlines: frame `k` is due at `start + k · period`. Like a camera
+//! with a small frame buffer, a sensor that fell behind by at most `buffer` frames still delivers
+//! every frame (late, with its true exposure time); beyond that the older frames are lost, skipped
+//! and counted, and pacing resumes at the latest deadline.
 
 /// Absolute-deadline frame clock. Times in CLOCK_MONOTONIC nanoseconds.
 #[derive(Debug, Clone)]
@@ -7,6 +9,7 @@ pub struct FrameClock {
     start_ns: u64,
     period_ns: u64,
     next: u64,
+    buffer: u64,
 }
 
 /// What to do at a given time.
@@ -26,13 +29,20 @@ pub enum Tick {
 }
 
 impl FrameClock {
-    /// A clock producing `fps` frames per second from `start_ns`.
+    /// A clock producing `fps` frames per second from `start_ns`, with no frame buffer.
     pub fn new(start_ns: u64, fps: f64) -> Self {
         FrameClock {
             start_ns,
             period_ns: (1e9 / fps).round().max(1.0) as u64,
             next: 0,
+            buffer: 0,
         }
+    }
+
+    /// Frames that may be delivered late before older ones are dropped.
+    pub fn with_buffer(mut self, frames: u64) -> Self {
+        self.buffer = frames;
+        self
     }
 
     /// Period in nanoseconds.
@@ -51,9 +61,10 @@ impl FrameClock {
         if now_ns < due {
             return Tick::WaitUntil(due);
         }
-        // Late by more than one period: skip to the latest deadline that has passed.
+        // Late by more frames than the buffer holds: skip to the latest deadline that passed.
         let latest = (now_ns - self.start_ns) / self.period_ns;
-        let skipped = latest.saturating_sub(self.next);
+        let behind = latest.saturating_sub(self.next);
+        let skipped = if behind > self.buffer { behind } else { 0 };
         let seq = self.next + skipped;
         self.next = seq + 1;
         Tick::Frame {
@@ -88,6 +99,34 @@ mod tests {
                 seq: 1,
                 deadline_ns: 10_001_000,
                 skipped: 0
+            }
+        );
+    }
+
+    #[test]
+    fn a_short_stall_is_absorbed_by_the_buffer_without_losing_frames() {
+        let mut c = FrameClock::new(0, 100.0).with_buffer(3);
+        assert!(matches!(c.poll(0), Tick::Frame { seq: 0, .. }));
+        // 25 ms stall: frames 1 and 2 are overdue, within the buffer: delivered in order.
+        for want in 1..=2 {
+            assert_eq!(
+                c.poll(25_000_000),
+                Tick::Frame {
+                    seq: want,
+                    deadline_ns: want * 10_000_000,
+                    skipped: 0
+                }
+            );
+        }
+        assert_eq!(c.poll(25_000_001), Tick::WaitUntil(30_000_000));
+        // A 60 ms stall overflows the 3-frame buffer: the older frames are lost.
+        assert!(matches!(c.poll(30_000_000), Tick::Frame { seq: 3, .. }));
+        assert_eq!(
+            c.poll(95_000_000),
+            Tick::Frame {
+                seq: 9,
+                deadline_ns: 90_000_000,
+                skipped: 5
             }
         );
     }

@@ -22,6 +22,9 @@ use std::sync::Arc;
 
 /// Cycle of the MCU link (poll for GimbalState, write AimCommands), ns.
 const LINK_CYCLE_NS: u64 = 1_000_000;
+/// Frames the simulated camera buffers when the sensor falls behind (industrial camera SDKs
+/// keep a small ring of frames); a longer stall loses frames.
+const CAMERA_BUFFER_FRAMES: u64 = 3;
 /// Head start of the simulated MCU before the first frame, so the clock mapping has locked.
 const MCU_HEAD_START_NS: u64 = 60_000_000;
 
@@ -157,7 +160,7 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
     let mut mode = hawkeye_shared::messages::AimMode::Armor as u8;
     let mut warned_no_attitude = false;
 
-    let mut clock = FrameClock::new(start_ns, cam.fps);
+    let mut clock = FrameClock::new(start_ns, cam.fps).with_buffer(CAMERA_BUFFER_FRAMES);
     tracing::info!(
         "sensor: simulated arena, {}x{} at {} fps, scenario {:?}, MCU on {device}",
         cam.width,
