@@ -52,6 +52,42 @@ pub fn init_logging() {
         .try_init();
 }
 
+/// The whole `main` of a stage binary: parses [`StageArgs`], sets up logging, loads the
+/// configuration (on error: message, exit code 2, which the supervisor treats as a configuration
+/// error and does not restart), starts the runtime and calls `run` until SIGINT/SIGTERM (exit 0);
+/// a runtime error is printed once as `hawkeye-<stage>: <error chain>` with exit code 1.
+pub fn stage_main<E: std::fmt::Display>(
+    stage: StageId,
+    run: impl FnOnce(&mut StageRuntime) -> Result<(), E>,
+) -> std::process::ExitCode {
+    use clap::Parser;
+    use std::process::ExitCode;
+    let args = StageArgs::parse();
+    init_logging();
+    let name = format!("hawkeye-{}", stage.name());
+    let cfg = match args.load_config() {
+        Ok(cfg) => cfg,
+        Err(err) => {
+            eprintln!("{name}: {err:#}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut rt = match StageRuntime::start(stage, cfg) {
+        Ok(rt) => rt,
+        Err(err) => {
+            eprintln!("{name}: {err:#}");
+            return ExitCode::from(1);
+        }
+    };
+    match run(&mut rt) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("{name}: {err:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
 /// A running stage: its node, heartbeat publisher and counters.
 pub struct StageRuntime {
     /// Which stage this is.

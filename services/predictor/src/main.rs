@@ -1,27 +1,9 @@
-//! `hawkeye-predictor`: the predictor stage binary (started by `hawkeye run`).
-use clap::Parser;
-use hawkeye_shared::messages::StageId;
-use hawkeye_shared::stage::{init_logging, StageArgs, StageRuntime};
-use std::process::ExitCode;
+//! `hawkeye-predictor`: the predictor stage process: tracking, ballistics, fire control, started by `hawkeye run`.
+//!
+//! Exit codes: 0 after SIGINT/SIGTERM, 1 on a runtime error, 2 on a configuration error.
 
-fn main() -> ExitCode {
-    init_logging();
-    let args = StageArgs::parse();
-    let cfg = match args.load_config() {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("hawkeye-predictor: {e:#}");
-            return ExitCode::from(2);
-        }
-    };
-    let result = StageRuntime::start(StageId::Predictor, cfg)
-        .map_err(anyhow::Error::from)
-        .and_then(|mut rt| hawkeye_predictor::stage::run(&mut rt));
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("hawkeye-predictor: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+use hawkeye_shared::messages::StageId;
+
+fn main() -> std::process::ExitCode {
+    hawkeye_shared::stage::stage_main(StageId::Predictor, hawkeye_predictor::stage::run)
 }
