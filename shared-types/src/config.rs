@@ -211,6 +211,16 @@ pub struct SimConfig {
     pub imu_noise_deg: f64,
     /// Drift of the simulated MCU clock against the host clock, ppm. Default: 30.
     pub mcu_clock_drift_ppm: f64,
+    /// Quadratic drag coefficient k of the projectile (a = −k|v|v), 1/m; 17 mm ≈ 0.019,
+    /// 42 mm ≈ 0.009. Default: 0.019.
+    pub drag_k_per_m: f64,
+    /// Standard deviation of the muzzle speed from shot to shot, m/s. Default: 0.3.
+    pub bullet_speed_sd_m_s: f64,
+    /// Angular dispersion of the barrel per shot (standard deviation per axis), mrad.
+    /// Default: 1.5.
+    pub dispersion_mrad: f64,
+    /// Highest fire rate of the simulated shooter, shots per second. Default: 10.
+    pub fire_rate_hz: f64,
 }
 
 impl Default for SimConfig {
@@ -237,6 +247,10 @@ impl Default for SimConfig {
             imu_rate_hz: 1000.0,
             imu_noise_deg: 0.02,
             mcu_clock_drift_ppm: 30.0,
+            drag_k_per_m: 0.019,
+            bullet_speed_sd_m_s: 0.3,
+            dispersion_mrad: 1.5,
+            fire_rate_hz: 10.0,
         }
     }
 }

@@ -392,8 +392,9 @@ pub mod counter {
     pub const SERIAL_RECONNECTS: usize = 14;
 }
 
-/// Simulated-arena score of one aim command (`sim/score`), published by the sim sensor: where a
-/// projectile fired with that command at the instant it arrived would pass the target plate.
+/// Simulated-arena score (`sim/score`), published by the sim sensor: for every aim command, where
+/// a projectile fired with that command when it reached the MCU would pass the target plate; and
+/// for every projectile the simulated shooter actually fired, where it went.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("hawkeye::AimScore")]
@@ -406,8 +407,11 @@ pub struct AimScore {
     pub on_plate: u8,
     /// 1 when the command carried a target (track_state != lost).
     pub had_target: u8,
+    /// 1: a projectile the simulated shooter really fired (the barrel's actual direction,
+    /// speed spread, dispersion); 0: the command's own aim scored as a virtual shot.
+    pub fired: u8,
     /// Reserved, zero.
-    pub reserved: [u8; 2],
+    pub reserved: u8,
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@ use crate::camera::Pinhole;
 use crate::gimbal::SimGimbal;
 use crate::render::Renderer;
 use crate::robot::Robot;
-use crate::score::{score_shot, ShotScore};
+use crate::score::{score_shot, Ballistics, ShotScore};
 use hawkeye_shared::frames::camera_to_gimbal;
 use hawkeye_shared::Config;
 use nalgebra::{Isometry3, Translation3};
@@ -21,7 +21,7 @@ pub struct Arena {
     /// The renderer.
     pub renderer: Renderer,
     camera_to_gimbal: Isometry3<f64>,
-    gravity: f64,
+    physics: Ballistics,
 }
 
 impl Arena {
@@ -38,7 +38,10 @@ impl Arena {
             ))),
             renderer: Renderer::new(Pinhole::from_config(&cfg.camera), s.background),
             camera_to_gimbal: camera_to_gimbal(&cfg.extrinsics),
-            gravity: cfg.predictor.gravity_m_s2,
+            physics: Ballistics {
+                g: cfg.predictor.gravity_m_s2,
+                drag_k: cfg.sim.drag_k_per_m,
+            },
         }
     }
 
@@ -69,6 +72,6 @@ impl Arena {
 
     /// Scores a shot fired at time `t` with the given absolute yaw and pitch (radians).
     pub fn score(&self, t: f64, yaw: f64, pitch: f64, speed: f64) -> ShotScore {
-        score_shot(&self.robot, t, yaw, pitch, speed, self.gravity)
+        score_shot(&self.robot, t, yaw, pitch, speed, &self.physics)
     }
 }

@@ -5,7 +5,7 @@
 
 use crate::gimbal::SimGimbal;
 use crate::robot::Robot;
-use crate::score::{score_shot, ShotScore};
+use crate::score::{score_shot, Ballistics, ShotScore};
 use hawkeye_shared::frames::quat_to_wire;
 use hawkeye_shared::messages::{track_state, AimMode};
 use hawkeye_shared::protocol::{Frame, FrameParser, GimbalStatePacket};
@@ -33,10 +33,14 @@ pub struct McuStats {
 /// The outcome of one received aim command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandOutcome {
-    /// The projectile's score.
+    /// Score of a virtual projectile flown exactly along the command (nominal speed, no
+    /// dispersion): how good the aim itself was.
     pub score: ShotScore,
     /// Whether the command carried a target.
     pub had_target: bool,
+    /// The projectile really fired because of this command (fire = 1 and the shooter ready):
+    /// the barrel's actual direction, speed spread and dispersion.
+    pub shot: Option<ShotScore>,
 }
 
 /// The simulated MCU's state.
@@ -49,9 +53,14 @@ pub struct SimMcu {
     drift: f64,
     noise_rad: f64,
     rng: SplitMix64,
+    nominal_speed: f64,
     bullet_speed: f64,
+    speed_sd: f64,
+    dispersion_rad: f64,
+    fire_interval_s: f64,
+    next_fire_t: f64,
     fire_delay_s: f64,
-    gravity: f64,
+    physics: Ballistics,
     enemy_color: u8,
     /// Counters.
     pub stats: McuStats,
@@ -71,9 +80,18 @@ impl SimMcu {
             drift: cfg.sim.mcu_clock_drift_ppm * 1e-6,
             noise_rad: cfg.sim.imu_noise_deg.to_radians(),
             rng,
-            bullet_speed: cfg.sim.bullet_speed_m_s,
+            nominal_speed: cfg.sim.bullet_speed_m_s,
+            // No shot yet: the MCU reports 0 until the first one.
+            bullet_speed: 0.0,
+            speed_sd: cfg.sim.bullet_speed_sd_m_s,
+            dispersion_rad: cfg.sim.dispersion_mrad * 1e-3,
+            fire_interval_s: 1.0 / cfg.sim.fire_rate_hz.max(0.1),
+            next_fire_t: 0.0,
             fire_delay_s: cfg.sim.fire_delay_ms * 1e-3,
-            gravity: cfg.predictor.gravity_m_s2,
+            physics: Ballistics {
+                g: cfg.predictor.gravity_m_s2,
+                drag_k: cfg.sim.drag_k_per_m,
+            },
             enemy_color: cfg.sim.enemy_color as u8,
             stats: McuStats::default(),
         }
@@ -152,15 +170,34 @@ impl SimMcu {
             } else {
                 (yaw, pitch)
             };
+            let t_fire = t + self.fire_delay_s;
             let score = score_shot(
                 &self.robot,
-                t + self.fire_delay_s,
+                t_fire,
                 sy,
                 sp,
-                self.bullet_speed,
-                self.gravity,
+                self.nominal_speed,
+                &self.physics,
             );
-            outcomes.push(CommandOutcome { score, had_target });
+            let shot = (c.fire == 1 && t >= self.next_fire_t).then(|| {
+                self.next_fire_t = t + self.fire_interval_s;
+                self.bullet_speed = self.nominal_speed + self.speed_sd * self.rng.gaussian();
+                let dy = self.dispersion_rad * self.rng.gaussian();
+                let dp = self.dispersion_rad * self.rng.gaussian();
+                score_shot(
+                    &self.robot,
+                    t_fire,
+                    yaw + dy,
+                    pitch + dp,
+                    self.bullet_speed,
+                    &self.physics,
+                )
+            });
+            outcomes.push(CommandOutcome {
+                score,
+                had_target,
+                shot,
+            });
         }
         let after = self.parser.stats().crc8_errors + self.parser.stats().crc16_errors;
         self.stats.parse_errors += after - before;
@@ -303,6 +340,14 @@ mod tests {
         let out = m.receive(&bytes, 0.0);
         assert_eq!(out.len(), 1);
         assert!(out[0].had_target && !out[0].score.on_plate);
+        assert!(out[0].shot.is_some(), "fire = 1 fires");
+        // The fire rate limits shots: a second command right away fires nothing.
+        let again = m.receive(&cmd.encode(1), 0.01);
+        assert!(again[0].shot.is_none());
+        assert!(
+            (m.bullet_speed - 25.0).abs() < 2.0,
+            "reported speed of the last shot"
+        );
         let mut g = g.lock().unwrap();
         g.advance_to(0.5);
         assert!((g.yaw - 0.1).abs() < 1e-3 && (g.pitch - 0.05).abs() < 1e-3);

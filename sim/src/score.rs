@@ -1,6 +1,6 @@
-//! Scores an aim command: flies a projectile (gravity only for now; drag comes with the shooting
-//! model) from the gimbal centre at the commanded yaw and pitch, and measures its closest
-//! approach to the nearest plate centre while the robot keeps moving. Base frame, metres, seconds.
+//! Scores a shot: flies a projectile from the gimbal centre at the given yaw and pitch under
+//! gravity and quadratic drag (RK4, 0.2 ms steps) and measures its closest approach to the
+//! nearest plate centre while the robot keeps moving. Base frame, metres, seconds.
 
 use crate::robot::{PlatePose, Robot};
 use hawkeye_shared::frames::PLATE_HEIGHT_M;
@@ -27,21 +27,63 @@ pub struct ShotScore {
     pub plate: usize,
 }
 
+/// Projectile physics: gravity `g` (m/s²) and quadratic drag, `a = −g ẑ − k |v| v` with
+/// `k = ½ ρ C_d A / m` in 1/m (17 mm ball ≈ 0.019, 42 mm ≈ 0.009).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ballistics {
+    /// Gravity, m/s².
+    pub g: f64,
+    /// Drag coefficient k, 1/m.
+    pub drag_k: f64,
+}
+
+impl Ballistics {
+    fn accel(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        -Vector3::z() * self.g - v * (self.drag_k * v.norm())
+    }
+
+    /// One RK4 step of `dt` seconds of position `p` and velocity `v`.
+    pub fn step(
+        &self,
+        p: &Vector3<f64>,
+        v: &Vector3<f64>,
+        dt: f64,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let k1v = self.accel(v);
+        let k1p = *v;
+        let v2 = v + k1v * (dt / 2.0);
+        let k2v = self.accel(&v2);
+        let k2p = v2;
+        let v3 = v + k2v * (dt / 2.0);
+        let k3v = self.accel(&v3);
+        let k3p = v3;
+        let v4 = v + k3v * dt;
+        let k4v = self.accel(&v4);
+        let k4p = v4;
+        (
+            p + (k1p + k2p * 2.0 + k3p * 2.0 + k4p) * (dt / 6.0),
+            v + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (dt / 6.0),
+        )
+    }
+}
+
 /// Scores a projectile fired at time `t_fire` (arena seconds) with the given yaw and pitch
-/// (radians, base frame) and muzzle speed (m/s) under gravity `g` (m/s²).
+/// (radians, base frame) and muzzle speed (m/s).
 pub fn score_shot(
     robot: &Robot,
     t_fire: f64,
     yaw: f64,
     pitch: f64,
     speed: f64,
-    g: f64,
+    physics: &Ballistics,
 ) -> ShotScore {
     let dir = Vector3::new(
         pitch.cos() * yaw.cos(),
         pitch.cos() * yaw.sin(),
         pitch.sin(),
     );
+    let mut pos = Vector3::zeros();
+    let mut vel = dir * speed;
     let reach = robot.center(t_fire).coords.norm() + 1.0;
     let mut best = ShotScore {
         miss_m: f64::INFINITY,
@@ -52,7 +94,6 @@ pub fn score_shot(
     let mut best_plate: Option<(PlatePose, Vector3<f64>)> = None;
     let mut tau = 0.0;
     while tau <= MAX_FLIGHT_S {
-        let pos = dir * speed * tau - Vector3::z() * (0.5 * g * tau * tau);
         if pos.norm() > reach + 1.0 {
             break;
         }
@@ -72,6 +113,7 @@ pub fn score_shot(
                 best_plate = Some((plate, off));
             }
         }
+        (pos, vel) = physics.step(&pos, &vel, STEP_S);
         tau += STEP_S;
     }
     if let Some((plate, off)) = best_plate {
@@ -100,12 +142,17 @@ mod tests {
     use super::*;
     use hawkeye_shared::config::{Scenario, SimConfig};
 
+    const VACUUM: Ballistics = Ballistics {
+        g: 9.8,
+        drag_k: 0.0,
+    };
+
     #[test]
     fn a_ballistic_shot_at_a_static_plate_hits_it() {
         let robot = Robot::new(&SimConfig::default());
         let target = robot.plates(0.0)[0].center.coords;
         let (yaw, pitch) = ballistic_aim(&target, 25.0, 9.8).unwrap();
-        let s = score_shot(&robot, 0.0, yaw, pitch, 25.0, 9.8);
+        let s = score_shot(&robot, 0.0, yaw, pitch, 25.0, &VACUUM);
         assert!(s.miss_m < 0.01, "{s:?}");
         assert!(s.on_plate && s.plate == 0);
         assert!((s.flight_s - 0.11).abs() < 0.01, "{s:?}");
@@ -117,9 +164,33 @@ mod tests {
         let target = robot.plates(0.0)[0].center.coords;
         let yaw = target.y.atan2(target.x);
         let pitch = target.z.atan2(target.x);
-        let s = score_shot(&robot, 0.0, yaw, pitch, 12.0, 9.8);
+        let s = score_shot(&robot, 0.0, yaw, pitch, 12.0, &VACUUM);
         // Drop over ~0.23 s is ~0.26 m: well off a 0.125 m tall plate.
         assert!(!s.on_plate, "{s:?}");
+    }
+
+    #[test]
+    fn rk4_matches_the_vacuum_parabola_and_drag_slows_the_ball() {
+        let (mut p, mut v) = (Vector3::zeros(), Vector3::new(25.0, 0.0, 5.0));
+        for _ in 0..1000 {
+            (p, v) = VACUUM.step(&p, &v, 0.0005);
+        }
+        // t = 0.5 s: x = 12.5, z = 5·0.5 − 4.9·0.25.
+        assert!(
+            (p - Vector3::new(12.5, 0.0, 2.5 - 1.225)).norm() < 1e-9,
+            "{p}"
+        );
+        let drag = Ballistics {
+            g: 9.8,
+            drag_k: 0.019,
+        };
+        let (mut p, mut v) = (Vector3::zeros(), Vector3::new(25.0, 0.0, 0.0));
+        for _ in 0..1000 {
+            (p, v) = drag.step(&p, &v, 0.0005);
+        }
+        // dv/dt = −k v² (horizontal only): v(t) = v0 / (1 + k v0 t) = 25 / 1.2375.
+        assert!((v.x - 25.0 / 1.2375).abs() < 0.05, "{v}");
+        assert!(p.x < 12.5 && p.x > 11.0, "{p}");
     }
 
     #[test]
@@ -134,7 +205,7 @@ mod tests {
         // v · flight ≈ 0.22 m.
         let target = robot.plates(0.0)[0].center.coords;
         let (yaw, pitch) = ballistic_aim(&target, 25.0, 9.8).unwrap();
-        let s = score_shot(&robot, 0.0, yaw, pitch, 25.0, 9.8);
+        let s = score_shot(&robot, 0.0, yaw, pitch, 25.0, &VACUUM);
         assert!(s.miss_m > 0.15 && !s.on_plate, "{s:?}");
     }
 }

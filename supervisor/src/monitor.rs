@@ -95,10 +95,14 @@ pub struct Monitor {
     pub detector_seq: SeqCounter,
     /// Latency histograms, microseconds.
     pub hops: Hops,
-    /// Scored commands that had a target.
+    /// Projectiles the simulated shooter fired.
     pub shots: u64,
-    /// Scored commands that would have hit the plate.
+    /// Fired projectiles that hit a plate.
     pub hits: u64,
+    /// Aim commands with a target scored as virtual shots.
+    pub scored: u64,
+    /// Scored commands whose virtual shot passed through the plate.
+    pub on_plate: u64,
     /// Miss distance histogram, millimetres.
     pub miss_mm: Histogram<u64>,
     recent_frames: VecDeque<u64>,
@@ -144,6 +148,8 @@ impl Monitor {
             },
             shots: 0,
             hits: 0,
+            scored: 0,
+            on_plate: 0,
             miss_mm: hist(),
             recent_frames: VecDeque::new(),
         })
@@ -207,9 +213,12 @@ impl Monitor {
         }
         while let Ok(Some(s)) = self.scores.receive() {
             let sc = s.payload();
-            if sc.had_target == 1 {
+            if sc.fired == 1 {
                 self.shots += 1;
                 self.hits += sc.on_plate as u64;
+            } else if sc.had_target == 1 {
+                self.scored += 1;
+                self.on_plate += sc.on_plate as u64;
                 let _ = self
                     .miss_mm
                     .record(((sc.miss_m as f64 * 1000.0).max(1.0)) as u64);
@@ -242,8 +251,8 @@ impl Monitor {
     /// Summary of the arena's scores.
     pub fn aim_json(&self) -> serde_json::Value {
         serde_json::json!({
-            "scored": self.shots,
-            "on_plate": self.hits,
+            "scored": self.scored,
+            "on_plate": self.on_plate,
             "miss_mm": percentiles(&self.miss_mm),
         })
     }

@@ -62,6 +62,14 @@ fn static_target_is_hit_and_the_summary_has_every_field() {
     let ratio = on_plate_ratio(&v);
     assert!(ratio > 0.9, "on-plate ratio {ratio}: {v}");
     assert!(v["aim"]["miss_mm"]["p50"].as_f64().unwrap() < 30.0, "{v}");
+    // The simulated shooter fires (10 Hz cap) when the predictor says so, through the real
+    // barrel direction with speed spread and dispersion: nearly every shot hits.
+    let shots = v["shots"].as_u64().unwrap();
+    assert!((15..=45).contains(&shots), "shots {shots}: {v}");
+    assert!(
+        v["hits"].as_u64().unwrap() as f64 >= 0.8 * shots as f64,
+        "{v}"
+    );
     // Frame memory is sized to a few frames, not iceoryx2's 147 MiB default.
     let shm = v["shm_bytes"].as_u64().unwrap();
     assert!(shm > 4_665_600 && shm < 40_000_000, "shm {shm}");

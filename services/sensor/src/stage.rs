@@ -224,13 +224,17 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                 }
                 if let Some(m) = &sim_mcu {
                     while let Ok(o) = m.outcomes.try_recv() {
-                        let _ = scores.send_copy(AimScore {
-                            frame_seq: 0,
-                            miss_m: o.score.miss_m.min(1e3) as f32,
-                            on_plate: o.score.on_plate as u8,
-                            had_target: o.had_target as u8,
-                            reserved: [0; 2],
-                        });
+                        let fired = o.shot.map(|s| (s, 1u8));
+                        for (s, fired) in std::iter::once((o.score, 0u8)).chain(fired) {
+                            let _ = scores.send_copy(AimScore {
+                                frame_seq: 0,
+                                miss_m: s.miss_m.min(1e3) as f32,
+                                on_plate: s.on_plate as u8,
+                                had_target: o.had_target as u8,
+                                fired,
+                                reserved: 0,
+                            });
+                        }
                     }
                 }
                 report_link(rt, &link);
