@@ -195,8 +195,13 @@ pub struct SimConfig {
     pub bullet_speed_m_s: f64,
     /// Gimbal yaw/pitch rate limit, rad/s. Default: 12.0.
     pub gimbal_max_rate_rad_s: f64,
-    /// Gimbal response time constant, seconds. Default: 0.02.
+    /// Gimbal response time constant (1 / natural frequency of the critically damped axes),
+    /// seconds. Default: 0.02.
     pub gimbal_time_constant_s: f64,
+    /// Gimbal acceleration limit, rad/s². Default: 300.
+    pub gimbal_max_accel_rad_s2: f64,
+    /// Delay between the MCU receiving a command and the gimbal acting on it, ms. Default: 2.
+    pub gimbal_command_latency_ms: f64,
     /// Initial gimbal yaw, degrees (the loop must pull it onto the target). Default: 4.0.
     pub initial_yaw_deg: f64,
     /// Initial gimbal pitch, degrees. Default: 1.0.
@@ -240,6 +245,8 @@ impl Default for SimConfig {
             bullet_speed_m_s: 25.0,
             gimbal_max_rate_rad_s: 12.0,
             gimbal_time_constant_s: 0.02,
+            gimbal_max_accel_rad_s2: 300.0,
+            gimbal_command_latency_ms: 2.0,
             initial_yaw_deg: 4.0,
             initial_pitch_deg: 1.0,
             background: 24,

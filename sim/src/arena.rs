@@ -30,12 +30,7 @@ impl Arena {
         let s = &cfg.sim;
         Arena {
             robot: Robot::new(s),
-            gimbal: Arc::new(Mutex::new(SimGimbal::new(
-                s.initial_yaw_deg.to_radians(),
-                s.initial_pitch_deg.to_radians(),
-                s.gimbal_time_constant_s,
-                s.gimbal_max_rate_rad_s,
-            ))),
+            gimbal: Arc::new(Mutex::new(SimGimbal::from_config(s))),
             renderer: Renderer::new(Pinhole::from_config(&cfg.camera), s.background),
             camera_to_gimbal: camera_to_gimbal(&cfg.extrinsics),
             physics: Ballistics {

@@ -1,10 +1,12 @@
-//! The simulated gimbal: yaw and pitch follow the last aim command as first-order systems with a
-//! rate limit, plus the command's velocity feed-forward. Radians, seconds.
+//! The simulated gimbal: yaw and pitch are second-order systems (critically damped, natural
+//! frequency 1/`time_constant`) with rate and acceleration limits, following the last aim
+//! command plus its velocity feed-forward after a command latency. Radians, seconds.
 
 use hawkeye_shared::frames::attitude_from_yaw_pitch;
 use nalgebra::UnitQuaternion;
+use std::collections::VecDeque;
 
-/// Gimbal state and its last command.
+/// Gimbal state and its commands.
 #[derive(Debug, Clone)]
 pub struct SimGimbal {
     /// Current yaw, radians (about base +z).
@@ -15,9 +17,12 @@ pub struct SimGimbal {
     pub yaw_rate: f64,
     /// Current pitch rate, rad/s.
     pub pitch_rate: f64,
-    cmd: Option<Command>,
-    time_constant: f64,
+    active: Option<Command>,
+    pending: VecDeque<Command>,
+    omega_n: f64,
     max_rate: f64,
+    max_accel: f64,
+    latency: f64,
     time: f64,
 }
 
@@ -27,25 +32,52 @@ struct Command {
     pitch: f64,
     yaw_velocity: f64,
     pitch_velocity: f64,
+    /// When the command takes effect (receipt + latency), seconds.
     at: f64,
 }
 
 /// Largest integration step, seconds.
 const MAX_STEP_S: f64 = 0.0005;
+/// Commands waiting for their latency to pass; older ones are dropped beyond this.
+const MAX_PENDING: usize = 64;
 
 impl SimGimbal {
-    /// A gimbal at rest at `yaw`, `pitch` at time 0.
+    /// A gimbal at rest at `yaw`, `pitch` at time 0, without acceleration limit or latency.
     pub fn new(yaw: f64, pitch: f64, time_constant_s: f64, max_rate_rad_s: f64) -> Self {
         SimGimbal {
             yaw,
             pitch,
             yaw_rate: 0.0,
             pitch_rate: 0.0,
-            cmd: None,
-            time_constant: time_constant_s.max(1e-4),
+            active: None,
+            pending: VecDeque::new(),
+            omega_n: 1.0 / time_constant_s.max(1e-4),
             max_rate: max_rate_rad_s.max(1e-3),
+            max_accel: f64::INFINITY,
+            latency: 0.0,
             time: 0.0,
         }
+    }
+
+    /// The gimbal the simulation configuration describes, at its initial attitude.
+    pub fn from_config(s: &hawkeye_shared::config::SimConfig) -> Self {
+        SimGimbal::new(
+            s.initial_yaw_deg.to_radians(),
+            s.initial_pitch_deg.to_radians(),
+            s.gimbal_time_constant_s,
+            s.gimbal_max_rate_rad_s,
+        )
+        .with_limits(
+            s.gimbal_max_accel_rad_s2,
+            s.gimbal_command_latency_ms * 1e-3,
+        )
+    }
+
+    /// Sets the acceleration limit (rad/s²) and the command latency (s).
+    pub fn with_limits(mut self, max_accel_rad_s2: f64, latency_s: f64) -> Self {
+        self.max_accel = max_accel_rad_s2.max(1e-3);
+        self.latency = latency_s.max(0.0);
+        self
     }
 
     /// Simulation time of the state, seconds.
@@ -53,7 +85,8 @@ impl SimGimbal {
         self.time
     }
 
-    /// Takes a new command at the current time. Non-finite values are ignored.
+    /// Takes a new command at the current time; it acts after the latency. Non-finite values
+    /// are ignored.
     pub fn command(&mut self, yaw: f64, pitch: f64, yaw_velocity: f64, pitch_velocity: f64) {
         if ![yaw, pitch, yaw_velocity, pitch_velocity]
             .iter()
@@ -61,34 +94,41 @@ impl SimGimbal {
         {
             return;
         }
-        self.cmd = Some(Command {
+        if self.pending.len() >= MAX_PENDING {
+            self.pending.pop_front();
+        }
+        self.pending.push_back(Command {
             yaw,
             pitch: pitch.clamp(-0.8, 0.8),
             yaw_velocity,
             pitch_velocity,
-            at: self.time,
+            at: self.time + self.latency,
         });
+    }
+
+    fn axis(&self, err: f64, rate: f64, ff: f64) -> f64 {
+        let wn = self.omega_n;
+        (wn * wn * err + 2.0 * wn * (ff - rate)).clamp(-self.max_accel, self.max_accel)
     }
 
     /// Integrates the dynamics up to time `t` (seconds); earlier times are ignored.
     pub fn advance_to(&mut self, t: f64) {
         while self.time < t {
+            while self.pending.front().is_some_and(|c| c.at <= self.time) {
+                self.active = self.pending.pop_front();
+            }
             let dt = (t - self.time).min(MAX_STEP_S);
-            if let Some(c) = self.cmd {
+            if let Some(c) = self.active {
                 let age = self.time - c.at;
                 let ty = c.yaw + c.yaw_velocity * age;
                 let tp = c.pitch + c.pitch_velocity * age;
-                let err_y = wrap_angle(ty - self.yaw);
-                self.yaw_rate = (err_y / self.time_constant + c.yaw_velocity)
-                    .clamp(-self.max_rate, self.max_rate);
-                self.pitch_rate = ((tp - self.pitch) / self.time_constant + c.pitch_velocity)
-                    .clamp(-self.max_rate, self.max_rate);
-                self.yaw += self.yaw_rate * dt;
-                self.pitch += self.pitch_rate * dt;
-            } else {
-                self.yaw_rate = 0.0;
-                self.pitch_rate = 0.0;
+                let ay = self.axis(wrap_angle(ty - self.yaw), self.yaw_rate, c.yaw_velocity);
+                let ap = self.axis(tp - self.pitch, self.pitch_rate, c.pitch_velocity);
+                self.yaw_rate = (self.yaw_rate + ay * dt).clamp(-self.max_rate, self.max_rate);
+                self.pitch_rate = (self.pitch_rate + ap * dt).clamp(-self.max_rate, self.max_rate);
             }
+            self.yaw += self.yaw_rate * dt;
+            self.pitch += self.pitch_rate * dt;
             self.time += dt;
         }
     }
@@ -116,12 +156,20 @@ mod tests {
     use super::*;
 
     #[test]
-    fn gimbal_settles_on_the_command() {
+    fn gimbal_settles_on_the_command_without_overshoot() {
         let mut g = SimGimbal::new(0.1, 0.05, 0.02, 12.0);
         g.command(-0.05, 0.0, 0.0, 0.0);
-        g.advance_to(0.3);
+        let mut lowest = f64::INFINITY;
+        for k in 1..=600 {
+            g.advance_to(k as f64 * 0.0005);
+            lowest = lowest.min(g.yaw);
+        }
         assert!((g.yaw + 0.05).abs() < 1e-4, "{}", g.yaw);
         assert!(g.pitch.abs() < 1e-4);
+        assert!(
+            lowest > -0.05 - 1e-3,
+            "critically damped: overshoot to {lowest}"
+        );
     }
 
     #[test]
@@ -129,15 +177,42 @@ mod tests {
         let mut g = SimGimbal::new(0.0, 0.0, 0.001, 2.0);
         g.command(3.0, 0.0, 0.0, 0.0);
         g.advance_to(0.5);
-        assert!(g.yaw <= 1.0 + 1e-9 && g.yaw > 0.99, "{}", g.yaw);
+        assert!(g.yaw <= 1.0 + 1e-9 && g.yaw > 0.95, "{}", g.yaw);
     }
 
     #[test]
-    fn feed_forward_tracks_a_moving_command_without_lag() {
+    fn acceleration_limit_bounds_the_rate_change() {
+        let mut g = SimGimbal::new(0.0, 0.0, 0.001, 100.0).with_limits(50.0, 0.0);
+        g.command(3.0, 0.0, 0.0, 0.0);
+        g.advance_to(0.1);
+        // At most 50 rad/s² for 0.1 s: rate ≤ 5 rad/s, angle ≤ ½·50·0.01 = 0.25 rad.
+        // (+ one 0.5 ms Euler step of slack on the angle)
+        assert!(
+            g.yaw_rate <= 5.0 + 1e-9 && g.yaw <= 0.2513,
+            "{} {}",
+            g.yaw_rate,
+            g.yaw
+        );
+        assert!(g.yaw > 0.2);
+    }
+
+    #[test]
+    fn commands_act_only_after_the_latency() {
+        let mut g = SimGimbal::new(0.0, 0.0, 0.02, 12.0).with_limits(1000.0, 0.005);
+        g.command(0.1, 0.0, 0.0, 0.0);
+        g.advance_to(0.005);
+        assert_eq!(g.yaw, 0.0, "nothing moves during the latency");
+        g.advance_to(0.3);
+        assert!((g.yaw - 0.1).abs() < 1e-3);
+    }
+
+    #[test]
+    fn feed_forward_tracks_a_moving_command() {
         let mut g = SimGimbal::new(0.0, 0.0, 0.02, 12.0);
         g.command(0.0, 0.0, 0.5, 0.0);
         g.advance_to(1.0);
         assert!((g.yaw - 0.5).abs() < 1e-3, "{}", g.yaw);
+        assert!((g.yaw_rate - 0.5).abs() < 1e-3);
     }
 
     #[test]

@@ -27,12 +27,7 @@ pub fn execute(args: SimMcuArgs) -> Result<ExitCode> {
     ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed))
         .context("installing the SIGINT/SIGTERM handler")?;
     let s = &cfg.sim;
-    let gimbal = Arc::new(Mutex::new(SimGimbal::new(
-        s.initial_yaw_deg.to_radians(),
-        s.initial_pitch_deg.to_radians(),
-        s.gimbal_time_constant_s,
-        s.gimbal_max_rate_rad_s,
-    )));
+    let gimbal = Arc::new(Mutex::new(SimGimbal::from_config(s)));
     let mcu = SimMcu::new(&cfg, gimbal, u64::from(std::process::id()));
     tracing::info!(
         "simulated MCU on {} -> {slave}, GimbalState at {} Hz; Ctrl-C stops it",
