@@ -293,6 +293,25 @@ pub fn execute_status(args: StatusArgs) -> Result<ExitCode> {
             "fps {}  capture→aim p50 {} µs p99 {} µs",
             v["fps"], v["e2e_us"]["p50"], v["e2e_us"]["p99"]
         );
+        if let Some(serial) = v["stages"]
+            .as_array()
+            .and_then(|a| a.iter().find(|s| s["name"] == "sensor"))
+            .map(|s| &s["serial"])
+        {
+            println!(
+                "MCU link {}: {}, {} frames in, {} out, {} CRC errors, {} bad values",
+                serial["device"].as_str().unwrap_or("?"),
+                if serial["connected"] == true {
+                    "connected"
+                } else {
+                    "DOWN"
+                },
+                serial["frames_rx"],
+                serial["frames_tx"],
+                serial["crc_errors"],
+                serial["rejected_values"]
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
