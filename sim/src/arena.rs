@@ -5,7 +5,7 @@ use crate::camera::Pinhole;
 use crate::gimbal::SimGimbal;
 use crate::render::Renderer;
 use crate::robot::Robot;
-use crate::score::{score_shot, Ballistics, ShotScore};
+
 use hawkeye_shared::frames::camera_to_gimbal;
 use hawkeye_shared::Config;
 use nalgebra::{Isometry3, Translation3};
@@ -21,7 +21,6 @@ pub struct Arena {
     /// The renderer.
     pub renderer: Renderer,
     camera_to_gimbal: Isometry3<f64>,
-    physics: Ballistics,
 }
 
 impl Arena {
@@ -33,10 +32,6 @@ impl Arena {
             gimbal: Arc::new(Mutex::new(SimGimbal::from_config(s))),
             renderer: Renderer::new(Pinhole::from_config(&cfg.camera), s.background),
             camera_to_gimbal: camera_to_gimbal(&cfg.extrinsics),
-            physics: Ballistics {
-                g: cfg.predictor.gravity_m_s2,
-                drag_k: cfg.sim.drag_k_per_m,
-            },
         }
     }
 
@@ -63,10 +58,5 @@ impl Arena {
         let world_to_camera = self.camera_to_base().inverse();
         let plates = self.robot.plates(t);
         self.renderer.render(buf, stride, &world_to_camera, &plates);
-    }
-
-    /// Scores a shot fired at time `t` with the given absolute yaw and pitch (radians).
-    pub fn score(&self, t: f64, yaw: f64, pitch: f64, speed: f64) -> ShotScore {
-        score_shot(&self.robot, t, yaw, pitch, speed, &self.physics)
     }
 }

@@ -123,24 +123,24 @@ pub fn score_shot(
     best
 }
 
-/// Yaw and pitch that hit a static point (base frame) under gravity at `speed`, or `None` when out
-/// of range: the lower of the two parabola solutions.
-pub fn ballistic_aim(target: &Vector3<f64>, speed: f64, g: f64) -> Option<(f64, f64)> {
-    let d = (target.x * target.x + target.y * target.y).sqrt();
-    let h = target.z;
-    let v2 = speed * speed;
-    let disc = v2 * v2 - g * (g * d * d + 2.0 * h * v2);
-    if disc < 0.0 || d < 1e-6 {
-        return None;
-    }
-    let pitch = ((v2 - disc.sqrt()) / (g * d)).atan();
-    Some((target.y.atan2(target.x), pitch))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use hawkeye_shared::config::{Scenario, SimConfig};
+
+    /// Test reference: yaw and pitch that hit a static point (base frame) in vacuum, the flatter
+    /// parabola solution (the predictor has its own solver; this one checks the scorer).
+    fn ballistic_aim(target: &Vector3<f64>, speed: f64, g: f64) -> Option<(f64, f64)> {
+        let d = (target.x * target.x + target.y * target.y).sqrt();
+        let h = target.z;
+        let v2 = speed * speed;
+        let disc = v2 * v2 - g * (g * d * d + 2.0 * h * v2);
+        if disc < 0.0 || d < 1e-6 {
+            return None;
+        }
+        let pitch = ((v2 - disc.sqrt()) / (g * d)).atan();
+        Some((target.y.atan2(target.x), pitch))
+    }
 
     const VACUUM: Ballistics = Ballistics {
         g: 9.8,
