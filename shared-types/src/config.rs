@@ -161,8 +161,116 @@ pub enum Scenario {
     Static,
     /// Robot strafes sideways (sinusoidal: accelerations and direction changes).
     Translate,
-    /// Robot spins in place.
+    /// Robot spins in place (optionally with a sinusoidally varying rate).
     Spin,
+    /// Robot strafes sideways and spins at the same time.
+    TranslateSpin,
+    /// Robot drives in the plane with seeded random accelerations and direction changes,
+    /// staying inside a square of `sim.maneuver_area_m` around its start.
+    Maneuver,
+}
+
+/// Kind of a simulated robot: how many plates, which size, on which radii.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RobotKind {
+    /// Standard infantry: 4 small plates on two radii (0.25 / 0.21 m) and two heights.
+    Standard,
+    /// Hero: 4 large plates (label 1) on two radii (0.27 / 0.24 m).
+    Hero,
+    /// Balance infantry: 2 large plates, 180° apart, radius 0.25 m.
+    Balance,
+    /// Outpost: 3 small plates (label "outpost"), 120° apart on radius 0.2765 m; it spins at
+    /// 0.4 rev/s when `scenario = "spin"` and `spin_rad_s` is left at its default.
+    Outpost,
+    /// Sentry: 4 small plates (label "sentry") on radius 0.26 m.
+    Sentry,
+}
+
+/// Ammunition of the simulated shooter: sets the muzzle speed and drag unless given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Ammo {
+    /// 17 mm ball: 25 m/s, drag k = 0.019 /m.
+    #[serde(rename = "17mm")]
+    Small,
+    /// 42 mm ball: 16 m/s, drag k = 0.009 /m.
+    #[serde(rename = "42mm")]
+    Large,
+}
+
+impl Ammo {
+    /// Nominal muzzle speed, m/s.
+    pub fn muzzle_speed_m_s(self) -> f64 {
+        match self {
+            Ammo::Small => 25.0,
+            Ammo::Large => 16.0,
+        }
+    }
+
+    /// Quadratic drag coefficient k (a = −k|v|v), 1/m.
+    pub fn drag_k_per_m(self) -> f64 {
+        match self {
+            Ammo::Small => 0.019,
+            Ammo::Large => 0.009,
+        }
+    }
+}
+
+/// The power rune in the simulated arena.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RuneMode {
+    /// No rune: the arena holds robots.
+    None,
+    /// Small rune (constant π/3 rad/s) instead of robots; the MCU reports mode 2.
+    Small,
+    /// Big rune (spd = a·sin(ωt + φ) + 2.090 − a) instead of robots; the MCU reports mode 3.
+    Big,
+}
+
+/// One more robot in the arena (`[[sim.extra_robots]]`), besides the one the flat `[sim]` keys
+/// describe. Base frame (x forward, y left, z up), metres, radians.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotSpec {
+    /// Kind. Default: "standard".
+    pub kind: RobotKind,
+    /// Motion. Default: "static".
+    pub scenario: Scenario,
+    /// Centre distance along base +x, metres. Default: 5.0.
+    pub distance_m: f64,
+    /// Centre offset along base +y, metres. Default: 1.0.
+    pub lateral_m: f64,
+    /// Plate height relative to the gimbal, metres. Default: -0.1.
+    pub height_m: f64,
+    /// Number on the plates of a standard or balance robot (1–5). Default: 4.
+    pub label: u8,
+    /// Spin rate, rad/s. Default: 4.0.
+    pub spin_rad_s: f64,
+    /// Peak strafing speed, m/s. Default: 1.0.
+    pub translate_speed_m_s: f64,
+    /// Strafing amplitude, metres. Default: 0.5.
+    pub translate_amplitude_m: f64,
+    /// Whether it carries the enemy colour (false: own team's colour, never a target).
+    /// Default: true.
+    pub enemy: bool,
+}
+
+impl Default for RobotSpec {
+    fn default() -> Self {
+        RobotSpec {
+            kind: RobotKind::Standard,
+            scenario: Scenario::Static,
+            distance_m: 5.0,
+            lateral_m: 1.0,
+            height_m: -0.1,
+            label: 4,
+            spin_rad_s: 4.0,
+            translate_speed_m_s: 1.0,
+            translate_amplitude_m: 0.5,
+            enemy: true,
+        }
+    }
 }
 
 /// The simulated arena.
@@ -177,12 +285,13 @@ pub struct SimConfig {
     pub height_m: f64,
     /// Lateral offset of the robot centre along base +y, metres. Default: 0.0.
     pub lateral_m: f64,
-    /// Number on the plates (1–5). Default: 3.
+    /// Number on the plates of a standard or balance robot (1–5; hero, outpost and sentry
+    /// carry their own). Default: 3.
     pub label: u8,
-    /// Large plates (230 mm) instead of small (135 mm). Default: false.
+    /// Large plates (230 mm) instead of the kind's size. Default: false.
     pub large_plates: bool,
-    /// Radius of the plate ring, metres. Default: 0.25.
-    pub armor_radius_m: f64,
+    /// Radius of plates 0 and 2, metres; unset: the kind's (standard 0.25).
+    pub armor_radius_m: Option<f64>,
     /// Spin rate in the "spin" scenario, rad/s (positive counter-clockwise). Default: 6.0.
     pub spin_rad_s: f64,
     /// Peak strafing speed in the "translate" scenario, m/s. Default: 1.0.
@@ -191,8 +300,8 @@ pub struct SimConfig {
     pub translate_amplitude_m: f64,
     /// Colour of the target robot's light bars. Default: "red".
     pub enemy_color: ArmorColor,
-    /// Bullet speed the simulated MCU reports, m/s. Default: 25.0.
-    pub bullet_speed_m_s: f64,
+    /// Nominal muzzle speed of the simulated shooter, m/s; unset: from `ammo` (25 / 16).
+    pub bullet_speed_m_s: Option<f64>,
     /// Gimbal yaw/pitch rate limit, rad/s. Default: 12.0.
     pub gimbal_max_rate_rad_s: f64,
     /// Gimbal response time constant (1 / natural frequency of the critically damped axes),
@@ -216,9 +325,9 @@ pub struct SimConfig {
     pub imu_noise_deg: f64,
     /// Drift of the simulated MCU clock against the host clock, ppm. Default: 30.
     pub mcu_clock_drift_ppm: f64,
-    /// Quadratic drag coefficient k of the projectile (a = −k|v|v), 1/m; 17 mm ≈ 0.019,
-    /// 42 mm ≈ 0.009. Default: 0.019.
-    pub drag_k_per_m: f64,
+    /// Quadratic drag coefficient k of the projectile (a = −k|v|v), 1/m; unset: from `ammo`
+    /// (17 mm 0.019, 42 mm 0.009).
+    pub drag_k_per_m: Option<f64>,
     /// Standard deviation of the muzzle speed from shot to shot, m/s. Default: 0.3.
     pub bullet_speed_sd_m_s: f64,
     /// Angular dispersion of the barrel per shot (standard deviation per axis), mrad.
@@ -226,6 +335,56 @@ pub struct SimConfig {
     pub dispersion_mrad: f64,
     /// Highest fire rate of the simulated shooter, shots per second. Default: 10.
     pub fire_rate_hz: f64,
+    /// Kind of the target robot. Default: "standard".
+    pub kind: RobotKind,
+    /// Ammunition: "17mm" or "42mm". Default: "17mm".
+    pub ammo: Ammo,
+    /// Radius of plates 1 and 3 (standard, hero, sentry), metres; unset: the kind's
+    /// (standard 0.21).
+    pub armor_radius2_m: Option<f64>,
+    /// Height of plates 1 and 3 above plates 0 and 2, metres; unset: the kind's (standard 0.05).
+    pub armor_height2_m: Option<f64>,
+    /// Amplitude of a sinusoidal variation of the spin rate, rad/s (0: constant). Default: 0.
+    pub spin_variation_rad_s: f64,
+    /// Period of the spin-rate variation, seconds. Default: 2.0.
+    pub spin_variation_period_s: f64,
+    /// Largest acceleration in the "maneuver" scenario, m/s². Default: 3.0.
+    pub maneuver_accel_m_s2: f64,
+    /// Half side of the square the "maneuver" robot stays in, metres. Default: 0.8.
+    pub maneuver_area_m: f64,
+    /// Seed of the world's randomness (maneuvers, rune parameters). Default: 1.
+    pub seed: u64,
+    /// Constant bias of the simulated IMU, [yaw, pitch] degrees: the MCU reports and servos on
+    /// the biased attitude, as a real gimbal does. Default: [0.3, 0.1].
+    pub imu_bias_deg: [f64; 2],
+    /// Drift of the simulated IMU yaw (integrated gyro bias), degrees per second.
+    /// Default: 0.005.
+    pub imu_yaw_drift_deg_s: f64,
+    /// True mid-exposure instant minus the frame's capture stamp, ms (what
+    /// `serial.camera_to_imu_delay_ms` compensates on a robot). Default: 0.
+    pub exposure_offset_ms: f64,
+    /// More robots in the arena (`[[sim.extra_robots]]`). Default: none.
+    pub extra_robots: Vec<RobotSpec>,
+    /// Power rune instead of robots: "none", "small" or "big". Default: "none".
+    pub rune: RuneMode,
+    /// Distance of the rune centre along base +x, metres. Default: 7.0.
+    pub rune_distance_m: f64,
+    /// Height of the rune centre relative to the gimbal, metres. Default: 1.0.
+    pub rune_height_m: f64,
+}
+
+impl SimConfig {
+    /// Muzzle speed of the simulated shooter, m/s.
+    pub fn muzzle_speed_m_s(&self) -> f64 {
+        self.bullet_speed_m_s
+            .unwrap_or_else(|| self.ammo.muzzle_speed_m_s())
+    }
+
+    /// Drag coefficient of the simulated projectile, 1/m.
+    pub fn drag_k(&self) -> f64 {
+        self.drag_k_per_m
+            .unwrap_or_else(|| self.ammo.drag_k_per_m())
+    }
 }
 
 impl Default for SimConfig {
@@ -237,12 +396,12 @@ impl Default for SimConfig {
             lateral_m: 0.0,
             label: 3,
             large_plates: false,
-            armor_radius_m: 0.25,
+            armor_radius_m: None,
             spin_rad_s: 6.0,
             translate_speed_m_s: 1.0,
             translate_amplitude_m: 0.6,
             enemy_color: ArmorColor::Red,
-            bullet_speed_m_s: 25.0,
+            bullet_speed_m_s: None,
             gimbal_max_rate_rad_s: 12.0,
             gimbal_time_constant_s: 0.02,
             gimbal_max_accel_rad_s2: 300.0,
@@ -254,10 +413,26 @@ impl Default for SimConfig {
             imu_rate_hz: 1000.0,
             imu_noise_deg: 0.02,
             mcu_clock_drift_ppm: 30.0,
-            drag_k_per_m: 0.019,
+            drag_k_per_m: None,
             bullet_speed_sd_m_s: 0.3,
             dispersion_mrad: 1.5,
             fire_rate_hz: 10.0,
+            kind: RobotKind::Standard,
+            ammo: Ammo::Small,
+            armor_radius2_m: None,
+            armor_height2_m: None,
+            spin_variation_rad_s: 0.0,
+            spin_variation_period_s: 2.0,
+            maneuver_accel_m_s2: 3.0,
+            maneuver_area_m: 0.8,
+            seed: 1,
+            imu_bias_deg: [0.3, 0.1],
+            imu_yaw_drift_deg_s: 0.005,
+            exposure_offset_ms: 0.0,
+            extra_robots: Vec::new(),
+            rune: RuneMode::None,
+            rune_distance_m: 7.0,
+            rune_height_m: 1.0,
         }
     }
 }
@@ -543,10 +718,62 @@ impl Config {
                 format!("{} must be in (0.5, 30)", s.distance_m),
             );
         }
-        if !(s.bullet_speed_m_s > 5.0 && s.bullet_speed_m_s < 40.0) {
+        if let Some(v) = s.bullet_speed_m_s {
+            if !(v > 5.0 && v < 40.0) {
+                return bad("sim.bullet_speed_m_s", format!("{v} must be in (5, 40)"));
+            }
+        }
+        if let Some(k) = s.drag_k_per_m {
+            if !(0.0..1.0).contains(&k) {
+                return bad("sim.drag_k_per_m", format!("{k} must be in [0, 1)"));
+            }
+        }
+        for (key, v) in [
+            ("sim.armor_radius_m", s.armor_radius_m),
+            ("sim.armor_radius2_m", s.armor_radius2_m),
+        ] {
+            if let Some(r) = v {
+                if !(r > 0.05 && r < 1.0) {
+                    return bad(key, format!("{r} must be in (0.05, 1) metres"));
+                }
+            }
+        }
+        if s.spin_variation_period_s.is_nan() || s.spin_variation_period_s <= 0.05 {
             return bad(
-                "sim.bullet_speed_m_s",
-                format!("{} must be in (5, 40)", s.bullet_speed_m_s),
+                "sim.spin_variation_period_s",
+                format!("{} must be > 0.05 s", s.spin_variation_period_s),
+            );
+        }
+        if !(s.maneuver_area_m > 0.0 && s.maneuver_accel_m_s2 > 0.0) {
+            return bad(
+                "sim.maneuver_area_m",
+                "maneuver_area_m and maneuver_accel_m_s2 must be > 0".into(),
+            );
+        }
+        if !s.exposure_offset_ms.is_finite() || s.exposure_offset_ms.abs() > 50.0 {
+            return bad(
+                "sim.exposure_offset_ms",
+                format!("{} must be within ±50 ms", s.exposure_offset_ms),
+            );
+        }
+        for (i, r) in s.extra_robots.iter().enumerate() {
+            if !(1..=5).contains(&r.label) {
+                return bad(
+                    &format!("sim.extra_robots[{i}].label"),
+                    format!("{} must be 1..=5", r.label),
+                );
+            }
+            if !(r.distance_m > 0.5 && r.distance_m < 30.0) {
+                return bad(
+                    &format!("sim.extra_robots[{i}].distance_m"),
+                    format!("{} must be in (0.5, 30)", r.distance_m),
+                );
+            }
+        }
+        if !(s.rune_distance_m > 2.0 && s.rune_distance_m < 30.0) {
+            return bad(
+                "sim.rune_distance_m",
+                format!("{} must be in (2, 30)", s.rune_distance_m),
             );
         }
         if !(s.imu_rate_hz >= 50.0 && s.imu_rate_hz <= 5000.0) {
@@ -653,18 +880,29 @@ mod tests {
         for e in std::fs::read_dir(&dir).unwrap().flatten() {
             let cfg = Config::load(Some(&e.path())).unwrap_or_else(|err| panic!("{err}"));
             let name = e.file_name().to_string_lossy().into_owned();
-            let kind = format!("{:?}", cfg.sim.scenario).to_lowercase();
-            assert!(name.starts_with(&kind), "{name} runs scenario {kind}");
-            names.push(name);
+            names.push((name, cfg.sim));
         }
-        for want in [
-            "static-3m.toml",
-            "translate-4m.toml",
-            "spin-7.toml",
-            "spin-14.toml",
-        ] {
-            assert!(names.iter().any(|n| n == want), "missing {want}");
-        }
+        let get = |want: &str| {
+            names
+                .iter()
+                .find(|(n, _)| n == want)
+                .map(|(_, s)| s.clone())
+                .unwrap_or_else(|| panic!("missing {want}"))
+        };
+        // The names later benches use, and that each describes what it says.
+        assert_eq!(get("static-3m.toml").scenario, Scenario::Static);
+        assert_eq!(get("translate-4m.toml").scenario, Scenario::Translate);
+        let s = get("spin-7.toml");
+        assert_eq!((s.scenario, s.spin_rad_s), (Scenario::Spin, 7.0));
+        let s = get("spin-14.toml");
+        assert_eq!((s.scenario, s.spin_rad_s), (Scenario::Spin, 14.0));
+        let s = get("outpost.toml");
+        assert_eq!((s.kind, s.scenario), (RobotKind::Outpost, Scenario::Spin));
+        assert!((s.spin_rad_s - 0.8 * std::f64::consts::PI).abs() < 1e-5);
+        assert_eq!(get("small-rune.toml").rune, RuneMode::Small);
+        assert_eq!(get("big-rune.toml").rune, RuneMode::Big);
+        assert_eq!(get("hero-42mm-5m.toml").muzzle_speed_m_s(), 16.0);
+        assert_eq!(get("several-robots.toml").extra_robots.len(), 3);
     }
 
     #[test]

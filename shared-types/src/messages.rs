@@ -96,6 +96,14 @@ impl ArmorColor {
             ArmorColor::Red
         }
     }
+
+    /// The other team's colour.
+    pub fn other(self) -> Self {
+        match self {
+            ArmorColor::Red => ArmorColor::Blue,
+            ArmorColor::Blue => ArmorColor::Red,
+        }
+    }
 }
 
 /// Armor plate label; wire values match the AimCommand `target` field of the serial protocol.
@@ -262,6 +270,81 @@ impl ArmorList {
         self.armors[n] = armor;
         self.count += 1;
         true
+    }
+}
+
+/// Most plates one [`Truth`] carries.
+pub const MAX_TRUTH_PLATES: usize = 32;
+
+/// Ground truth of one plate in one frame (simulated arena only).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::TruthPlate")]
+pub struct TruthPlate {
+    /// Light-bar end points in pixels, in [`Armor::corners`] order (left top, left bottom,
+    /// right bottom, right top), through the camera's distortion.
+    pub corners_px: [[f32; 2]; 4],
+    /// Plate centre in the camera frame (x right, y down, z forward), metres.
+    pub center_camera: [f32; 3],
+    /// Plate centre in the base frame, metres.
+    pub center_base: [f32; 3],
+    /// Outward normal in the base frame.
+    pub normal_base: [f32; 3],
+    /// Robot index in the world (0 = the `[sim]` robot).
+    pub robot: u8,
+    /// Plate index on its robot.
+    pub index: u8,
+    /// Label (see [`label`]).
+    pub label: u8,
+    /// Size (see [`plate_size`]).
+    pub size: u8,
+    /// [`ArmorColor`] as u8.
+    pub color: u8,
+    /// 1 when the plate faces the camera (within 75° of head-on) and all four corners are
+    /// inside the image: what a detector can be expected to find.
+    pub visible: u8,
+    /// Reserved, zero.
+    pub reserved: [u8; 2],
+}
+
+/// Ground truth of one simulated frame (`sim/truth`): for scorers and benches only; the
+/// detector and predictor never read it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::Truth")]
+pub struct Truth {
+    /// Sequence number of the frame.
+    pub frame_seq: u64,
+    /// The frame's capture stamp, CLOCK_MONOTONIC ns.
+    pub captured_ns: u64,
+    /// Arena time of the true exposure instant, seconds.
+    pub exposure_time_s: f64,
+    /// Number of valid entries in `plates`.
+    pub count: u32,
+    /// Rune: 0 none, 1 small, 2 big.
+    pub rune_mode: u8,
+    /// Index of the active arm, 255 when none.
+    pub rune_active: u8,
+    /// Arm states: 0 inactive, 1 active, 2 hit.
+    pub rune_states: [u8; 5],
+    /// Reserved, zero.
+    pub reserved: u8,
+    /// Rune rotation angle θ(t) in its plane, radians (positive clockwise seen by the shooter).
+    pub rune_angle_rad: f32,
+    /// Rune angular speed, rad/s (signed like the angle).
+    pub rune_speed_rad_s: f32,
+    /// Rune rotation centre in the base frame, metres.
+    pub rune_center_base: [f32; 3],
+    /// Rune target centres in pixels (through the distortion); NaN when behind the camera.
+    pub rune_targets_px: [[f32; 2]; 5],
+    /// The plates; only the first `count` are valid.
+    pub plates: [TruthPlate; MAX_TRUTH_PLATES],
+}
+
+impl Truth {
+    /// The valid plates.
+    pub fn plates(&self) -> &[TruthPlate] {
+        &self.plates[..(self.count as usize).min(MAX_TRUTH_PLATES)]
     }
 }
 

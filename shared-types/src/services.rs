@@ -6,7 +6,7 @@
 //! never see each other's shared memory.
 
 use crate::messages::{
-    AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, Heartbeat, StageStamps,
+    AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, Heartbeat, StageStamps, Truth,
 };
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
@@ -32,6 +32,8 @@ pub mod names {
     pub const SIM_SCORE: &str = "sim/score";
     /// Stamps of every aim command the sensor wrote to the MCU (`sent_ns` filled).
     pub const MCU_SENT: &str = "mcu/sent";
+    /// Ground truth of every simulated frame (scorers and benches only).
+    pub const SIM_TRUTH: &str = "sim/truth";
 }
 
 /// Subscribers a frame publisher serves: the detector plus one tool (recorder, viewer).
@@ -290,6 +292,19 @@ pub fn score_service(node: &Node<Ipc>) -> Result<TopicService<AimScore>, Service
             max_publishers: 2,
             max_subscribers: 2,
             max_buffer: 256,
+        },
+    )
+}
+
+/// `sim/truth`: ground truth of each simulated frame, for scorers and benches.
+pub fn truth_service(node: &Node<Ipc>) -> Result<TopicService<Truth>, ServiceError> {
+    topic(
+        node,
+        names::SIM_TRUTH,
+        TopicQos {
+            max_publishers: 2,
+            max_subscribers: 2,
+            max_buffer: 64,
         },
     )
 }

@@ -4,7 +4,7 @@
 use crate::camera::Pinhole;
 use crate::gimbal::SimGimbal;
 use crate::render::Renderer;
-use crate::robot::Robot;
+use crate::world::World;
 
 use hawkeye_shared::frames::camera_to_gimbal;
 use hawkeye_shared::Config;
@@ -14,13 +14,15 @@ use std::sync::{Arc, Mutex, MutexGuard};
 /// The whole simulated world.
 #[derive(Debug)]
 pub struct Arena {
-    /// The target robot.
-    pub robot: Robot,
+    /// The robots.
+    pub world: World,
     /// The gimbal carrying the camera, shared with the simulated MCU that drives it.
     pub gimbal: Arc<Mutex<SimGimbal>>,
     /// The renderer.
     pub renderer: Renderer,
     camera_to_gimbal: Isometry3<f64>,
+    exposure_offset_s: f64,
+    pinhole: Pinhole,
 }
 
 impl Arena {
@@ -28,9 +30,11 @@ impl Arena {
     pub fn new(cfg: &Config) -> Self {
         let s = &cfg.sim;
         Arena {
-            robot: Robot::new(s),
+            world: World::new(s),
+            exposure_offset_s: s.exposure_offset_ms * 1e-3,
             gimbal: Arc::new(Mutex::new(SimGimbal::from_config(s))),
             renderer: Renderer::new(Pinhole::from_config(&cfg.camera), s.background),
+            pinhole: Pinhole::from_config(&cfg.camera),
             camera_to_gimbal: camera_to_gimbal(&cfg.extrinsics),
         }
     }
@@ -51,12 +55,22 @@ impl Arena {
         Isometry3::from_parts(Translation3::identity(), attitude) * self.camera_to_gimbal
     }
 
-    /// Renders the view at time `t` (the gimbal advanced to `t` first) into a BGR8 buffer with
-    /// rows of `stride` bytes.
+    /// Ground truth of the frame stamped at time `t` (call after [`Arena::render`] of the same
+    /// frame, so the gimbal is where the camera was); `frame_seq`/`captured_ns` left zero.
+    pub fn truth(&self, t: f64) -> hawkeye_shared::messages::Truth {
+        let t = t + self.exposure_offset_s;
+        let world_to_camera = self.camera_to_base().inverse();
+        crate::truth::truth_at(&self.world, t, &world_to_camera, &self.pinhole)
+    }
+
+    /// Renders the frame stamped at time `t` into a BGR8 buffer with rows of `stride` bytes:
+    /// the world and the gimbal as they are at the true exposure instant `t +
+    /// sim.exposure_offset_ms`.
     pub fn render(&mut self, t: f64, buf: &mut [u8], stride: usize) {
+        let t = t + self.exposure_offset_s;
         self.advance_to(t);
         let world_to_camera = self.camera_to_base().inverse();
-        let plates = self.robot.plates(t);
+        let plates = self.world.plates(t);
         self.renderer.render(buf, stride, &world_to_camera, &plates);
     }
 }

@@ -1,8 +1,8 @@
 //! The simulated arena: the embedded default of `hawkeye run`, and the ground truth of every
 //! accuracy test.
 //!
-//! It holds a target robot with four armor plates that stands, strafes or spins
-//! ([`robot`]), a gimbal that follows aim commands ([`gimbal`]), a pinhole camera renderer that
+//! It holds robots of every kind (standard, hero, balance, outpost, sentry) that stand, strafe,
+//! spin or manoeuvre ([`robot`], [`world`]), a gimbal that follows aim commands ([`gimbal`]), a pinhole camera renderer that
 //! paints plates straight into a caller-supplied frame buffer ([`render`]), and a scorer that
 //! flies a projectile for each aim command and measures how far it passes from the plate
 //! ([`score`]). All positions are in the base frame (x forward, y left, z up), metres.
@@ -12,7 +12,7 @@
 //! use hawkeye_sim::Arena;
 //! let cfg = Config::default();
 //! let arena = Arena::new(&cfg);
-//! let plates = arena.robot.plates(0.0);
+//! let plates = arena.world.plates(0.0);
 //! assert_eq!(plates.len(), 4);
 //! ```
 #![warn(missing_docs)]
@@ -23,6 +23,9 @@ pub mod gimbal;
 pub mod mcu;
 pub mod render;
 pub mod robot;
+pub mod rune;
 pub mod score;
+pub mod truth;
+pub mod world;
 
 pub use arena::Arena;

@@ -4,9 +4,10 @@
 //! projectile with it.
 
 use crate::gimbal::SimGimbal;
-use crate::robot::Robot;
 use crate::score::{score_shot, Ballistics, ShotScore};
-use hawkeye_shared::frames::quat_to_wire;
+use crate::world::World;
+use hawkeye_shared::config::RuneMode;
+use hawkeye_shared::frames::{attitude_from_yaw_pitch, quat_to_wire};
 use hawkeye_shared::messages::{track_state, AimMode};
 use hawkeye_shared::protocol::{Frame, FrameParser, GimbalStatePacket};
 use hawkeye_shared::rng::SplitMix64;
@@ -46,7 +47,11 @@ pub struct CommandOutcome {
 /// The simulated MCU's state.
 pub struct SimMcu {
     gimbal: Arc<Mutex<SimGimbal>>,
-    robot: Robot,
+    world: World,
+    bias_yaw_rad: f64,
+    bias_pitch_rad: f64,
+    yaw_drift_rad_s: f64,
+    mode: u8,
     parser: FrameParser,
     tx_seq: u8,
     boot_offset_us: u64,
@@ -72,7 +77,15 @@ impl SimMcu {
         let mut rng = SplitMix64(seed);
         SimMcu {
             gimbal,
-            robot: Robot::new(&cfg.sim),
+            world: World::new(&cfg.sim),
+            bias_yaw_rad: cfg.sim.imu_bias_deg[0].to_radians(),
+            bias_pitch_rad: cfg.sim.imu_bias_deg[1].to_radians(),
+            yaw_drift_rad_s: cfg.sim.imu_yaw_drift_deg_s.to_radians(),
+            mode: match cfg.sim.rune {
+                RuneMode::None => AimMode::Armor,
+                RuneMode::Small => AimMode::SmallRune,
+                RuneMode::Big => AimMode::BigRune,
+            } as u8,
             parser: FrameParser::new(),
             tx_seq: 0,
             // The MCU booted some time before the arena started.
@@ -80,7 +93,7 @@ impl SimMcu {
             drift: cfg.sim.mcu_clock_drift_ppm * 1e-6,
             noise_rad: cfg.sim.imu_noise_deg.to_radians(),
             rng,
-            nominal_speed: cfg.sim.bullet_speed_m_s,
+            nominal_speed: cfg.sim.muzzle_speed_m_s(),
             // No shot yet: the MCU reports 0 until the first one.
             bullet_speed: 0.0,
             speed_sd: cfg.sim.bullet_speed_sd_m_s,
@@ -90,11 +103,18 @@ impl SimMcu {
             fire_delay_s: cfg.sim.fire_delay_ms * 1e-3,
             physics: Ballistics {
                 g: cfg.predictor.gravity_m_s2,
-                drag_k: cfg.sim.drag_k_per_m,
+                drag_k: cfg.sim.drag_k(),
             },
             enemy_color: cfg.sim.enemy_color as u8,
             stats: McuStats::default(),
         }
+    }
+
+    /// Shares `world` (in hawkeye: the arena's, so rune hits show in the rendered frames)
+    /// instead of the MCU's own copy of the configured world.
+    pub fn with_world(mut self, world: World) -> Self {
+        self.world = world;
+        self
     }
 
     fn gimbal(&self) -> std::sync::MutexGuard<'_, SimGimbal> {
@@ -106,12 +126,27 @@ impl SimMcu {
         (self.boot_offset_us as f64 + t * (1.0 + self.drift) * 1e6) as u64 as u32
     }
 
-    /// Appends the GimbalState frame for arena time `t` (the gimbal advanced to `t`).
+    /// IMU bias at arena time `t`: (yaw, pitch) radians the reported attitude is off by.
+    pub fn imu_bias(&self, t: f64) -> (f64, f64) {
+        (
+            self.bias_yaw_rad + self.yaw_drift_rad_s * t,
+            self.bias_pitch_rad,
+        )
+    }
+
+    /// Appends the GimbalState frame for arena time `t` (the gimbal advanced to `t`). The
+    /// attitude carries the IMU's bias and noise.
     pub fn state_frame(&mut self, t: f64, out: &mut Vec<u8>) {
+        let (by, bp) = self.imu_bias(t);
         let (attitude, yaw_rate, pitch_rate) = {
             let mut g = self.gimbal();
             g.advance_to(t);
-            (g.attitude(), g.yaw_rate, g.pitch_rate)
+            let (yaw, pitch) = (g.yaw, g.pitch);
+            (
+                attitude_from_yaw_pitch(yaw + by, pitch + bp),
+                g.yaw_rate + self.yaw_drift_rad_s,
+                g.pitch_rate,
+            )
         };
         let noise = Vector3::new(
             self.rng.gaussian(),
@@ -129,7 +164,7 @@ impl SimMcu {
             yaw_rate: yaw_rate as f32,
             pitch_rate: pitch_rate as f32,
             bullet_speed: self.bullet_speed as f32,
-            mode: AimMode::Armor as u8,
+            mode: self.mode,
             enemy_color: self.enemy_color,
             flags: 0,
             reserved: 0,
@@ -153,12 +188,15 @@ impl SimMcu {
             if !vals.iter().all(|v| v.is_finite()) {
                 continue;
             }
+            // The MCU servos on its (biased) IMU: the commanded angles are in that frame.
+            let (by, bp) = self.imu_bias(t);
+            let (cmd_yaw, cmd_pitch) = (c.yaw as f64 - by, c.pitch as f64 - bp);
             let (yaw, pitch) = {
                 let mut g = self.gimbal();
                 g.advance_to(t);
                 g.command(
-                    c.yaw as f64,
-                    c.pitch as f64,
+                    cmd_yaw,
+                    cmd_pitch,
                     c.yaw_velocity as f64,
                     c.pitch_velocity as f64,
                 );
@@ -166,18 +204,19 @@ impl SimMcu {
             };
             let had_target = c.track_state != track_state::LOST;
             let (sy, sp) = if had_target {
-                (c.yaw as f64, c.pitch as f64)
+                (cmd_yaw, cmd_pitch)
             } else {
                 (yaw, pitch)
             };
             let t_fire = t + self.fire_delay_s;
             let score = score_shot(
-                &self.robot,
+                &self.world,
                 t_fire,
                 sy,
                 sp,
                 self.nominal_speed,
                 &self.physics,
+                false,
             );
             let shot = (c.fire == 1 && t >= self.next_fire_t).then(|| {
                 self.next_fire_t = t + self.fire_interval_s;
@@ -185,12 +224,13 @@ impl SimMcu {
                 let dy = self.dispersion_rad * self.rng.gaussian();
                 let dp = self.dispersion_rad * self.rng.gaussian();
                 score_shot(
-                    &self.robot,
+                    &self.world,
                     t_fire,
                     yaw + dy,
                     pitch + dp,
                     self.bullet_speed,
                     &self.physics,
+                    true,
                 )
             });
             outcomes.push(CommandOutcome {
@@ -348,8 +388,11 @@ mod tests {
             (m.bullet_speed - 25.0).abs() < 2.0,
             "reported speed of the last shot"
         );
+        // The MCU servos on its biased IMU: the true barrel ends at the command minus the bias.
+        let (by, bp) = m.imu_bias(0.5);
+        assert!(by > 0.0 && bp > 0.0, "the default IMU is biased");
         let mut g = g.lock().unwrap();
         g.advance_to(0.5);
-        assert!((g.yaw - 0.1).abs() < 1e-3 && (g.pitch - 0.05).abs() < 1e-3);
+        assert!((g.yaw - (0.1 - by)).abs() < 1e-3 && (g.pitch - (0.05 - bp)).abs() < 1e-3);
     }
 }

@@ -1,11 +1,15 @@
 //! The production monitor: subscribes to the pipeline's topics and keeps histograms of
 //! capture→aim latency and of each hop (from the stamps every message carries), counts gaps in
-//! the sensor's frame sequence, frames the detector skipped, and the arena's aim scores.
+//! the sensor's frame sequence, frames the detector skipped, the arena's aim scores, and the
+//! detector's lists against the arena's ground truth (`sim/truth`).
 
 use anyhow::Result;
 use hawkeye_shared::clock::monotonic_ns;
-use hawkeye_shared::messages::{AimCommand, AimScore, ArmorList, FrameHeader, StageStamps};
+use hawkeye_shared::messages::{
+    AimCommand, AimScore, ArmorColor, ArmorList, FrameHeader, StageStamps, Truth,
+};
 use hawkeye_shared::services::{self, Ipc};
+use hawkeye_sim::truth::{match_detections, FrameMatch};
 use hdrhistogram::Histogram;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -76,6 +80,81 @@ pub struct Hops {
     pub predictor: Histogram<u64>,
 }
 
+/// Truth frames kept while waiting for the detector's list of the same frame.
+const TRUTH_BACKLOG: usize = 64;
+
+/// The detector scored against the arena's ground truth, accumulated over frames.
+pub struct DetectionStats {
+    /// Frames scored (an armor list matched with its truth).
+    pub frames: u64,
+    /// Visible true plates of the enemy colour.
+    pub visible: u64,
+    /// Of those, detected.
+    pub detected: u64,
+    /// Detected with the right label.
+    pub label_ok: u64,
+    /// Detections matching no visible true plate.
+    pub false_positives: u64,
+    /// Mean corner error per detected plate, hundredths of a pixel.
+    pub corner_err_cpx: Histogram<u64>,
+    /// PnP position error, millimetres.
+    pub position_err_mm: Histogram<u64>,
+}
+
+impl Default for DetectionStats {
+    fn default() -> Self {
+        DetectionStats {
+            frames: 0,
+            visible: 0,
+            detected: 0,
+            label_ok: 0,
+            false_positives: 0,
+            corner_err_cpx: hist(),
+            position_err_mm: hist(),
+        }
+    }
+}
+
+impl DetectionStats {
+    /// Adds one scored frame.
+    pub fn add(&mut self, m: &FrameMatch) {
+        self.frames += 1;
+        self.visible += u64::from(m.visible);
+        self.detected += m.matched.len() as u64;
+        self.false_positives += u64::from(m.false_positives);
+        for p in &m.matched {
+            self.label_ok += p.label_ok as u64;
+            let _ = self
+                .corner_err_cpx
+                .record((p.corner_err_px * 100.0).round().max(1.0) as u64);
+            let _ = self
+                .position_err_mm
+                .record((p.position_err_m * 1000.0).round().max(1.0) as u64);
+        }
+    }
+
+    /// Summary: recall, false positives, label accuracy, corner error (px) and position error
+    /// (mm) percentiles.
+    pub fn json(&self) -> serde_json::Value {
+        let ratio = |a: u64, b: u64| if b == 0 { 0.0 } else { a as f64 / b as f64 };
+        let px = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 100.0;
+        serde_json::json!({
+            "frames": self.frames,
+            "visible_plates": self.visible,
+            "detected": self.detected,
+            "recall": ratio(self.detected, self.visible),
+            "false_positives": self.false_positives,
+            "label_accuracy": ratio(self.label_ok, self.detected),
+            "corner_err_px": {
+                "p50": px(&self.corner_err_cpx, 0.5),
+                "p99": px(&self.corner_err_cpx, 0.99),
+                "max": self.corner_err_cpx.max() as f64 / 100.0,
+            },
+            "position_err_mm": percentiles(&self.position_err_mm),
+        })
+    }
+}
+
 /// The monitor.
 pub struct Monitor {
     meta: Subscriber<Ipc, FrameHeader, ()>,
@@ -83,6 +162,10 @@ pub struct Monitor {
     aims: Subscriber<Ipc, AimCommand, ()>,
     scores: Subscriber<Ipc, AimScore, ()>,
     sent: Subscriber<Ipc, StageStamps, ()>,
+    truths: Subscriber<Ipc, Truth, ()>,
+    pending_truth: VecDeque<Truth>,
+    /// Detection scored against the arena's ground truth.
+    pub detection: DetectionStats,
     /// Frames the sensor published.
     pub frames_published: u64,
     /// Armor lists the detector published.
@@ -132,6 +215,12 @@ impl Monitor {
                 .subscriber_builder()
                 .buffer_size(256)
                 .create()?,
+            truths: services::truth_service(node)?
+                .subscriber_builder()
+                .buffer_size(64)
+                .create()?,
+            pending_truth: VecDeque::new(),
+            detection: DetectionStats::default(),
             frames_published: 0,
             frames_detected: 0,
             aim_commands: 0,
@@ -176,9 +265,30 @@ impl Monitor {
         {
             self.recent_frames.pop_front();
         }
+        while let Ok(Some(s)) = self.truths.receive() {
+            self.pending_truth.push_back(*s.payload());
+            if self.pending_truth.len() > TRUTH_BACKLOG {
+                self.pending_truth.pop_front();
+            }
+        }
         while let Ok(Some(s)) = self.lists.receive() {
             self.frames_detected += 1;
             let l = s.payload();
+            while self
+                .pending_truth
+                .front()
+                .is_some_and(|t| t.frame_seq < l.frame_seq)
+            {
+                self.pending_truth.pop_front();
+            }
+            if let Some(t) = self
+                .pending_truth
+                .front()
+                .filter(|t| t.frame_seq == l.frame_seq)
+            {
+                let m = match_detections(t, l, ArmorColor::from_u8(l.enemy_color));
+                self.detection.add(&m);
+            }
             self.detector_seq.see(l.frame_seq);
             let st = l.stamps;
             record(

@@ -251,6 +251,7 @@ fn summary_json(
         "shots": m.shots,
         "hits": m.hits,
         "aim": m.aim_json(),
+        "detection": m.detection.json(),
     })
 }
 

@@ -105,6 +105,10 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         .publisher_builder()
         .create()
         .context("creating the sim/score publisher")?;
+    let truths = services::truth_service(node)?
+        .publisher_builder()
+        .create()
+        .context("creating the sim/truth publisher")?;
     let aims = services::aim_service(node)?
         .subscriber_builder()
         .buffer_size(64)
@@ -128,7 +132,8 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
             &cfg,
             arena.gimbal.clone(),
             0x5EED ^ u64::from(std::process::id()),
-        );
+        )
+        .with_world(arena.world.clone());
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = mpsc::channel();
         let rate = cfg.sim.imu_rate_hz;
@@ -312,6 +317,10 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         }
         let _ = frame_event.notify();
         let _ = meta.send_copy(header);
+        let mut truth = arena.truth(to_s(deadline_ns));
+        truth.frame_seq = seq;
+        truth.captured_ns = deadline_ns;
+        let _ = truths.send_copy(truth);
         rt.count(counter::OUTPUTS, 1);
     }
     drop(sim_mcu);
