@@ -453,9 +453,12 @@ pub struct DetectorConfig {
     pub max_light_tilt_deg: f64,
     /// Minimum ratio of the shorter to the longer bar of a pair. Default: 0.7.
     pub min_bar_length_ratio: f64,
-    /// Bar-centre distance over mean bar length for small plates. Default: [1.6, 3.3].
+    /// Bar-centre distance over mean bar length for small plates (2.4 head-on, 1.2 at 60° yaw).
+    /// Where it overlaps the large range, a pair is tried as both sizes and the number decides.
+    /// Default: [1.0, 2.7].
     pub small_center_ratio: [f64; 2],
-    /// Bar-centre distance over mean bar length for large plates. Default: [3.3, 5.6].
+    /// Bar-centre distance over mean bar length for large plates (4.1 head-on, 2.1 at 60° yaw).
+    /// Default: [2.0, 5.6].
     pub large_center_ratio: [f64; 2],
     /// Maximum angle of the line joining the bar centres from horizontal, degrees. Default: 35.
     pub max_pair_angle_deg: f64,
@@ -472,8 +475,8 @@ impl Default for DetectorConfig {
             light_ratio: [1.5, 20.0],
             max_light_tilt_deg: 40.0,
             min_bar_length_ratio: 0.7,
-            small_center_ratio: [1.6, 3.3],
-            large_center_ratio: [3.3, 5.6],
+            small_center_ratio: [1.0, 2.7],
+            large_center_ratio: [2.0, 5.6],
             max_pair_angle_deg: 35.0,
             min_label_confidence: 0.55,
         }

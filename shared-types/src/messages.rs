@@ -305,6 +305,9 @@ pub struct TruthPlate {
     pub visible: u8,
     /// Reserved, zero.
     pub reserved: [u8; 2],
+    /// Angle between the plate's outward normal and the line of sight from the camera,
+    /// degrees (0 head-on, 90 edge-on).
+    pub view_angle_deg: f32,
 }
 
 /// Ground truth of one simulated frame (`sim/truth`): for scorers and benches only; the

@@ -74,3 +74,41 @@ impl Arena {
         self.renderer.render(buf, stride, &world_to_camera, &plates);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hawkeye_shared::config::Scenario;
+
+    fn frame(cfg: &Config, t: f64) -> (Vec<u8>, hawkeye_shared::messages::Truth) {
+        let mut a = Arena::new(cfg);
+        let stride = cfg.camera.width as usize * 3;
+        let mut buf = vec![0u8; stride * cfg.camera.height as usize];
+        a.render(t, &mut buf, stride);
+        (buf, a.truth(t))
+    }
+
+    #[test]
+    fn frames_are_exposed_at_the_configured_offset_from_their_stamp() {
+        let mut cfg = Config::default();
+        cfg.sim.scenario = Scenario::Translate;
+        cfg.sim.translate_speed_m_s = 2.0;
+        let (late, late_truth) = {
+            let mut c = cfg.clone();
+            c.sim.exposure_offset_ms = 8.0;
+            frame(&c, 0.5)
+        };
+        let (same, same_truth) = frame(&cfg, 0.508);
+        let (stamp, _) = frame(&cfg, 0.5);
+        assert!(
+            late == same,
+            "offset frame equals the frame at stamp + offset"
+        );
+        assert!(late != stamp, "the robot moved in 8 ms");
+        assert_eq!(
+            late_truth.plates[0].corners_px,
+            same_truth.plates[0].corners_px
+        );
+        assert!((late_truth.exposure_time_s - 0.508).abs() < 1e-12);
+    }
+}

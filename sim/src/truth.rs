@@ -64,6 +64,7 @@ pub fn truth_at(world: &World, t: f64, world_to_camera: &Isometry3<f64>, cam: &P
             color: p.color as u8,
             visible: (inside && facing > MIN_VISIBLE_COS) as u8,
             reserved: [0; 2],
+            view_angle_deg: facing.clamp(-1.0, 1.0).acos().to_degrees() as f32,
         };
         truth.count += 1;
     }
@@ -112,6 +113,9 @@ pub struct FrameMatch {
     pub visible: u32,
     /// Those a detection matched.
     pub matched: Vec<PlateMatch>,
+    /// View angle (degrees, see `TruthPlate::view_angle_deg`) of every visible plate, and
+    /// whether it was matched.
+    pub by_angle: Vec<(f32, bool)>,
     /// Detections that matched no visible true plate.
     pub false_positives: u32,
 }
@@ -151,6 +155,7 @@ pub fn match_detections(truth: &Truth, list: &ArmorList, color: ArmorColor) -> F
             })
             .filter(|(_, d)| *d <= gate)
             .min_by(|a, b| a.1.total_cmp(&b.1));
+        out.by_angle.push((tp.view_angle_deg, best.is_some()));
         if let Some((i, _)) = best {
             used[i] = true;
             let d = &dets[i];
@@ -214,6 +219,13 @@ mod tests {
             "{:?}",
             p.center_camera
         );
+        // Seen from 0.1 m above at 2.75 m (2.1° up), leaning back 15°: 12.9° off head-on.
+        assert!(
+            (p.view_angle_deg - 12.9).abs() < 0.1,
+            "{}",
+            p.view_angle_deg
+        );
+        assert!(t.plates[2].view_angle_deg > 150.0, "the back plate");
         assert_eq!(t.rune_mode, 0);
         assert_eq!(t.rune_active, u8::MAX);
     }

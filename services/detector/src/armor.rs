@@ -2,7 +2,10 @@
 //!
 //! Two bars of the enemy colour form a plate when they are of similar length, their centres are
 //! about one plate width apart (measured in bar lengths, which makes the test independent of the
-//! distance), the line joining them is near horizontal and no other bar lies between them.
+//! distance), the line joining them is near horizontal and no other bar lies between them. A
+//! large plate seen at 50–60° yaw and a small one seen head-on look alike by that ratio: such a
+//! pair becomes one candidate per size, and the number classifier (whose sticker warp depends on
+//! the size) decides.
 //! Coordinates are image pixels (x right, y down).
 
 use crate::light_bar::LightBar;
@@ -50,14 +53,23 @@ pub fn find_pairs(
             } else {
                 (j, i)
             };
-            if let Some(c) = pair(bars, l, r, cfg) {
-                out.push(c);
+            for size in [plate_size::SMALL, plate_size::LARGE] {
+                if let Some(c) = pair(bars, l, r, size, cfg) {
+                    out.push(c);
+                }
             }
         }
     }
 }
 
-fn pair(bars: &[LightBar], l: usize, r: usize, cfg: &DetectorConfig) -> Option<PairCandidate> {
+/// The pair of bars `l` and `r` as a plate of `size`, if the geometry allows that size.
+fn pair(
+    bars: &[LightBar],
+    l: usize,
+    r: usize,
+    size: u8,
+    cfg: &DetectorConfig,
+) -> Option<PairCandidate> {
     let (a, b) = (&bars[l], &bars[r]);
     let (short, long) = if a.length <= b.length {
         (a.length, b.length)
@@ -77,14 +89,14 @@ fn pair(bars: &[LightBar], l: usize, r: usize, cfg: &DetectorConfig) -> Option<P
     let mean_length = 0.5 * (a.length + b.length);
     let center_ratio = distance / mean_length;
     let cr = f64::from(center_ratio);
-    let in_range = |r: [f64; 2]| cr >= r[0] && cr <= r[1];
-    let size = if in_range(cfg.small_center_ratio) {
-        plate_size::SMALL
-    } else if in_range(cfg.large_center_ratio) {
-        plate_size::LARGE
+    let range = if size == plate_size::LARGE {
+        cfg.large_center_ratio
     } else {
-        return None;
+        cfg.small_center_ratio
     };
+    if !(cr >= range[0] && cr <= range[1]) {
+        return None;
+    }
     let angle_deg = dy.abs().atan2(dx.abs()).to_degrees();
     if f64::from(angle_deg) > cfg.max_pair_angle_deg {
         return None;
@@ -133,7 +145,8 @@ pub fn inside_convex_quad(q: &[[f32; 2]; 4], p: [f32; 2]) -> bool {
 }
 
 /// Sorts `cands` by cost and keeps the cheapest pairs that share no bar with a cheaper kept
-/// pair; `used` is scratch (one flag per bar of the list the pairs index).
+/// pair (so of the two size readings of one pair, only the cheaper survives); `used` is scratch
+/// (one flag per bar of the list the pairs index).
 pub fn select_disjoint(cands: &mut Vec<PairCandidate>, used: &mut Vec<bool>) {
     cands.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     used.clear();
@@ -174,19 +187,25 @@ mod tests {
     }
 
     #[test]
-    fn two_bars_a_small_plate_apart_make_a_small_plate_with_ordered_corners() {
-        let bars = [bar(300.0, 100.0, 30.0), bar(225.0, 100.0, 30.0)];
+    fn two_bars_a_plate_apart_make_a_plate_with_ordered_corners() {
+        // Ratio 1.8: only a small plate (a large one would be seen beyond 60°).
+        let bars = [bar(300.0, 100.0, 30.0), bar(246.0, 100.0, 30.0)];
         let p = pairs(&bars);
         assert_eq!(p.len(), 1);
         assert_eq!(p[0].size, plate_size::SMALL);
         assert_eq!((p[0].left, p[0].right), (1, 0));
         assert_eq!(
             p[0].corners,
-            [[225.0, 85.0], [225.0, 115.0], [300.0, 115.0], [300.0, 85.0]]
+            [[246.0, 85.0], [246.0, 115.0], [300.0, 115.0], [300.0, 85.0]]
         );
+        // Ratio 4: only large.
         let p = pairs(&[bar(100.0, 100.0, 30.0), bar(220.0, 100.0, 30.0)]);
         assert_eq!(p.len(), 1);
         assert_eq!(p[0].size, plate_size::LARGE);
+        // Ratio 2.5: a small plate head-on or a large one at ~55°: one candidate per size.
+        let p = pairs(&[bar(100.0, 100.0, 30.0), bar(175.0, 100.0, 30.0)]);
+        let sizes: Vec<u8> = p.iter().map(|c| c.size).collect();
+        assert_eq!(sizes, vec![plate_size::SMALL, plate_size::LARGE]);
     }
 
     #[test]
@@ -195,11 +214,12 @@ mod tests {
         assert!(pairs(&[bar(100.0, 100.0, 30.0), bar(150.0, 160.0, 30.0)]).is_empty());
         assert!(pairs(&[bar(100.0, 100.0, 30.0), bar(400.0, 100.0, 30.0)]).is_empty());
         assert!(pairs(&[bar(100.0, 100.0, 30.0), bar(110.0, 100.0, 30.0)]).is_empty());
-        // A bar between the two blocks the large pair; the two small pairs remain.
+        // A bar between the two blocks the outer pair (ratio 4); the two inner pairs (ratio
+        // 1.8, small only) remain.
         let p = pairs(&[
             bar(100.0, 100.0, 30.0),
-            bar(160.0, 100.0, 30.0),
-            bar(220.0, 100.0, 30.0),
+            bar(154.0, 100.0, 30.0),
+            bar(208.0, 100.0, 30.0),
         ]);
         assert_eq!(p.len(), 2, "{p:?}");
         assert!(p.iter().all(|c| c.size == plate_size::SMALL));
@@ -207,15 +227,16 @@ mod tests {
 
     #[test]
     fn shared_bars_go_to_the_tighter_pair() {
-        // Plate A: 100/175, plate B: 260/335; the gap pair 175/260 is tighter than neither.
+        // Plate A: 100/160, plate B: 262/322 (ratio 2, small or large); the gap pair 160/262
+        // (ratio 3.4, large only) is looser than either.
         let bars = [
             bar(100.0, 100.0, 30.0),
-            bar(175.0, 100.0, 30.0),
+            bar(160.0, 100.0, 30.0),
             bar(262.0, 100.0, 30.0),
-            bar(337.0, 100.0, 30.0),
+            bar(322.0, 100.0, 30.0),
         ];
         let mut p = pairs(&bars);
-        assert_eq!(p.len(), 3);
+        assert_eq!(p.len(), 5, "{p:?}");
         let mut used = Vec::new();
         select_disjoint(&mut p, &mut used);
         let mut kept: Vec<_> = p.iter().map(|c| (c.left, c.right)).collect();

@@ -149,6 +149,8 @@ impl Detector {
                 label::NONE
             };
             p.confidence = c.confidence;
+            // The better-read number wins between readings of the same bars (sizes).
+            p.cost += 1.0 - c.confidence.clamp(0.0, 1.0);
             if p.label == label::NONE {
                 p.cost += NO_NUMBER_PENALTY;
             }
@@ -410,16 +412,26 @@ mod tests {
             assert_eq!(out.count, 1, "label {label}: {:?}", out.armors());
             check(&out.armors()[0], &p, 1.0);
         }
-        // A "2" on a large plate, a "1" on a small one: found, but not labelled.
-        for (size, label) in [(LARGE, 2), (SMALL, 1)] {
-            let p = Plate::new(size, label, Red, [0.0, 0.1, 3.0], 0.0);
-            let out = detect_in(&[p], Red);
-            assert_eq!(out.count, 1, "{:?}", out.armors());
-            assert_eq!(
-                (out.armors()[0].size, out.armors()[0].label),
-                (size, label::NONE)
-            );
-        }
+        // A "2" on a large plate seen head-on (unambiguously large): found, but not labelled.
+        let p = Plate::new(LARGE, 2, Red, [0.0, 0.1, 3.0], 0.0);
+        let out = detect_in(&[p], Red);
+        assert_eq!(out.count, 1, "{:?}", out.armors());
+        assert_eq!(
+            (out.armors()[0].size, out.armors()[0].label),
+            (LARGE, label::NONE)
+        );
+        // A "1" on a small plate seen head-on has the bar geometry of a large plate at ~55°
+        // yaw; only large plates carry a 1, so it is read as that large plate.
+        let p = Plate::new(SMALL, 1, Red, [0.0, 0.1, 3.0], 0.0);
+        let out = detect_in(&[p], Red);
+        assert_eq!(out.count, 1, "{:?}", out.armors());
+        assert_eq!((out.armors()[0].size, out.armors()[0].label), (LARGE, 1));
+        // A "4" on a small plate at 50° yaw (where a large plate at ~70° would look alike) is
+        // small: the sticker reads only with the small plate's warp.
+        let p = Plate::new(SMALL, 4, Red, [0.0, 0.1, 3.0], 50.0);
+        let out = detect_in(&[p], Red);
+        assert_eq!(out.count, 1, "{:?}", out.armors());
+        check(&out.armors()[0], &p, 1.0);
     }
 
     #[test]
