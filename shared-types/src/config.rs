@@ -83,17 +83,22 @@ impl Default for Config {
     }
 }
 
-/// Camera intrinsics, resolution and frame rate.
+/// The accepted values of `camera.source`.
+pub const CAMERA_SOURCES: [&str; 3] = ["sim", "v4l2", "video"];
+
+/// Camera intrinsics, resolution and frame rate, and where the frames come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CameraConfig {
-    /// Frame source: "sim" (the simulated arena). Default: "sim".
+    /// Frame source: "sim" (the simulated arena), "v4l2" (a UVC or other V4L2 camera at
+    /// `device`, through OpenCV) or "video" (the file `video_path`). Default: "sim".
     pub source: String,
     /// Width in pixels. Default: 1440.
     pub width: u32,
     /// Height in pixels. Default: 1080.
     pub height: u32,
-    /// Frames per second, paced on absolute deadlines. Default: 100.
+    /// Frames per second: the simulated arena's pace on absolute deadlines, the rate asked of a
+    /// V4L2 camera, a video's rate when the file declares none. Default: 100.
     pub fps: f64,
     /// Focal length x, pixels. Default: 1800.
     pub fx: f64,
@@ -107,6 +112,21 @@ pub struct CameraConfig {
     pub distortion: [f64; 5],
     /// Exposure time, microseconds. Default: 2500.
     pub exposure_us: f64,
+    /// V4L2 camera of `source = "v4l2"`: a device path ("/dev/video0") or an index ("0").
+    /// Default: "/dev/video0".
+    pub device: String,
+    /// Pixel format asked of the V4L2 driver as a FOURCC ("MJPG", "YUYV"), or "" for the
+    /// driver's default; OpenCV converts it to BGR8. Default: "".
+    pub fourcc: String,
+    /// Video file of `source = "video"` (any container and codec OpenCV's FFmpeg backend
+    /// reads). Default: "".
+    pub video_path: String,
+    /// Play the video at its own frame rate (the file's, or `fps` when the file declares none)
+    /// on absolute deadlines; false: as fast as the sensor takes frames. Default: true.
+    pub video_realtime: bool,
+    /// Start the video again at its end; false: the sensor publishes no more frames after the
+    /// last one (it says so once) and keeps serving the MCU link. Default: false.
+    pub video_loop: bool,
 }
 
 impl Default for CameraConfig {
@@ -122,6 +142,11 @@ impl Default for CameraConfig {
             cy: 540.0,
             distortion: [0.0; 5],
             exposure_us: 2500.0,
+            device: "/dev/video0".into(),
+            fourcc: String::new(),
+            video_path: String::new(),
+            video_realtime: true,
+            video_loop: false,
         }
     }
 }
@@ -515,10 +540,40 @@ impl Config {
             );
         }
         let c = &self.camera;
-        if c.source != "sim" {
+        if !CAMERA_SOURCES.contains(&c.source.as_str()) {
             return bad(
                 "camera.source",
-                format!("{:?} is not a known source; use \"sim\"", c.source),
+                format!(
+                    "{:?} is not a known source; use \"sim\", \"v4l2\" or \"video\"",
+                    c.source
+                ),
+            );
+        }
+        if c.source == "v4l2" && c.device.is_empty() {
+            return bad(
+                "camera.device",
+                "must name the camera, e.g. \"/dev/video0\" or \"0\"".into(),
+            );
+        }
+        if !(c.fourcc.is_empty() || (c.fourcc.len() == 4 && c.fourcc.is_ascii())) {
+            return bad(
+                "camera.fourcc",
+                format!(
+                    "{:?} must be 4 ASCII characters (\"MJPG\", \"YUYV\") or \"\"",
+                    c.fourcc
+                ),
+            );
+        }
+        if c.source == "video" && c.video_path.is_empty() {
+            return bad(
+                "camera.video_path",
+                "must name a video file when camera.source = \"video\"".into(),
+            );
+        }
+        if !(c.exposure_us.is_finite() && c.exposure_us > 0.0) {
+            return bad(
+                "camera.exposure_us",
+                format!("{} must be positive", c.exposure_us),
             );
         }
         if !(16..=8192).contains(&c.width) || !(16..=8192).contains(&c.height) {
@@ -644,6 +699,47 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("`instance`"), "{err}");
+    }
+
+    #[test]
+    fn unknown_camera_source_names_the_key_and_the_accepted_values() {
+        let err = Config::from_toml_str("[camera]\nsource = \"usb\"\n", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("camera.source") && err.contains("\"usb\""),
+            "{err}"
+        );
+        for v in CAMERA_SOURCES {
+            assert!(err.contains(&format!("\"{v}\"")), "{err}");
+        }
+        for v in CAMERA_SOURCES {
+            let extra = if v == "video" {
+                "video_path = \"a.avi\"\n"
+            } else {
+                ""
+            };
+            let text = format!("[camera]\nsource = \"{v}\"\n{extra}");
+            assert_eq!(
+                Config::from_toml_str(&text, "c.toml")
+                    .unwrap()
+                    .camera
+                    .source,
+                v
+            );
+        }
+    }
+
+    #[test]
+    fn video_source_without_a_path_is_refused() {
+        let err = Config::from_toml_str("[camera]\nsource = \"video\"\n", "d.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("camera.video_path"), "{err}");
+        let err = Config::from_toml_str("[camera]\nfourcc = \"MJPEG\"\n", "d.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("camera.fourcc"), "{err}");
     }
 
     #[test]

@@ -52,14 +52,49 @@ pub fn init_logging() {
         .try_init();
 }
 
+/// Exit code of a stage whose configuration is unusable; the supervisor does not restart it.
+pub const EXIT_CONFIG: u8 = 2;
+
+/// A run-time error that is the configuration's fault: a camera device or video file that does
+/// not exist, a resolution the camera refuses. Restarting the stage cannot help, so when one is
+/// anywhere in the chain of the error `run` returns, [`stage_main`] exits with [`EXIT_CONFIG`]
+/// and the supervisor stops instead of restarting. Displays as the error it wraps.
+#[derive(Debug, thiserror::Error)]
+#[error(transparent)]
+pub struct ConfigFault(pub Box<dyn std::error::Error + Send + Sync + 'static>);
+
+impl ConfigFault {
+    /// Marks `err` as the configuration's fault.
+    pub fn new(err: impl Into<Box<dyn std::error::Error + Send + Sync + 'static>>) -> Self {
+        ConfigFault(err.into())
+    }
+}
+
+/// Exit code for an error a stage's `run` returned: [`EXIT_CONFIG`] when its chain holds a
+/// [`ConfigFault`] or a [`ConfigError`], else 1.
+pub fn exit_code_of(err: &(dyn std::error::Error + 'static)) -> u8 {
+    let mut next = Some(err);
+    while let Some(e) = next {
+        if e.is::<ConfigFault>() || e.is::<ConfigError>() {
+            return EXIT_CONFIG;
+        }
+        next = e.source();
+    }
+    1
+}
+
 /// The whole `main` of a stage binary: parses [`StageArgs`], sets up logging, loads the
 /// configuration (on error: message, exit code 2, which the supervisor treats as a configuration
-/// error and does not restart), starts the runtime and calls `run` until SIGINT/SIGTERM (exit 0);
-/// a runtime error is printed once as `hawkeye-<stage>: <error chain>` with exit code 1.
-pub fn stage_main<E: std::fmt::Display>(
+/// error and does not restart), starts the runtime and calls `run` until SIGINT/SIGTERM (exit 0).
+/// An error of `run` is printed once as `hawkeye-<stage>: <error chain>`; its exit code is 2 when
+/// the chain holds a [`ConfigFault`] or [`ConfigError`] (see [`exit_code_of`]), else 1.
+pub fn stage_main<E>(
     stage: StageId,
     run: impl FnOnce(&mut StageRuntime) -> Result<(), E>,
-) -> std::process::ExitCode {
+) -> std::process::ExitCode
+where
+    E: std::fmt::Display + AsRef<dyn std::error::Error + Send + Sync + 'static>,
+{
     use clap::Parser;
     use std::process::ExitCode;
     let args = StageArgs::parse();
@@ -69,7 +104,7 @@ pub fn stage_main<E: std::fmt::Display>(
         Ok(cfg) => cfg,
         Err(err) => {
             eprintln!("{name}: {err:#}");
-            return ExitCode::from(2);
+            return ExitCode::from(EXIT_CONFIG);
         }
     };
     let mut rt = match StageRuntime::start(stage, cfg) {
@@ -83,7 +118,8 @@ pub fn stage_main<E: std::fmt::Display>(
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("{name}: {err:#}");
-            ExitCode::from(1)
+            let e: &(dyn std::error::Error + 'static) = err.as_ref();
+            ExitCode::from(exit_code_of(e))
         }
     }
 }
@@ -237,5 +273,41 @@ impl StageRuntime {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("opening the camera source")]
+    struct Outer(#[source] ConfigFault);
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("camera device /dev/video7 does not exist")]
+    struct Missing;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("frame grab failed")]
+    struct Transient;
+
+    #[test]
+    fn a_config_fault_anywhere_in_the_chain_exits_2_and_anything_else_1() {
+        let wrapped = Outer(ConfigFault::new(Missing));
+        assert_eq!(exit_code_of(&wrapped), EXIT_CONFIG);
+        assert_eq!(exit_code_of(&ConfigFault::new(Missing)), EXIT_CONFIG);
+        // Transparent: the fault displays as the error it wraps.
+        assert_eq!(
+            ConfigFault::new(Missing).to_string(),
+            "camera device /dev/video7 does not exist"
+        );
+        assert_eq!(exit_code_of(&Transient), 1);
+        let bad = ConfigError::Invalid {
+            path: "a.toml".into(),
+            key: "camera.source".into(),
+            message: "no".into(),
+        };
+        assert_eq!(exit_code_of(&bad), EXIT_CONFIG);
     }
 }

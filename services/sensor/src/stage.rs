@@ -1,19 +1,20 @@
-//! The sensor stage loop. With `camera.source = "sim"` the simulated arena is the camera; with
-//! `serial.device = "sim"` its MCU runs on a thread behind a pseudo-terminal and is spoken to
-//! through the same [`McuLink`] a robot uses.
+//! The sensor stage loop. The camera is the [`FrameSource`] `camera.source` names (the simulated
+//! arena, a V4L2 camera, a video file); with `serial.device = "sim"` the arena's MCU runs on a
+//! thread behind a pseudo-terminal and is spoken to through the same [`McuLink`] a robot uses.
+//! Between frames the loop serves the MCU link every millisecond.
 
 use crate::imu::{AttitudeEstimator, AttitudeEstimatorConfig};
 use crate::link::McuLink;
-use crate::pacing::{FrameClock, Tick};
+use crate::source::{self, FrameBuffer, FrameSource, Readiness, SourceError};
 use anyhow::{Context, Result};
 use hawkeye_shared::clock::{monotonic_ns, sleep_until_ns};
 use hawkeye_shared::frames::quat_to_wire;
 use hawkeye_shared::messages::{
-    counter, frame_flags, AimCommand, AimScore, FrameHeader, GimbalState, PixelFormat, StageStamps,
+    counter, frame_flags, AimCommand, AimScore, FrameHeader, GimbalState, StageStamps,
 };
 use hawkeye_shared::protocol::{AimCommandPacket, GimbalStatePacket};
 use hawkeye_shared::services::{self, names};
-use hawkeye_shared::stage::StageRuntime;
+use hawkeye_shared::stage::{ConfigFault, StageRuntime};
 use hawkeye_sim::mcu::{run_on_port, sim_pty, CommandOutcome, SimMcu};
 use hawkeye_sim::Arena;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,9 +23,6 @@ use std::sync::Arc;
 
 /// Cycle of the MCU link (poll for GimbalState, write AimCommands), ns.
 const LINK_CYCLE_NS: u64 = 1_000_000;
-/// Frames the simulated camera buffers when the sensor falls behind (industrial camera SDKs
-/// keep a small ring of frames); a longer stall loses frames.
-const CAMERA_BUFFER_FRAMES: u64 = 3;
 /// Head start of the simulated MCU before the first frame, so the clock mapping has locked.
 const MCU_HEAD_START_NS: u64 = 60_000_000;
 
@@ -75,12 +73,34 @@ fn to_packet(cmd: &AimCommand, now_ns: u64) -> AimCommandPacket {
     }
 }
 
+/// A source error as the stage's error: a configuration problem is marked [`ConfigFault`], so
+/// the sensor exits with code 2 and the supervisor does not restart it.
+fn stage_error(err: SourceError) -> anyhow::Error {
+    if err.is_config() {
+        anyhow::Error::new(ConfigFault::new(err))
+    } else {
+        anyhow::Error::new(err)
+    }
+}
+
 /// Runs the sensor until SIGINT/SIGTERM.
+///
+/// # Errors
+/// The camera source cannot be opened (a missing device or file is a [`ConfigFault`]) or fails
+/// for good; the iceoryx2 services cannot be created; the simulated MCU cannot start.
 pub fn run(rt: &mut StageRuntime) -> Result<()> {
     let cfg = rt.config.clone();
-    let cam = &cfg.camera;
-    let stride = cam.width as usize * 3;
-    let frame_bytes = stride * cam.height as usize;
+    // The arena: the camera of `camera.source = "sim"`, and the gimbal the simulated MCU drives.
+    let arena = Arena::new(&cfg);
+    let gimbal = arena.gimbal.clone();
+    let mcu_start_ns = monotonic_ns();
+    let start_ns = mcu_start_ns + MCU_HEAD_START_NS;
+    // Arena time is measured from the MCU's start, so both threads share one time base.
+    let mut camera: Box<dyn FrameSource> = source::open(&cfg, arena, mcu_start_ns, start_ns)
+        .map_err(stage_error)
+        .with_context(|| format!("opening the camera source {:?}", cfg.camera.source))?;
+    let format = camera.format();
+    let frame_bytes = format.frame_bytes();
     let node = &rt.node;
 
     let frame_service = services::frame_service(node)?;
@@ -115,20 +135,10 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         .create()
         .context("creating the predictor/aim listener")?;
 
-    let mut arena = Arena::new(&cfg);
-    let mcu_start_ns = monotonic_ns();
-    let start_ns = mcu_start_ns + MCU_HEAD_START_NS;
-    // Arena time is measured from the MCU's start, so both threads share one time base.
-    let to_s = |ns: u64| ns.saturating_sub(mcu_start_ns) as f64 * 1e-9;
-
     let (device, sim_mcu) = if cfg.serial.device == "sim" {
         let (master, slave_path) =
             sim_pty().context("creating the simulated MCU's pseudo-terminal")?;
-        let mcu = SimMcu::new(
-            &cfg,
-            arena.gimbal.clone(),
-            0x5EED ^ u64::from(std::process::id()),
-        );
+        let mcu = SimMcu::new(&cfg, gimbal, 0x5EED ^ u64::from(std::process::id()));
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = mpsc::channel();
         let rate = cfg.sim.imu_rate_hz;
@@ -160,27 +170,24 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
     let mut mode = hawkeye_shared::messages::AimMode::Armor as u8;
     let mut warned_no_attitude = false;
 
-    let mut clock = FrameClock::new(start_ns, cam.fps).with_buffer(CAMERA_BUFFER_FRAMES);
     tracing::info!(
-        "sensor: simulated arena, {}x{} at {} fps, scenario {:?}, MCU on {device}",
-        cam.width,
-        cam.height,
-        cam.fps,
-        cfg.sim.scenario
+        "sensor: {}{}, MCU on {device}",
+        camera.describe(),
+        if cfg.camera.source == "sim" {
+            format!(", scenario {:?}", cfg.sim.scenario)
+        } else {
+            String::new()
+        }
     );
 
+    let mut next_link_ns = 0u64;
+    let mut said_ended = false;
     while !rt.stop_requested() {
-        let (seq, deadline_ns, skipped) = match clock.poll(monotonic_ns()) {
-            Tick::Frame {
-                seq,
-                deadline_ns,
-                skipped,
-            } => (seq, deadline_ns, skipped),
-            Tick::WaitUntil(due) => {
-                // The link cycle: sleep on absolute deadlines (a socket timeout's jiffy
-                // granularity would make frames late by milliseconds), then serve the MCU.
-                sleep_until_ns(due.min(monotonic_ns() + LINK_CYCLE_NS));
-                let now = monotonic_ns();
+        let now = monotonic_ns();
+        if now >= next_link_ns {
+            // The link cycle, every millisecond between frames.
+            next_link_ns = now + LINK_CYCLE_NS;
+            {
                 link.poll(now, |p| {
                     match estimator.on_packet(
                         p.mcu_time_us,
@@ -239,14 +246,62 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                 }
                 report_link(rt, &link);
                 rt.beat_if_due();
+            }
+        }
+        // Until a frame is ready or the link is due (absolute deadlines: a socket timeout's
+        // jiffy granularity would make frames late by milliseconds).
+        match camera.wait_ready(next_link_ns).map_err(stage_error)? {
+            Readiness::Ready => {}
+            Readiness::Pending => continue,
+            Readiness::Ended => {
+                if !said_ended {
+                    tracing::warn!(
+                        "sensor: {} has ended; no more frames (camera.video_loop = true replays \
+                         it); the MCU link keeps running",
+                        camera.describe()
+                    );
+                    said_ended = true;
+                }
+                sleep_until_ns(next_link_ns);
+                continue;
+            }
+        }
+
+        let mut sample = match frames.loan_slice_uninit(frame_bytes) {
+            Ok(s) => s,
+            Err(e) => {
+                rt.count(counter::ERRORS, 1);
+                tracing::warn!("cannot loan a frame sample: {e}");
+                sleep_until_ns(next_link_ns);
                 continue;
             }
         };
-        if skipped > 0 {
-            rt.count(counter::MISSED_DEADLINES, skipped);
-            tracing::warn!("sensor missed {skipped} frame deadline(s) before frame {seq}");
+        let mut buf = FrameBuffer::new(sample.payload_mut());
+        let shot = camera.read_into(&mut buf);
+        let initialised = buf.is_initialised();
+        let shot = match shot {
+            Ok(shot) if initialised => shot,
+            Ok(_) => anyhow::bail!(
+                "camera source {:?} left its frame unwritten",
+                cfg.camera.source
+            ),
+            Err(e @ (SourceError::FrameLayout { .. } | SourceError::NotReady)) => {
+                rt.count(counter::REJECTED, 1);
+                tracing::warn!("frame dropped: {e}");
+                continue;
+            }
+            Err(e) => return Err(stage_error(e)).context("reading a frame"),
+        };
+        // SAFETY: the source initialised every byte of the chunk (`FrameBuffer` tracked it:
+        // written just now, or by an earlier frame into the same chunk, whose bytes iceoryx2
+        // hands back unchanged).
+        let sample = unsafe { sample.assume_init() };
+        let seq = shot.seq;
+        if shot.skipped > 0 {
+            rt.count(counter::MISSED_DEADLINES, shot.skipped);
+            tracing::warn!("sensor lost {} frame(s) before frame {seq}", shot.skipped);
         }
-        let attitude = estimator.attitude_at_capture(deadline_ns, imu_delay_ns);
+        let attitude = estimator.attitude_at_capture(shot.captured_ns, imu_delay_ns);
         let mut flags = 0;
         match attitude {
             Some(q) => {
@@ -264,39 +319,18 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                 }
             }
         }
-
-        let mut sample = match frames.loan_slice_uninit(frame_bytes) {
-            Ok(s) => s,
-            Err(e) => {
-                rt.count(counter::ERRORS, 1);
-                tracing::warn!("cannot loan a frame sample: {e}");
-                continue;
-            }
-        };
-        let addr = sample.payload_mut().as_ptr() as usize;
-        if !arena.renderer.knows(addr) {
-            for b in sample.payload_mut().iter_mut() {
-                b.write(cfg.sim.background);
-            }
-        }
-        // SAFETY: every byte of this chunk is initialised: either just now (a chunk the renderer
-        // has not seen), or by an earlier render into the same chunk, whose bytes iceoryx2 hands
-        // back unchanged (the renderer tracks chunks by address and only repaints what changed).
-        let mut sample = unsafe { sample.assume_init() };
-        // The camera sees through the true gimbal; the header carries what the IMU reported.
-        arena.render(to_s(deadline_ns), sample.payload_mut(), stride);
         let header = FrameHeader {
             seq,
             stamps: StageStamps {
-                captured_ns: deadline_ns,
+                captured_ns: shot.captured_ns,
                 published_ns: monotonic_ns(),
                 ..Default::default()
             },
-            width: cam.width,
-            height: cam.height,
-            stride: stride as u32,
-            pixel_format: PixelFormat::Bgr8 as u32,
-            exposure_us: cam.exposure_us as f32,
+            width: format.width,
+            height: format.height,
+            stride: format.stride,
+            pixel_format: format.pixel_format as u32,
+            exposure_us: shot.exposure_us,
             attitude: last_attitude,
             bullet_speed,
             mode,
@@ -304,6 +338,7 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
             flags,
             reserved: 0,
         };
+        let mut sample = sample;
         *sample.user_header_mut() = header;
         if let Err(e) = sample.send() {
             rt.count(counter::ERRORS, 1);
