@@ -142,9 +142,9 @@ mod tests {
         // The red light bars of the plate 3 m ahead, on the grey background.
         let red = px
             .chunks_exact(3)
-            .filter(|p| p[2] > 150 && p[0] < 120)
+            .filter(|p| p[2] > 200 && p[2] > p[0] + 50)
             .count();
-        assert!(red > 100, "{red} red pixels");
+        assert!(red > 150, "{red} red pixels");
         let background = px.chunks_exact(3).filter(|p| p[0] == 24).count();
         assert!(background > 1_400_000, "{background}");
     }
