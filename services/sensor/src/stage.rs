@@ -5,7 +5,7 @@
 
 use crate::imu::{AttitudeEstimator, AttitudeEstimatorConfig};
 use crate::link::McuLink;
-use crate::source::{self, FrameBuffer, FrameSource, Readiness, SourceError};
+use crate::source::{self, FrameBuffer, FrameFormat, FrameSource, Readiness, SourceError};
 use anyhow::{Context, Result};
 use hawkeye_shared::clock::{monotonic_ns, sleep_until_ns};
 use hawkeye_shared::frames::quat_to_wire;
@@ -90,16 +90,8 @@ fn stage_error(err: SourceError) -> anyhow::Error {
 /// for good; the iceoryx2 services cannot be created; the simulated MCU cannot start.
 pub fn run(rt: &mut StageRuntime) -> Result<()> {
     let cfg = rt.config.clone();
-    // The arena: the camera of `camera.source = "sim"`, and the gimbal the simulated MCU drives.
-    let arena = Arena::new(&cfg);
-    let gimbal = arena.gimbal.clone();
-    let mcu_start_ns = monotonic_ns();
-    let start_ns = mcu_start_ns + MCU_HEAD_START_NS;
-    // Arena time is measured from the MCU's start, so both threads share one time base.
-    let mut camera: Box<dyn FrameSource> = source::open(&cfg, arena, mcu_start_ns, start_ns)
-        .map_err(stage_error)
-        .with_context(|| format!("opening the camera source {:?}", cfg.camera.source))?;
-    let format = camera.format();
+    // Every source delivers BGR8 frames of the configured size (they refuse another size).
+    let format = FrameFormat::bgr8(cfg.camera.width, cfg.camera.height);
     let frame_bytes = format.frame_bytes();
     let node = &rt.node;
 
@@ -134,6 +126,22 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         .listener_builder()
         .create()
         .context("creating the predictor/aim listener")?;
+
+    // The arena: the camera of `camera.source = "sim"`, and the gimbal the simulated MCU drives.
+    let arena = Arena::new(&cfg);
+    let gimbal = arena.gimbal.clone();
+    let mcu_start_ns = monotonic_ns();
+    let start_ns = mcu_start_ns + MCU_HEAD_START_NS;
+    // Arena time is measured from the MCU's start, so both threads share one time base.
+    let mut camera: Box<dyn FrameSource> = source::open(&cfg, arena, mcu_start_ns, start_ns)
+        .map_err(stage_error)
+        .with_context(|| format!("opening the camera source {:?}", cfg.camera.source))?;
+    anyhow::ensure!(
+        camera.format() == format,
+        "camera source {:?} delivers {:?}, the frame service is sized for {format:?}",
+        cfg.camera.source,
+        camera.format()
+    );
 
     let (device, sim_mcu) = if cfg.serial.device == "sim" {
         let (master, slave_path) =
