@@ -5,7 +5,7 @@
 //! `config/default.toml` (the simulated arena), which a unit test keeps equal to
 //! [`Config::default`]. `config/README.md` lists every key.
 
-use crate::messages::ArmorColor;
+use crate::messages::{ArmorColor, PixelFormat};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -105,8 +105,32 @@ pub struct CameraConfig {
     pub cy: f64,
     /// Distortion k1, k2, p1, p2, k3 (OpenCV order). Default: all 0.
     pub distortion: [f64; 5],
-    /// Exposure time, microseconds. Default: 2500.
+    /// Exposure time, microseconds; the simulated image brightness scales with it relative to
+    /// 2500 µs. Default: 2500.
     pub exposure_us: f64,
+    /// Pixel layout of the frames: "bgr8" (3 bytes per pixel) or "bayer_rg8" (1 byte per pixel,
+    /// RGGB mosaic; the detector debayers). Default: "bgr8".
+    pub pixel_format: CameraPixelFormat,
+}
+
+/// Pixel layout a camera delivers (the config spelling of [`PixelFormat`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraPixelFormat {
+    /// 3 bytes per pixel, blue green red.
+    Bgr8,
+    /// 1 byte per pixel, Bayer mosaic with R G on even rows and G B on odd rows.
+    BayerRg8,
+}
+
+impl CameraPixelFormat {
+    /// The wire value of the frame header's `pixel_format`.
+    pub fn wire(self) -> PixelFormat {
+        match self {
+            CameraPixelFormat::Bgr8 => PixelFormat::Bgr8,
+            CameraPixelFormat::BayerRg8 => PixelFormat::BayerRg8,
+        }
+    }
 }
 
 impl Default for CameraConfig {
@@ -122,14 +146,20 @@ impl Default for CameraConfig {
             cy: 540.0,
             distortion: [0.0; 5],
             exposure_us: 2500.0,
+            pixel_format: CameraPixelFormat::Bgr8,
         }
     }
 }
 
 impl CameraConfig {
-    /// Bytes of one BGR frame.
+    /// Bytes of one frame without row padding (3 or 1 per pixel, see `pixel_format`).
     pub fn frame_bytes(&self) -> usize {
-        self.width as usize * self.height as usize * 3
+        self.row_bytes() * self.height as usize
+    }
+
+    /// Bytes of one frame row without padding.
+    pub fn row_bytes(&self) -> usize {
+        self.width as usize * self.pixel_format.wire().bytes_per_pixel() as usize
     }
 }
 
@@ -226,6 +256,52 @@ pub struct SimConfig {
     pub dispersion_mrad: f64,
     /// Highest fire rate of the simulated shooter, shots per second. Default: 10.
     pub fire_rate_hz: f64,
+    /// Camera realism of the simulated image: noise, motion blur, glow, distractor lights.
+    pub optics: OpticsConfig,
+}
+
+/// Camera realism of the simulated arena's renderer (`[sim.optics]`). Lens distortion, exposure
+/// and pixel format are the camera's own keys (`camera.distortion`, `camera.exposure_us`,
+/// `camera.pixel_format`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OpticsConfig {
+    /// Read noise (Gaussian, standard deviation), grey levels; applied inside the repainted
+    /// rectangles around the objects. Default: 2.0.
+    pub noise_sd: f64,
+    /// Shot noise: its variance is this times the signal, grey levels² per grey level (the
+    /// grey levels one photo-electron makes); 0 turns it off. Default: 0.02.
+    pub shot_noise: f64,
+    /// Fixed-pattern noise of the background (a static per-pixel offset, standard
+    /// deviation), grey levels; 0 gives a uniform background. Default: 0.0.
+    pub fixed_pattern_sd: f64,
+    /// Sub-exposures averaged per frame across the exposure time (`camera.exposure_us`,
+    /// centred on the frame time) for motion blur; 1 renders the frame instant only.
+    /// Default: 1.
+    pub motion_blur_samples: u32,
+    /// Number of static distractor lights (lamps, single light bars, LED strips, in the enemy
+    /// colour and white) placed in the arena; 0 for none. Default: 4.
+    pub distractors: u32,
+    /// Growth of the light-bar halo per doubling of the exposure time beyond 2500 µs (it
+    /// shrinks for shorter exposures), metres. Default: 0.004.
+    pub glow_growth_m: f64,
+    /// Seed of the distractor placement, the fixed pattern and the temporal noise.
+    /// Default: 1.
+    pub seed: u64,
+}
+
+impl Default for OpticsConfig {
+    fn default() -> Self {
+        OpticsConfig {
+            noise_sd: 2.0,
+            shot_noise: 0.02,
+            fixed_pattern_sd: 0.0,
+            motion_blur_samples: 1,
+            distractors: 4,
+            glow_growth_m: 0.004,
+            seed: 1,
+        }
+    }
 }
 
 impl Default for SimConfig {
@@ -258,6 +334,7 @@ impl Default for SimConfig {
             bullet_speed_sd_m_s: 0.3,
             dispersion_mrad: 1.5,
             fire_rate_hz: 10.0,
+            optics: OpticsConfig::default(),
         }
     }
 }
@@ -553,6 +630,41 @@ impl Config {
             return bad(
                 "sim.imu_rate_hz",
                 format!("{} must be in [50, 5000]", s.imu_rate_hz),
+            );
+        }
+        if !(c.exposure_us.is_finite() && c.exposure_us > 0.0 && c.exposure_us <= 1e6) {
+            return bad(
+                "camera.exposure_us",
+                format!("{} must be in (0, 1000000]", c.exposure_us),
+            );
+        }
+        if !c.distortion.iter().all(|k| k.is_finite() && k.abs() < 10.0) {
+            return bad(
+                "camera.distortion",
+                format!("{:?} must be finite and within ±10", c.distortion),
+            );
+        }
+        let o = &s.optics;
+        for (key, v, hi) in [
+            ("sim.optics.noise_sd", o.noise_sd, 50.0),
+            ("sim.optics.shot_noise", o.shot_noise, 10.0),
+            ("sim.optics.fixed_pattern_sd", o.fixed_pattern_sd, 50.0),
+            ("sim.optics.glow_growth_m", o.glow_growth_m, 0.05),
+        ] {
+            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
+                return bad(key, format!("{v} must be in [0, {hi}]"));
+            }
+        }
+        if !(1..=64).contains(&o.motion_blur_samples) {
+            return bad(
+                "sim.optics.motion_blur_samples",
+                format!("{} must be 1..=64", o.motion_blur_samples),
+            );
+        }
+        if o.distractors > 64 {
+            return bad(
+                "sim.optics.distractors",
+                format!("{} must be at most 64", o.distractors),
             );
         }
         let sr = &self.serial;

@@ -2,8 +2,9 @@
 //! sensor stage. Times are arena seconds since the arena started.
 
 use crate::camera::Pinhole;
+use crate::distractors::{self, Distractor};
 use crate::gimbal::SimGimbal;
-use crate::render::Renderer;
+use crate::render::{sub_exposure_times, PlanarSprite, RenderOptions, Renderer};
 use crate::robot::Robot;
 
 use hawkeye_shared::frames::camera_to_gimbal;
@@ -20,18 +21,28 @@ pub struct Arena {
     pub gimbal: Arc<Mutex<SimGimbal>>,
     /// The renderer.
     pub renderer: Renderer,
+    /// Static distractor lights (`sim.optics.distractors`).
+    pub distractors: Vec<Distractor>,
     camera_to_gimbal: Isometry3<f64>,
+    /// Exposure time, seconds, and sub-exposures per frame (motion blur).
+    exposure: (f64, u32),
 }
 
 impl Arena {
     /// An arena as configured, at time 0.
     pub fn new(cfg: &Config) -> Self {
         let s = &cfg.sim;
+        let renderer = Renderer::with_options(
+            Pinhole::from_config(&cfg.camera),
+            &RenderOptions::from_config(cfg),
+        );
         Arena {
             robot: Robot::new(s),
             gimbal: Arc::new(Mutex::new(SimGimbal::from_config(s))),
-            renderer: Renderer::new(Pinhole::from_config(&cfg.camera), s.background),
+            distractors: distractors::place(s, renderer.halo()),
+            renderer,
             camera_to_gimbal: camera_to_gimbal(&cfg.extrinsics),
+            exposure: (cfg.camera.exposure_us * 1e-6, s.optics.motion_blur_samples),
         }
     }
 
@@ -51,12 +62,30 @@ impl Arena {
         Isometry3::from_parts(Translation3::identity(), attitude) * self.camera_to_gimbal
     }
 
-    /// Renders the view at time `t` (the gimbal advanced to `t` first) into a BGR8 buffer with
-    /// rows of `stride` bytes.
+    /// Camera pose in the base frame (camera → base) at time `t` near the gimbal's time.
+    pub fn camera_to_base_at(&self, t: f64) -> Isometry3<f64> {
+        let attitude = self.gimbal().attitude_at(t);
+        Isometry3::from_parts(Translation3::identity(), attitude) * self.camera_to_gimbal
+    }
+
+    /// Renders the view at time `t` (the gimbal advanced to `t` first) into a buffer in the
+    /// configured pixel layout with rows of `stride` bytes. With motion blur the frame averages
+    /// sub-exposures spread over the exposure time, centred on `t`.
     pub fn render(&mut self, t: f64, buf: &mut [u8], stride: usize) {
-        self.advance_to(t);
-        let world_to_camera = self.camera_to_base().inverse();
-        let plates = self.robot.plates(t);
-        self.renderer.render(buf, stride, &world_to_camera, &plates);
+        let (exposure_s, samples) = self.exposure;
+        let subs: Vec<_> = sub_exposure_times(t, exposure_s, samples)
+            .into_iter()
+            .map(|ti| {
+                self.advance_to(ti);
+                (self.camera_to_base_at(ti).inverse(), self.robot.plates(ti))
+            })
+            .collect();
+        let statics: Vec<&dyn PlanarSprite> = self
+            .distractors
+            .iter()
+            .map(|d| d as &dyn PlanarSprite)
+            .collect();
+        self.renderer
+            .render_plates_exposure(buf, stride, &subs, &statics);
     }
 }

@@ -137,6 +137,17 @@ impl SimGimbal {
     pub fn attitude(&self) -> UnitQuaternion<f64> {
         attitude_from_yaw_pitch(self.yaw, self.pitch)
     }
+
+    /// Attitude (gimbal → base) at time `t` (seconds) near the state's time: the state moved
+    /// on at its current rates by `t − time()` (for the sub-exposures of a frame, which may lie
+    /// a millisecond before the simulated MCU's last advance).
+    pub fn attitude_at(&self, t: f64) -> UnitQuaternion<f64> {
+        let dt = t - self.time;
+        attitude_from_yaw_pitch(
+            self.yaw + self.yaw_rate * dt,
+            self.pitch + self.pitch_rate * dt,
+        )
+    }
 }
 
 /// Wraps an angle into (−π, π].

@@ -2,8 +2,10 @@
 //! accuracy test.
 //!
 //! It holds a target robot with four armor plates that stands, strafes or spins
-//! ([`robot`]), a gimbal that follows aim commands ([`gimbal`]), a pinhole camera renderer that
-//! paints plates straight into a caller-supplied frame buffer ([`render`]), and a scorer that
+//! ([`robot`]), a gimbal that follows aim commands ([`gimbal`]), a camera renderer that paints
+//! planar sprites (plates, distractor lights) straight into a caller-supplied frame buffer,
+//! with lens distortion, exposure, glow, noise, motion blur and Bayer output ([`render`],
+//! [`camera`], [`distractors`]), and a scorer that
 //! flies a projectile for each aim command and measures how far it passes from the plate
 //! ([`score`]). All positions are in the base frame (x forward, y left, z up), metres.
 //!
@@ -19,6 +21,7 @@
 
 pub mod arena;
 pub mod camera;
+pub mod distractors;
 pub mod gimbal;
 pub mod mcu;
 pub mod render;
