@@ -780,6 +780,49 @@ mod tests {
     }
 
     #[test]
+    fn pixel_format_and_optics_keys_parse_and_bad_values_name_their_key() {
+        let cfg = Config::from_toml_str(
+            "[camera]\npixel_format = \"bayer_rg8\"\n[sim.optics]\nmotion_blur_samples = 4\n",
+            "c.toml",
+        )
+        .unwrap();
+        assert_eq!(cfg.camera.pixel_format, CameraPixelFormat::BayerRg8);
+        assert_eq!(cfg.camera.pixel_format.wire(), PixelFormat::BayerRg8);
+        assert_eq!(cfg.camera.frame_bytes(), 1440 * 1080);
+        assert_eq!(Config::default().camera.frame_bytes(), 1440 * 1080 * 3);
+        assert_eq!(cfg.sim.optics.motion_blur_samples, 4);
+        assert_eq!(cfg.sim.optics.noise_sd, OpticsConfig::default().noise_sd);
+        let err = Config::from_toml_str("[camera]\npixel_format = \"rgb8\"\n", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("pixel_format") || err.contains("rgb8"),
+            "{err}"
+        );
+        for (text, key) in [
+            ("[sim.optics]\nnoise_sd = -1.0\n", "sim.optics.noise_sd"),
+            (
+                "[sim.optics]\nmotion_blur_samples = 0\n",
+                "sim.optics.motion_blur_samples",
+            ),
+            (
+                "[sim.optics]\ndistractors = 1000\n",
+                "sim.optics.distractors",
+            ),
+            ("[camera]\nexposure_us = 0.0\n", "camera.exposure_us"),
+        ] {
+            let err = Config::from_toml_str(text, "c.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(key), "{text}: {err}");
+        }
+        let err = Config::from_toml_str("[sim.optics]\nnoise = 1.0\n", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("noise"), "{err}");
+    }
+
+    #[test]
     fn serialised_config_parses_back_to_itself() {
         let mut c = Config::default();
         c.sim.scenario = Scenario::Spin;

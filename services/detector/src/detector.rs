@@ -6,9 +6,11 @@ use crate::number::{self, NumberClassifier, TemplateClassifier};
 use crate::pnp::PnpSolver;
 use hawkeye_shared::config::{CameraConfig, DetectorConfig};
 use hawkeye_shared::frames::quat_to_wire;
-use hawkeye_shared::messages::{label, Armor, ArmorColor, ArmorList, MAX_ARMORS};
+use hawkeye_shared::messages::{label, Armor, ArmorColor, ArmorList, PixelFormat, MAX_ARMORS};
 use opencv::boxed_ref::BoxedRef;
-use opencv::core::{Mat, CV_8UC3};
+use opencv::core::{Mat, CV_8UC1, CV_8UC3};
+use opencv::imgproc;
+use opencv::prelude::*;
 use std::ffi::c_void;
 
 /// Added to the ranking cost of a pair whose number was rejected, so that a pair with a number
@@ -42,8 +44,8 @@ pub enum DetectError {
         /// Height, pixels.
         height: u32,
     },
-    /// The row stride is shorter than a row of BGR8 pixels.
-    #[error("stride {stride} bytes is shorter than a {width}-pixel BGR8 row ({row} bytes)")]
+    /// The row stride is shorter than a row of pixels.
+    #[error("stride {stride} bytes is shorter than a {width}-pixel row ({row} bytes)")]
     BadStride {
         /// Bytes per row given.
         stride: u32,
@@ -53,7 +55,9 @@ pub enum DetectError {
         row: u64,
     },
     /// The buffer length does not equal `height * stride`.
-    #[error("frame buffer is {len} bytes but {width}x{height} BGR8 with stride {stride} is {expected} bytes")]
+    #[error(
+        "frame buffer is {len} bytes but {width}x{height} with stride {stride} is {expected} bytes"
+    )]
     BufferSize {
         /// Bytes given.
         len: usize,
@@ -66,9 +70,126 @@ pub enum DetectError {
         /// Bytes per row.
         stride: u32,
     },
+    /// The detector reads BGR8 and Bayer RG8 frames only.
+    #[error("pixel format {0:?} is not supported (use Bgr8 or BayerRg8)")]
+    UnsupportedFormat(PixelFormat),
     /// An OpenCV call failed.
     #[error("OpenCV error while detecting: {0}")]
     OpenCv(#[from] opencv::Error),
+}
+
+/// OpenCV's colour-conversion code for a sensor whose mosaic is R G on even rows and G B on odd
+/// rows (RGGB from the top-left pixel). OpenCV names its Bayer codes after the second and third
+/// pixels of the second row, so this is `COLOR_BayerBG2BGR` (newer headers alias it
+/// `COLOR_BayerRGGB2BGR`), not `COLOR_BayerRG2BGR`, which swaps red and blue.
+pub const DEBAYER_RGGB: i32 = imgproc::COLOR_BayerBG2BGR;
+
+/// Debayers an 8-bit RGGB mosaic (`CV_8UC1`) into a BGR8 image (OpenCV's bilinear
+/// demosaicing), reusing `bgr`'s buffer when it already has the size.
+pub fn debayer_rggb(raw: &impl opencv::core::ToInputArray, bgr: &mut Mat) -> opencv::Result<()> {
+    imgproc::cvt_color(raw, bgr, DEBAYER_RGGB, 0)
+}
+
+/// Re-estimates red and blue of a bilinearly debayered RGGB frame (`bgr`: tight BGR8 rows of
+/// `width` pixels) where the sensor did not sample them, assuming constant hue: the channel is
+/// the pixel's green plus the mean (channel − green) of the sites bilinear interpolation used
+/// ("smooth hue transition" demosaicing on top of OpenCV's green).
+///
+/// Red and blue are sampled every second row and column only, so bilinear interpolation moves
+/// a light bar's thresholded end by up to a pixel depending on where it falls on the mosaic,
+/// and gives white strokes (the number sticker) coloured fringes that can pass for a light
+/// bar. A bar's core and halo differ in brightness but hardly in hue, and green, sampled
+/// twice as densely, puts the end back within a few tenths of a pixel and the fringes out.
+///
+/// Only rows that can hold a value of at least `floor` afterwards are processed: a row whose
+/// mosaic neighbourhood (`raw`, rows of `raw_stride` bytes, two rows either side) stays below
+/// `floor / 2` cannot (the new value is at most twice the largest sample), and keeps OpenCV's
+/// values, as do sampled sites and the one-pixel border.
+pub fn refine_red_blue(
+    bgr: &mut [u8],
+    width: usize,
+    height: usize,
+    raw: &[u8],
+    raw_stride: usize,
+    floor: u8,
+) {
+    if width < 4 || height < 4 || bgr.len() < width * height * 3 {
+        return;
+    }
+    let row_max: Vec<u8> = (0..height)
+        .map(|y| {
+            raw.get(y * raw_stride..y * raw_stride + width)
+                .map_or(u8::MAX, |r| r.iter().copied().max().unwrap_or(0))
+        })
+        .collect();
+    let busy: Vec<bool> = (0..height)
+        .map(|y| {
+            let lo = y.saturating_sub(2);
+            let hi = (y + 3).min(height);
+            let m = row_max[lo..hi].iter().copied().max().unwrap_or(0);
+            u16::from(m) * 2 >= u16::from(floor)
+        })
+        .collect();
+    // BGR byte of each channel and the parity of its sites (row and column): R G / G B.
+    refine_channel(bgr, width, height, &busy, 2, 0);
+    refine_channel(bgr, width, height, &busy, 0, 1);
+}
+
+/// [`refine_red_blue`] for one channel (`ch`: BGR byte) sampled where row and column parity
+/// are both `site`, on the rows marked `busy`.
+fn refine_channel(
+    bgr: &mut [u8],
+    width: usize,
+    height: usize,
+    busy: &[bool],
+    ch: usize,
+    site: usize,
+) {
+    const G: usize = 1;
+    let row = width * 3;
+    // (channel − green) of every pixel of a row; only the sites' values are used.
+    let diffs = |line: &[u8], out: &mut Vec<i16>| {
+        out.clear();
+        out.extend(
+            line.chunks_exact(3)
+                .map(|p| i16::from(p[ch]) - i16::from(p[G])),
+        );
+    };
+    let (mut up, mut down) = (Vec::with_capacity(width), Vec::with_capacity(width));
+    let first = 1 + site; // first non-site column of a site row
+    for y in 1..height - 1 {
+        if !busy[y] {
+            continue;
+        }
+        if y & 1 == site {
+            // A site row: the non-site columns between two sites.
+            let line = &mut bgr[y * row..(y + 1) * row];
+            diffs(line, &mut up);
+            for x in (first..width - 1).step_by(2) {
+                let d = (i32::from(up[x - 1]) + i32::from(up[x + 1])) / 2;
+                let p = &mut line[x * 3..x * 3 + 3];
+                p[ch] = (i32::from(p[G]) + d).clamp(0, 255) as u8;
+            }
+        } else {
+            // Rows y ± 1 are site rows; only their (unchanged) sites are read.
+            diffs(&bgr[(y - 1) * row..y * row], &mut up);
+            diffs(&bgr[(y + 1) * row..(y + 2) * row], &mut down);
+            let line = &mut bgr[y * row..(y + 1) * row];
+            for x in 1..width - 1 {
+                let d = if x & 1 == site {
+                    (i32::from(up[x]) + i32::from(down[x])) / 2
+                } else {
+                    (i32::from(up[x - 1])
+                        + i32::from(up[x + 1])
+                        + i32::from(down[x - 1])
+                        + i32::from(down[x + 1]))
+                        / 4
+                };
+                let p = &mut line[x * 3..x * 3 + 3];
+                p[ch] = (i32::from(p[G]) + d).clamp(0, 255) as u8;
+            }
+        }
+    }
 }
 
 /// The armor detector for one camera; keeps its scratch images between frames.
@@ -80,6 +201,8 @@ pub struct Detector {
     bars: Vec<LightBar>,
     pairs: Vec<PairCandidate>,
     used: Vec<bool>,
+    /// Debayered copy of the last Bayer frame (reused between frames).
+    debayered: Mat,
 }
 
 impl Detector {
@@ -104,6 +227,7 @@ impl Detector {
             bars: Vec::with_capacity(64),
             pairs: Vec::with_capacity(64),
             used: Vec::with_capacity(64),
+            debayered: Mat::default(),
         })
     }
 
@@ -127,17 +251,65 @@ impl Detector {
         enemy: ArmorColor,
         out: &mut ArmorList,
     ) -> Result<(), DetectError> {
+        let frame = wrap(bgr, width, height, stride, PixelFormat::Bgr8)?;
+        self.detect_in(&frame, bgr, stride as usize, enemy, out)
+    }
+
+    /// Detects the plates in a frame of either layout: BGR8 as [`Detector::detect`], or a
+    /// Bayer RG8 mosaic (1 byte per pixel, R G on even rows, G B on odd rows; rows every
+    /// `stride` bytes), which is first debayered into a reused BGR8 image.
+    #[allow(clippy::too_many_arguments)]
+    pub fn detect_frame(
+        &mut self,
+        data: &[u8],
+        width: u32,
+        height: u32,
+        stride: u32,
+        format: PixelFormat,
+        enemy: ArmorColor,
+        out: &mut ArmorList,
+    ) -> Result<(), DetectError> {
+        match format {
+            PixelFormat::Bgr8 => self.detect(data, width, height, stride, enemy, out),
+            PixelFormat::BayerRg8 => {
+                let raw = wrap(data, width, height, stride, format)?;
+                let mut bgr = std::mem::take(&mut self.debayered);
+                let result = debayer_rggb(&raw, &mut bgr)
+                    .and_then(|()| {
+                        let bytes = bgr.data_bytes_mut()?;
+                        let (w, h) = (width as usize, height as usize);
+                        let floor = self.cfg.binary_threshold;
+                        refine_red_blue(bytes, w, h, data, stride as usize, floor);
+                        Ok(())
+                    })
+                    .map_err(DetectError::from)
+                    .and_then(|()| {
+                        let bytes = bgr.data_bytes()?;
+                        self.detect_in(&bgr, bytes, width as usize * 3, enemy, out)
+                    });
+                self.debayered = bgr;
+                result
+            }
+            PixelFormat::Mono8 => {
+                out.count = 0;
+                Err(DetectError::UnsupportedFormat(format))
+            }
+        }
+    }
+
+    /// The pipeline on a BGR8 frame given as a Mat and as its bytes (rows every `stride`).
+    fn detect_in(
+        &mut self,
+        frame: &impl opencv::core::ToInputArray,
+        bgr: &[u8],
+        stride: usize,
+        enemy: ArmorColor,
+        out: &mut ArmorList,
+    ) -> Result<(), DetectError> {
         out.count = 0;
         out.armors = [Armor::default(); MAX_ARMORS];
-        let frame = wrap_bgr(bgr, width, height, stride)?;
-        self.finder.find(
-            &frame,
-            bgr,
-            stride as usize,
-            enemy,
-            &self.cfg,
-            &mut self.bars,
-        )?;
+        self.finder
+            .find(frame, bgr, stride, enemy, &self.cfg, &mut self.bars)?;
         armor::find_pairs(&self.bars, enemy, &self.cfg, &mut self.pairs);
         for p in self.pairs.iter_mut() {
             let c = self
@@ -181,18 +353,24 @@ impl Detector {
     }
 }
 
-/// Wraps the caller's bytes as a BGR8 Mat without copying.
-fn wrap_bgr(
+/// Wraps the caller's bytes as a BGR8 (`CV_8UC3`) or Bayer (`CV_8UC1`) Mat without copying.
+fn wrap(
     bgr: &[u8],
     width: u32,
     height: u32,
     stride: u32,
+    format: PixelFormat,
 ) -> Result<BoxedRef<'_, Mat>, DetectError> {
     let bad_size = DetectError::BadSize { width, height };
     if width == 0 || height == 0 || width > i32::MAX as u32 / 3 || height > i32::MAX as u32 {
         return Err(bad_size);
     }
-    let row = u64::from(width) * 3;
+    let (bpp, typ) = match format {
+        PixelFormat::Bgr8 => (3, CV_8UC3),
+        PixelFormat::BayerRg8 => (1, CV_8UC1),
+        PixelFormat::Mono8 => return Err(DetectError::UnsupportedFormat(format)),
+    };
+    let row = u64::from(width) * bpp;
     if u64::from(stride) < row {
         return Err(DetectError::BadStride { stride, width, row });
     }
@@ -207,7 +385,7 @@ fn wrap_bgr(
         });
     }
     // SAFETY: the Mat header points into `bgr`, which holds exactly `height` rows of `stride`
-    // bytes (checked above), each with at least `width * 3` bytes of pixels, so every pixel
+    // bytes (checked above), each with at least `width * bpp` bytes of pixels, so every pixel
     // OpenCV can address through it lies inside the slice. The Mat does not own or free the
     // memory, and the returned BoxedRef borrows `bgr` for its whole life, so the data outlives
     // the Mat. OpenCV only reads through it (it is passed only as an input array); the `*mut`
@@ -216,7 +394,7 @@ fn wrap_bgr(
         Mat::new_rows_cols_with_data_unsafe(
             height as i32,
             width as i32,
-            CV_8UC3,
+            typ,
             bgr.as_ptr().cast::<c_void>().cast_mut(),
             stride as usize,
         )
@@ -294,7 +472,6 @@ mod tests {
     use crate::test_scene::{render, Bars, Plate};
     use hawkeye_shared::messages::plate_size::{LARGE, SMALL};
     use hawkeye_shared::messages::ArmorColor::{Blue, Red};
-    use opencv::prelude::*;
 
     fn detect_in(plates: &[Plate], enemy: ArmorColor) -> ArmorList {
         let cam = CameraConfig::default();

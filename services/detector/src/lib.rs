@@ -1,4 +1,5 @@
-//! hawkeye's classical armor detector: finds the light bars of the enemy colour in a BGR8 frame,
+//! hawkeye's classical armor detector: finds the light bars of the enemy colour in a BGR8 frame
+//! (or a Bayer RG8 mosaic, debayered first: [`Detector::detect_frame`]),
 //! pairs them into plates, reads the number sticker and solves each plate's pose.
 //!
 //! Pipeline per frame ([`Detector::detect`]): [`light_bar`] (threshold the enemy colour channel,
@@ -34,9 +35,11 @@ pub mod pnp;
 pub mod stage;
 
 #[cfg(test)]
+mod optics_tests;
+#[cfg(test)]
 mod test_scene;
 
-pub use detector::{DetectError, Detector, DetectorError};
+pub use detector::{debayer_rggb, DetectError, Detector, DetectorError};
 pub use light_bar::LightBar;
 pub use number::{Classification, NumberClassifier, TemplateClassifier};
 pub use pnp::{PlatePose, PnpSolver};

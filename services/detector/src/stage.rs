@@ -1,7 +1,7 @@
 //! The detector stage: takes the newest frame from `camera/frame`, detects, publishes one
 //! [`ArmorList`] per processed frame on `detector/armors` and notifies its wake-up event.
 //!
-//! Counters: [`counter::INPUTS`] every frame sample taken, [`counter::OUTPUTS`] every list sent,
+//! Frames are BGR8 or Bayer RG8 (debayered by the detector). Counters: [`counter::INPUTS`] every frame sample taken, [`counter::OUTPUTS`] every list sent,
 //! [`counter::REJECTED`] frames with an unusable header, [`counter::ERRORS`] failed receives,
 //! loans, sends, notifications and detections.
 
@@ -29,9 +29,9 @@ pub enum FrameReject {
     /// `pixel_format` is not a known [`PixelFormat`].
     #[error("unknown pixel format {0}")]
     UnknownPixelFormat(u32),
-    /// The frame is not BGR8.
-    #[error("pixel format {0:?} is not Bgr8")]
-    NotBgr8(PixelFormat),
+    /// The frame is neither BGR8 nor Bayer RG8.
+    #[error("pixel format {0:?} is not Bgr8 or BayerRg8")]
+    UnsupportedPixelFormat(PixelFormat),
     /// Width or height is 0, or the stride is shorter than a row of pixels.
     #[error("frame geometry {width}x{height} with stride {stride} is not usable")]
     Geometry {
@@ -57,22 +57,23 @@ impl FrameReject {
     fn bit(&self) -> u32 {
         match self {
             FrameReject::UnknownPixelFormat(_) => 1 << 0,
-            FrameReject::NotBgr8(_) => 1 << 1,
+            FrameReject::UnsupportedPixelFormat(_) => 1 << 1,
             FrameReject::Geometry { .. } => 1 << 2,
             FrameReject::PayloadSize { .. } => 1 << 3,
         }
     }
 }
 
-/// Checks that a frame header describes a BGR8 image that exactly fills `payload_len` bytes.
-pub fn check_frame(header: &FrameHeader, payload_len: usize) -> Result<(), FrameReject> {
-    match PixelFormat::from_u32(header.pixel_format) {
+/// Checks that a frame header describes a BGR8 or Bayer RG8 image that exactly fills
+/// `payload_len` bytes; returns its layout.
+pub fn check_frame(header: &FrameHeader, payload_len: usize) -> Result<PixelFormat, FrameReject> {
+    let format = match PixelFormat::from_u32(header.pixel_format) {
         None => return Err(FrameReject::UnknownPixelFormat(header.pixel_format)),
-        Some(PixelFormat::Bgr8) => {}
-        Some(other) => return Err(FrameReject::NotBgr8(other)),
-    }
+        Some(f @ (PixelFormat::Bgr8 | PixelFormat::BayerRg8)) => f,
+        Some(other) => return Err(FrameReject::UnsupportedPixelFormat(other)),
+    };
     let (width, height, stride) = (header.width, header.height, header.stride);
-    let row = u64::from(width) * u64::from(PixelFormat::Bgr8.bytes_per_pixel());
+    let row = u64::from(width) * u64::from(format.bytes_per_pixel());
     if width == 0 || height == 0 || u64::from(stride) < row {
         return Err(FrameReject::Geometry {
             width,
@@ -87,7 +88,7 @@ pub fn check_frame(header: &FrameHeader, payload_len: usize) -> Result<(), Frame
             expected,
         });
     }
-    Ok(())
+    Ok(format)
 }
 
 /// The armor list of a frame before detection: frame identity, stamps (plus
@@ -218,13 +219,16 @@ impl DetectorStage {
 
     fn process(&mut self, rt: &mut StageRuntime, frame: FrameSample) {
         let header = *frame.user_header();
-        if let Err(reject) = check_frame(&header, frame.payload().len()) {
-            rt.count(counter::REJECTED, 1);
-            self.warn_once(reject.bit(), || {
-                format!("frame {} rejected: {reject}", header.seq)
-            });
-            return;
-        }
+        let format = match check_frame(&header, frame.payload().len()) {
+            Ok(f) => f,
+            Err(reject) => {
+                rt.count(counter::REJECTED, 1);
+                self.warn_once(reject.bit(), || {
+                    format!("frame {} rejected: {reject}", header.seq)
+                });
+                return;
+            }
+        };
         let start = monotonic_ns();
         let sample = match self.publisher.loan_uninit() {
             Ok(s) => s,
@@ -237,11 +241,12 @@ impl DetectorStage {
         let mut sample = sample.write_payload(list_for_frame(&header, start));
         let list = sample.payload_mut();
         let enemy = ArmorColor::from_u8(header.enemy_color);
-        let result = self.detector.detect(
+        let result = self.detector.detect_frame(
             frame.payload(),
             header.width,
             header.height,
             header.stride,
+            format,
             enemy,
             list,
         );
@@ -292,12 +297,28 @@ mod tests {
 
     #[test]
     fn consistent_bgr_frames_pass_the_header_check() {
-        assert_eq!(check_frame(&header(), 4320 * 1080), Ok(()));
+        assert_eq!(check_frame(&header(), 4320 * 1080), Ok(PixelFormat::Bgr8));
         let padded = FrameHeader {
             stride: 4352,
             ..header()
         };
-        assert_eq!(check_frame(&padded, 4352 * 1080), Ok(()));
+        assert_eq!(check_frame(&padded, 4352 * 1080), Ok(PixelFormat::Bgr8));
+        let bayer = FrameHeader {
+            stride: 1440,
+            pixel_format: PixelFormat::BayerRg8 as u32,
+            ..header()
+        };
+        assert_eq!(check_frame(&bayer, 1440 * 1080), Ok(PixelFormat::BayerRg8));
+        assert!(matches!(
+            check_frame(
+                &FrameHeader {
+                    stride: 1439,
+                    ..bayer
+                },
+                1439 * 1080
+            ),
+            Err(FrameReject::Geometry { .. })
+        ));
     }
 
     #[test]
@@ -321,7 +342,7 @@ mod tests {
                 },
                 4320 * 1080
             ),
-            Err(FrameReject::NotBgr8(PixelFormat::Mono8))
+            Err(FrameReject::UnsupportedPixelFormat(PixelFormat::Mono8))
         ));
         assert!(matches!(
             check_frame(&FrameHeader { stride: 1440, ..h }, 1440 * 1080),

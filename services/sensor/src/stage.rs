@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use hawkeye_shared::clock::{monotonic_ns, sleep_until_ns};
 use hawkeye_shared::frames::quat_to_wire;
 use hawkeye_shared::messages::{
-    counter, frame_flags, AimCommand, AimScore, FrameHeader, GimbalState, PixelFormat, StageStamps,
+    counter, frame_flags, AimCommand, AimScore, FrameHeader, GimbalState, StageStamps,
 };
 use hawkeye_shared::protocol::{AimCommandPacket, GimbalStatePacket};
 use hawkeye_shared::services::{self, names};
@@ -79,8 +79,9 @@ fn to_packet(cmd: &AimCommand, now_ns: u64) -> AimCommandPacket {
 pub fn run(rt: &mut StageRuntime) -> Result<()> {
     let cfg = rt.config.clone();
     let cam = &cfg.camera;
-    let stride = cam.width as usize * 3;
-    let frame_bytes = stride * cam.height as usize;
+    // Tight rows in the configured pixel layout (3 bytes per pixel BGR8, 1 Bayer RG8).
+    let stride = cam.row_bytes();
+    let frame_bytes = cam.frame_bytes();
     let node = &rt.node;
 
     let frame_service = services::frame_service(node)?;
@@ -295,7 +296,7 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
             width: cam.width,
             height: cam.height,
             stride: stride as u32,
-            pixel_format: PixelFormat::Bgr8 as u32,
+            pixel_format: cam.pixel_format.wire() as u32,
             exposure_us: cam.exposure_us as f32,
             attitude: last_attitude,
             bullet_speed,
