@@ -88,3 +88,17 @@ fn strafing_target_is_led_onto_the_plate() {
     let ratio = on_plate_ratio(&v);
     assert!(ratio > 0.8, "on-plate ratio {ratio}: {v}");
 }
+
+/// A Bayer RG8 camera: the sensor publishes one byte per pixel (smaller frames), the detector
+/// debayers, and the loop still puts the aim on the plate.
+#[test]
+fn bayer_camera_closes_the_loop_with_third_size_frames() {
+    let mut h = Harness::new("bayer");
+    let v = run_json(&mut h, "[camera]\npixel_format = \"bayer_rg8\"\n", "4");
+    assert!(v["frames_detected"].as_u64().unwrap() > 150, "{v}");
+    let ratio = on_plate_ratio(&v);
+    assert!(ratio > 0.9, "on-plate ratio {ratio}: {v}");
+    assert!(v["aim"]["miss_mm"]["p50"].as_f64().unwrap() < 30.0, "{v}");
+    let shm = v["shm_bytes"].as_u64().unwrap();
+    assert!(shm > 1_555_200 && shm < 4_665_600 * 4, "shm {shm}");
+}
