@@ -1406,6 +1406,60 @@ mod tests {
     }
 
     #[test]
+    fn sprites_across_the_image_border_stay_inside_their_rectangles() {
+        // A wall much wider than the view (its outline far outside the lens' trusted range:
+        // the padded pinhole bound) and a dot cut by the image corner, through a strong lens.
+        struct Wall;
+        impl PlanarSprite for Wall {
+            fn center(&self) -> Point3<f64> {
+                Point3::new(0.0, 0.0, 2.0)
+            }
+            fn axes(&self) -> Rotation3<f64> {
+                Rotation3::identity()
+            }
+            fn half_extent(&self) -> [f64; 2] {
+                [3.0, 0.05]
+            }
+            fn shade(&self, x: f64, _: f64) -> Option<[u8; 3]> {
+                Some([if x > 0.0 { 200 } else { 100 }; 3])
+            }
+        }
+        let opts = RenderOptions {
+            distortion: [-0.2, 0.1, 0.001, -0.0008, 0.0],
+            ..RenderOptions::plain(24)
+        };
+        let mut r = Renderer::with_options(cam(), &opts);
+        let mut buf = frame(3);
+        // The ray the top-left pixel sees, 2 m out.
+        let [x, y] = r.lens.as_ref().unwrap().table.at(0, 0);
+        let corner = Dot {
+            center: Point3::new(2.0 * f64::from(x), 2.0 * f64::from(y), 2.0),
+            half: 0.02,
+        };
+        r.render_sprites(&mut buf, W * 3, &Isometry3::identity(), &[&Wall, &corner]);
+        let rects = r.painted_rects(buf.as_ptr() as usize).to_vec();
+        assert_eq!(rects.len(), 2, "{rects:?}");
+        let mut painted = 0;
+        for y in 0..H {
+            for x in 0..W {
+                if buf[(y * W + x) * 3] != 24 {
+                    painted += 1;
+                    assert!(
+                        rects
+                            .iter()
+                            .any(|q| (q.x0..q.x1).contains(&x) && (q.y0..q.y1).contains(&y)),
+                        "({x}, {y}) painted outside {rects:?}"
+                    );
+                }
+            }
+        }
+        // The wall spans the whole width; the dot shows in the top-left corner.
+        assert!(buf[(540 * W + 2) * 3] == 100 && buf[(540 * W + 1437) * 3] == 200);
+        assert_ne!(buf[(1 * W + 1) * 3], 24);
+        assert!(painted > 1440 * 40);
+    }
+
+    #[test]
     fn merged_spans_cover_the_union_once() {
         let rects = [
             Rect {
