@@ -1455,7 +1455,7 @@ mod tests {
         }
         // The wall spans the whole width; the dot shows in the top-left corner.
         assert!(buf[(540 * W + 2) * 3] == 100 && buf[(540 * W + 1437) * 3] == 200);
-        assert_ne!(buf[(1 * W + 1) * 3], 24);
+        assert_ne!(buf[(W + 1) * 3], 24);
         assert!(painted > 1440 * 40);
     }
 
