@@ -1,7 +1,7 @@
 //! Detector cost per 1440×1080 arena frame on one OpenCV thread (the production setting).
 use criterion::{criterion_group, criterion_main, Criterion};
 use hawkeye_detector::detector::Detector;
-use hawkeye_shared::messages::{ArmorColor, ArmorList};
+use hawkeye_shared::messages::{ArmorColor, ArmorList, PixelFormat};
 use hawkeye_shared::Config;
 use hawkeye_sim::Arena;
 
@@ -23,6 +23,35 @@ fn detect(c: &mut Criterion) {
         b.iter(|| {
             det.detect(&frame, w, h, stride as u32, ArmorColor::Red, &mut out)
                 .unwrap()
+        })
+    });
+    let mut bayer_cfg = cfg.clone();
+    bayer_cfg.camera.pixel_format = hawkeye_shared::config::CameraPixelFormat::BayerRg8;
+    let mut raw = vec![0u8; bayer_cfg.camera.frame_bytes()];
+    Arena::new(&bayer_cfg).render(0.0, &mut raw, w as usize);
+    det.detect_frame(
+        &raw,
+        w,
+        h,
+        w,
+        PixelFormat::BayerRg8,
+        ArmorColor::Red,
+        &mut out,
+    )
+    .unwrap();
+    assert_eq!(out.count, 1, "the Bayer frame's front plate is detected");
+    c.bench_function("detect_bayer_rg8_arena_frame", |b| {
+        b.iter(|| {
+            det.detect_frame(
+                &raw,
+                w,
+                h,
+                w,
+                PixelFormat::BayerRg8,
+                ArmorColor::Red,
+                &mut out,
+            )
+            .unwrap()
         })
     });
     c.bench_function("detect_empty_frame", |b| {
