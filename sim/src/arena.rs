@@ -1,9 +1,11 @@
 //! The arena: target robot, simulated gimbal, camera and renderer, advanced in lock-step by the
 //! sensor stage. Times are arena seconds since the arena started.
 
-use crate::camera::Pinhole;
+use crate::camera::{Distortion, Pinhole};
+use crate::distractors::{self, Distractor};
 use crate::gimbal::SimGimbal;
-use crate::render::Renderer;
+use crate::render::{sub_exposure_times, ArmorSprite, PlanarSprite, RenderOptions, Renderer, View};
+use crate::rune::RuneSprite;
 use crate::world::World;
 
 use hawkeye_shared::frames::camera_to_gimbal;
@@ -20,22 +22,34 @@ pub struct Arena {
     pub gimbal: Arc<Mutex<SimGimbal>>,
     /// The renderer.
     pub renderer: Renderer,
+    /// Static distractor lights (`sim.optics.distractors`).
+    pub distractors: Vec<Distractor>,
     camera_to_gimbal: Isometry3<f64>,
+    /// Exposure time, seconds, and sub-exposures per frame (motion blur).
+    exposure: (f64, u32),
     exposure_offset_s: f64,
     pinhole: Pinhole,
+    lens: Distortion,
 }
 
 impl Arena {
     /// An arena as configured, at time 0.
     pub fn new(cfg: &Config) -> Self {
         let s = &cfg.sim;
+        let renderer = Renderer::with_options(
+            Pinhole::from_config(&cfg.camera),
+            &RenderOptions::from_config(cfg),
+        );
         Arena {
             world: World::new(s),
             exposure_offset_s: s.exposure_offset_ms * 1e-3,
             gimbal: Arc::new(Mutex::new(SimGimbal::from_config(s))),
-            renderer: Renderer::new(Pinhole::from_config(&cfg.camera), s.background),
+            distractors: distractors::place(s, renderer.halo()),
+            renderer,
             pinhole: Pinhole::from_config(&cfg.camera),
+            lens: Distortion::from_coefficients(cfg.camera.distortion),
             camera_to_gimbal: camera_to_gimbal(&cfg.extrinsics),
+            exposure: (cfg.camera.exposure_us * 1e-6, s.optics.motion_blur_samples),
         }
     }
 
@@ -55,23 +69,72 @@ impl Arena {
         Isometry3::from_parts(Translation3::identity(), attitude) * self.camera_to_gimbal
     }
 
-    /// Ground truth of the frame stamped at time `t` (call after [`Arena::render`] of the same
-    /// frame, so the gimbal is where the camera was); `frame_seq`/`captured_ns` left zero.
-    pub fn truth(&self, t: f64) -> hawkeye_shared::messages::Truth {
-        let t = t + self.exposure_offset_s;
-        let world_to_camera = self.camera_to_base().inverse();
-        crate::truth::truth_at(&self.world, t, &world_to_camera, &self.pinhole)
+    /// Camera pose in the base frame (camera → base) at time `t` near the gimbal's time.
+    pub fn camera_to_base_at(&self, t: f64) -> Isometry3<f64> {
+        let attitude = self.gimbal().attitude_at(t);
+        Isometry3::from_parts(Translation3::identity(), attitude) * self.camera_to_gimbal
     }
 
-    /// Renders the frame stamped at time `t` into a BGR8 buffer with rows of `stride` bytes:
-    /// the world and the gimbal as they are at the true exposure instant `t +
-    /// sim.exposure_offset_ms`.
+    /// Ground truth of the frame stamped at time `t` (the world and the camera at the true
+    /// exposure instant `t + sim.exposure_offset_ms`); `frame_seq`/`captured_ns` left zero.
+    pub fn truth(&self, t: f64) -> hawkeye_shared::messages::Truth {
+        let t = t + self.exposure_offset_s;
+        let world_to_camera = self.camera_to_base_at(t).inverse();
+        crate::truth::truth_at(&self.world, t, &world_to_camera, &self.pinhole, &self.lens)
+    }
+
+    /// Renders the frame stamped at time `t` into a buffer in the configured pixel layout with
+    /// rows of `stride` bytes: the world and the gimbal as they are at the true exposure instant
+    /// `t + sim.exposure_offset_ms` (the gimbal advanced to it first). With motion blur the frame
+    /// averages sub-exposures spread over the exposure time, centred on that instant.
     pub fn render(&mut self, t: f64, buf: &mut [u8], stride: usize) {
         let t = t + self.exposure_offset_s;
-        self.advance_to(t);
-        let world_to_camera = self.camera_to_base().inverse();
-        let plates = self.world.plates(t);
-        self.renderer.render(buf, stride, &world_to_camera, &plates);
+        let (exposure_s, samples) = self.exposure;
+        let halo = self.renderer.halo();
+        if let Some(mut r) = self.world.rune() {
+            r.update(t);
+        }
+        struct Sub {
+            world_to_camera: Isometry3<f64>,
+            armors: Vec<ArmorSprite>,
+            rune: Option<RuneSprite>,
+        }
+        let subs: Vec<Sub> = sub_exposure_times(t, exposure_s, samples)
+            .into_iter()
+            .map(|ti| {
+                self.advance_to(ti);
+                Sub {
+                    world_to_camera: self.camera_to_base_at(ti).inverse(),
+                    armors: self
+                        .world
+                        .plates(ti)
+                        .iter()
+                        .map(|p| ArmorSprite::new(p, halo))
+                        .collect(),
+                    rune: self.world.rune().map(|r| RuneSprite::new(&r, ti)),
+                }
+            })
+            .collect();
+        let lists: Vec<Vec<&dyn PlanarSprite>> = subs
+            .iter()
+            .map(|s| {
+                s.armors
+                    .iter()
+                    .map(|a| a as &dyn PlanarSprite)
+                    .chain(s.rune.iter().map(|r| r as &dyn PlanarSprite))
+                    .chain(self.distractors.iter().map(|d| d as &dyn PlanarSprite))
+                    .collect()
+            })
+            .collect();
+        let views: Vec<View<'_>> = subs
+            .iter()
+            .zip(&lists)
+            .map(|(s, sprites)| View {
+                world_to_camera: s.world_to_camera,
+                sprites,
+            })
+            .collect();
+        self.renderer.render_exposure(buf, stride, &views);
     }
 }
 
@@ -110,5 +173,40 @@ mod tests {
             same_truth.plates[0].corners_px
         );
         assert!((late_truth.exposure_time_s - 0.508).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_rune_is_drawn_with_its_active_target_lit() {
+        let mut cfg = Config::default();
+        cfg.sim.rune = hawkeye_shared::config::RuneMode::Big;
+        cfg.sim.optics.noise_sd = 0.0;
+        cfg.sim.optics.shot_noise = 0.0;
+        cfg.sim.optics.distractors = 0;
+        // Look up at the rune centre (7 m ahead, 1 m up).
+        cfg.sim.initial_yaw_deg = 0.0;
+        cfg.sim.initial_pitch_deg = (1.0f64 / 7.0).atan().to_degrees();
+        let (buf, truth) = frame(&cfg, 0.3);
+        let stride = 1440 * 3;
+        let active = truth.rune_active as usize;
+        assert!(active < 5);
+        // The lit ring lies 0.12–0.15 m from the target centre: ~31–39 px at 7 m. Sample a
+        // circle of 35 px around each target: the active one is lit in our own colour (blue
+        // when the enemy is red), the others are dark.
+        let lit_fraction = |k: usize| {
+            let [u, v] = truth.rune_targets_px[k];
+            let mut lit = 0;
+            for i in 0..72 {
+                let a = i as f64 * 5f64.to_radians();
+                let x = (u as f64 + 35.0 * a.cos()).round() as usize;
+                let y = (v as f64 + 35.0 * a.sin()).round() as usize;
+                let px = &buf[y * stride + x * 3..][..3];
+                lit += (px[0] > 150 && px[0] > px[2] + 40) as usize;
+            }
+            lit as f64 / 72.0
+        };
+        assert!(lit_fraction(active) > 0.8, "{}", lit_fraction(active));
+        for k in (0..5).filter(|k| *k != active) {
+            assert!(lit_fraction(k) < 0.1, "arm {k}: {}", lit_fraction(k));
+        }
     }
 }

@@ -2,8 +2,11 @@
 //! accuracy test.
 //!
 //! It holds robots of every kind (standard, hero, balance, outpost, sentry) that stand, strafe,
-//! spin or manoeuvre ([`robot`], [`world`]), a gimbal that follows aim commands ([`gimbal`]), a pinhole camera renderer that
-//! paints plates straight into a caller-supplied frame buffer ([`render`]), and a scorer that
+//! spin or manoeuvre, and the power rune ([`robot`], [`world`], [`rune`]), a gimbal that follows
+//! aim commands ([`gimbal`]), a camera renderer that paints planar sprites (plates, the rune,
+//! distractor lights) straight into a caller-supplied frame buffer, with lens distortion,
+//! exposure, glow, noise, motion blur and Bayer output ([`render`], [`camera`],
+//! [`distractors`]), the ground truth of every frame ([`truth`]), and a scorer that
 //! flies a projectile for each aim command and measures how far it passes from the plate
 //! ([`score`]). All positions are in the base frame (x forward, y left, z up), metres.
 //!
@@ -19,6 +22,7 @@
 
 pub mod arena;
 pub mod camera;
+pub mod distractors;
 pub mod gimbal;
 pub mod mcu;
 pub mod render;

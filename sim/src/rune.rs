@@ -618,6 +618,47 @@ impl Rune {
     }
 }
 
+/// The rune at one instant as a sprite for [`crate::render`]: one planar object (logo, arms,
+/// targets) in the rune plane.
+#[derive(Debug, Clone, Copy)]
+pub struct RuneSprite {
+    frame: RuneFrame,
+    center: Point3<f64>,
+    axes: Rotation3<f64>,
+    extent: f64,
+}
+
+impl RuneSprite {
+    /// The rune as it looks at time `t`, seconds (its arm states as they are now).
+    pub fn new(rune: &Rune, t: f64) -> Self {
+        let (center, axes) = rune.plane();
+        RuneSprite {
+            frame: rune.frame(t),
+            center,
+            axes,
+            extent: rune.extent(),
+        }
+    }
+}
+
+impl crate::render::PlanarSprite for RuneSprite {
+    fn center(&self) -> Point3<f64> {
+        self.center
+    }
+
+    fn axes(&self) -> Rotation3<f64> {
+        self.axes
+    }
+
+    fn half_extent(&self) -> [f64; 2] {
+        [self.extent; 2]
+    }
+
+    fn shade(&self, x: f64, y: f64) -> Option<[u8; 3]> {
+        self.frame.shade(x, y)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

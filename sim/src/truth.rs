@@ -2,7 +2,7 @@
 //! armor list against it. The detector and predictor never see the truth; benches and the
 //! monitor do.
 
-use crate::camera::Pinhole;
+use crate::camera::{Distortion, Pinhole};
 use crate::robot::PlatePose;
 use crate::rune::ArmState;
 use crate::world::World;
@@ -31,8 +31,15 @@ pub fn bar_end_points(p: &PlatePose) -> [Point3<f64>; 4] {
 }
 
 /// Ground truth at arena time `t` (the true exposure instant) for a camera at `world_to_camera`
-/// (base → camera). `frame_seq` and `captured_ns` are left for the caller.
-pub fn truth_at(world: &World, t: f64, world_to_camera: &Isometry3<f64>, cam: &Pinhole) -> Truth {
+/// (base → camera) with intrinsics `cam` and lens `lens` (pixel positions are distorted as the
+/// rendered image is). `frame_seq` and `captured_ns` are left for the caller.
+pub fn truth_at(
+    world: &World,
+    t: f64,
+    world_to_camera: &Isometry3<f64>,
+    cam: &Pinhole,
+    lens: &Distortion,
+) -> Truth {
     let mut truth = Truth {
         exposure_time_s: t,
         rune_active: u8::MAX,
@@ -43,7 +50,7 @@ pub fn truth_at(world: &World, t: f64, world_to_camera: &Isometry3<f64>, cam: &P
         let mut corners = [[f32::NAN; 2]; 4];
         let mut inside = true;
         for (c, x) in corners.iter_mut().zip(bar_end_points(p)) {
-            match cam.project(&(world_to_camera * x)) {
+            match cam.project_distorted(lens, &(world_to_camera * x)) {
                 Some([u, v]) => {
                     *c = [u as f32, v as f32];
                     inside &= u >= 0.0 && v >= 0.0 && u < cam.width as f64 && v < cam.height as f64;
@@ -86,7 +93,7 @@ pub fn truth_at(world: &World, t: f64, world_to_camera: &Isometry3<f64>, cam: &P
         truth.rune_center_base = f32x3(&r.plane().0);
         for (px, c) in truth.rune_targets_px.iter_mut().zip(r.targets(t)) {
             *px = cam
-                .project(&(world_to_camera * c))
+                .project_distorted(lens, &(world_to_camera * c))
                 .map_or([f32::NAN; 2], |[u, v]| [u as f32, v as f32]);
         }
     }
@@ -206,7 +213,7 @@ mod tests {
     #[test]
     fn truth_lists_every_plate_and_only_the_front_one_is_visible() {
         let (w, w2c, cam) = setup(&SimConfig::default());
-        let t = truth_at(&w, 0.0, &w2c, &cam);
+        let t = truth_at(&w, 0.0, &w2c, &cam, &Distortion::default());
         assert_eq!(t.count, 4);
         let vis: Vec<u8> = t.plates().iter().map(|p| p.visible).collect();
         assert_eq!(vis, vec![1, 0, 0, 0]);
@@ -237,7 +244,7 @@ mod tests {
             ..SimConfig::default()
         };
         let (w, w2c, cam) = setup(&cfg);
-        let t = truth_at(&w, 1.0, &w2c, &cam);
+        let t = truth_at(&w, 1.0, &w2c, &cam, &Distortion::default());
         assert_eq!((t.count, t.rune_mode), (0, 2));
         let active = t.rune_active as usize;
         assert!(active < 5 && t.rune_states[active] == 1);
@@ -254,7 +261,7 @@ mod tests {
     #[test]
     fn detections_are_matched_to_the_truth() {
         let (w, w2c, cam) = setup(&SimConfig::default());
-        let t = truth_at(&w, 0.0, &w2c, &cam);
+        let t = truth_at(&w, 0.0, &w2c, &cam, &Distortion::default());
         let tp = t.plates[0];
         let mut list = ArmorList::default();
         let mut corners = tp.corners_px;

@@ -90,8 +90,9 @@ fn stage_error(err: SourceError) -> anyhow::Error {
 /// for good; the iceoryx2 services cannot be created; the simulated MCU cannot start.
 pub fn run(rt: &mut StageRuntime) -> Result<()> {
     let cfg = rt.config.clone();
-    // Every source delivers BGR8 frames of the configured size (they refuse another size).
-    let format = FrameFormat::bgr8(cfg.camera.width, cfg.camera.height);
+    let cam = &cfg.camera;
+    // Every source delivers frames of the configured size and layout (they refuse another).
+    let format = FrameFormat::of_camera(cam);
     let frame_bytes = format.frame_bytes();
     let node = &rt.node;
 

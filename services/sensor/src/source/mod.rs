@@ -54,6 +54,16 @@ impl FrameFormat {
         }
     }
 
+    /// Tight rows in the layout `camera.pixel_format` asks for.
+    pub fn of_camera(cam: &hawkeye_shared::config::CameraConfig) -> Self {
+        FrameFormat {
+            width: cam.width,
+            height: cam.height,
+            pixel_format: cam.pixel_format.wire(),
+            stride: cam.row_bytes() as u32,
+        }
+    }
+
     /// Bytes of one frame: `height` × `stride`.
     pub fn frame_bytes(&self) -> usize {
         self.height as usize * self.stride as usize

@@ -36,7 +36,7 @@ impl SimSource {
             arena,
             clock: FrameClock::new(first_frame_ns, cam.fps).with_buffer(CAMERA_BUFFER_FRAMES),
             origin_ns,
-            format: FrameFormat::bgr8(cam.width, cam.height),
+            format: FrameFormat::of_camera(cam),
             background: cfg.sim.background,
             exposure_us: cam.exposure_us as f32,
             due: None,
