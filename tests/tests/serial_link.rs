@@ -24,7 +24,25 @@ fn status_reports_the_serial_link_to_the_simulated_mcu() {
     assert!(serial["frames_rx"].as_u64().unwrap() > 200, "{s}");
     assert_eq!(serial["crc_errors"], 0, "{s}");
     assert_eq!(serial["rejected_values"], 0, "{s}");
-    assert_eq!(stage(&s, "sensor")["counters"]["no_attitude"], 0, "{s}");
+    // Once the clock mapping has locked every frame carries an attitude: frames keep coming,
+    // the count of attitude-less ones (at most the start-up's, when the host was slow to start
+    // the MCU thread) stops growing.
+    let counters = |s: &serde_json::Value| {
+        let c = &stage(s, "sensor")["counters"];
+        (
+            c["outputs"].as_u64().unwrap(),
+            c["no_attitude"].as_u64().unwrap(),
+        )
+    };
+    let (frames0, missing0) = counters(&s);
+    let later = h
+        .wait_status(&cfg, Duration::from_secs(20), |s| {
+            counters(s).0 > frames0 + 50
+        })
+        .expect("frames keep flowing");
+    let (_, missing1) = counters(&later);
+    assert_eq!(missing1, missing0, "attitude missing after lock: {later}");
+    assert!(missing0 < 100, "{s}");
 }
 
 /// With the MCU device missing, frames keep flowing (marked attitude-invalid), the sensor is not
