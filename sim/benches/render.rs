@@ -1,7 +1,7 @@
 //! Renderer cost per 1440×1080 frame (the sensor's budget at 100–200 fps), rendering into a
 //! ring of three buffers as the sensor does: the default camera (noise and distractors on), an
 //! ideal one (no noise, no distractors), Bayer output, and strong distortion + noise + 4-sample
-//! motion blur on a spinning robot.
+//! motion blur on a spinning robot, and the big power rune filling the view.
 use criterion::{criterion_group, criterion_main, Criterion};
 use hawkeye_shared::config::{CameraPixelFormat, Scenario};
 use hawkeye_shared::Config;
@@ -41,6 +41,15 @@ fn render(c: &mut Criterion) {
     heavy.sim.optics.motion_blur_samples = 4;
     heavy.sim.scenario = Scenario::Spin;
     bench_config(c, "render_frame_distortion_noise_blur4", &heavy);
+
+    let mut rune = Config::default();
+    rune.sim.rune = hawkeye_shared::config::RuneMode::Big;
+    rune.sim.initial_yaw_deg = 0.0;
+    rune.sim.initial_pitch_deg = 8.0;
+    bench_config(c, "render_frame_big_rune", &rune);
+    rune.sim.optics.noise_sd = 0.0;
+    rune.sim.optics.shot_noise = 0.0;
+    bench_config(c, "render_frame_big_rune_no_noise", &rune);
 }
 
 criterion_group!(benches, render);

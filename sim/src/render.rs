@@ -77,7 +77,24 @@ pub trait PlanarSprite {
     fn two_sided(&self) -> bool {
         false
     }
+
+    /// Whether [`PlanarSprite::shade`] is `None` everywhere within `r` metres of plane point
+    /// `(x, y)`; `false` when unsure. Large sprites with holes (the rune) answer it so the
+    /// painter skips empty tiles of their rectangle. Default: false.
+    fn empty_within(&self, _x: f64, _y: f64, _r: f64) -> bool {
+        false
+    }
+
+    /// Whether the painter may sample only pixel centres where a pixel and its four neighbours
+    /// agree (and supersample 2×2 only at edges). For large sprites with wide uniform areas (the
+    /// rune); plates keep full supersampling. Default: false.
+    fn adaptive_sampling(&self) -> bool {
+        false
+    }
 }
+
+/// Side of the square pixel tiles the painter tests with [`PlanarSprite::empty_within`].
+const TILE: usize = 16;
 
 /// Size of a light's halo (scattered light around a bright bar), metres.
 ///
@@ -754,7 +771,104 @@ impl Renderer {
         let gain = self.gain_q8;
         let row_bytes = self.row_bytes();
         let r = p.rect;
-        for y in r.y0..r.y1 {
+        // Plane coordinates of the pixel-grid point (u, v) (pixel centres on whole numbers).
+        let plane_at = |u: f64, v: f64| -> Option<(f64, f64)> {
+            let b: [f64; 3] = if LENS {
+                let t = &self.lens.as_ref().expect("LENS paints have a lens").table;
+                let c = t.row(v.round() as isize)[(u.round() as isize + 1).max(0) as usize];
+                let (xn, yn) = (f64::from(c[0]), f64::from(c[1]));
+                forms.map(|a| a.x * xn + a.y * yn + a.z)
+            } else {
+                [0, 1, 2].map(|k| pix[k][0] * u + pix[k][1] * v + pix[k][2])
+            };
+            let t = nc / b[2];
+            (b[2].abs() > 1e-12 && t > 0.0 && t.is_finite()).then(|| (t * b[0] - xc, t * b[1] - yc))
+        };
+        let test_tiles = (r.x1 - r.x0) * (r.y1 - r.y0) > 4 * TILE * TILE;
+        for ty0 in (r.y0..r.y1).step_by(TILE) {
+            let ty1 = (ty0 + TILE).min(r.y1);
+            for tx0 in (r.x0..r.x1).step_by(TILE) {
+                let tx1 = (tx0 + TILE).min(r.x1);
+                if test_tiles {
+                    let (cu, cv) = (
+                        (tx0 + tx1) as f64 / 2.0 - 0.5,
+                        (ty0 + ty1) as f64 / 2.0 - 0.5,
+                    );
+                    let corners = [
+                        (tx0 as f64 - 0.5, ty0 as f64 - 0.5),
+                        (tx1 as f64 - 0.5, ty0 as f64 - 0.5),
+                        (tx0 as f64 - 0.5, ty1 as f64 - 0.5),
+                        (tx1 as f64 - 0.5, ty1 as f64 - 0.5),
+                    ];
+                    if let Some((px, py)) = plane_at(cu, cv) {
+                        let mut radius = 0.0f64;
+                        let mut ok = true;
+                        for (u, v) in corners {
+                            match plane_at(u, v) {
+                                Some((qx, qy)) => radius = radius.max((qx - px).hypot(qy - py)),
+                                None => ok = false,
+                            }
+                        }
+                        if ok && p.sprite.empty_within(px, py, radius * 1.05) {
+                            continue;
+                        }
+                    }
+                }
+                self.paint_tile::<LENS, BAYER>(
+                    buf,
+                    stride,
+                    p,
+                    row_bytes,
+                    gain,
+                    &forms,
+                    &pix,
+                    (nc, xc, yc),
+                    tx0..tx1,
+                    ty0..ty1,
+                );
+            }
+        }
+    }
+
+    /// Paints the pixels `xs` × `ys` of one sprite (see [`Renderer::paint_as`]).
+    #[allow(clippy::too_many_arguments)]
+    fn paint_tile<const LENS: bool, const BAYER: bool>(
+        &self,
+        buf: &mut [u8],
+        stride: usize,
+        p: &Placed<'_>,
+        row_bytes: usize,
+        gain: u32,
+        forms: &[Vector3<f64>; 3],
+        pix: &[[f64; 3]; 3],
+        (nc, xc, yc): (f64, f64, f64),
+        xs: std::ops::Range<usize>,
+        ys: std::ops::Range<usize>,
+    ) {
+        // Centre colours of the tile and a one-pixel border, for adaptive sampling.
+        let adaptive = p.sprite.adaptive_sampling();
+        let gw = xs.len() + 2;
+        let mut grid = [None::<[u8; 3]>; (TILE + 2) * (TILE + 2)];
+        if adaptive {
+            for (gy, y) in (ys.start as isize - 1..ys.end as isize + 1).enumerate() {
+                for (gx, x) in (xs.start as isize - 1..xs.end as isize + 1).enumerate() {
+                    let b: [f64; 3] = if LENS {
+                        let t = &self.lens.as_ref().expect("LENS paints have a lens").table;
+                        let c = t.row(y)[(x + 1) as usize];
+                        let (xn, yn) = (f64::from(c[0]), f64::from(c[1]));
+                        forms.map(|a| a.x * xn + a.y * yn + a.z)
+                    } else {
+                        let (u, v) = (x as f64, y as f64);
+                        [0, 1, 2].map(|k| pix[k][0] * u + pix[k][1] * v + pix[k][2])
+                    };
+                    let t = nc / b[2];
+                    if b[2].abs() > 1e-12 && t > 0.0 && t.is_finite() {
+                        grid[gy * gw + gx] = p.sprite.shade(t * b[0] - xc, t * b[1] - yc);
+                    }
+                }
+            }
+        }
+        for y in ys.clone() {
             let row = &mut buf[y * stride..y * stride + row_bytes];
             let rows = if LENS {
                 let t = &self.lens.as_ref().expect("LENS paints have a lens").table;
@@ -763,7 +877,25 @@ impl Renderer {
             } else {
                 None
             };
-            for x in r.x0..r.x1 {
+            for x in xs.clone() {
+                let uniform = if adaptive {
+                    let i = (y - ys.start + 1) * gw + (x - xs.start + 1);
+                    let c = grid[i];
+                    if c == grid[i - 1]
+                        && c == grid[i + 1]
+                        && c == grid[i - gw]
+                        && c == grid[i + gw]
+                    {
+                        match c {
+                            None => continue,
+                            Some(col) => Some(col),
+                        }
+                    } else {
+                        None
+                    }
+                } else {
+                    None
+                };
                 let mut base = [0.0f64; 3];
                 let mut du = [0.0f64; 3];
                 let mut dv = [0.0f64; 3];
@@ -805,7 +937,17 @@ impl Renderer {
                 };
                 let mut acc = [0u32; 3];
                 let mut hits = 0u32;
-                for (ox, oy) in OFFS {
+                if let Some(col) = uniform {
+                    if BAYER {
+                        acc[0] = 4 * u32::from(col[site]);
+                    } else {
+                        for k in 0..3 {
+                            acc[k] = 4 * u32::from(col[k]);
+                        }
+                    }
+                    hits = 4;
+                }
+                for (ox, oy) in OFFS.iter().copied().filter(|_| uniform.is_none()) {
                     let den = base[2] + ox * du[2] + oy * dv[2];
                     if den.abs() < 1e-12 {
                         continue;

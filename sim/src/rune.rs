@@ -293,6 +293,33 @@ impl RuneFrame {
         None
     }
 
+    /// Whether nothing is drawn within `r` metres of plane point `(x, y)` (conservative: the
+    /// logo square, every arm strip and every target disc count as drawn).
+    pub fn empty_within(&self, x: f64, y: f64, r: f64) -> bool {
+        let ext = TARGET_RADIUS_M + TARGET_OUTER_M;
+        if x.hypot(y) - r > ext {
+            return true;
+        }
+        let half = 0.5 * LOGO_SIDE_M;
+        let (dx, dy) = ((x.abs() - half).max(0.0), (y.abs() - half).max(0.0));
+        if dx.hypot(dy) <= r {
+            return false;
+        }
+        for d in &self.dirs {
+            let along = d[0] * x + d[1] * y;
+            let perp = d[0] * y - d[1] * x;
+            if (along - TARGET_RADIUS_M).hypot(perp) - TARGET_OUTER_M <= r {
+                return false;
+            }
+            let da = (ARM_START_M - along).max(along - ext).max(0.0);
+            let dp = (perp.abs() - ARM_HALF_W).max(0.0);
+            if da.hypot(dp) <= r {
+                return false;
+            }
+        }
+        true
+    }
+
     fn logo(&self, x: f64, y: f64) -> [u8; 3] {
         let cell = LOGO_SIDE_M / 7.0;
         let col = ((x + 2.5 * cell) / cell).floor();
@@ -656,6 +683,14 @@ impl crate::render::PlanarSprite for RuneSprite {
 
     fn shade(&self, x: f64, y: f64) -> Option<[u8; 3]> {
         self.frame.shade(x, y)
+    }
+
+    fn empty_within(&self, x: f64, y: f64, r: f64) -> bool {
+        self.frame.empty_within(x, y, r)
+    }
+
+    fn adaptive_sampling(&self) -> bool {
+        true
     }
 }
 
@@ -1084,5 +1119,36 @@ mod tests {
         };
         assert_eq!(play(5), play(5));
         assert_ne!(play(5).0, play(6).0);
+    }
+
+    #[test]
+    fn empty_within_never_hides_a_drawn_point() {
+        let mut rune = Rune::new(RuneParams::facing_origin(
+            RuneKind::Big,
+            Point3::new(7.0, 0.0, 1.0),
+            3,
+        ));
+        rune.update(0.4);
+        let f = rune.frame(0.4);
+        let (mut empty, mut total) = (0, 0);
+        for i in 0..60 {
+            for j in 0..60 {
+                let (x, y) = (-0.9 + 0.03 * i as f64, -0.9 + 0.03 * j as f64);
+                let r = 0.02;
+                total += 1;
+                if f.empty_within(x, y, r) {
+                    empty += 1;
+                    for k in 0..16 {
+                        let a = k as f64 * std::f64::consts::TAU / 16.0;
+                        for rr in [0.0, r / 2.0, r] {
+                            let (px, py) = (x + rr * a.cos(), y + rr * a.sin());
+                            assert!(f.shade(px, py).is_none(), "({px}, {py}) drawn");
+                        }
+                    }
+                }
+            }
+        }
+        // Most of the rune's square is empty between the arms.
+        assert!(empty * 2 > total, "{empty} of {total} empty");
     }
 }
