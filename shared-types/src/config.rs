@@ -464,6 +464,19 @@ pub struct DetectorConfig {
     pub max_pair_angle_deg: f64,
     /// Minimum number-classifier score to accept a label, 0–1. Default: 0.55.
     pub min_label_confidence: f64,
+    /// Reject labels that cannot appear on the plate's size (large: 1, 3–5, base; small: 2–7).
+    /// Default: true.
+    pub label_size_check: bool,
+    /// Number classifier: "onnx" (the trained model `number_model`, run by ONNX Runtime) or
+    /// "template" (correlation with the arena's glyphs). Default: "onnx".
+    pub classifier: String,
+    /// The ONNX number model; a relative path is looked up in the working directory, then in
+    /// the hawkeye checkout the executable was built in. Default: "models/number.onnx".
+    pub number_model: String,
+    /// The ONNX Runtime shared library (`libonnxruntime.so.*`); empty: `ORT_DYLIB_PATH`, else
+    /// the project's `.venv` (installed by `scripts/setup.sh`). `ORT_DYLIB_PATH` wins over
+    /// this key. Default: "".
+    pub onnxruntime_path: String,
 }
 
 impl Default for DetectorConfig {
@@ -479,6 +492,10 @@ impl Default for DetectorConfig {
             large_center_ratio: [2.0, 5.6],
             max_pair_angle_deg: 35.0,
             min_label_confidence: 0.55,
+            label_size_check: true,
+            classifier: "onnx".into(),
+            number_model: "models/number.onnx".into(),
+            onnxruntime_path: String::new(),
         }
     }
 }

@@ -52,14 +52,37 @@ pub fn init_logging() {
         .try_init();
 }
 
+/// A configuration problem a stage finds only in its `run` (e.g. a model file the detector
+/// cannot load): anywhere in the error chain of `run`, it makes [`stage_main`] exit with code 2,
+/// which the supervisor does not restart.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct StageConfigError(pub String);
+
+/// Whether an error chain holds a [`StageConfigError`].
+pub fn is_config_error(err: &(dyn std::error::Error + 'static)) -> bool {
+    let mut e = Some(err);
+    while let Some(cur) = e {
+        if cur.is::<StageConfigError>() {
+            return true;
+        }
+        e = cur.source();
+    }
+    false
+}
+
 /// The whole `main` of a stage binary: parses [`StageArgs`], sets up logging, loads the
 /// configuration (on error: message, exit code 2, which the supervisor treats as a configuration
 /// error and does not restart), starts the runtime and calls `run` until SIGINT/SIGTERM (exit 0);
-/// a runtime error is printed once as `hawkeye-<stage>: <error chain>` with exit code 1.
-pub fn stage_main<E: std::fmt::Display>(
+/// a runtime error is printed once as `hawkeye-<stage>: <error chain>` with exit code 1, or 2
+/// when the chain holds a [`StageConfigError`].
+pub fn stage_main<E>(
     stage: StageId,
     run: impl FnOnce(&mut StageRuntime) -> Result<(), E>,
-) -> std::process::ExitCode {
+) -> std::process::ExitCode
+where
+    E: std::fmt::Display + AsRef<dyn std::error::Error + Send + Sync + 'static>,
+{
     use clap::Parser;
     use std::process::ExitCode;
     let args = StageArgs::parse();
@@ -83,7 +106,8 @@ pub fn stage_main<E: std::fmt::Display>(
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("{name}: {err:#}");
-            ExitCode::from(1)
+            let e: &(dyn std::error::Error + 'static) = err.as_ref();
+            ExitCode::from(if is_config_error(e) { 2 } else { 1 })
         }
     }
 }

@@ -2,7 +2,7 @@
 
 use crate::armor::{self, PairCandidate};
 use crate::light_bar::{LightBar, LightBarFinder};
-use crate::number::{self, NumberClassifier, TemplateClassifier};
+use crate::number::{self, Classification, NumberClassifier};
 use crate::pnp::PnpSolver;
 use hawkeye_shared::config::{CameraConfig, DetectorConfig};
 use hawkeye_shared::frames::quat_to_wire;
@@ -29,6 +29,9 @@ pub enum DetectorError {
     /// OpenCV refused to build a matrix.
     #[error("OpenCV error while setting up the detector: {0}")]
     OpenCv(#[from] opencv::Error),
+    /// The ONNX number classifier cannot start (model or ONNX Runtime); a configuration error.
+    #[error(transparent)]
+    NumberModel(#[from] crate::onnx::OnnxLoadError),
 }
 
 /// Error detecting armors in one frame.
@@ -80,12 +83,16 @@ pub struct Detector {
     bars: Vec<LightBar>,
     pairs: Vec<PairCandidate>,
     used: Vec<bool>,
+    candidates: Vec<([[f32; 2]; 4], u8)>,
+    classes: Vec<Classification>,
 }
 
 impl Detector {
-    /// A detector with the template number classifier.
+    /// A detector with the number classifier `cfg.classifier` names (see
+    /// [`crate::onnx::classifier_from_config`]).
     pub fn new(cfg: &DetectorConfig, camera: &CameraConfig) -> Result<Self, DetectorError> {
-        let classifier = Box::new(TemplateClassifier::new(cfg.min_label_confidence));
+        validate(cfg)?;
+        let classifier = crate::onnx::classifier_from_config(cfg)?;
         Self::with_classifier(cfg, camera, classifier)
     }
 
@@ -104,6 +111,8 @@ impl Detector {
             bars: Vec::with_capacity(64),
             pairs: Vec::with_capacity(64),
             used: Vec::with_capacity(64),
+            candidates: Vec::with_capacity(64),
+            classes: Vec::with_capacity(64),
         })
     }
 
@@ -139,11 +148,16 @@ impl Detector {
             &mut self.bars,
         )?;
         armor::find_pairs(&self.bars, enemy, &self.cfg, &mut self.pairs);
-        for p in self.pairs.iter_mut() {
-            let c = self
-                .classifier
-                .classify(self.finder.enemy_channel(), &p.corners, p.size)?;
-            p.label = if number::label_fits_size(c.label, p.size) {
+        self.candidates.clear();
+        self.candidates
+            .extend(self.pairs.iter().map(|p| (p.corners, p.size)));
+        self.classifier.classify_batch(
+            self.finder.enemy_channel(),
+            &self.candidates,
+            &mut self.classes,
+        )?;
+        for (p, c) in self.pairs.iter_mut().zip(&self.classes) {
+            p.label = if !self.cfg.label_size_check || number::label_fits_size(c.label, p.size) {
                 c.label
             } else {
                 label::NONE
@@ -184,7 +198,7 @@ impl Detector {
 }
 
 /// Wraps the caller's bytes as a BGR8 Mat without copying.
-fn wrap_bgr(
+pub(crate) fn wrap_bgr(
     bgr: &[u8],
     width: u32,
     height: u32,

@@ -3,7 +3,7 @@
 //!
 //! Pipeline per frame ([`Detector::detect`]): [`light_bar`] (threshold the enemy colour channel,
 //! contours, shape and colour tests) → [`armor`] (pairing) → [`number`] (sticker
-//! classification) → [`pnp`] (pose in the camera frame). The frame is read in place from the
+//! classification: the ONNX model of [`onnx`] by default) → [`pnp`] (pose in the camera frame). The frame is read in place from the
 //! caller's bytes (e.g. iceoryx2 shared memory); scratch images are kept between frames.
 //! [`stage`] is the process around it: frames in on `camera/frame`, lists out on
 //! `detector/armors`.
@@ -27,9 +27,11 @@
 #![warn(missing_docs)]
 
 pub mod armor;
+pub mod candidates;
 pub mod detector;
 pub mod light_bar;
 pub mod number;
+pub mod onnx;
 pub mod pnp;
 pub mod stage;
 
@@ -39,4 +41,5 @@ mod test_scene;
 pub use detector::{DetectError, Detector, DetectorError};
 pub use light_bar::LightBar;
 pub use number::{Classification, NumberClassifier, TemplateClassifier};
+pub use onnx::{OnnxClassifier, OnnxLoadError};
 pub use pnp::{PlatePose, PnpSolver};

@@ -2,8 +2,8 @@
 //!
 //! The sticker between the light bars is warped into a small upright patch with the homography
 //! fixed by the four light-bar end points and compared against the glyphs of
-//! [`hawkeye_shared::glyphs`]. [`NumberClassifier`] is the seam where a learned model (ONNX) can
-//! replace the [`TemplateClassifier`].
+//! [`hawkeye_shared::glyphs`]. [`NumberClassifier`] is the seam where the learned model
+//! ([`crate::onnx::OnnxClassifier`], the default) replaces the [`TemplateClassifier`].
 //!
 //! Plate frame: x right, y down, metres, origin at the plate centre; the light-bar end points are
 //! at x = ±plate_width/2, y = ±LIGHT_BAR_LENGTH_M/2 and the sticker covers
@@ -50,6 +50,22 @@ pub trait NumberClassifier {
         corners: &[[f32; 2]; 4],
         size: u8,
     ) -> opencv::Result<Classification>;
+
+    /// Classifies every candidate `(corners, size)` of one frame (see
+    /// [`NumberClassifier::classify`]) into `out` (cleared first; one entry per candidate, in
+    /// order). A learned model runs all of them in one batch; the default calls `classify`.
+    fn classify_batch(
+        &mut self,
+        image: &Mat,
+        candidates: &[([[f32; 2]; 4], u8)],
+        out: &mut Vec<Classification>,
+    ) -> opencv::Result<()> {
+        out.clear();
+        for (corners, size) in candidates {
+            out.push(self.classify(image, corners, *size)?);
+        }
+        Ok(())
+    }
 }
 
 /// Whether a label can appear on a plate of a size: large plates carry 1 (hero), 3–5

@@ -162,7 +162,10 @@ impl DetectorStage {
             .notifier_builder()
             .create()
             .map_err(|e| anyhow!("cannot create the {} notifier: {e}", names::DETECTOR_ARMORS))?;
+        // A detector that cannot be built (bad setting, number model, ONNX Runtime) is a
+        // configuration error: exit 2, not restarted.
         let detector = Detector::new(&rt.config.detector, &rt.config.camera)
+            .map_err(|e| hawkeye_shared::stage::StageConfigError(format!("{e}")))
             .context("cannot set up the detector")?;
         let stage = DetectorStage {
             subscriber,
