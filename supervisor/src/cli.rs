@@ -43,6 +43,9 @@ pub enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Tools: data sets for the number classifier (`tools/train_number.py`).
+    #[command(subcommand)]
+    Dataset(DatasetCommand),
     /// Internal: the receiving side of `bench transport`.
     #[command(hide = true)]
     BenchPeer(crate::bench::transport::PeerArgs),
@@ -127,6 +130,58 @@ pub enum BenchCommand {
     /// MCU serial parser: throughput, and frames recovered / falsely accepted from a corrupted
     /// stream.
     Serial(BenchSerialArgs),
+    /// The detector library on rendered arena frames with ground truth (distance 1–8 m, yaw
+    /// ±60°, both colours, every label, exposure, blur, distractors) and on the real frames of
+    /// ../shared/data/armor_real.
+    Detect(BenchDetectArgs),
+}
+
+/// `hawkeye bench detect`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchDetectArgs {
+    /// Instance selection (the config's `detector` and `camera` tables are used).
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// Detector backend: classical (keypoint: not built yet, exit 2).
+    #[arg(long, default_value = "classical")]
+    pub backend: String,
+    /// Arena frames to render.
+    #[arg(long, default_value_t = 1000)]
+    pub frames: usize,
+    /// Seed of the scene generator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print one JSON object: {"backend","frames","recall","precision","label_accuracy",
+    /// "corner_rms_px","distance_err_pct_p95","yaw_err_deg_p95","ms_per_frame_p50",
+    /// "ms_per_frame_p99","by_distance":[{"m","recall",...}],"real":{"plates","recall",
+    /// "color_accuracy","label_accuracy","false_positives_per_image","bar_end_err_px_p95",...},...}
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye dataset ...`.
+#[derive(Debug, Subcommand)]
+pub enum DatasetCommand {
+    /// Number patches with labels from arena frames (the detector's candidates, labelled from
+    /// the ground truth; unmatched candidates are negatives) and from the real frames.
+    Patches(DatasetPatchesArgs),
+}
+
+/// `hawkeye dataset patches`.
+#[derive(Debug, Clone, Args)]
+pub struct DatasetPatchesArgs {
+    /// Output directory (patches.u8, patches.csv, meta.json).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Arena frames to render.
+    #[arg(long, default_value_t = 6000)]
+    pub count: usize,
+    /// Seed of the scene generator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Leave out the real patches of ../shared/data/armor_real.
+    #[arg(long)]
+    pub no_real: bool,
 }
 
 /// `hawkeye bench serial`.

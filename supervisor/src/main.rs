@@ -5,6 +5,7 @@
 mod bench;
 mod cli;
 mod control;
+mod dataset;
 mod monitor;
 mod paths;
 mod run;
@@ -32,6 +33,8 @@ fn main() -> ExitCode {
         Command::Bench(cli::BenchCommand::Transport(a)) => bench::execute_transport(a),
         Command::Bench(cli::BenchCommand::Pipeline(a)) => bench::execute_pipeline(a),
         Command::Bench(cli::BenchCommand::Serial(a)) => bench::execute_serial(a),
+        Command::Bench(cli::BenchCommand::Detect(a)) => bench::detect::execute(a),
+        Command::Dataset(cli::DatasetCommand::Patches(a)) => dataset::execute_patches(a),
         Command::BenchPeer(a) => bench::transport::run_peer(&a).map(|_| ExitCode::SUCCESS),
     };
     match result {

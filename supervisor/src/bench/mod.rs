@@ -1,5 +1,8 @@
 //! `hawkeye bench ...`: figures, never asserted by tests.
 
+pub mod detect;
+pub mod real;
+pub mod scene;
 pub mod transport;
 
 use crate::cli::{BenchPipelineArgs, BenchSerialArgs, BenchTransportArgs};

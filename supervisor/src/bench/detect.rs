@@ -1,0 +1,456 @@
+//! `hawkeye bench detect`: the detector library against rendered arena frames with ground truth
+//! over a spread of conditions ([`super::scene`]: distance 1–8 m, plate yaw ±60°, both colours,
+//! every label, low/high exposure, motion blur, noise, distractor lights), and against the real
+//! frames of `../shared/data/armor_real` ([`super::real`]).
+//!
+//! Sim figures: `recall` over plates within 60° of head-on and up to 6 m; `precision` counts as
+//! false a detection that lies on no plate of the target colour; `label_accuracy` over matched
+//! plates; corner RMS, distance and yaw errors over matched plates; time of `Detector::detect`
+//! per frame on one OpenCV thread.
+
+use super::real::{self, RealImage};
+use super::scene::{sample_scene, SceneRenderer, Spread};
+use crate::cli::BenchDetectArgs;
+use crate::run::load_config;
+use anyhow::{Context, Result};
+use hawkeye_detector::Detector;
+use hawkeye_shared::frames::quat_from_wire;
+use hawkeye_shared::messages::{Armor, ArmorColor, ArmorList, TruthPlate};
+use hawkeye_shared::rng::SplitMix64;
+use hawkeye_sim::truth::match_detections;
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// Plates within this view angle count for recall, degrees.
+const RECALL_MAX_VIEW_DEG: f32 = 60.0;
+/// Plates up to this distance count for recall, metres.
+const RECALL_MAX_DISTANCE_M: f64 = 6.0;
+
+/// Recall of one distance bucket.
+#[derive(Debug, Serialize)]
+pub struct DistanceBucket {
+    /// Bucket centre, metres (plates within ±0.5 m).
+    pub m: u32,
+    /// Found / visible plates within 60°.
+    pub recall: f64,
+    /// Plates counted.
+    pub plates: u32,
+    /// Distance error p95 of the bucket's matched plates, percent.
+    pub distance_err_pct_p95: f64,
+}
+
+/// Real-frame figures.
+#[derive(Debug, Serialize)]
+pub struct RealReport {
+    /// Plates of known colour (with light-bar points or a box): the recall base.
+    pub plates: u32,
+    /// Found / plates of known colour.
+    pub recall: f64,
+    /// Matched plates whose detection has the labelled colour.
+    pub color_accuracy: f64,
+    /// Matched plates of known label read correctly.
+    pub label_accuracy: f64,
+    /// Detections on no labelled plate per fully annotated image.
+    pub false_positives_per_image: f64,
+    /// p95 distance of detected light-bar end points from the labelled ones, pixels.
+    pub bar_end_err_px_p95: f64,
+    /// Plates with light-bar points.
+    pub plates_with_corners: u32,
+    /// Found / plates with light-bar points.
+    pub recall_corners: f64,
+    /// Plates with a box only (tiny `aichal_*` plates, colour unknown): found / all.
+    pub recall_boxes: f64,
+    /// Matched plates of known label.
+    pub labelled_matched: u32,
+    /// Fully annotated images.
+    pub fully_annotated_images: u32,
+    /// Images.
+    pub images: u32,
+}
+
+/// The whole report (`--json` prints it as one object).
+#[derive(Debug, Serialize)]
+pub struct DetectReport {
+    /// Detector backend.
+    pub backend: String,
+    /// Frames rendered.
+    pub frames: usize,
+    /// Found / visible plates within 60° and 6 m.
+    pub recall: f64,
+    /// Detections on a target plate / all detections.
+    pub precision: f64,
+    /// Matched plates with the right label / matched plates.
+    pub label_accuracy: f64,
+    /// RMS of the light-bar end points of matched plates, pixels.
+    pub corner_rms_px: f64,
+    /// p95 of |PnP distance − true distance| / true distance, percent.
+    pub distance_err_pct_p95: f64,
+    /// p95 of the plate-yaw error (normal direction about the camera's y axis), degrees.
+    pub yaw_err_deg_p95: f64,
+    /// Median `Detector::detect` time, ms (one OpenCV thread, one ONNX Runtime thread).
+    pub ms_per_frame_p50: f64,
+    /// 99th percentile of the same, ms.
+    pub ms_per_frame_p99: f64,
+    /// Recall (within 60°) per distance bucket 1–8 m.
+    pub by_distance: Vec<DistanceBucket>,
+    /// The real frames; absent when the data set is not found.
+    pub real: Option<RealReport>,
+    /// Number classifier in use.
+    pub classifier: String,
+    /// Visible plates within 60° and 6 m.
+    pub plates: u32,
+    /// Matched plates.
+    pub matched: u32,
+    /// Detections on no target plate.
+    pub false_positives: u32,
+    /// Labelled detections (label ≠ 0) on no target plate.
+    pub false_positives_labelled: u32,
+    /// Recall within 60° over every distance (1–8 m).
+    pub recall_all_distances: f64,
+    /// Distance error p95 of plates at 4.5–5.5 m, percent.
+    pub distance_err_pct_p95_at_5m: f64,
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() as f64 - 1.0) * q).round() as usize;
+    v[i]
+}
+
+fn ratio(a: u32, b: u32) -> f64 {
+    if b == 0 {
+        f64::NAN
+    } else {
+        f64::from(a) / f64::from(b)
+    }
+}
+
+fn centroid(c: &[[f32; 2]; 4]) -> [f64; 2] {
+    let mut m = [0.0; 2];
+    for p in c {
+        m[0] += f64::from(p[0]) / 4.0;
+        m[1] += f64::from(p[1]) / 4.0;
+    }
+    m
+}
+
+fn width_px(c: &[[f32; 2]; 4]) -> f64 {
+    f64::from(c[3][0] - c[0][0]).hypot(f64::from(c[3][1] - c[0][1]))
+}
+
+/// The detection nearest to a plate's centre within the gate of `match_detections` (half the
+/// plate's pixel width, at least 8 px).
+fn nearest<'a>(corners: &[[f32; 2]; 4], dets: &'a [Armor]) -> Option<&'a Armor> {
+    let t = centroid(corners);
+    let gate = (width_px(corners) / 2.0).max(8.0);
+    dets.iter()
+        .map(|d| {
+            let c = centroid(&d.corners);
+            ((c[0] - t[0]).hypot(c[1] - t[1]), d)
+        })
+        .filter(|(e, _)| *e < gate)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, d)| d)
+}
+
+/// Yaw of a plate normal about the camera's y axis, degrees.
+fn yaw_deg(n: &Vector3<f64>) -> f64 {
+    n.x.atan2(n.z).to_degrees()
+}
+
+/// `hawkeye bench detect`.
+pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
+    if args.backend != "classical" {
+        eprintln!(
+            "hawkeye: detector backend {:?} is not built yet (only \"classical\")",
+            args.backend
+        );
+        return Ok(ExitCode::from(2));
+    }
+    opencv::core::set_num_threads(1)?;
+    let cfg = load_config(&args.instance)?;
+    let mut det = Detector::new(&cfg.detector, &cfg.camera).context("cannot set up the detector")?;
+    let mut scenes = SceneRenderer::new(&cfg);
+    let mut rng = SplitMix64(args.seed);
+    let spread = Spread {
+        distance_m: [1.0, 8.0],
+        max_yaw_deg: 60.0,
+    };
+    let (w, h, stride) = (scenes.width, scenes.height, scenes.stride() as u32);
+    let mut times = Vec::with_capacity(args.frames);
+    let (mut plates, mut found, mut matched, mut label_ok) = (0u32, 0u32, 0u32, 0u32);
+    let (mut all60, mut found60) = (0u32, 0u32);
+    let (mut dets_total, mut fp, mut fp_labelled) = (0u32, 0u32, 0u32);
+    let mut bucket = [(0u32, 0u32); 9];
+    let mut bucket_dist: Vec<Vec<f64>> = vec![Vec::new(); 9];
+    let (mut sq_corner, mut n_corner) = (0.0f64, 0u32);
+    let mut dist_err = Vec::new();
+    let mut yaw_err = Vec::new();
+    let mut list = ArmorList::default();
+    for i in 0..args.frames {
+        let scene = sample_scene(i, &spread, scenes.camera(), &mut rng);
+        let truth = scenes.render(&scene, &mut rng);
+        let t0 = Instant::now();
+        det.detect(&scenes.frame, w, h, stride, scene.color, &mut list)?;
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        let m = match_detections(&truth, &list, scene.color);
+        let targets: Vec<&TruthPlate> = truth
+            .plates()
+            .iter()
+            .filter(|p| p.color == scene.color as u8)
+            .collect();
+        let visible: Vec<&&TruthPlate> = targets.iter().filter(|p| p.visible == 1).collect();
+        for (p, (angle, hit)) in visible.iter().zip(&m.by_angle) {
+            let c = p.center_camera;
+            let d = f64::from(c[0].hypot(c[1]).hypot(c[2]));
+            if *angle > RECALL_MAX_VIEW_DEG {
+                continue;
+            }
+            all60 += 1;
+            found60 += *hit as u32;
+            let b = (d.round() as usize).clamp(1, 8);
+            bucket[b].0 += 1;
+            bucket[b].1 += *hit as u32;
+            if d <= RECALL_MAX_DISTANCE_M {
+                plates += 1;
+                found += *hit as u32;
+            }
+        }
+        matched += m.matched.len() as u32;
+        label_ok += m.matched.iter().filter(|x| x.label_ok).count() as u32;
+        // Geometry of each visible plate's nearest detection.
+        for p in &visible {
+            let Some(d) = nearest(&p.corners_px, list.armors()) else {
+                continue;
+            };
+            for (a, b) in d.corners.iter().zip(&p.corners_px) {
+                sq_corner += f64::from(a[0] - b[0]).powi(2) + f64::from(a[1] - b[1]).powi(2);
+                n_corner += 1;
+            }
+            let c = p.center_camera;
+            let true_d = f64::from(c[0].hypot(c[1]).hypot(c[2]));
+            let est_d = f64::from(d.position[0].hypot(d.position[1]).hypot(d.position[2]));
+            let e = (est_d - true_d).abs() / true_d * 100.0;
+            dist_err.push(e);
+            bucket_dist[(true_d.round() as usize).clamp(1, 8)].push(e);
+            if let Some(q) = quat_from_wire(d.orientation) {
+                let n_est = q * Vector3::z();
+                let tn = p.normal_base;
+                // Truth normal is outward; the detector's plate +z points into the plate.
+                let n_true = -Vector3::new(f64::from(tn[0]), f64::from(tn[1]), f64::from(tn[2]));
+                let mut e = (yaw_deg(&n_est) - yaw_deg(&n_true)).abs();
+                if e > 180.0 {
+                    e = 360.0 - e;
+                }
+                yaw_err.push(e);
+            }
+        }
+        // False positives: detections on no plate of the target colour (any view angle).
+        for d in list.armors() {
+            dets_total += 1;
+            if targets
+                .iter()
+                .all(|p| nearest(&p.corners_px, std::slice::from_ref(d)).is_none())
+            {
+                fp += 1;
+                fp_labelled += (d.label != 0) as u32;
+            }
+        }
+    }
+    let real = match real::data_dir() {
+        Some(dir) => Some(score_real(&dir, &mut det)?),
+        None => {
+            eprintln!(
+                "hawkeye: ../shared/data/armor_real not found (set {}); no real figures",
+                real::ARMOR_REAL_ENV
+            );
+            None
+        }
+    };
+    let mut t = times.clone();
+    let report = DetectReport {
+        backend: args.backend.clone(),
+        frames: args.frames,
+        recall: ratio(found, plates),
+        precision: ratio(dets_total - fp, dets_total),
+        label_accuracy: ratio(label_ok, matched),
+        corner_rms_px: (sq_corner / f64::from(n_corner.max(1))).sqrt(),
+        distance_err_pct_p95: percentile(&mut dist_err, 0.95),
+        yaw_err_deg_p95: percentile(&mut yaw_err, 0.95),
+        ms_per_frame_p50: percentile(&mut t, 0.5),
+        ms_per_frame_p99: percentile(&mut t, 0.99),
+        by_distance: (1..=8)
+            .map(|m| DistanceBucket {
+                m: m as u32,
+                recall: ratio(bucket[m].1, bucket[m].0),
+                plates: bucket[m].0,
+                distance_err_pct_p95: percentile(&mut bucket_dist[m], 0.95),
+            })
+            .collect(),
+        real,
+        classifier: cfg.detector.classifier.clone(),
+        plates,
+        matched,
+        false_positives: fp,
+        false_positives_labelled: fp_labelled,
+        recall_all_distances: ratio(found60, all60),
+        distance_err_pct_p95_at_5m: percentile(&mut bucket_dist[5], 0.95),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Scores the detector on the real frames (both colours searched in every image; where both
+/// find the same plate, the better-read detection stays).
+fn score_real(dir: &Path, det: &mut Detector) -> Result<RealReport> {
+    let images: Vec<RealImage> = real::load(dir)?;
+    let mut r = RealReport {
+        plates: 0,
+        recall: 0.0,
+        color_accuracy: 0.0,
+        label_accuracy: 0.0,
+        false_positives_per_image: 0.0,
+        bar_end_err_px_p95: 0.0,
+        plates_with_corners: 0,
+        recall_corners: 0.0,
+        recall_boxes: 0.0,
+        labelled_matched: 0,
+        fully_annotated_images: 0,
+        images: images.len() as u32,
+    };
+    let (mut found, mut color_ok, mut color_n) = (0u32, 0u32, 0u32);
+    let (mut found_corners, mut label_ok) = (0u32, 0u32);
+    let (mut boxes, mut found_boxes) = (0u32, 0u32);
+    let mut fps = 0u32;
+    let mut bar_err = Vec::new();
+    let mut list = ArmorList::default();
+    for img in &images {
+        let (bgr, w, h) = real::decode_bgr(&dir.join(&img.file))?;
+        let mut dets: Vec<Armor> = Vec::new();
+        for color in [ArmorColor::Red, ArmorColor::Blue] {
+            det.detect(&bgr, w, h, w * 3, color, &mut list)?;
+            for a in list.armors() {
+                let dup = dets.iter().position(|d| {
+                    let (p, q) = (centroid(&d.corners), centroid(&a.corners));
+                    (p[0] - q[0]).hypot(p[1] - q[1]) < width_px(&d.corners).max(8.0) / 2.0
+                });
+                match dup {
+                    Some(k) if (a.label != 0, a.confidence) > (dets[k].label != 0, dets[k].confidence) => {
+                        dets[k] = *a
+                    }
+                    Some(_) => {}
+                    None => dets.push(*a),
+                }
+            }
+        }
+        let in_box = |b: &[f32; 4], d: &Armor| {
+            let c = centroid(&d.corners);
+            let g = 0.15 * f64::from(b[2] - b[0]);
+            c[0] >= f64::from(b[0]) - g
+                && c[0] <= f64::from(b[2]) + g
+                && c[1] >= f64::from(b[1]) - g
+                && c[1] <= f64::from(b[3]) + g
+        };
+        for p in &img.plates {
+            let hit = if let Some(pts) = &p.points {
+                r.plates_with_corners += 1;
+                nearest(pts, &dets).copied()
+            } else if let Some(b) = &p.bbox {
+                boxes += 1;
+                let hit = dets.iter().find(|d| in_box(b, d)).copied();
+                found_boxes += hit.is_some() as u32;
+                hit
+            } else {
+                None
+            };
+            if p.points.is_some() {
+                found_corners += hit.is_some() as u32;
+            }
+            if let Some(color) = p.color {
+                r.plates += 1;
+                found += hit.is_some() as u32;
+                if let Some(d) = hit {
+                    color_n += 1;
+                    color_ok += (d.color == color as u8) as u32;
+                }
+            }
+            if let (Some(d), Some(lbl)) = (hit, p.label) {
+                r.labelled_matched += 1;
+                label_ok += (d.label == lbl) as u32;
+            }
+            if let (Some(d), Some(pts)) = (hit, &p.points) {
+                for (a, b) in d.corners.iter().zip(pts) {
+                    bar_err.push(f64::from(a[0] - b[0]).hypot(f64::from(a[1] - b[1])));
+                }
+            }
+        }
+        if img.fully_annotated {
+            r.fully_annotated_images += 1;
+            for d in &dets {
+                let on_plate = img.plates.iter().any(|p| match (&p.points, &p.bbox) {
+                    (Some(pts), _) => nearest(pts, std::slice::from_ref(d)).is_some(),
+                    (None, Some(b)) => in_box(b, d),
+                    _ => false,
+                });
+                fps += (!on_plate) as u32;
+            }
+        }
+    }
+    r.recall = ratio(found, r.plates);
+    r.color_accuracy = ratio(color_ok, color_n);
+    r.label_accuracy = ratio(label_ok, r.labelled_matched);
+    r.false_positives_per_image = ratio(fps, r.fully_annotated_images);
+    r.bar_end_err_px_p95 = percentile(&mut bar_err, 0.95);
+    r.recall_corners = ratio(found_corners, r.plates_with_corners);
+    r.recall_boxes = ratio(found_boxes, boxes);
+    Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, UnitQuaternion};
+
+    fn rotation_yaw_deg(r: &Rotation3<f64>) -> f64 {
+        yaw_deg(&(r * Vector3::z()))
+    }
+
+    #[test]
+    fn percentiles_pick_the_ranked_value() {
+        let mut v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&mut v, 0.5), 51.0);
+        assert_eq!(percentile(&mut v, 0.95), 95.0);
+        assert!(percentile(&mut [], 0.5).is_nan());
+    }
+
+    #[test]
+    fn plate_yaw_is_measured_about_the_camera_y_axis() {
+        let r = Rotation3::from_axis_angle(&Vector3::y_axis(), 30f64.to_radians());
+        assert!((rotation_yaw_deg(&r) - 30.0).abs() < 1e-9);
+        let q = UnitQuaternion::from_rotation_matrix(&r);
+        assert!((yaw_deg(&(q * Vector3::z())) - 30.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_nearest_detection_must_lie_within_half_a_plate() {
+        let plate = [[100.0, 90.0], [100.0, 110.0], [160.0, 110.0], [160.0, 90.0]];
+        let mut a = Armor::default();
+        a.corners = plate.map(|p| [p[0] + 5.0, p[1]]);
+        let mut b = Armor::default();
+        b.corners = plate.map(|p| [p[0] + 40.0, p[1]]);
+        let dets = [b, a];
+        let n = nearest(&plate, &dets).unwrap();
+        assert_eq!(n.corners, a.corners);
+        assert!(nearest(&plate, &[b]).is_none());
+    }
+}
