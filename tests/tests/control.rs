@@ -193,3 +193,22 @@ fn sigterm_stops_the_pipeline_cleanly_with_exit_zero() {
     }
     assert!(h.shm_files().is_empty(), "left behind: {:?}", h.shm_files());
 }
+
+/// A number model that is not there is a configuration error: the detector exits 2 naming the
+/// path and the command that rebuilds the model, and the supervisor stops with exit 2 instead
+/// of restarting it.
+#[test]
+fn a_missing_number_model_is_a_configuration_error_naming_the_path() {
+    let mut h = Harness::new("model");
+    let cfg = h.config("[detector]\nnumber_model = \"/nonexistent\"\n");
+    let run = h.spawn_run(&cfg, &["--duration", "20", "--json"]);
+    let out = h.wait_output(run, Duration::from_secs(30));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("number model /nonexistent"), "{stderr}");
+    assert!(stderr.contains("tools/train_number.py"), "{stderr}");
+    assert!(stderr.contains("refused its configuration"), "{stderr}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(stage(&v, "detector")["restarts"], 0, "{v}");
+    assert!(h.shm_files().is_empty(), "{:?}", h.shm_files());
+}

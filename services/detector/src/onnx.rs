@@ -162,15 +162,23 @@ fn venv_libraries(venv: &Path) -> Vec<PathBuf> {
 /// docs). An explicitly named file that does not exist is an error, not a reason to look
 /// further.
 pub fn find_onnxruntime(config_path: &str) -> Result<PathBuf, OnnxLoadError> {
-    let explicit = std::env::var(ORT_DYLIB_ENV)
-        .ok()
+    let env = std::env::var(ORT_DYLIB_ENV).ok();
+    find_onnxruntime_from(env.as_deref(), config_path, &project_roots())
+}
+
+/// [`find_onnxruntime`] with the value of `ORT_DYLIB_PATH` (`env`) and the directories whose
+/// `.venv` is searched (`roots`, in order) given.
+pub fn find_onnxruntime_from(
+    env: Option<&str>,
+    config_path: &str,
+    roots: &[PathBuf],
+) -> Result<PathBuf, OnnxLoadError> {
+    let explicit = env
         .filter(|p| !p.is_empty())
         .map(|p| (ORT_DYLIB_ENV, p))
-        .or_else(|| {
-            (!config_path.is_empty()).then(|| ("detector.onnxruntime_path", config_path.into()))
-        });
+        .or_else(|| (!config_path.is_empty()).then_some(("detector.onnxruntime_path", config_path)));
     if let Some((source, p)) = explicit {
-        let path = PathBuf::from(&p);
+        let path = PathBuf::from(p);
         return if path.is_file() {
             Ok(path)
         } else {
@@ -180,7 +188,7 @@ pub fn find_onnxruntime(config_path: &str) -> Result<PathBuf, OnnxLoadError> {
         };
     }
     let mut tried = Vec::new();
-    for root in project_roots() {
+    for root in roots {
         let venv = root.join(".venv");
         if let Some(lib) = venv_libraries(&venv).into_iter().next() {
             return Ok(lib);
@@ -485,5 +493,153 @@ pub fn classifier_from_config(
             key: "detector.classifier",
             message: format!("{other:?} must be \"onnx\" or \"template\""),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn touch(p: &Path) {
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, b"").unwrap();
+    }
+
+    #[test]
+    fn ort_dylib_path_wins_over_the_config_key_which_wins_over_the_venv() {
+        let dir = tempfile::tempdir().unwrap();
+        let (env, cfg) = (dir.path().join("env.so"), dir.path().join("cfg.so"));
+        touch(&env);
+        touch(&cfg);
+        let venv_lib = dir
+            .path()
+            .join(".venv/lib/python3.11/site-packages/onnxruntime/capi/libonnxruntime.so.1.31.1");
+        touch(&venv_lib);
+        let roots = [dir.path().to_path_buf()];
+        let (e, c) = (env.to_str().unwrap(), cfg.to_str().unwrap());
+        assert_eq!(find_onnxruntime_from(Some(e), c, &roots).unwrap(), env);
+        assert_eq!(find_onnxruntime_from(None, c, &roots).unwrap(), cfg);
+        assert_eq!(find_onnxruntime_from(Some(""), "", &roots).unwrap(), venv_lib);
+    }
+
+    #[test]
+    fn a_missing_explicit_library_is_named_with_the_setup_command() {
+        let roots = [PathBuf::from("/nonexistent-root")];
+        let err = find_onnxruntime_from(Some("/nowhere/libort.so"), "", &roots).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("/nowhere/libort.so (from ORT_DYLIB_PATH)"), "{msg}");
+        assert!(msg.contains("bash scripts/setup.sh"), "{msg}");
+        let msg = find_onnxruntime_from(None, "/cfg/libort.so", &roots)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("/cfg/libort.so (from detector.onnxruntime_path)"), "{msg}");
+    }
+
+    #[test]
+    fn without_a_venv_every_place_looked_at_is_listed() {
+        let dir = tempfile::tempdir().unwrap();
+        // A venv without onnxruntime does not count.
+        std::fs::create_dir_all(dir.path().join(".venv/lib/python3.11/site-packages")).unwrap();
+        let roots = [dir.path().to_path_buf(), PathBuf::from("/other")];
+        let msg = find_onnxruntime_from(None, "", &roots)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains(&dir.path().join(".venv").display().to_string()), "{msg}");
+        assert!(msg.contains("/other/.venv"), "{msg}");
+        assert!(msg.contains("bash scripts/setup.sh"), "{msg}");
+    }
+
+    #[test]
+    fn the_project_venv_provides_onnx_runtime() {
+        // scripts/setup.sh installs it; the test suite runs after setup.
+        let lib = find_onnxruntime("").unwrap();
+        assert!(
+            lib.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("libonnxruntime.so"),
+            "{}",
+            lib.display()
+        );
+    }
+
+    #[test]
+    fn a_missing_model_is_refused_with_its_path_and_the_rebuild_command() {
+        let err = OnnxClassifier::new("/nonexistent/number.onnx", "", 0.55).unwrap_err();
+        assert!(matches!(err, OnnxLoadError::Model { .. }), "{err}");
+        let msg = err.to_string();
+        assert!(msg.contains("/nonexistent/number.onnx"), "{msg}");
+        assert!(msg.contains(".venv/bin/python tools/train_number.py"), "{msg}");
+        // A relative name lists every place it was looked for.
+        let msg = OnnxClassifier::new("models/no-such.onnx", "", 0.55)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("models/no-such.onnx, "), "{msg}");
+        assert!(msg.contains("file not found"), "{msg}");
+    }
+
+    #[test]
+    fn unreadable_and_non_onnx_models_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let msg = OnnxClassifier::new(dir.path().to_str().unwrap(), "", 0.55)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("cannot read it"), "{msg}");
+        let junk = dir.path().join("junk.onnx");
+        std::fs::write(&junk, b"not a model at all").unwrap();
+        let msg = OnnxClassifier::new(junk.to_str().unwrap(), "", 0.55)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("junk.onnx") && msg.contains("not a usable ONNX model"), "{msg}");
+        assert!(msg.contains("tools/train_number.py"), "{msg}");
+    }
+
+    #[test]
+    fn a_model_of_the_wrong_input_shape_is_refused() {
+        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/wrong_shape.onnx");
+        let err = OnnxClassifier::new(p, "", 0.55).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("wrong_shape.onnx"), "{msg}");
+        assert!(msg.contains("expected float32[N, 1, 40, 32]"), "{msg}");
+        assert!(msg.contains("tools/train_number.py"), "{msg}");
+    }
+
+    #[test]
+    fn the_default_config_finds_the_committed_model() {
+        let c = OnnxClassifier::new("models/number.onnx", "", 0.55).unwrap();
+        assert!(c.path().ends_with("models/number.onnx"));
+        let size = std::fs::metadata(c.path()).unwrap().len();
+        assert!(size < 2 << 20, "the committed model is {size} bytes");
+    }
+
+    #[test]
+    fn decisions_follow_the_threshold_and_the_negative_class() {
+        let c = OnnxClassifier::new("models/number.onnx", "", 0.55).unwrap();
+        let mut p = [0.0f32; 9];
+        p[2] = 0.9;
+        p[8] = 0.1;
+        assert_eq!(c.decide(&p).label, 3);
+        p = [0.0; 9];
+        p[6] = 0.5;
+        p[0] = 0.3;
+        p[8] = 0.2;
+        // Below 0.55: rejected, with the best number's score.
+        let d = c.decide(&p);
+        assert_eq!((d.label, d.confidence), (label::NONE, 0.5));
+        p = [0.0; 9];
+        p[8] = 0.8;
+        p[4] = 0.2;
+        let d = c.decide(&p);
+        assert_eq!((d.label, d.confidence), (label::NONE, 0.2));
+    }
+
+    #[test]
+    fn a_classifier_name_other_than_onnx_or_template_is_refused() {
+        let cfg = hawkeye_shared::config::DetectorConfig {
+            classifier: "cnn".into(),
+            ..Default::default()
+        };
+        let msg = classifier_from_config(&cfg).err().unwrap().to_string();
+        assert!(msg.contains("detector.classifier"), "{msg}");
     }
 }
