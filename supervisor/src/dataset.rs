@@ -54,7 +54,11 @@ struct Row<'a> {
 impl Writer {
     fn add(&mut self, patch: &Mat, row: &Row) -> Result<()> {
         let bytes = patch.data_bytes()?;
-        anyhow::ensure!(bytes.len() == PATCH_W * PATCH_H, "patch of {} bytes", bytes.len());
+        anyhow::ensure!(
+            bytes.len() == PATCH_W * PATCH_H,
+            "patch of {} bytes",
+            bytes.len()
+        );
         self.bin.write_all(bytes)?;
         writeln!(
             self.csv,
@@ -111,9 +115,11 @@ fn plate_of<'a>(corners: &[[f32; 2]; 4], plates: &'a [TruthPlate]) -> Option<&'a
     let c = centroid(corners);
     plates.iter().find(|p| {
         let t = centroid(&p.corners_px);
-        let w = (p.corners_px[3][0] - p.corners_px[0][0]).hypot(p.corners_px[3][1] - p.corners_px[0][1]);
+        let w = (p.corners_px[3][0] - p.corners_px[0][0])
+            .hypot(p.corners_px[3][1] - p.corners_px[0][1]);
         (c[0] - t[0]).hypot(c[1] - t[1]) < (w / 2.0).max(8.0)
-            && mean_corner_err(corners, &p.corners_px) < (0.2 * bar_length_px(&p.corners_px)).max(2.0)
+            && mean_corner_err(corners, &p.corners_px)
+                < (0.2 * bar_length_px(&p.corners_px)).max(2.0)
     })
 }
 
@@ -122,7 +128,8 @@ fn near_any(corners: &[[f32; 2]; 4], plates: &[TruthPlate]) -> bool {
     let c = centroid(corners);
     plates.iter().any(|p| {
         let t = centroid(&p.corners_px);
-        let w = (p.corners_px[3][0] - p.corners_px[0][0]).hypot(p.corners_px[3][1] - p.corners_px[0][1]);
+        let w = (p.corners_px[3][0] - p.corners_px[0][0])
+            .hypot(p.corners_px[3][1] - p.corners_px[0][1]);
         (c[0] - t[0]).hypot(c[1] - t[1]) < w.max(8.0)
     })
 }
@@ -190,7 +197,9 @@ pub fn execute_patches(args: DatasetPatchesArgs) -> Result<ExitCode> {
             color: scene.color,
             image: "",
         };
-        let cands = stage.run(&scenes.frame, width, height, stride, scene.color)?.to_vec();
+        let cands = stage
+            .run(&scenes.frame, width, height, stride, scene.color)?
+            .to_vec();
         for c in &cands {
             let (lbl, p) = match plate_of(&c.corners, &targets) {
                 Some(p) if p.view_angle_deg > MAX_LABELLED_VIEW_DEG => continue,
@@ -201,7 +210,10 @@ pub fn execute_patches(args: DatasetPatchesArgs) -> Result<ExitCode> {
             warp_number_patch(stage.enemy_channel(), &c.corners, c.size, &mut patch)?;
             w.add(&patch, &row(lbl, c.size, "candidate", p))?;
         }
-        for p in targets.iter().filter(|p| p.visible == 1 && p.view_angle_deg <= MAX_LABELLED_VIEW_DEG) {
+        for p in targets
+            .iter()
+            .filter(|p| p.visible == 1 && p.view_angle_deg <= MAX_LABELLED_VIEW_DEG)
+        {
             warp_number_patch(stage.enemy_channel(), &p.corners_px, p.size, &mut patch)?;
             w.add(&patch, &row(p.label, p.size, "truth", Some(p)))?;
             if rng.below(4) == 0 {
@@ -238,7 +250,10 @@ pub fn execute_patches(args: DatasetPatchesArgs) -> Result<ExitCode> {
         "seed": args.seed,
         "frames": args.count,
     });
-    std::fs::write(args.out.join("meta.json"), serde_json::to_string_pretty(&meta)?)?;
+    std::fs::write(
+        args.out.join("meta.json"),
+        serde_json::to_string_pretty(&meta)?,
+    )?;
     eprintln!(
         "hawkeye: {} patches ({} sim from {} frames, {} real) in {}; per class (1-5, outpost, sentry, base, negative): {:?}",
         w.count,
@@ -267,7 +282,11 @@ fn real_patches(dir: &std::path::Path, cfg: &Config, w: &mut Writer) -> Result<u
             continue;
         }
         let (bgr, width, height) = real::decode_bgr(&dir.join(&img.file))?;
-        let split = if real::held_out(&img.file) { "test" } else { "train" };
+        let split = if real::held_out(&img.file) {
+            "test"
+        } else {
+            "train"
+        };
         for color in colors {
             let cands = stage.run(&bgr, width, height, width * 3, color)?.to_vec();
             let boxes: Vec<[[f32; 2]; 4]> = img

@@ -176,7 +176,9 @@ pub fn find_onnxruntime_from(
     let explicit = env
         .filter(|p| !p.is_empty())
         .map(|p| (ORT_DYLIB_ENV, p))
-        .or_else(|| (!config_path.is_empty()).then_some(("detector.onnxruntime_path", config_path)));
+        .or_else(|| {
+            (!config_path.is_empty()).then_some(("detector.onnxruntime_path", config_path))
+        });
     if let Some((source, p)) = explicit {
         let path = PathBuf::from(p);
         return if path.is_file() {
@@ -519,7 +521,10 @@ mod tests {
         let (e, c) = (env.to_str().unwrap(), cfg.to_str().unwrap());
         assert_eq!(find_onnxruntime_from(Some(e), c, &roots).unwrap(), env);
         assert_eq!(find_onnxruntime_from(None, c, &roots).unwrap(), cfg);
-        assert_eq!(find_onnxruntime_from(Some(""), "", &roots).unwrap(), venv_lib);
+        assert_eq!(
+            find_onnxruntime_from(Some(""), "", &roots).unwrap(),
+            venv_lib
+        );
     }
 
     #[test]
@@ -527,12 +532,18 @@ mod tests {
         let roots = [PathBuf::from("/nonexistent-root")];
         let err = find_onnxruntime_from(Some("/nowhere/libort.so"), "", &roots).unwrap_err();
         let msg = err.to_string();
-        assert!(msg.contains("/nowhere/libort.so (from ORT_DYLIB_PATH)"), "{msg}");
+        assert!(
+            msg.contains("/nowhere/libort.so (from ORT_DYLIB_PATH)"),
+            "{msg}"
+        );
         assert!(msg.contains("bash scripts/setup.sh"), "{msg}");
         let msg = find_onnxruntime_from(None, "/cfg/libort.so", &roots)
             .unwrap_err()
             .to_string();
-        assert!(msg.contains("/cfg/libort.so (from detector.onnxruntime_path)"), "{msg}");
+        assert!(
+            msg.contains("/cfg/libort.so (from detector.onnxruntime_path)"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -544,7 +555,10 @@ mod tests {
         let msg = find_onnxruntime_from(None, "", &roots)
             .unwrap_err()
             .to_string();
-        assert!(msg.contains(&dir.path().join(".venv").display().to_string()), "{msg}");
+        assert!(
+            msg.contains(&dir.path().join(".venv").display().to_string()),
+            "{msg}"
+        );
         assert!(msg.contains("/other/.venv"), "{msg}");
         assert!(msg.contains("bash scripts/setup.sh"), "{msg}");
     }
@@ -569,7 +583,10 @@ mod tests {
         assert!(matches!(err, OnnxLoadError::Model { .. }), "{err}");
         let msg = err.to_string();
         assert!(msg.contains("/nonexistent/number.onnx"), "{msg}");
-        assert!(msg.contains(".venv/bin/python tools/train_number.py"), "{msg}");
+        assert!(
+            msg.contains(".venv/bin/python tools/train_number.py"),
+            "{msg}"
+        );
         // A relative name lists every place it was looked for.
         let msg = OnnxClassifier::new("models/no-such.onnx", "", 0.55)
             .unwrap_err()
@@ -590,13 +607,19 @@ mod tests {
         let msg = OnnxClassifier::new(junk.to_str().unwrap(), "", 0.55)
             .unwrap_err()
             .to_string();
-        assert!(msg.contains("junk.onnx") && msg.contains("not a usable ONNX model"), "{msg}");
+        assert!(
+            msg.contains("junk.onnx") && msg.contains("not a usable ONNX model"),
+            "{msg}"
+        );
         assert!(msg.contains("tools/train_number.py"), "{msg}");
     }
 
     #[test]
     fn a_model_of_the_wrong_input_shape_is_refused() {
-        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/wrong_shape.onnx");
+        let p = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/wrong_shape.onnx"
+        );
         let err = OnnxClassifier::new(p, "", 0.55).unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains("wrong_shape.onnx"), "{msg}");

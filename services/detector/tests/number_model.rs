@@ -118,7 +118,10 @@ fn the_detector_reads_every_label_on_arena_renders() {
     assert_eq!(plates, 440);
     assert_eq!(found, plates, "every plate is found");
     let accuracy = read as f64 / found as f64;
-    assert!(accuracy >= 0.99, "label accuracy {accuracy:.4}: {misread:?}");
+    assert!(
+        accuracy >= 0.99,
+        "label accuracy {accuracy:.4}: {misread:?}"
+    );
 }
 
 /// Patches that are not a plate's number: the gap between two neighbouring plates, a quad on
@@ -180,7 +183,10 @@ fn patches_that_are_no_plate_are_rejected() {
         assert!(out[0].confidence >= 0.9, "{out:?}");
     }
     // All but at most one of the 25 non-plates are rejected.
-    assert!(rejected + 1 >= total, "{rejected}/{total} rejected: {wrong:?}");
+    assert!(
+        rejected + 1 >= total,
+        "{rejected}/{total} rejected: {wrong:?}"
+    );
 }
 
 #[test]
@@ -216,7 +222,13 @@ fn the_template_classifier_is_still_selectable() {
     // The template classifier needs no model: a missing one does not matter.
     cfg.number_model = "/nonexistent/number.onnx".into();
     let mut det = Detector::new(&cfg, &scene.cfg.camera).unwrap();
-    let p = plate(plate_size::SMALL, 4, ArmorColor::Blue, [0.2, 0.1, 3.0], 20.0);
+    let p = plate(
+        plate_size::SMALL,
+        4,
+        ArmorColor::Blue,
+        [0.2, 0.1, 3.0],
+        20.0,
+    );
     let frame = scene.render(&[p]).to_vec();
     let mut list = ArmorList::default();
     det.detect(&frame, w, h, w * 3, ArmorColor::Blue, &mut list)

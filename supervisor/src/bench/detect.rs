@@ -5,7 +5,7 @@
 //!
 //! Sim figures: `recall` over plates within 60° of head-on and up to 6 m; `precision` counts as
 //! false a detection that lies on no plate of the target colour; `label_accuracy` over matched
-//! plates; corner RMS, distance and yaw errors over matched plates; time of `Detector::detect`
+//! plates within 60°; corner RMS, distance and yaw errors over matched plates; time of `Detector::detect`
 //! per frame on one OpenCV thread.
 
 use super::real::{self, RealImage};
@@ -40,6 +40,37 @@ pub struct DistanceBucket {
     pub plates: u32,
     /// Distance error p95 of the bucket's matched plates, percent.
     pub distance_err_pct_p95: f64,
+}
+
+/// Figures of the frames under one condition.
+#[derive(Debug, Serialize)]
+pub struct ConditionReport {
+    /// The condition, e.g. "blur_px=7" or "exposure=low".
+    pub condition: String,
+    /// Found / visible plates within 60° and 6 m.
+    pub recall: f64,
+    /// Plates counted.
+    pub plates: u32,
+    /// Matched plates with the right label / matched plates.
+    pub label_accuracy: f64,
+    /// Distance error p95, percent.
+    pub distance_err_pct_p95: f64,
+    /// RMS of the light-bar end points, pixels.
+    pub corner_rms_px: f64,
+    /// Yaw error p95, degrees.
+    pub yaw_err_deg_p95: f64,
+}
+
+#[derive(Debug, Default)]
+struct Tally {
+    plates: u32,
+    found: u32,
+    matched: u32,
+    label_ok: u32,
+    dist_err: Vec<f64>,
+    yaw_err: Vec<f64>,
+    sq_corner: f64,
+    n_corner: u32,
 }
 
 /// Real-frame figures.
@@ -82,7 +113,7 @@ pub struct DetectReport {
     pub recall: f64,
     /// Detections on a target plate / all detections.
     pub precision: f64,
-    /// Matched plates with the right label / matched plates.
+    /// Matched plates within 60° with the right label / matched plates within 60°.
     pub label_accuracy: f64,
     /// RMS of the light-bar end points of matched plates, pixels.
     pub corner_rms_px: f64,
@@ -102,8 +133,10 @@ pub struct DetectReport {
     pub classifier: String,
     /// Visible plates within 60° and 6 m.
     pub plates: u32,
-    /// Matched plates.
+    /// Matched plates within 60°.
     pub matched: u32,
+    /// Label accuracy over every matched visible plate (up to 75°).
+    pub label_accuracy_all_angles: f64,
     /// Detections on no target plate.
     pub false_positives: u32,
     /// Labelled detections (label ≠ 0) on no target plate.
@@ -112,6 +145,8 @@ pub struct DetectReport {
     pub recall_all_distances: f64,
     /// Distance error p95 of plates at 4.5–5.5 m, percent.
     pub distance_err_pct_p95_at_5m: f64,
+    /// The same figures per image condition (exposure, blur, noise, distractors).
+    pub by_condition: Vec<ConditionReport>,
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -175,7 +210,8 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
     }
     opencv::core::set_num_threads(1)?;
     let cfg = load_config(&args.instance)?;
-    let mut det = Detector::new(&cfg.detector, &cfg.camera).context("cannot set up the detector")?;
+    let mut det =
+        Detector::new(&cfg.detector, &cfg.camera).context("cannot set up the detector")?;
     let mut scenes = SceneRenderer::new(&cfg);
     let mut rng = SplitMix64(args.seed);
     let spread = Spread {
@@ -185,6 +221,7 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
     let (w, h, stride) = (scenes.width, scenes.height, scenes.stride() as u32);
     let mut times = Vec::with_capacity(args.frames);
     let (mut plates, mut found, mut matched, mut label_ok) = (0u32, 0u32, 0u32, 0u32);
+    let (mut matched_all, mut label_ok_all) = (0u32, 0u32);
     let (mut all60, mut found60) = (0u32, 0u32);
     let (mut dets_total, mut fp, mut fp_labelled) = (0u32, 0u32, 0u32);
     let mut bucket = [(0u32, 0u32); 9];
@@ -193,9 +230,17 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
     let mut dist_err = Vec::new();
     let mut yaw_err = Vec::new();
     let mut list = ArmorList::default();
+    let mut conditions: std::collections::BTreeMap<String, Tally> = Default::default();
     for i in 0..args.frames {
         let scene = sample_scene(i, &spread, scenes.camera(), &mut rng);
         let truth = scenes.render(&scene, &mut rng);
+        let keys = [
+            format!("exposure={:?}", scene.exposure).to_lowercase(),
+            format!("blur_px={}", scene.blur_px),
+            format!("noise={}", scene.noise),
+            format!("distractors={}", scene.distractors.min(1)),
+            format!("other_color_plate={}", scene.other_color_plate),
+        ];
         let t0 = Instant::now();
         det.detect(&scenes.frame, w, h, stride, scene.color, &mut list)?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);
@@ -220,24 +265,48 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
             if d <= RECALL_MAX_DISTANCE_M {
                 plates += 1;
                 found += *hit as u32;
+                for k in &keys {
+                    let t = conditions.entry(k.clone()).or_default();
+                    t.plates += 1;
+                    t.found += *hit as u32;
+                }
             }
         }
-        matched += m.matched.len() as u32;
-        label_ok += m.matched.iter().filter(|x| x.label_ok).count() as u32;
+        matched_all += m.matched.len() as u32;
+        label_ok_all += m.matched.iter().filter(|x| x.label_ok).count() as u32;
         // Geometry of each visible plate's nearest detection.
         for p in &visible {
             let Some(d) = nearest(&p.corners_px, list.armors()) else {
                 continue;
             };
+            let within = p.view_angle_deg <= RECALL_MAX_VIEW_DEG;
+            if within {
+                matched += 1;
+                label_ok += (d.label == p.label) as u32;
+            }
+            let mut sq = 0.0;
             for (a, b) in d.corners.iter().zip(&p.corners_px) {
-                sq_corner += f64::from(a[0] - b[0]).powi(2) + f64::from(a[1] - b[1]).powi(2);
-                n_corner += 1;
+                sq += f64::from(a[0] - b[0]).powi(2) + f64::from(a[1] - b[1]).powi(2);
+            }
+            sq_corner += sq;
+            n_corner += 4;
+            for k in &keys {
+                let t = conditions.entry(k.clone()).or_default();
+                t.sq_corner += sq;
+                t.n_corner += 4;
+                if within {
+                    t.matched += 1;
+                    t.label_ok += (d.label == p.label) as u32;
+                }
             }
             let c = p.center_camera;
             let true_d = f64::from(c[0].hypot(c[1]).hypot(c[2]));
             let est_d = f64::from(d.position[0].hypot(d.position[1]).hypot(d.position[2]));
             let e = (est_d - true_d).abs() / true_d * 100.0;
             dist_err.push(e);
+            for k in &keys {
+                conditions.entry(k.clone()).or_default().dist_err.push(e);
+            }
             bucket_dist[(true_d.round() as usize).clamp(1, 8)].push(e);
             if let Some(q) = quat_from_wire(d.orientation) {
                 let n_est = q * Vector3::z();
@@ -249,6 +318,9 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
                     e = 360.0 - e;
                 }
                 yaw_err.push(e);
+                for k in &keys {
+                    conditions.entry(k.clone()).or_default().yaw_err.push(e);
+                }
             }
         }
         // False positives: detections on no plate of the target colour (any view angle).
@@ -297,10 +369,23 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
         classifier: cfg.detector.classifier.clone(),
         plates,
         matched,
+        label_accuracy_all_angles: ratio(label_ok_all, matched_all),
         false_positives: fp,
         false_positives_labelled: fp_labelled,
         recall_all_distances: ratio(found60, all60),
         distance_err_pct_p95_at_5m: percentile(&mut bucket_dist[5], 0.95),
+        by_condition: conditions
+            .into_iter()
+            .map(|(condition, mut t)| ConditionReport {
+                condition,
+                recall: ratio(t.found, t.plates),
+                plates: t.plates,
+                label_accuracy: ratio(t.label_ok, t.matched),
+                distance_err_pct_p95: percentile(&mut t.dist_err, 0.95),
+                corner_rms_px: (t.sq_corner / f64::from(t.n_corner.max(1))).sqrt(),
+                yaw_err_deg_p95: percentile(&mut t.yaw_err, 0.95),
+            })
+            .collect(),
     };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -345,7 +430,10 @@ fn score_real(dir: &Path, det: &mut Detector) -> Result<RealReport> {
                     (p[0] - q[0]).hypot(p[1] - q[1]) < width_px(&d.corners).max(8.0) / 2.0
                 });
                 match dup {
-                    Some(k) if (a.label != 0, a.confidence) > (dets[k].label != 0, dets[k].confidence) => {
+                    Some(k)
+                        if (a.label != 0, a.confidence)
+                            > (dets[k].label != 0, dets[k].confidence) =>
+                    {
                         dets[k] = *a
                     }
                     Some(_) => {}

@@ -130,7 +130,10 @@ pub fn load(dir: &Path) -> Result<Vec<RealImage>> {
     let mut boxes: Vec<(String, [f32; 4], bool)> = brows
         .iter()
         .filter_map(|r| {
-            let v: Vec<f32> = r[bx..bx + 4].iter().filter_map(|s| s.parse().ok()).collect();
+            let v: Vec<f32> = r[bx..bx + 4]
+                .iter()
+                .filter_map(|s| s.parse().ok())
+                .collect();
             (v.len() == 4).then(|| (r[bf].clone(), [v[0], v[1], v[2], v[3]], false))
         })
         .collect();

@@ -258,14 +258,23 @@ impl SceneRenderer {
             });
         }
         let stride = self.stride();
-        self.renderer
-            .render(&mut self.clean, stride, &Isometry3::identity(), &self.plates);
+        self.renderer.render(
+            &mut self.clean,
+            stride,
+            &Isometry3::identity(),
+            &self.plates,
+        );
         self.frame.copy_from_slice(&self.clean);
         let truth = self.truth();
         let keep_out = truth
             .plates()
             .iter()
-            .map(|p| bbox(&p.corners_px, 0.6 * (p.corners_px[3][0] - p.corners_px[0][0]).abs()))
+            .map(|p| {
+                bbox(
+                    &p.corners_px,
+                    0.6 * (p.corners_px[3][0] - p.corners_px[0][0]).abs(),
+                )
+            })
             .collect::<Vec<_>>();
         for _ in 0..scene.distractors {
             self.draw_distractor(scene.color, &keep_out, rng);
@@ -363,7 +372,16 @@ impl SceneRenderer {
     /// A filled ellipse (half axes `a` across, `b` along the direction tilted `tilt` radians
     /// from vertical) with a glow ring of the same shape 1.6 times larger.
     #[allow(clippy::too_many_arguments)]
-    fn ellipse(&mut self, cx: f64, cy: f64, a: f64, b: f64, tilt: f64, core: [u8; 3], glow: [u8; 3]) {
+    fn ellipse(
+        &mut self,
+        cx: f64,
+        cy: f64,
+        a: f64,
+        b: f64,
+        tilt: f64,
+        core: [u8; 3],
+        glow: [u8; 3],
+    ) {
         let (a, b) = (a.max(1.0), b.max(1.0));
         let reach = 1.6 * a.max(b) + 2.0;
         let (s, c) = tilt.sin_cos();
@@ -445,7 +463,12 @@ impl SceneRenderer {
 
 /// Axis-aligned box [x0, y0, x1, y1] of four points, grown by `grow` pixels.
 fn bbox(c: &[[f32; 2]; 4], grow: f32) -> [f32; 4] {
-    let mut b = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
+    let mut b = [
+        f32::INFINITY,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NEG_INFINITY,
+    ];
     for p in c {
         b[0] = b[0].min(p[0]);
         b[1] = b[1].min(p[1]);
