@@ -460,8 +460,10 @@ impl NumberClassifier for OnnxClassifier {
         probs.clear();
         let mut result = Ok(());
         for (corners, size) in candidates {
-            result = warp_number_patch(image, corners, *size, &mut self.patch)
-                .and_then(|()| Ok(patches.extend_from_slice(self.patch.data_bytes()?)));
+            result = warp_number_patch(image, corners, *size, &mut self.patch).and_then(|()| {
+                patches.extend_from_slice(self.patch.data_bytes()?);
+                Ok(())
+            });
             if result.is_err() {
                 break;
             }

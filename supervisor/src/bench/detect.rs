@@ -532,10 +532,14 @@ mod tests {
     #[test]
     fn the_nearest_detection_must_lie_within_half_a_plate() {
         let plate = [[100.0, 90.0], [100.0, 110.0], [160.0, 110.0], [160.0, 90.0]];
-        let mut a = Armor::default();
-        a.corners = plate.map(|p| [p[0] + 5.0, p[1]]);
-        let mut b = Armor::default();
-        b.corners = plate.map(|p| [p[0] + 40.0, p[1]]);
+        let a = Armor {
+            corners: plate.map(|p| [p[0] + 5.0, p[1]]),
+            ..Armor::default()
+        };
+        let b = Armor {
+            corners: plate.map(|p| [p[0] + 40.0, p[1]]),
+            ..Armor::default()
+        };
         let dets = [b, a];
         let n = nearest(&plate, &dets).unwrap();
         assert_eq!(n.corners, a.corners);

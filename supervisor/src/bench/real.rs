@@ -213,7 +213,7 @@ pub fn held_out(file: &str) -> bool {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
-    h % 3 == 0
+    h.is_multiple_of(3)
 }
 
 #[cfg(test)]
