@@ -559,13 +559,26 @@ pub struct DetectorConfig {
     /// Where it overlaps the large range, a pair is tried as both sizes and the number decides.
     /// Default: [1.0, 2.7].
     pub small_center_ratio: [f64; 2],
-    /// Bar-centre distance over mean bar length for large plates (4.1 head-on, 2.1 at 60° yaw).
-    /// Default: [2.0, 5.6].
+    /// Bar-centre distance over mean bar length for large plates (4.1 head-on, 2.1 at 60° yaw,
+    /// 1.4 at 70°). Default: [1.2, 5.6].
     pub large_center_ratio: [f64; 2],
     /// Maximum angle of the line joining the bar centres from horizontal, degrees. Default: 35.
     pub max_pair_angle_deg: f64,
     /// Minimum number-classifier score to accept a label, 0–1. Default: 0.55.
     pub min_label_confidence: f64,
+    /// Reject labels that cannot appear on the plate's size (large: 1, 3–5, base; small: 2–7).
+    /// Default: true.
+    pub label_size_check: bool,
+    /// Number classifier: "onnx" (the trained model `number_model`, run by ONNX Runtime) or
+    /// "template" (correlation with the arena's glyphs). Default: "onnx".
+    pub classifier: String,
+    /// The ONNX number model; a relative path is looked up in the working directory, then in
+    /// the hawkeye checkout the executable was built in. Default: "models/number.onnx".
+    pub number_model: String,
+    /// The ONNX Runtime shared library (`libonnxruntime.so.*`); empty: `ORT_DYLIB_PATH`, else
+    /// the project's `.venv` (installed by `scripts/setup.sh`). `ORT_DYLIB_PATH` wins over
+    /// this key. Default: "".
+    pub onnxruntime_path: String,
 }
 
 impl Default for DetectorConfig {
@@ -578,9 +591,13 @@ impl Default for DetectorConfig {
             max_light_tilt_deg: 40.0,
             min_bar_length_ratio: 0.7,
             small_center_ratio: [1.0, 2.7],
-            large_center_ratio: [2.0, 5.6],
+            large_center_ratio: [1.2, 5.6],
             max_pair_angle_deg: 35.0,
             min_label_confidence: 0.55,
+            label_size_check: true,
+            classifier: "onnx".into(),
+            number_model: "models/number.onnx".into(),
+            onnxruntime_path: String::new(),
         }
     }
 }

@@ -111,6 +111,8 @@ pub struct PlateMatch {
     pub distance_m: f64,
     /// The label was right.
     pub label_ok: bool,
+    /// View angle of the true plate, degrees (0 head-on).
+    pub view_angle_deg: f32,
 }
 
 /// One frame's detection scored against its truth.
@@ -184,6 +186,7 @@ pub fn match_detections(truth: &Truth, list: &ArmorList, color: ArmorColor) -> F
                 position_err_m: (pe[0] * pe[0] + pe[1] * pe[1] + pe[2] * pe[2]).sqrt(),
                 distance_m: ((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) as f64).sqrt(),
                 label_ok: d.label == tp.label,
+                view_angle_deg: tp.view_angle_deg,
             });
         }
     }

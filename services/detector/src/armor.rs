@@ -180,9 +180,15 @@ mod tests {
         )
     }
 
+    /// Pairs under size bands that overlap in [2.0, 2.7] only (the defaults overlap wider).
     fn pairs(bars: &[LightBar]) -> Vec<PairCandidate> {
+        let cfg = DetectorConfig {
+            small_center_ratio: [1.0, 2.7],
+            large_center_ratio: [2.0, 5.6],
+            ..DetectorConfig::default()
+        };
         let mut out = Vec::new();
-        find_pairs(bars, ArmorColor::Red, &DetectorConfig::default(), &mut out);
+        find_pairs(bars, ArmorColor::Red, &cfg, &mut out);
         out
     }
 

@@ -18,6 +18,8 @@ struct Score {
     found_within_60: u32,
     matched: u32,
     label_ok: u32,
+    matched_within_60: u32,
+    label_ok_within_60: u32,
     false_pos: u32,
     worst_corner_px: f64,
     worst_rel_pos: f64,
@@ -54,6 +56,10 @@ fn run(cfg: &Config, times: &[f64]) -> Score {
             .saturating_sub(m.matched.len()) as u32;
         for p in &m.matched {
             s.label_ok += p.label_ok as u32;
+            if p.view_angle_deg <= MAX_VIEW_ANGLE_DEG {
+                s.matched_within_60 += 1;
+                s.label_ok_within_60 += p.label_ok as u32;
+            }
             s.worst_corner_px = s.worst_corner_px.max(p.corner_err_px);
             s.worst_rel_pos = s.worst_rel_pos.max(p.position_err_m / p.distance_m);
         }
@@ -82,10 +88,15 @@ fn every_kind_is_found_up_to_60_degrees_with_its_label() {
         cfg.sim.distance_m = 4.0;
         let s = run(&cfg, &times(63, 0.1));
         let recall = s.found_within_60 as f64 / s.within_60 as f64;
-        let labels = s.label_ok as f64 / s.matched as f64;
+        let labels = s.label_ok_within_60 as f64 / s.matched_within_60 as f64;
+        let labels_all = s.label_ok as f64 / s.matched as f64;
         assert!(s.within_60 >= 40, "{kind:?}: {s:?}");
         assert!(recall >= 0.99, "{kind:?}: recall {recall:.3} {s:?}");
-        assert!(labels >= 0.75, "{kind:?}: label accuracy {labels:.3} {s:?}");
+        assert!(labels >= 0.99, "{kind:?}: label accuracy {labels:.3} {s:?}");
+        assert!(
+            labels_all >= 0.9,
+            "{kind:?}: up to 75°: {labels_all:.3} {s:?}"
+        );
         assert_eq!(s.false_pos, 0, "{kind:?}: {s:?}");
         assert!(s.worst_corner_px < 1.5, "{kind:?}: {s:?}");
         assert!(s.worst_rel_pos < 0.06, "{kind:?}: {s:?}");
