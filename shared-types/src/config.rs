@@ -610,6 +610,83 @@ pub struct PredictorConfig {
     /// Maximum weight of the Moore vote on a track's number ("Inertia"): a new number must be
     /// seen this many frames in a row to replace an established one. Default: 10.
     pub label_inertia: u32,
+    /// Ammunition the predictor solves for: "17mm" or "42mm" (picks `drag_17mm` or
+    /// `drag_42mm`). Default: "17mm".
+    pub ammo: Ammo,
+    /// Quadratic drag of the 17 mm ball, piecewise by projectile speed: `[[from_speed_m_s, k],
+    /// ...]` ascending; the piece whose speed is the largest at or below the current speed
+    /// applies (a = −k|v|v, k in 1/m). Default: [[0.0, 0.019]].
+    pub drag_17mm: Vec<[f64; 2]>,
+    /// Quadratic drag of the 42 mm ball, as `drag_17mm`. Default: [[0.0, 0.009]].
+    pub drag_42mm: Vec<[f64; 2]>,
+    /// Weight of a new MCU bullet-speed report in the speed filter (exponential average),
+    /// 0..=1. Default: 0.3.
+    pub bullet_speed_filter: f64,
+    /// "predict" (whole-robot EKF, anti-spin, lead) or "baseline" (aim at where the plate is
+    /// now: ballistics only, no lead, no fire gate). Default: "predict".
+    pub mode: PredictorMode,
+    /// Aim on a spinning robot: "ekf" (the predicted plate positions of the whole-robot EKF) or
+    /// "seed" (the design document's armor-count timing: hold on the robot, fire on the
+    /// computed delay). Default: "ekf".
+    pub spin_aim: SpinAim,
+    /// Treat every robot as spinning (the operator's anti-spin switch). Default: false.
+    pub force_spin: bool,
+    /// Anti-spin: window over which 2 → 1 visible-plate transitions are counted, seconds.
+    /// Default: 1.0.
+    pub spin_window_s: f64,
+    /// Anti-spin: transitions within the window that declare spinning. Default: 3.
+    pub spin_min_transitions: u32,
+    /// Anti-spin: transitions closer than this to the previous one are ignored (gimbal shake),
+    /// ms. Default: 40.
+    pub spin_min_spacing_ms: f64,
+    /// Whole-robot EKF: white-acceleration density of the centre, (m/s²)²·s. Default: 4.0.
+    pub ekf_accel_noise: f64,
+    /// Whole-robot EKF: white angular-acceleration density of the yaw, (rad/s²)²·s.
+    /// Default: 20.0.
+    pub ekf_yaw_accel_noise: f64,
+    /// Whole-robot EKF: PnP depth (along the line of sight) sigma, metres; the lateral sigma is
+    /// `measurement_noise_m`. Default: 0.04.
+    pub measurement_depth_noise_m: f64,
+    /// Whole-robot EKF: sigma of the measured plate yaw, degrees. Default: 8.0.
+    pub measurement_yaw_noise_deg: f64,
+    /// Whole-robot EKF: a measurement whose normalised innovation squared exceeds this (4
+    /// degrees of freedom) is rejected; enough rejections in a row restart the track.
+    /// Default: 25.0.
+    pub nis_gate: f64,
+    /// Target priority: labels best first; unlisted labels come last. Default:
+    /// [1, 3, 4, 5, 7, 2, 6, 8].
+    pub priority: Vec<u8>,
+    /// Target choice hysteresis: another robot must score this much better than the current
+    /// target to take over (score: priority rank + distance in metres + angle off the
+    /// crosshair in radians × 4). Default: 1.0.
+    pub priority_hysteresis: f64,
+    /// Angular dispersion of the shooter allowed for in the fire rule (standard deviation),
+    /// mrad. Default: 1.5.
+    pub dispersion_mrad: f64,
+    /// Fire only when the predicted plate at impact faces the gun within this angle, degrees.
+    /// Default: 55.
+    pub fire_facing_deg: f64,
+}
+
+/// Predictor mode (`predictor.mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PredictorMode {
+    /// Whole-robot prediction with lead and fire gating.
+    Predict,
+    /// Aim at where the plate is now (ballistics only); the benchmark's baseline.
+    Baseline,
+}
+
+/// How to aim at a spinning robot (`predictor.spin_aim`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SpinAim {
+    /// Aim at the EKF's predicted plate position at impact.
+    Ekf,
+    /// The design document's method: armor-count transitions give the period, the gun holds
+    /// on the robot and fires on the computed delay.
+    Seed,
 }
 
 impl Default for PredictorConfig {
@@ -624,6 +701,25 @@ impl Default for PredictorConfig {
             match_distance_m: 0.35,
             fire_min_updates: 8,
             label_inertia: 10,
+            ammo: Ammo::Small,
+            drag_17mm: vec![[0.0, 0.019]],
+            drag_42mm: vec![[0.0, 0.009]],
+            bullet_speed_filter: 0.3,
+            mode: PredictorMode::Predict,
+            spin_aim: SpinAim::Ekf,
+            force_spin: false,
+            spin_window_s: 1.0,
+            spin_min_transitions: 3,
+            spin_min_spacing_ms: 40.0,
+            ekf_accel_noise: 4.0,
+            ekf_yaw_accel_noise: 20.0,
+            measurement_depth_noise_m: 0.04,
+            measurement_yaw_noise_deg: 8.0,
+            nis_gate: 25.0,
+            priority: vec![1, 3, 4, 5, 7, 2, 6, 8],
+            priority_hysteresis: 1.0,
+            dispersion_mrad: 1.5,
+            fire_facing_deg: 55.0,
         }
     }
 }
@@ -979,6 +1075,35 @@ impl Config {
             return bad(
                 "predictor.bullet_speed_m_s",
                 format!("{} must be in (5, 40)", p.bullet_speed_m_s),
+            );
+        }
+        for (name, table) in [
+            ("predictor.drag_17mm", &p.drag_17mm),
+            ("predictor.drag_42mm", &p.drag_42mm),
+        ] {
+            let ok = !table.is_empty()
+                && table
+                    .iter()
+                    .all(|[v, k]| v.is_finite() && *v >= 0.0 && k.is_finite() && *k >= 0.0)
+                && table.windows(2).all(|w| w[0][0] < w[1][0]);
+            if !ok {
+                return bad(
+                    name,
+                    "must be a non-empty list of [from_speed_m_s, k] with ascending speeds and k >= 0"
+                        .into(),
+                );
+            }
+        }
+        if !(0.0..=1.0).contains(&p.bullet_speed_filter) {
+            return bad(
+                "predictor.bullet_speed_filter",
+                format!("{} must be within 0..=1", p.bullet_speed_filter),
+            );
+        }
+        if !(p.nis_gate > 0.0 && p.spin_window_s > 0.0 && p.measurement_depth_noise_m > 0.0) {
+            return bad(
+                "predictor.nis_gate",
+                "nis_gate, spin_window_s and measurement_depth_noise_m must be > 0".into(),
             );
         }
         let sv = &self.supervisor;
