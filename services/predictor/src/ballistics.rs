@@ -251,7 +251,11 @@ mod tests {
                     (z - h).abs() < 1e-3,
                     "k={k} v={speed} d={d} h={h}: lands at {z}"
                 );
-                assert!((t - s.flight_time).abs() < 1e-4, "flight {t} vs {}", s.flight_time);
+                assert!(
+                    (t - s.flight_time).abs() < 1e-4,
+                    "flight {t} vs {}",
+                    s.flight_time
+                );
             }
         }
     }
@@ -274,7 +278,9 @@ mod tests {
         assert_eq!(b.k_at(20.0), 0.03);
         assert_eq!(b.k_at(12.0), 0.01);
         // A faster launch spends longer in the high-drag piece: more time than with 0.01 alone.
-        let lo = Ballistics::new(9.8, &[[0.0, 0.01]]).solve(6.0, 0.0, 25.0).unwrap();
+        let lo = Ballistics::new(9.8, &[[0.0, 0.01]])
+            .solve(6.0, 0.0, 25.0)
+            .unwrap();
         let pw = b.solve(6.0, 0.0, 25.0).unwrap();
         assert!(pw.flight_time > lo.flight_time + 0.005);
     }

@@ -15,6 +15,7 @@
 
 pub mod ballistics;
 pub mod chain;
+pub mod ekf;
 pub mod predictor;
 pub mod stage;
 pub mod tracker;

@@ -1,0 +1,505 @@
+//! Whole-robot extended Kalman filter, base frame (x forward, y left, z up; metres, radians,
+//! seconds).
+//!
+//! State (11): centre `x, vx, y, vy, z, vz` (z at the height of plates 0/2), yaw of plate 0's
+//! outward normal and its rate ω, radius `r1` of plates 0/2, radius `r2` of plates 1/3 and the
+//! height offset `dz` of plates 1/3 (4-plate robots; a 2-plate balance and the 3-plate outpost
+//! use `r1` only). Plate `i` sits at yaw `yaw + 2πi/n`, `centre + r_i (cos, sin)`.
+//! Measurement: one plate's centre (x, y, z) and its yaw; the plate index is the one whose
+//! predicted yaw is nearest the measured yaw (so plate switches are explicit).
+
+use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
+use std::f64::consts::TAU;
+
+/// State vector.
+pub type State = SVector<f64, 11>;
+/// State covariance.
+pub type Cov = SMatrix<f64, 11, 11>;
+
+/// State indices.
+pub mod ix {
+    /// Centre x, m.
+    pub const X: usize = 0;
+    /// Centre x velocity, m/s.
+    pub const VX: usize = 1;
+    /// Centre y, m.
+    pub const Y: usize = 2;
+    /// Centre y velocity, m/s.
+    pub const VY: usize = 3;
+    /// Centre z (plates 0/2), m.
+    pub const Z: usize = 4;
+    /// Centre z velocity, m/s.
+    pub const VZ: usize = 5;
+    /// Yaw of plate 0's outward normal, rad.
+    pub const YAW: usize = 6;
+    /// Yaw rate ω, rad/s.
+    pub const W: usize = 7;
+    /// Radius of plates 0/2, m.
+    pub const R1: usize = 8;
+    /// Radius of plates 1/3, m.
+    pub const R2: usize = 9;
+    /// Height of plates 1/3 above plates 0/2, m.
+    pub const DZ: usize = 10;
+}
+
+/// Noise settings of the filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfParams {
+    /// Centre white-acceleration density, (m/s²)²·s.
+    pub accel_noise: f64,
+    /// Yaw white angular-acceleration density, (rad/s²)²·s.
+    pub yaw_accel_noise: f64,
+    /// Lateral position sigma, m.
+    pub lateral_sigma: f64,
+    /// Depth (line-of-sight) position sigma, m.
+    pub depth_sigma: f64,
+    /// Plate yaw sigma, rad.
+    pub yaw_sigma: f64,
+    /// NIS rejection threshold (4 dof).
+    pub nis_gate: f64,
+}
+
+/// Outcome of one measurement update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateOutcome {
+    /// Plate index the measurement was assigned to.
+    pub plate: usize,
+    /// Normalised innovation squared.
+    pub nis: f64,
+    /// Fused (false: rejected by the NIS gate).
+    pub accepted: bool,
+}
+
+/// A predicted plate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlatePrediction {
+    /// Plate index.
+    pub index: usize,
+    /// Centre, base frame, m.
+    pub position: Point3<f64>,
+    /// Yaw of the outward normal, rad.
+    pub yaw: f64,
+}
+
+/// The whole-robot EKF.
+#[derive(Debug, Clone)]
+pub struct RobotEkf {
+    /// State estimate.
+    pub x: State,
+    /// Covariance.
+    pub p: Cov,
+    /// Time of the estimate, s.
+    pub t: f64,
+    /// Plates on the robot (2, 3 or 4).
+    pub plates: usize,
+    params: EkfParams,
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap(a: f64) -> f64 {
+    let mut d = a % TAU;
+    if d > std::f64::consts::PI {
+        d -= TAU;
+    } else if d <= -std::f64::consts::PI {
+        d += TAU;
+    }
+    d
+}
+
+impl RobotEkf {
+    /// Starts a filter from one plate at `pos` with outward-normal yaw `yaw` (the plate becomes
+    /// plate 0), radius guess `radius`, `plates` plates, at time `t`.
+    pub fn new(
+        pos: &Point3<f64>,
+        yaw: f64,
+        radius: f64,
+        plates: usize,
+        t: f64,
+        params: EkfParams,
+    ) -> Self {
+        let mut x = State::zeros();
+        x[ix::X] = pos.x - radius * yaw.cos();
+        x[ix::Y] = pos.y - radius * yaw.sin();
+        x[ix::Z] = pos.z;
+        x[ix::YAW] = yaw;
+        x[ix::R1] = radius;
+        x[ix::R2] = radius;
+        let mut p = Cov::zeros();
+        for (i, v) in [
+            0.1f64, 1.5, 0.1, 1.5, 0.05, 0.3, 0.3, 12.0, 0.06, 0.06, 0.04,
+        ]
+        .iter()
+        .enumerate()
+        {
+            p[(i, i)] = v * v;
+        }
+        RobotEkf {
+            x,
+            p,
+            t,
+            plates: plates.clamp(2, 4),
+            params,
+        }
+    }
+
+    fn radius_index(&self, plate: usize) -> usize {
+        if self.plates == 4 && plate % 2 == 1 {
+            ix::R2
+        } else {
+            ix::R1
+        }
+    }
+
+    /// Plate `i` of state `x`.
+    fn plate_of(&self, x: &State, i: usize) -> PlatePrediction {
+        let yaw = x[ix::YAW] + TAU * i as f64 / self.plates as f64;
+        let r = x[self.radius_index(i)];
+        let dz = if self.plates == 4 && i % 2 == 1 {
+            x[ix::DZ]
+        } else {
+            0.0
+        };
+        PlatePrediction {
+            index: i,
+            position: Point3::new(
+                x[ix::X] + r * yaw.cos(),
+                x[ix::Y] + r * yaw.sin(),
+                x[ix::Z] + dz,
+            ),
+            yaw,
+        }
+    }
+
+    /// The plates as the estimate stands.
+    pub fn plates_now(&self) -> Vec<PlatePrediction> {
+        (0..self.plates)
+            .map(|i| self.plate_of(&self.x, i))
+            .collect()
+    }
+
+    /// The state extrapolated `dt` seconds ahead (constant velocity and yaw rate).
+    pub fn state_after(&self, dt: f64) -> State {
+        let mut x = self.x;
+        x[ix::X] += x[ix::VX] * dt;
+        x[ix::Y] += x[ix::VY] * dt;
+        x[ix::Z] += x[ix::VZ] * dt;
+        x[ix::YAW] += x[ix::W] * dt;
+        x
+    }
+
+    /// The plates `dt` seconds after the estimate.
+    pub fn plates_after(&self, dt: f64) -> Vec<PlatePrediction> {
+        let x = self.state_after(dt);
+        (0..self.plates).map(|i| self.plate_of(&x, i)).collect()
+    }
+
+    /// Centre position, m.
+    pub fn center(&self) -> Point3<f64> {
+        Point3::new(self.x[ix::X], self.x[ix::Y], self.x[ix::Z])
+    }
+
+    /// Centre velocity, m/s.
+    pub fn velocity(&self) -> Vector3<f64> {
+        Vector3::new(self.x[ix::VX], self.x[ix::VY], self.x[ix::VZ])
+    }
+
+    /// Yaw rate, rad/s.
+    pub fn omega(&self) -> f64 {
+        self.x[ix::W]
+    }
+
+    /// Propagates to time `t` (earlier times are ignored).
+    pub fn predict(&mut self, t: f64) {
+        let dt = t - self.t;
+        if dt <= 0.0 {
+            return;
+        }
+        let mut f = Cov::identity();
+        for (a, b) in [
+            (ix::X, ix::VX),
+            (ix::Y, ix::VY),
+            (ix::Z, ix::VZ),
+            (ix::YAW, ix::W),
+        ] {
+            f[(a, b)] = dt;
+        }
+        let mut q = Cov::zeros();
+        let (q11, q12, q22) = (dt.powi(3) / 3.0, dt.powi(2) / 2.0, dt);
+        for (a, b, s) in [
+            (ix::X, ix::VX, self.params.accel_noise),
+            (ix::Y, ix::VY, self.params.accel_noise),
+            (ix::Z, ix::VZ, self.params.accel_noise * 0.05),
+            (ix::YAW, ix::W, self.params.yaw_accel_noise),
+        ] {
+            q[(a, a)] = q11 * s;
+            q[(a, b)] = q12 * s;
+            q[(b, a)] = q12 * s;
+            q[(b, b)] = q22 * s;
+        }
+        for i in [ix::R1, ix::R2, ix::DZ] {
+            q[(i, i)] = 1e-6 * dt;
+        }
+        self.x = self.state_after(dt);
+        self.p = f * self.p * f.transpose() + q;
+        self.t = t;
+    }
+
+    /// The plate index whose predicted yaw is nearest `yaw`, skipping `taken`.
+    pub fn nearest_plate(&self, yaw: f64, taken: Option<usize>) -> usize {
+        (0..self.plates)
+            .filter(|i| Some(*i) != taken)
+            .min_by(|a, b| {
+                let da = wrap(self.plate_of(&self.x, *a).yaw - yaw).abs();
+                let db = wrap(self.plate_of(&self.x, *b).yaw - yaw).abs();
+                da.total_cmp(&db)
+            })
+            .unwrap_or(0)
+    }
+
+    /// Fuses one plate seen at `pos` with outward-normal yaw `yaw`, assigned to plate `plate`
+    /// (see [`RobotEkf::nearest_plate`]). Position noise is lateral/depth along the line of sight
+    /// from the gimbal. Rejected when the NIS exceeds the gate.
+    pub fn update(&mut self, pos: &Point3<f64>, yaw: f64, plate: usize) -> UpdateOutcome {
+        let pp = self.plate_of(&self.x, plate);
+        let ri = self.radius_index(plate);
+        let r = self.x[ri];
+        let mut h = SMatrix::<f64, 4, 11>::zeros();
+        h[(0, ix::X)] = 1.0;
+        h[(0, ix::YAW)] = -r * pp.yaw.sin();
+        h[(0, ri)] = pp.yaw.cos();
+        h[(1, ix::Y)] = 1.0;
+        h[(1, ix::YAW)] = r * pp.yaw.cos();
+        h[(1, ri)] = pp.yaw.sin();
+        h[(2, ix::Z)] = 1.0;
+        if self.plates == 4 && plate % 2 == 1 {
+            h[(2, ix::DZ)] = 1.0;
+        }
+        h[(3, ix::YAW)] = 1.0;
+        let los = pos.coords.try_normalize(1e-9).unwrap_or(Vector3::x());
+        let a = los
+            .cross(&Vector3::z())
+            .try_normalize(1e-9)
+            .unwrap_or(Vector3::y());
+        let b = los.cross(&a);
+        let basis = Matrix3::from_columns(&[a, b, los]);
+        let (sl, sd) = (self.params.lateral_sigma, self.params.depth_sigma);
+        let r3 = basis
+            * Matrix3::from_diagonal(&Vector3::new(sl * sl, sl * sl, sd * sd))
+            * basis.transpose();
+        let mut rm = SMatrix::<f64, 4, 4>::zeros();
+        rm.fixed_view_mut::<3, 3>(0, 0).copy_from(&r3);
+        rm[(3, 3)] = self.params.yaw_sigma * self.params.yaw_sigma;
+        let innov = SVector::<f64, 4>::new(
+            pos.x - pp.position.x,
+            pos.y - pp.position.y,
+            pos.z - pp.position.z,
+            wrap(yaw - pp.yaw),
+        );
+        let s = h * self.p * h.transpose() + rm;
+        let Some(s_inv) = s.try_inverse() else {
+            return UpdateOutcome {
+                plate,
+                nis: f64::INFINITY,
+                accepted: false,
+            };
+        };
+        let nis = (innov.transpose() * s_inv * innov)[(0, 0)];
+        if !(nis <= self.params.nis_gate) {
+            return UpdateOutcome {
+                plate,
+                nis,
+                accepted: false,
+            };
+        }
+        let k = self.p * h.transpose() * s_inv;
+        self.x += k * innov;
+        let i_kh = Cov::identity() - k * h;
+        self.p = i_kh * self.p * i_kh.transpose() + k * rm * k.transpose();
+        self.x[ix::YAW] = wrap(self.x[ix::YAW]);
+        for i in [ix::R1, ix::R2] {
+            self.x[i] = self.x[i].clamp(0.12, 0.4);
+        }
+        self.x[ix::DZ] = self.x[ix::DZ].clamp(-0.15, 0.15);
+        UpdateOutcome {
+            plate,
+            nis,
+            accepted: true,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::chain::Chain;
+    use hawkeye_shared::config::{ExtrinsicsConfig, Scenario, SimConfig};
+    use hawkeye_shared::frames::{attitude_from_yaw_pitch, camera_to_gimbal};
+    use hawkeye_shared::rng::SplitMix64;
+    use hawkeye_sim::robot::Robot;
+
+    fn params() -> EkfParams {
+        EkfParams {
+            accel_noise: 4.0,
+            yaw_accel_noise: 20.0,
+            lateral_sigma: 0.01,
+            depth_sigma: 0.04,
+            yaw_sigma: 8f64.to_radians(),
+            nis_gate: 25.0,
+        }
+    }
+
+    /// Replays `robot` at 100 Hz for `secs`: visible plates (facing the gun within 60°) go
+    /// through the real chain (base → camera with the gimbal on the robot, noise added in the
+    /// camera frame, back to base). Returns the filter and the worst centre/ω errors over the
+    /// last second.
+    fn replay(robot: &Robot, secs: f64, plates: usize, seed: u64) -> (RobotEkf, f64, f64, f64) {
+        let ext = ExtrinsicsConfig {
+            rotation_rpy_deg: [0.0; 3],
+            translation_m: [0.08, 0.0, 0.04],
+        };
+        let chain = Chain::new(&ext);
+        let c2g = camera_to_gimbal(&ext);
+        let mut rng = SplitMix64(seed);
+        let mut ekf: Option<RobotEkf> = None;
+        let (mut worst_c, mut worst_w, mut worst_r) = (0.0f64, 0.0f64, 0.0f64);
+        let n = (secs * 100.0) as usize;
+        for k in 0..n {
+            let t = k as f64 * 0.01;
+            let c = robot.center(t);
+            let att = attitude_from_yaw_pitch(c.y.atan2(c.x), 0.0);
+            let mut seen = Vec::new();
+            for pl in robot.plates(t) {
+                let facing = pl.normal().xy().dot(&(-pl.center.coords.xy()).normalize());
+                if facing < 0.5 {
+                    continue;
+                }
+                let cam = c2g.inverse() * (att.inverse() * pl.center);
+                let noisy = cam
+                    + Vector3::new(
+                        0.004 * rng.gaussian(),
+                        0.004 * rng.gaussian(),
+                        0.03 * rng.gaussian(),
+                    );
+                let base = chain.camera_to_base(&noisy, &att);
+                let n = pl.normal();
+                let yaw = n.y.atan2(n.x) + 5f64.to_radians() * rng.gaussian();
+                seen.push((base, yaw));
+            }
+            match &mut ekf {
+                None => {
+                    if let Some((p, y)) = seen.first() {
+                        ekf = Some(RobotEkf::new(p, *y, 0.25, plates, t, params()));
+                    }
+                }
+                Some(f) => {
+                    f.predict(t);
+                    let mut taken = None;
+                    for (p, y) in &seen {
+                        let i = f.nearest_plate(*y, taken);
+                        taken = Some(i);
+                        f.update(p, *y, i);
+                    }
+                    if t > secs - 1.0 {
+                        worst_c = worst_c.max((f.center().xy() - c.xy()).norm());
+                        worst_w = worst_w.max((f.omega() - robot.spin_rate(t)).abs());
+                        worst_r = worst_r.max((f.x[ix::R1] - 0.25).abs());
+                    }
+                }
+            }
+        }
+        (ekf.unwrap(), worst_c, worst_w, worst_r)
+    }
+
+    fn spin(w: f64, variation: f64) -> Robot {
+        Robot::new(&SimConfig {
+            scenario: Scenario::Spin,
+            distance_m: 4.0,
+            spin_rad_s: w,
+            spin_variation_rad_s: variation,
+            spin_variation_period_s: 4.0,
+            ..SimConfig::default()
+        })
+    }
+
+    #[test]
+    fn converges_on_a_robot_spinning_at_7_rad_s() {
+        let (f, c, w, r) = replay(&spin(7.0, 0.0), 4.0, 4, 1);
+        assert!(c < 0.05, "centre error {c}");
+        assert!(w < 1.0, "ω error {w} (ω {})", f.omega());
+        assert!(r < 0.05, "r1 error {r}");
+        assert!((f.x[ix::R2] - 0.21).abs() < 0.06, "r2 {}", f.x[ix::R2]);
+    }
+
+    #[test]
+    fn converges_on_a_robot_spinning_at_14_rad_s() {
+        let (f, c, w, _) = replay(&spin(-14.0, 0.0), 4.0, 4, 2);
+        assert!(c < 0.06, "centre error {c}");
+        assert!(w < 1.5, "ω error {w} (ω {})", f.omega());
+    }
+
+    #[test]
+    fn follows_a_spin_reversal_without_diverging() {
+        // ω = 5 sin-varying by ±9 rad/s: it reverses twice per 4 s period.
+        let (f, c, w, _) = replay(&spin(0.0, 9.0), 6.0, 4, 3);
+        assert!(c < 0.08, "centre error {c}");
+        assert!(w < 3.0, "ω error {w} (ω {})", f.omega());
+        assert!(f.x.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn tracks_a_strafing_robot_centre_and_velocity() {
+        let robot = Robot::new(&SimConfig {
+            scenario: Scenario::Translate,
+            distance_m: 4.0,
+            ..SimConfig::default()
+        });
+        let (f, c, w, _) = replay(&robot, 4.0, 4, 4);
+        assert!(c < 0.06, "centre error {c}");
+        assert!(w < 1.2, "ω error {w}");
+        let v = robot.velocity(3.99);
+        assert!((f.velocity() - v).norm() < 0.35, "{} vs {v}", f.velocity());
+    }
+
+    #[test]
+    fn a_far_off_measurement_is_rejected_by_the_nis_gate() {
+        let mut f = RobotEkf::new(
+            &Point3::new(3.0, 0.0, 0.0),
+            std::f64::consts::PI,
+            0.25,
+            4,
+            0.0,
+            params(),
+        );
+        for k in 1..50 {
+            f.predict(k as f64 * 0.01);
+            f.update(&Point3::new(3.0, 0.0, 0.0), std::f64::consts::PI, 0);
+        }
+        f.predict(0.5);
+        let out = f.update(&Point3::new(3.0, 1.0, 0.0), std::f64::consts::PI, 0);
+        assert!(!out.accepted && out.nis > 25.0, "{out:?}");
+        assert!((f.center().y).abs() < 0.01);
+    }
+
+    #[test]
+    fn plate_positions_follow_the_geometry() {
+        let mut f = RobotEkf::new(
+            &Point3::new(3.0, 0.0, 0.0),
+            std::f64::consts::PI,
+            0.25,
+            4,
+            0.0,
+            params(),
+        );
+        f.x[ix::R2] = 0.2;
+        f.x[ix::DZ] = 0.05;
+        let p = f.plates_now();
+        assert!((p[0].position - Point3::new(3.0, 0.0, 0.0)).norm() < 1e-9);
+        assert!((p[2].position - Point3::new(3.5, 0.0, 0.0)).norm() < 1e-9);
+        assert!(
+            (p[1].position - Point3::new(3.25, -0.2, 0.05)).norm() < 1e-9,
+            "{}",
+            p[1].position
+        );
+        assert_eq!(f.nearest_plate(-std::f64::consts::FRAC_PI_2, None), 1);
+    }
+}
