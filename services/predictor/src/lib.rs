@@ -13,6 +13,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod antispin;
 pub mod ballistics;
 pub mod chain;
 pub mod ekf;
