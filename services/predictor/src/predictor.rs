@@ -1,14 +1,20 @@
-//! From one armor list to one aim command: coordinate chain, tracking, target choice, ballistics
-//! with latency and flight-time compensation, fire decision.
+//! From one armor list to one aim command: coordinate chain, number correction, whole-robot
+//! EKF per robot, anti-spin, target priority with hysteresis, drag ballistics with latency and
+//! flight-time lead, and the fire rule. Base frame (x forward, y left, z up), metres, radians,
+//! seconds.
 
-use crate::ballistics::solve_pitch;
+use crate::antispin::{AntiSpin, AntiSpinParams};
+use crate::ballistics::{Ballistics, SpeedFilter};
 use crate::chain::Chain;
-use crate::tracker::{Measurement, Track, Tracker, TrackerParams};
-use hawkeye_shared::config::PredictorConfig;
+use crate::ekf::{wrap, EkfParams, RobotEkf};
+use crate::tracker::{closest_pair, Measurement, Tracker, TrackerParams};
+use hawkeye_shared::config::{Ammo, PredictorConfig, PredictorMode, SpinAim};
 use hawkeye_shared::frames::{plate_width_m, quat_from_wire, yaw_pitch_of};
-use hawkeye_shared::messages::{frame_flags, track_state, AimCommand, ArmorList};
+use hawkeye_shared::messages::{
+    frame_flags, label, plate_size, track_state, AimCommand, ArmorList,
+};
 use hawkeye_shared::Config;
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 
 /// Why a list could not be used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -21,25 +27,89 @@ pub enum Rejection {
     BadArmor,
 }
 
+/// State of a robot track.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrackPhase {
+    /// Seen, not yet confirmed.
+    Detecting,
+    /// Confirmed and seen in the last frame.
+    Tracking,
+    /// Confirmed, not seen recently; predicted only.
+    TemporarilyLost,
+}
+
+/// One robot: its corrected number, EKF and anti-spin state.
+#[derive(Debug, Clone)]
+pub struct RobotTrack {
+    /// Corrected label.
+    pub label: u8,
+    /// The whole-robot filter.
+    pub ekf: RobotEkf,
+    /// Anti-spin state.
+    pub antispin: AntiSpin,
+    /// Measurements fused.
+    pub updates: u32,
+    /// Last time seen, s.
+    pub last_seen: f64,
+    /// Consecutive NIS rejections.
+    pub rejections: u32,
+    /// Plates seen in the last frame (base frame) for the baseline.
+    pub last_plates: Vec<Point3<f64>>,
+    /// Phase.
+    pub phase: TrackPhase,
+}
+
+/// One command as sent (for the gimbal tracking error).
+#[derive(Debug, Clone, Copy)]
+struct Sent {
+    t: f64,
+    yaw: f64,
+    pitch: f64,
+    yaw_rate: f64,
+    pitch_rate: f64,
+}
+
 /// The predictor's state across frames.
 #[derive(Debug, Clone)]
 pub struct Predictor {
     cfg: PredictorConfig,
     chain: Chain,
     tracker: Tracker,
-    target: Option<u32>,
+    robots: Vec<RobotTrack>,
+    ballistics: Ballistics,
+    speed: SpeedFilter,
+    target: Option<u8>,
     last_yaw_pitch: (f64, f64),
+    sent: Vec<Sent>,
+    last_t: f64,
 }
 
-/// Fixed-point iterations of the flight-time / aim-point loop.
-const FLIGHT_ITERATIONS: usize = 6;
-/// Updates a track needs before it can become the target.
+/// Updates a robot needs before it can become the target.
 const MIN_UPDATES_TO_TARGET: u32 = 3;
+/// Consecutive NIS rejections that restart a robot's filter.
+const MAX_REJECTIONS: u32 = 5;
+/// Outer iterations of the lead / flight-time loop.
+const LEAD_ITERATIONS: usize = 4;
+/// Assumed MCU command latency used to compare the gimbal with the commands, s.
+const GIMBAL_LATENCY_S: f64 = 0.002;
+
+/// Plates on a robot with label `l` and plate size `size`.
+pub fn plates_of(l: u8, size: u8) -> usize {
+    match l {
+        label::OUTPOST => 3,
+        3..=5 if size == plate_size::LARGE => 2,
+        _ => 4,
+    }
+}
 
 impl Predictor {
     /// A predictor as configured.
     pub fn new(cfg: &Config) -> Self {
         let p = &cfg.predictor;
+        let drag = match p.ammo {
+            Ammo::Small => &p.drag_17mm,
+            Ammo::Large => &p.drag_42mm,
+        };
         Predictor {
             cfg: p.clone(),
             chain: Chain::new(&cfg.extrinsics),
@@ -50,19 +120,147 @@ impl Predictor {
                 lost_timeout: p.lost_timeout_ms * 1e-3,
                 inertia: p.label_inertia,
             }),
+            robots: Vec::new(),
+            ballistics: Ballistics::new(p.gravity_m_s2, drag),
+            speed: SpeedFilter::new(p.bullet_speed_m_s, p.bullet_speed_filter),
             target: None,
             last_yaw_pitch: (0.0, 0.0),
+            sent: Vec::new(),
+            last_t: 0.0,
         }
     }
 
-    /// The live tracks.
-    pub fn tracks(&self) -> &[Track] {
+    /// The live robot tracks.
+    pub fn robots(&self) -> &[RobotTrack] {
+        &self.robots
+    }
+
+    /// The live plate tracks of the number correction.
+    pub fn tracks(&self) -> &[crate::tracker::Track] {
         &self.tracker.tracks
     }
 
+    fn ekf_params(&self) -> EkfParams {
+        let c = &self.cfg;
+        EkfParams {
+            accel_noise: c.ekf_accel_noise,
+            yaw_accel_noise: c.ekf_yaw_accel_noise,
+            lateral_sigma: c.measurement_noise_m,
+            depth_sigma: c.measurement_depth_noise_m,
+            yaw_sigma: c.measurement_yaw_noise_deg.to_radians(),
+            nis_gate: c.nis_gate,
+        }
+    }
+
+    fn antispin_params(&self) -> AntiSpinParams {
+        let c = &self.cfg;
+        AntiSpinParams {
+            window: c.spin_window_s,
+            min_transitions: c.spin_min_transitions,
+            min_spacing: c.spin_min_spacing_ms * 1e-3,
+            forced: c.force_spin,
+            process_noise: c.process_noise,
+            meas_sigma: c.measurement_noise_m,
+        }
+    }
+
+    /// Fuses the plates of one robot (label `l`) seen at `t`.
+    fn fuse_robot(&mut self, l: u8, size: u8, t: f64, plates: &[(Point3<f64>, f64)]) {
+        let ekf_params = self.ekf_params();
+        let as_params = self.antispin_params();
+        let idx = match self.robots.iter().position(|r| r.label == l) {
+            Some(i) => i,
+            None => {
+                let n = plates_of(l, size);
+                let r0 = if l == label::OUTPOST { 0.2765 } else { 0.25 };
+                let (p, y) = plates[0];
+                self.robots.push(RobotTrack {
+                    label: l,
+                    ekf: RobotEkf::new(&p, y, r0, n, t, ekf_params),
+                    antispin: AntiSpin::new(as_params),
+                    updates: 0,
+                    last_seen: t,
+                    rejections: 0,
+                    last_plates: Vec::new(),
+                    phase: TrackPhase::Detecting,
+                });
+                self.robots.len() - 1
+            }
+        };
+        let r = &mut self.robots[idx];
+        r.ekf.predict(t);
+        let mut taken = None;
+        let mut any = false;
+        for (p, y) in plates {
+            let i = r.ekf.nearest_plate(*y, taken);
+            taken = Some(i);
+            let out = r.ekf.update(p, *y, i);
+            any |= out.accepted;
+        }
+        if any {
+            r.rejections = 0;
+        } else {
+            r.rejections += 1;
+            if r.rejections >= MAX_REJECTIONS {
+                let (p, y) = plates[0];
+                let n = r.ekf.plates;
+                let r0 = r.ekf.x[crate::ekf::ix::R1];
+                r.ekf = RobotEkf::new(&p, y, r0, n, t, ekf_params);
+                r.rejections = 0;
+                r.updates = 0;
+            }
+        }
+        r.updates += 1;
+        r.last_seen = t;
+        r.last_plates = plates.iter().map(|(p, _)| *p).collect();
+        let positions: Vec<Point3<f64>> = r.last_plates.clone();
+        r.antispin.observe(t, &positions);
+        r.phase = if r.updates >= MIN_UPDATES_TO_TARGET {
+            TrackPhase::Tracking
+        } else {
+            TrackPhase::Detecting
+        };
+    }
+
+    fn priority_rank(&self, l: u8) -> f64 {
+        self.cfg
+            .priority
+            .iter()
+            .position(|x| *x == l)
+            .unwrap_or(self.cfg.priority.len()) as f64
+    }
+
+    fn score(&self, r: &RobotTrack, gy: f64, gp: f64) -> f64 {
+        let c = r.ekf.center();
+        let (y, p) = direction(&c);
+        let off = wrap(y - gy).abs() + (p - gp).abs();
+        self.priority_rank(r.label) + c.coords.norm() + 4.0 * off
+    }
+
+    /// Direction (yaw, pitch) and flight time to hit base point `p` now.
+    fn solve(&self, p: &Point3<f64>, speed: f64) -> Option<(f64, f64, f64)> {
+        let d = (p.x * p.x + p.y * p.y).sqrt();
+        let s = self.ballistics.solve(d, p.z, speed)?;
+        Some((p.y.atan2(p.x), s.pitch, s.flight_time))
+    }
+
+    /// The gimbal's tracking error at capture time `tc` (yaw, pitch), from the commands sent.
+    fn tracking_error(&self, tc: f64, gy: f64, gp: f64) -> Option<(f64, f64)> {
+        let c = self
+            .sent
+            .iter()
+            .rev()
+            .find(|s| s.t + GIMBAL_LATENCY_S <= tc)?;
+        let age = tc - c.t - GIMBAL_LATENCY_S;
+        Some((
+            wrap(gy - (c.yaw + c.yaw_rate * age)),
+            gp - (c.pitch + c.pitch_rate * age),
+        ))
+    }
+
     /// Processes one list at time `now_ns` (CLOCK_MONOTONIC) and returns the command; never
-    /// returns non-finite values. `Err` means the list was unusable: the command then holds the
-    /// last aim with `track_state` lost.
+    /// returns non-finite values. A rejection means the list was unusable: the command then
+    /// holds the last aim with `track_state` lost.
     pub fn update(&mut self, list: &ArmorList, now_ns: u64) -> (AimCommand, Option<Rejection>) {
         let mut cmd = AimCommand {
             frame_seq: list.frame_seq,
@@ -85,123 +283,309 @@ impl Predictor {
             cmd.pitch = gimbal_pitch as f32;
         }
         let t = list.stamps.captured_ns as f64 * 1e-9;
+        let now = now_ns as f64 * 1e-9;
+        let speed = self.speed.observe(list.bullet_speed);
         let mut rejection = None;
-        let measurements: Vec<Measurement> = list
-            .armors()
-            .iter()
-            .filter_map(|a| {
-                let p = Point3::new(
-                    a.position[0] as f64,
-                    a.position[1] as f64,
-                    a.position[2] as f64,
-                );
-                if !(p.coords.iter().all(|v| v.is_finite()) && p.z > 0.0) {
-                    rejection = Some(Rejection::BadArmor);
-                    return None;
-                }
-                Some(Measurement {
-                    position: self.chain.camera_to_base(&p, &attitude),
-                    label: a.label,
+        let mut measurements = Vec::new();
+        let mut extra = Vec::new();
+        for a in list.armors() {
+            let p = Point3::new(
+                a.position[0] as f64,
+                a.position[1] as f64,
+                a.position[2] as f64,
+            );
+            if !(p.coords.iter().all(|v| v.is_finite()) && p.z > 0.0) {
+                rejection = Some(Rejection::BadArmor);
+                continue;
+            }
+            let pb = self.chain.camera_to_base(&p, &attitude);
+            // Plate yaw from the PnP orientation; a plate facing the gun when there is none.
+            let yaw = quat_from_wire(a.orientation)
+                .map(|q| {
+                    let n = -(self.chain.rotation_to_base(&q, &attitude) * Vector3::z());
+                    n.y.atan2(n.x)
                 })
-            })
-            .collect();
-        self.tracker.step(t, &measurements);
-
-        // Keep the current target while it lives; otherwise take the confirmed track closest to
-        // the barrel direction.
-        let alive = |id: u32| self.tracker.tracks.iter().any(|tr| tr.id == id);
-        if !self.target.is_some_and(alive) {
-            self.target = self
-                .tracker
-                .tracks
-                .iter()
-                .filter(|tr| tr.updates >= MIN_UPDATES_TO_TARGET && tr.last_seen == t)
-                .min_by(|a, b| {
-                    let off = |tr: &Track| {
-                        let (y, p) = direction(&tr.filter.position());
-                        angle_diff(y, gimbal_yaw).abs() + (p - gimbal_pitch).abs()
-                    };
-                    off(a).total_cmp(&off(b))
-                })
-                .map(|tr| tr.id);
+                .unwrap_or_else(|| (-pb.y).atan2(-pb.x));
+            measurements.push(Measurement {
+                position: pb,
+                label: a.label,
+            });
+            extra.push((yaw, a.size));
         }
-        let Some(track) = self
+        let labels = self.tracker.step(t, &measurements);
+        let mut seen_labels: Vec<u8> = labels.iter().copied().filter(|l| *l != 0).collect();
+        seen_labels.sort_unstable();
+        seen_labels.dedup();
+        for l in &seen_labels {
+            let idx: Vec<usize> = (0..labels.len()).filter(|i| labels[*i] == *l).collect();
+            let pos: Vec<Point3<f64>> = idx.iter().map(|i| measurements[*i].position).collect();
+            let keep = closest_pair(&pos);
+            let plates: Vec<(Point3<f64>, f64)> = keep
+                .iter()
+                .map(|k| (measurements[idx[*k]].position, extra[idx[*k]].0))
+                .collect();
+            let size = extra[idx[keep[0]]].1;
+            self.fuse_robot(*l, size, t, &plates);
+        }
+        let timeout = self.cfg.lost_timeout_ms * 1e-3;
+        self.robots.retain(|r| t - r.last_seen <= timeout);
+        for r in &mut self.robots {
+            if r.last_seen < t {
+                r.ekf.predict(t);
+                r.antispin.observe(t, &[]);
+                if r.phase == TrackPhase::Tracking {
+                    r.phase = TrackPhase::TemporarilyLost;
+                }
+            }
+        }
+        self.last_t = t;
+
+        // Target: best score among confirmed robots, with hysteresis for the current one.
+        let cur = self
             .target
-            .and_then(|id| self.tracker.tracks.iter().find(|tr| tr.id == id))
+            .and_then(|l| self.robots.iter().find(|r| r.label == l));
+        let best = self
+            .robots
+            .iter()
+            .filter(|r| r.updates >= MIN_UPDATES_TO_TARGET && r.phase == TrackPhase::Tracking)
+            .min_by(|a, b| {
+                self.score(a, gimbal_yaw, gimbal_pitch)
+                    .total_cmp(&self.score(b, gimbal_yaw, gimbal_pitch))
+            });
+        self.target = match (cur, best) {
+            (Some(c), Some(b)) => {
+                if self.score(b, gimbal_yaw, gimbal_pitch) + self.cfg.priority_hysteresis
+                    < self.score(c, gimbal_yaw, gimbal_pitch)
+                {
+                    Some(b.label)
+                } else {
+                    Some(c.label)
+                }
+            }
+            (Some(c), None) => Some(c.label),
+            (None, b) => b.map(|b| b.label),
+        };
+        let Some(ri) = self
+            .target
+            .and_then(|l| self.robots.iter().position(|r| r.label == l))
         else {
             return (cmd, rejection);
         };
-
-        let speed =
-            if list.bullet_speed.is_finite() && list.bullet_speed > 5.0 && list.bullet_speed < 40.0
-            {
-                list.bullet_speed as f64
-            } else {
-                self.cfg.bullet_speed_m_s
-            };
-        let g = self.cfg.gravity_m_s2;
-        // Latency from the estimate's time (the capture) to the projectile leaving.
-        let lead = now_ns.saturating_sub(list.stamps.captured_ns) as f64 * 1e-9
-            + self.cfg.system_delay_ms * 1e-3;
-        let mut flight = 0.0;
-        let mut aim = None;
-        for _ in 0..FLIGHT_ITERATIONS {
-            let p = track.filter.position_after(lead + flight);
-            let d = (p.x * p.x + p.y * p.y).sqrt();
-            match solve_pitch(d, p.z, speed, g) {
-                Some((pitch, tf)) => {
-                    flight = tf;
-                    aim = Some((p, pitch));
-                }
-                None => break,
+        let lead = (now - t).max(0.0) + self.cfg.system_delay_ms * 1e-3;
+        let aim = match self.cfg.mode {
+            PredictorMode::Baseline => self.aim_baseline(ri, speed, gimbal_yaw, gimbal_pitch),
+            PredictorMode::Predict => {
+                self.aim_predict(ri, t, now, lead, speed, gimbal_yaw, gimbal_pitch)
             }
-        }
-        let Some((p, pitch)) = aim else {
+        };
+        let Some(aim) = aim else {
             return (cmd, rejection);
         };
-        let yaw = p.y.atan2(p.x);
-        let v = track.filter.velocity();
-        let d2 = p.x * p.x + p.y * p.y;
-        let d = d2.sqrt();
-        let yaw_velocity = (p.x * v.y - p.y * v.x) / d2.max(1e-6);
-        let d_dot = (p.x * v.x + p.y * v.y) / d.max(1e-6);
-        let pitch_velocity = (d * v.z - p.z * d_dot) / (d2 + p.z * p.z).max(1e-6);
-        let distance = p.coords.norm();
-        let values = [yaw, pitch, yaw_velocity, pitch_velocity, distance, flight];
+        let values = [
+            aim.yaw,
+            aim.pitch,
+            aim.yaw_rate,
+            aim.pitch_rate,
+            aim.distance,
+            aim.flight,
+        ];
         if !values.iter().all(|v| v.is_finite()) {
             return (cmd, rejection);
         }
-        // Fire when the track is established and the barrel already points within half a plate.
-        let tolerance = (plate_width_m(0) / 2.0 / distance.max(0.1)).atan();
-        let on_target = angle_diff(gimbal_yaw, yaw).abs() < tolerance
-            && (gimbal_pitch - pitch).abs() < tolerance;
-        self.last_yaw_pitch = (yaw, pitch);
-        cmd.yaw = yaw as f32;
-        cmd.pitch = pitch as f32;
-        cmd.yaw_velocity = yaw_velocity as f32;
-        cmd.pitch_velocity = pitch_velocity as f32;
-        cmd.distance = distance as f32;
-        cmd.flight_time = flight as f32;
-        cmd.target = track.vote.label;
-        cmd.track_state = track_state::TRACKING;
-        cmd.fire = (track.updates >= self.cfg.fire_min_updates && on_target) as u8;
+        let r = &self.robots[ri];
+        self.last_yaw_pitch = (aim.yaw, aim.pitch);
+        self.sent.push(Sent {
+            t: now,
+            yaw: aim.yaw,
+            pitch: aim.pitch,
+            yaw_rate: aim.yaw_rate,
+            pitch_rate: aim.pitch_rate,
+        });
+        if self.sent.len() > 64 {
+            self.sent.remove(0);
+        }
+        cmd.yaw = aim.yaw as f32;
+        cmd.pitch = aim.pitch as f32;
+        cmd.yaw_velocity = aim.yaw_rate as f32;
+        cmd.pitch_velocity = aim.pitch_rate as f32;
+        cmd.distance = aim.distance as f32;
+        cmd.flight_time = aim.flight as f32;
+        cmd.target = r.label;
+        cmd.track_state = if aim.spinning {
+            track_state::SPINNING
+        } else {
+            track_state::TRACKING
+        };
+        cmd.fire = (r.updates >= self.cfg.fire_min_updates && aim.fire) as u8;
         (cmd, rejection)
     }
+
+    /// Baseline: aim at where the plate nearest the crosshair is now (ballistics only), fire
+    /// whenever there is a target.
+    fn aim_baseline(&self, ri: usize, speed: f64, gy: f64, gp: f64) -> Option<Aim> {
+        let r = &self.robots[ri];
+        let p = r.last_plates.iter().min_by(|a, b| {
+            let (ya, pa) = direction(a);
+            let (yb, pb) = direction(b);
+            (wrap(ya - gy).abs() + (pa - gp).abs())
+                .total_cmp(&(wrap(yb - gy).abs() + (pb - gp).abs()))
+        })?;
+        let (yaw, pitch, flight) = self.solve(p, speed)?;
+        Some(Aim {
+            yaw,
+            pitch,
+            yaw_rate: 0.0,
+            pitch_rate: 0.0,
+            distance: p.coords.norm(),
+            flight,
+            fire: r.phase == TrackPhase::Tracking,
+            spinning: false,
+        })
+    }
+
+    /// Predict mode: the EKF's plate that best faces the gun at impact, or on a spinning robot
+    /// with `spin_aim = "seed"` the design document's timing.
+    #[allow(clippy::too_many_arguments)]
+    fn aim_predict(
+        &self,
+        ri: usize,
+        t: f64,
+        now: f64,
+        lead: f64,
+        speed: f64,
+        gy: f64,
+        gp: f64,
+    ) -> Option<Aim> {
+        let r = &self.robots[ri];
+        let spinning = r.antispin.spinning(t) || r.ekf.omega().abs() > 2.0;
+        let width = plate_width_m(if r.label == label::HERO || r.ekf.plates == 2 {
+            plate_size::LARGE
+        } else {
+            plate_size::SMALL
+        });
+        let disp = self.cfg.dispersion_mrad * 1e-3;
+        let err = self.tracking_error(t, gy, gp).unwrap_or((0.0, 0.0));
+        if spinning && self.cfg.spin_aim == SpinAim::Seed && r.antispin.spinning(t) {
+            return self.aim_seed(r, t, now, lead, speed, width, disp, err);
+        }
+        // Fixed point: which plate, where, after lead + flight.
+        let mut flight = 0.0;
+        let mut best = None;
+        for _ in 0..LEAD_ITERATIONS {
+            let dt = lead + flight + (now - t).min(0.0);
+            let plates = r.ekf.plates_after(dt + (t - r.ekf.t));
+            let pick = plates
+                .iter()
+                .map(|pl| {
+                    let to_gun = (-pl.position.coords.xy()).normalize();
+                    let facing = Vector3::new(pl.yaw.cos(), pl.yaw.sin(), 0.0)
+                        .xy()
+                        .dot(&to_gun);
+                    (facing, *pl)
+                })
+                .max_by(|a, b| a.0.total_cmp(&b.0))?;
+            let (yaw, pitch, tf) = self.solve(&pick.1.position, speed)?;
+            flight = tf;
+            best = Some((pick, yaw, pitch, tf));
+        }
+        let ((facing, plate), yaw, pitch, flight) = best?;
+        // Feed-forward: the same plate 10 ms later.
+        let h = 0.01;
+        let later = r.ekf.plates_after(lead + flight + (t - r.ekf.t) + h);
+        let (y2, p2, _) = self.solve(&later[plate.index].position, speed)?;
+        let (yaw_rate, pitch_rate) = (wrap(y2 - yaw) / h, (p2 - pitch) / h);
+        let distance = plate.position.coords.norm();
+        // Predicted miss: the gimbal's current tracking error plus the jump from the last
+        // command (extrapolated to now) to this one.
+        let jump = self
+            .sent
+            .last()
+            .map(|s| {
+                let age = now - s.t;
+                (
+                    wrap(yaw - (s.yaw + s.yaw_rate * age)),
+                    pitch - (s.pitch + s.pitch_rate * age),
+                )
+            })
+            .unwrap_or((0.0, 0.0));
+        let miss_yaw = (err.0.abs() + jump.0.abs()) * distance;
+        let miss_pitch = (err.1.abs() + jump.1.abs()) * distance;
+        let half_w = width / 2.0 * facing.clamp(0.0, 1.0);
+        let half_h = hawkeye_shared::frames::PLATE_HEIGHT_M / 2.0;
+        let margin = 2.0 * disp * distance;
+        let facing_ok = facing >= self.cfg.fire_facing_deg.to_radians().cos();
+        let fire = facing_ok
+            && miss_yaw + margin < half_w
+            && miss_pitch + margin < half_h
+            && r.phase == TrackPhase::Tracking;
+        Some(Aim {
+            yaw,
+            pitch,
+            yaw_rate,
+            pitch_rate,
+            distance,
+            flight,
+            fire,
+            spinning,
+        })
+    }
+
+    /// The seed's anti-spin: hold on the translation filter's point, fire on the delay.
+    #[allow(clippy::too_many_arguments)]
+    fn aim_seed(
+        &self,
+        r: &RobotTrack,
+        t: f64,
+        now: f64,
+        lead: f64,
+        speed: f64,
+        width: f64,
+        disp: f64,
+        err: (f64, f64),
+    ) -> Option<Aim> {
+        let latency = lead - (now - t).max(0.0);
+        let flight_at = |tf: f64| {
+            r.antispin
+                .aim_point(tf)
+                .and_then(|p| self.solve(&p, speed))
+                .map_or(0.2, |s| s.2)
+        };
+        let (delay, t_face) = r
+            .antispin
+            .fire_delay(now, latency, r.ekf.plates, flight_at)?;
+        let p = r.antispin.aim_point(t_face)?;
+        let (yaw, pitch, flight) = self.solve(&p, speed)?;
+        let distance = p.coords.norm();
+        let frame = (t - self.last_t).clamp(0.005, 0.02).max(0.01);
+        let steady = (err.0.abs() * distance + 2.0 * disp * distance) < width / 2.0;
+        Some(Aim {
+            yaw,
+            pitch,
+            yaw_rate: 0.0,
+            pitch_rate: 0.0,
+            distance,
+            flight,
+            fire: delay < frame && steady,
+            spinning: true,
+        })
+    }
+}
+
+/// One aim solution.
+#[derive(Debug, Clone, Copy)]
+struct Aim {
+    yaw: f64,
+    pitch: f64,
+    yaw_rate: f64,
+    pitch_rate: f64,
+    distance: f64,
+    flight: f64,
+    fire: bool,
+    spinning: bool,
 }
 
 fn direction(p: &Point3<f64>) -> (f64, f64) {
     (p.y.atan2(p.x), p.z.atan2((p.x * p.x + p.y * p.y).sqrt()))
-}
-
-fn angle_diff(a: f64, b: f64) -> f64 {
-    let d = (a - b) % std::f64::consts::TAU;
-    if d > std::f64::consts::PI {
-        d - std::f64::consts::TAU
-    } else if d < -std::f64::consts::PI {
-        d + std::f64::consts::TAU
-    } else {
-        d
-    }
 }
 
 #[cfg(test)]
@@ -252,7 +636,10 @@ mod tests {
             "yaw {}",
             cmd.yaw
         );
-        let (pitch, _) = solve_pitch((3.0f64 * 3.0 + 0.04).sqrt(), -0.1, 25.0, 9.8).unwrap();
+        let pitch = Ballistics::new(9.8, &[[0.0, 0.019]])
+            .solve((3.0f64 * 3.0 + 0.04).sqrt(), -0.1, 25.0)
+            .unwrap()
+            .pitch;
         assert!(
             (cmd.pitch as f64 - pitch).abs() < 2e-3,
             "pitch {} vs {pitch}",

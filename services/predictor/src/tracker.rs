@@ -193,8 +193,10 @@ impl Tracker {
 
     /// Fuses the measurements of one frame taken at time `t`: drops stale tracks, predicts the
     /// rest to `t`, matches greedily by ascending distance within the gate, updates matched
-    /// tracks and starts new ones for the unmatched measurements.
-    pub fn step(&mut self, t: f64, measurements: &[Measurement]) {
+    /// tracks and starts new ones for the unmatched measurements. Returns the corrected
+    /// (voted) label of each measurement.
+    pub fn step(&mut self, t: f64, measurements: &[Measurement]) -> Vec<u8> {
+        let mut labels = vec![0u8; measurements.len()];
         let timeout = self.params.lost_timeout;
         self.tracks.retain(|tr| t - tr.last_seen <= timeout);
         for tr in &mut self.tracks {
@@ -221,6 +223,7 @@ impl Tracker {
             let tr = &mut self.tracks[ti];
             tr.filter.update(&measurements[mi].position);
             tr.vote.observe(measurements[mi].label);
+            labels[mi] = tr.vote.label;
             tr.updates += 1;
             tr.last_seen = t;
         }
@@ -228,6 +231,7 @@ impl Tracker {
             if m_used[mi] {
                 continue;
             }
+            labels[mi] = m.label;
             self.tracks.push(Track {
                 id: self.next_id,
                 filter: CvFilter::new(
@@ -242,7 +246,27 @@ impl Tracker {
             });
             self.next_id += 1;
         }
+        labels
     }
+}
+
+/// Same-number duplicates (the design document's rule): of more than two plates carrying one
+/// number, keeps the closest pair (most likely two plates of one robot). Returns the indices
+/// kept, ascending.
+pub fn closest_pair(positions: &[Point3<f64>]) -> Vec<usize> {
+    if positions.len() <= 2 {
+        return (0..positions.len()).collect();
+    }
+    let mut best = (f64::INFINITY, 0, 1);
+    for i in 0..positions.len() {
+        for j in i + 1..positions.len() {
+            let d = (positions[i] - positions[j]).norm();
+            if d < best.0 {
+                best = (d, i, j);
+            }
+        }
+    }
+    vec![best.1, best.2]
 }
 
 #[cfg(test)]
@@ -309,6 +333,57 @@ mod tests {
         assert_eq!(tr.tracks.iter().map(|t| t.id).collect::<Vec<_>>(), ids);
         assert!(tr.tracks.iter().all(|t| t.updates == 20));
         assert!(tr.tracks[0].filter.position().y < 0.3);
+    }
+
+    #[test]
+    fn a_flickering_misread_is_corrected_by_the_track_vote() {
+        let mut tr = Tracker::new(params());
+        let m = |y: f64, label: u8| Measurement {
+            position: Point3::new(3.0, y, 0.0),
+            label,
+        };
+        let mut out = Vec::new();
+        for k in 0..30 {
+            // Every fourth frame the classifier reads 5 instead of 3.
+            let label = if k % 4 == 3 { 5 } else { 3 };
+            out = tr.step(k as f64 * 0.01, &[m(k as f64 * 0.005, label)]);
+            if k > 3 {
+                assert_eq!(out, vec![3], "frame {k}");
+            }
+        }
+        assert_eq!(out, vec![3]);
+    }
+
+    #[test]
+    fn a_genuine_label_change_is_recovered_within_the_inertia_bound() {
+        let mut tr = Tracker::new(params());
+        let m = |label: u8| Measurement {
+            position: Point3::new(3.0, 0.0, 0.0),
+            label,
+        };
+        for k in 0..40 {
+            tr.step(k as f64 * 0.01, &[m(4)]);
+        }
+        // Weight is capped at 5 (inertia): the new reading wins on the 5th contrary frame.
+        let mut switched_at = None;
+        for k in 0..10 {
+            let out = tr.step(0.4 + k as f64 * 0.01, &[m(2)]);
+            if out == vec![2] && switched_at.is_none() {
+                switched_at = Some(k + 1);
+            }
+        }
+        assert_eq!(switched_at, Some(5));
+    }
+
+    #[test]
+    fn of_three_plates_read_as_one_number_the_closest_pair_is_kept() {
+        let p = [
+            Point3::new(3.0, 0.0, 0.0),
+            Point3::new(5.0, 2.0, 0.0),
+            Point3::new(3.2, 0.2, 0.0),
+        ];
+        assert_eq!(closest_pair(&p), vec![0, 2]);
+        assert_eq!(closest_pair(&p[..2]), vec![0, 1]);
     }
 
     #[test]
