@@ -124,6 +124,8 @@ pub enum BenchCommand {
     Transport(BenchTransportArgs),
     /// The real pipeline for a while; prints the same summary as `run --json`.
     Pipeline(BenchPipelineArgs),
+    /// Closed-loop hit rate on one arena scenario, with the aim-where-it-is-now baseline.
+    Aim(BenchAimArgs),
     /// MCU serial parser: throughput, and frames recovered / falsely accepted from a corrupted
     /// stream.
     Serial(BenchSerialArgs),
@@ -153,6 +155,21 @@ pub struct BenchTransportArgs {
     #[arg(long, default_value_t = 300)]
     pub samples: usize,
     /// Print JSON: {"results":[{"transport","bytes","samples","p50_us","p99_us","max_us"}]}
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye bench aim`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchAimArgs {
+    /// Scenario name: `config/scenarios/NAME.toml` (or a path to a scenario file).
+    #[arg(long)]
+    pub scenario: String,
+    /// Shots to fire in each run (main and baseline).
+    #[arg(long, default_value_t = 200)]
+    pub shots: u64,
+    /// Print JSON: {"scenario","shots","hits","hit_rate","baseline_hit_rate","mean_miss_m",
+    /// "time_to_first_hit_s"}
     #[arg(long)]
     pub json: bool,
 }

@@ -32,6 +32,7 @@ fn main() -> ExitCode {
         Command::Bench(cli::BenchCommand::Transport(a)) => bench::execute_transport(a),
         Command::Bench(cli::BenchCommand::Pipeline(a)) => bench::execute_pipeline(a),
         Command::Bench(cli::BenchCommand::Serial(a)) => bench::execute_serial(a),
+        Command::Bench(cli::BenchCommand::Aim(a)) => bench::execute_aim(a),
         Command::BenchPeer(a) => bench::transport::run_peer(&a).map(|_| ExitCode::SUCCESS),
     };
     match result {

@@ -188,6 +188,11 @@ pub struct Monitor {
     pub on_plate: u64,
     /// Miss distance histogram, millimetres.
     pub miss_mm: Histogram<u64>,
+    /// Sum of the miss distances of fired projectiles, metres.
+    pub shot_miss_sum_m: f64,
+    /// Seconds from the monitor's start to the first hit.
+    pub first_hit_s: Option<f64>,
+    started: std::time::Instant,
     recent_frames: VecDeque<u64>,
 }
 
@@ -240,6 +245,9 @@ impl Monitor {
             scored: 0,
             on_plate: 0,
             miss_mm: hist(),
+            shot_miss_sum_m: 0.0,
+            first_hit_s: None,
+            started: std::time::Instant::now(),
             recent_frames: VecDeque::new(),
         })
     }
@@ -326,6 +334,10 @@ impl Monitor {
             if sc.fired == 1 {
                 self.shots += 1;
                 self.hits += sc.on_plate as u64;
+                self.shot_miss_sum_m += sc.miss_m as f64;
+                if sc.on_plate == 1 && self.first_hit_s.is_none() {
+                    self.first_hit_s = Some(self.started.elapsed().as_secs_f64());
+                }
             } else if sc.had_target == 1 {
                 self.scored += 1;
                 self.on_plate += sc.on_plate as u64;

@@ -250,6 +250,8 @@ fn summary_json(
         "shm_bytes": shm,
         "shots": m.shots,
         "hits": m.hits,
+        "shot_miss_sum_m": m.shot_miss_sum_m,
+        "first_hit_s": m.first_hit_s,
         "aim": m.aim_json(),
         "detection": m.detection.json(),
     })
