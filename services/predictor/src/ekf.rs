@@ -304,7 +304,7 @@ impl RobotEkf {
             };
         };
         let nis = (innov.transpose() * s_inv * innov)[(0, 0)];
-        if !(nis <= self.params.nis_gate) {
+        if nis.is_nan() || nis > self.params.nis_gate {
             return UpdateOutcome {
                 plate,
                 nis,
