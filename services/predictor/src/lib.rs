@@ -13,8 +13,10 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod antispin;
 pub mod ballistics;
 pub mod chain;
+pub mod ekf;
 pub mod predictor;
 pub mod stage;
 pub mod tracker;
