@@ -656,7 +656,8 @@ pub struct PredictorConfig {
     /// Anti-spin: transitions closer than this to the previous one are ignored (gimbal shake),
     /// ms. Default: 40.
     pub spin_min_spacing_ms: f64,
-    /// Whole-robot EKF: white-acceleration density of the centre, (m/s²)²·s. Default: 4.0.
+    /// Whole-robot EKF: white-acceleration density of the centre, (m/s²)²·s (large: strafing
+    /// robots reverse at up to ~3 m/s² and the constant-velocity model must follow). Default: 150.
     pub ekf_accel_noise: f64,
     /// Whole-robot EKF: white angular-acceleration density of the yaw, (rad/s²)²·s.
     /// Default: 20.0.
@@ -728,7 +729,7 @@ impl Default for PredictorConfig {
             spin_window_s: 1.0,
             spin_min_transitions: 3,
             spin_min_spacing_ms: 40.0,
-            ekf_accel_noise: 4.0,
+            ekf_accel_noise: 150.0,
             ekf_yaw_accel_noise: 20.0,
             measurement_depth_noise_m: 0.04,
             measurement_yaw_noise_deg: 8.0,
