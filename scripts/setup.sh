@@ -5,7 +5,7 @@
 # training tools). A stamp file keeps reruns fast.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-pkgs=(libopencv-dev clang libclang-dev pkg-config python3-venv)
+pkgs=(libopencv-dev clang libclang-dev pkg-config python3 python3-venv)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

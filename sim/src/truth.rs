@@ -30,6 +30,43 @@ pub fn bar_end_points(p: &PlatePose) -> [Point3<f64>; 4] {
     ]
 }
 
+/// Ground truth of one plate seen by a camera at `world_to_camera` (base → camera) with
+/// intrinsics `cam` and lens `lens`.
+pub fn truth_plate(
+    p: &PlatePose,
+    world_to_camera: &Isometry3<f64>,
+    cam: &Pinhole,
+    lens: &Distortion,
+) -> TruthPlate {
+    let mut corners = [[f32::NAN; 2]; 4];
+    let mut inside = true;
+    for (c, x) in corners.iter_mut().zip(bar_end_points(p)) {
+        match cam.project_distorted(lens, &(world_to_camera * x)) {
+            Some([u, v]) => {
+                *c = [u as f32, v as f32];
+                inside &= u >= 0.0 && v >= 0.0 && u < cam.width as f64 && v < cam.height as f64;
+            }
+            None => inside = false,
+        }
+    }
+    let camera_pos = world_to_camera.inverse() * Point3::origin();
+    let facing = p.normal().dot(&(camera_pos - p.center).normalize());
+    TruthPlate {
+        corners_px: corners,
+        center_camera: f32x3(&(world_to_camera * p.center)),
+        center_base: f32x3(&p.center),
+        normal_base: f32x3(&p.normal().into()),
+        robot: p.robot as u8,
+        index: p.index as u8,
+        label: p.label,
+        size: p.size,
+        color: p.color as u8,
+        visible: (inside && facing > MIN_VISIBLE_COS) as u8,
+        reserved: [0; 2],
+        view_angle_deg: facing.clamp(-1.0, 1.0).acos().to_degrees() as f32,
+    }
+}
+
 /// Ground truth at arena time `t` (the true exposure instant) for a camera at `world_to_camera`
 /// (base → camera) with intrinsics `cam` and lens `lens` (pixel positions are distorted as the
 /// rendered image is). `frame_seq` and `captured_ns` are left for the caller.
@@ -45,34 +82,8 @@ pub fn truth_at(
         rune_active: u8::MAX,
         ..Truth::default()
     };
-    let camera_pos = world_to_camera.inverse() * Point3::origin();
     for p in world.plates(t).iter().take(MAX_TRUTH_PLATES) {
-        let mut corners = [[f32::NAN; 2]; 4];
-        let mut inside = true;
-        for (c, x) in corners.iter_mut().zip(bar_end_points(p)) {
-            match cam.project_distorted(lens, &(world_to_camera * x)) {
-                Some([u, v]) => {
-                    *c = [u as f32, v as f32];
-                    inside &= u >= 0.0 && v >= 0.0 && u < cam.width as f64 && v < cam.height as f64;
-                }
-                None => inside = false,
-            }
-        }
-        let facing = p.normal().dot(&(camera_pos - p.center).normalize());
-        truth.plates[truth.count as usize] = TruthPlate {
-            corners_px: corners,
-            center_camera: f32x3(&(world_to_camera * p.center)),
-            center_base: f32x3(&p.center),
-            normal_base: f32x3(&p.normal().into()),
-            robot: p.robot as u8,
-            index: p.index as u8,
-            label: p.label,
-            size: p.size,
-            color: p.color as u8,
-            visible: (inside && facing > MIN_VISIBLE_COS) as u8,
-            reserved: [0; 2],
-            view_angle_deg: facing.clamp(-1.0, 1.0).acos().to_degrees() as f32,
-        };
+        truth.plates[truth.count as usize] = truth_plate(p, world_to_camera, cam, lens);
         truth.count += 1;
     }
     if let Some(r) = world.rune() {

@@ -81,12 +81,40 @@ pub fn label_fits_size(lbl: u8, size: u8) -> bool {
     }
 }
 
-/// Maps plate-frame (x, y) metres into number-patch pixel coordinates (pixel centres at integer
-/// coordinates, so the sticker's outer edge lands on the patch border).
-fn plate_to_patch(x: f64, y: f64) -> Point2f {
-    let u = (x + STICKER_HALF_W_M) / (2.0 * STICKER_HALF_W_M) * PATCH_W as f64 - 0.5;
-    let v = (y + STICKER_HALF_H_M) / (2.0 * STICKER_HALF_H_M) * PATCH_H as f64 - 0.5;
-    Point2f::new(u as f32, v as f32)
+/// Warps the plate region `±half.0 × ±half.1` metres (plate frame, x right, y down, centred
+/// on the plate) of a candidate with light-bar end points `corners` (pixels; left top, left
+/// bottom, right bottom, right top) and size `size` into `patch` (`patch_w × patch_h`, type of
+/// `image`); pixel centres sit on integers, so the region's edge lands on the patch border.
+pub(crate) fn warp_plate_region(
+    image: &Mat,
+    corners: &[[f32; 2]; 4],
+    size: u8,
+    half: (f64, f64),
+    (patch_w, patch_h): (usize, usize),
+    patch: &mut Mat,
+) -> opencv::Result<()> {
+    let hw = plate_width_m(size) / 2.0;
+    let hl = LIGHT_BAR_LENGTH_M / 2.0;
+    let to_patch = |x: f64, y: f64| {
+        let u = (x + half.0) / (2.0 * half.0) * patch_w as f64 - 0.5;
+        let v = (y + half.1) / (2.0 * half.1) * patch_h as f64 - 0.5;
+        Point2f::new(u as f32, v as f32)
+    };
+    let src: Vector<Point2f> = corners.iter().map(|c| Point2f::new(c[0], c[1])).collect();
+    let dst: Vector<Point2f> = [(-hw, -hl), (-hw, hl), (hw, hl), (hw, -hl)]
+        .iter()
+        .map(|&(x, y)| to_patch(x, y))
+        .collect();
+    let m = imgproc::get_perspective_transform(&src, &dst, core::DECOMP_LU)?;
+    imgproc::warp_perspective(
+        image,
+        patch,
+        &m,
+        Size::new(patch_w as i32, patch_h as i32),
+        imgproc::INTER_LINEAR,
+        core::BORDER_CONSTANT,
+        Scalar::all(0.0),
+    )
 }
 
 /// Warps the sticker of a plate candidate into `patch` (PATCH_W × PATCH_H, type of `image`).
@@ -96,22 +124,13 @@ pub fn warp_sticker(
     size: u8,
     patch: &mut Mat,
 ) -> opencv::Result<()> {
-    let hw = plate_width_m(size) / 2.0;
-    let hl = LIGHT_BAR_LENGTH_M / 2.0;
-    let src: Vector<Point2f> = corners.iter().map(|c| Point2f::new(c[0], c[1])).collect();
-    let dst: Vector<Point2f> = [(-hw, -hl), (-hw, hl), (hw, hl), (hw, -hl)]
-        .iter()
-        .map(|&(x, y)| plate_to_patch(x, y))
-        .collect();
-    let m = imgproc::get_perspective_transform(&src, &dst, core::DECOMP_LU)?;
-    imgproc::warp_perspective(
+    warp_plate_region(
         image,
+        corners,
+        size,
+        (STICKER_HALF_W_M, STICKER_HALF_H_M),
+        (PATCH_W, PATCH_H),
         patch,
-        &m,
-        Size::new(PATCH_W as i32, PATCH_H as i32),
-        imgproc::INTER_LINEAR,
-        core::BORDER_CONSTANT,
-        Scalar::all(0.0),
     )
 }
 

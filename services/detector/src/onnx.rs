@@ -15,10 +15,8 @@
 //! the crate was built in and in every directory above the running executable.
 
 use crate::number::{Classification, NumberClassifier};
-use hawkeye_shared::frames::{plate_width_m, LIGHT_BAR_LENGTH_M};
 use hawkeye_shared::messages::label;
-use opencv::core::{self, Mat, Point2f, Scalar, Size, Vector};
-use opencv::imgproc;
+use opencv::core::{self, Mat};
 use opencv::prelude::*;
 use ort::environment::Environment;
 use ort::session::Session;
@@ -87,28 +85,13 @@ pub fn warp_number_patch(
     size: u8,
     patch: &mut Mat,
 ) -> opencv::Result<()> {
-    let hw = plate_width_m(size) / 2.0;
-    let hl = LIGHT_BAR_LENGTH_M / 2.0;
-    // Plate metres to patch pixels, pixel centres on integers (the region's edge on the border).
-    let to_patch = |x: f64, y: f64| {
-        let u = (x + REGION_HALF_W_M) / (2.0 * REGION_HALF_W_M) * PATCH_W as f64 - 0.5;
-        let v = (y + REGION_HALF_H_M) / (2.0 * REGION_HALF_H_M) * PATCH_H as f64 - 0.5;
-        Point2f::new(u as f32, v as f32)
-    };
-    let src: Vector<Point2f> = corners.iter().map(|c| Point2f::new(c[0], c[1])).collect();
-    let dst: Vector<Point2f> = [(-hw, -hl), (-hw, hl), (hw, hl), (hw, -hl)]
-        .iter()
-        .map(|&(x, y)| to_patch(x, y))
-        .collect();
-    let m = imgproc::get_perspective_transform(&src, &dst, core::DECOMP_LU)?;
-    imgproc::warp_perspective(
+    crate::number::warp_plate_region(
         image,
+        corners,
+        size,
+        (REGION_HALF_W_M, REGION_HALF_H_M),
+        (PATCH_W, PATCH_H),
         patch,
-        &m,
-        Size::new(PATCH_W as i32, PATCH_H as i32),
-        imgproc::INTER_LINEAR,
-        core::BORDER_CONSTANT,
-        Scalar::all(0.0),
     )
 }
 

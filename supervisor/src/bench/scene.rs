@@ -9,20 +9,18 @@
 
 use hawkeye_shared::config::Config;
 use hawkeye_shared::frames::{plate_width_m, PLATE_PITCH_RAD};
-use hawkeye_shared::messages::{label, plate_size, ArmorColor, Truth, TruthPlate};
+use hawkeye_shared::messages::{label, plate_size, ArmorColor, Truth};
 use hawkeye_shared::rng::SplitMix64;
+use hawkeye_sim::camera::Distortion;
 use hawkeye_sim::camera::Pinhole;
 use hawkeye_sim::render::{bar_colors, Renderer};
 use hawkeye_sim::robot::PlatePose;
-use hawkeye_sim::truth::bar_end_points;
+use hawkeye_sim::truth::truth_plate;
 use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
 use serde::Serialize;
 
 /// Distance from the robot's spin axis to its plates, metres.
 const ROBOT_RADIUS_M: f64 = 0.25;
-/// Plates seen closer to edge-on than this (cos of the view angle) count as not visible, as in
-/// `hawkeye_sim::truth`.
-const MIN_VISIBLE_COS: f64 = 0.26;
 
 /// Exposure of a frame: a gain on every pixel value (saturating).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -284,40 +282,11 @@ impl SceneRenderer {
     }
 
     fn truth(&self) -> Truth {
+        // Scenes live in the camera frame (an ideal lens).
         let mut truth = Truth::default();
         for p in self.plates.iter().take(truth.plates.len()) {
-            let mut corners = [[f32::NAN; 2]; 4];
-            let mut inside = true;
-            for (c, x) in corners.iter_mut().zip(bar_end_points(p)) {
-                match self.cam.project(&x) {
-                    Some([u, v]) => {
-                        *c = [u as f32, v as f32];
-                        inside &= u >= 0.0
-                            && v >= 0.0
-                            && u < self.cam.width as f64
-                            && v < self.cam.height as f64;
-                    }
-                    None => inside = false,
-                }
-            }
-            let facing = p.normal().dot(&(-p.center.coords).normalize());
-            truth.plates[truth.count as usize] = TruthPlate {
-                corners_px: corners,
-                center_camera: [p.center.x as f32, p.center.y as f32, p.center.z as f32],
-                center_base: [p.center.x as f32, p.center.y as f32, p.center.z as f32],
-                normal_base: {
-                    let n = p.normal();
-                    [n.x as f32, n.y as f32, n.z as f32]
-                },
-                robot: p.robot as u8,
-                index: p.index as u8,
-                label: p.label,
-                size: p.size,
-                color: p.color as u8,
-                visible: (inside && facing > MIN_VISIBLE_COS) as u8,
-                reserved: [0; 2],
-                view_angle_deg: facing.clamp(-1.0, 1.0).acos().to_degrees() as f32,
-            };
+            truth.plates[truth.count as usize] =
+                truth_plate(p, &Isometry3::identity(), &self.cam, &Distortion::default());
             truth.count += 1;
         }
         truth
