@@ -253,6 +253,40 @@ pub struct ArmorList {
     pub count: u32,
     /// Detected plates; only the first `count` are valid.
     pub armors: [Armor; MAX_ARMORS],
+    /// The power rune seen in this frame (filled in rune modes 2 / 3 only; `valid == 0`
+    /// otherwise).
+    pub rune: RuneTarget,
+}
+
+/// The power rune as the detector saw it in one frame: the "R" logo (the rotation centre) and
+/// the active (lit, not yet hit) target, in pixels and in the camera frame (x right, y down,
+/// z forward, metres). The predictor turns these into the target's angle in the rune plane.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hawkeye::RuneTarget")]
+pub struct RuneTarget {
+    /// 1 when the logo and an active target were both found and the pose solved, else 0.
+    pub valid: u8,
+    /// Number of arms seen fully lit (already hit), 0..=4.
+    pub hit_arms: u8,
+    /// Reserved, zero.
+    pub reserved: [u8; 2],
+    /// Centre of the "R" logo in pixels.
+    pub center_px: [f32; 2],
+    /// Centre of the active target's ring in pixels.
+    pub target_px: [f32; 2],
+    /// Four points of the active target's outer ring in pixels: towards the logo, then
+    /// clockwise in the image (the object points of the PnP).
+    pub target_ring_px: [[f32; 2]; 4],
+    /// Rotation centre (the logo) in the camera frame, metres.
+    pub center_camera: [f32; 3],
+    /// Active target centre in the camera frame, metres.
+    pub target_camera: [f32; 3],
+    /// Unit normal of the rune plane in the camera frame, pointing from the rune towards the
+    /// camera.
+    pub normal_camera: [f32; 3],
+    /// RMS reprojection error of the rune-plane PnP, pixels.
+    pub reprojection_error_px: f32,
 }
 
 impl ArmorList {
