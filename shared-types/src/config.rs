@@ -656,9 +656,15 @@ pub struct PredictorConfig {
     /// Anti-spin: transitions closer than this to the previous one are ignored (gimbal shake),
     /// ms. Default: 40.
     pub spin_min_spacing_ms: f64,
-    /// Whole-robot EKF: white-acceleration density of the centre, (m/s²)²·s (large: strafing
-    /// robots reverse at up to ~3 m/s² and the constant-velocity model must follow). Default: 150.
+    /// Whole-robot EKF: white-acceleration density of the centre on top of the modelled
+    /// acceleration, (m/s²)²·s (150 was needed before the acceleration states existed; with them
+    /// a small value keeps the centre steady on spinning robots). Default: 1.0.
     pub ekf_accel_noise: f64,
+    /// Whole-robot EKF: white-jerk density driving the centre's acceleration states (Singer
+    /// model), (m/s³)²·s; 0 turns them off (constant velocity; then raise `ekf_accel_noise` to ~150). Default: 100.
+    pub ekf_jerk_noise: f64,
+    /// Whole-robot EKF: correlation time of the centre acceleration, seconds. Default: 0.5.
+    pub ekf_accel_tau_s: f64,
     /// Whole-robot EKF: white angular-acceleration density of the yaw, (rad/s²)²·s.
     /// Default: 20.0.
     pub ekf_yaw_accel_noise: f64,
@@ -729,7 +735,9 @@ impl Default for PredictorConfig {
             spin_window_s: 1.0,
             spin_min_transitions: 3,
             spin_min_spacing_ms: 40.0,
-            ekf_accel_noise: 150.0,
+            ekf_accel_noise: 1.0,
+            ekf_jerk_noise: 100.0,
+            ekf_accel_tau_s: 0.5,
             ekf_yaw_accel_noise: 20.0,
             measurement_depth_noise_m: 0.04,
             measurement_yaw_noise_deg: 8.0,
@@ -1122,6 +1130,21 @@ impl Config {
             return bad(
                 "predictor.nis_gate",
                 "nis_gate, spin_window_s and measurement_depth_noise_m must be > 0".into(),
+            );
+        }
+        if !(p.ekf_jerk_noise >= 0.0 && p.ekf_jerk_noise.is_finite()) {
+            return bad(
+                "predictor.ekf_jerk_noise",
+                format!(
+                    "{} must be >= 0 (0 turns the acceleration states off)",
+                    p.ekf_jerk_noise
+                ),
+            );
+        }
+        if !(p.ekf_accel_tau_s > 0.0 && p.ekf_accel_tau_s <= 10.0) {
+            return bad(
+                "predictor.ekf_accel_tau_s",
+                format!("{} must be in (0, 10] seconds", p.ekf_accel_tau_s),
             );
         }
         let sv = &self.supervisor;

@@ -6,7 +6,11 @@
 //! a translation filter fed with the buffered plate positions. Base frame, metres, seconds.
 //!
 //! "Then better": the offset from a 2 → 1 transition to the plate facing the gun (`dt`) is
-//! measured as half the single-plate interval (2 → 1 until 1 → 2), not assumed.
+//! measured as half the single-plate interval (2 → 1 until 1 → 2), not assumed; and the
+//! translation filter is fed with the lone plate's position at the middle of each single-plate
+//! interval — where it faced the gun — rather than at the 2 → 1 instant, when it is still a
+//! third of the way round (30° on a 4-plate robot seen within ±60°: 12 cm to the side on a
+//! 0.25 m radius, more than half a small plate).
 
 use crate::tracker::CvFilter;
 use nalgebra::Point3;
@@ -41,6 +45,8 @@ pub struct AntiSpin {
     single_durations: VecDeque<f64>,
     single_since: Option<f64>,
     prev_count: usize,
+    /// Lone-plate positions of the current single-plate interval: time s, base position.
+    single_track: Vec<(f64, Point3<f64>)>,
     /// Translation filter over the buffered positions.
     pub translation: Option<CvFilter>,
 }
@@ -54,6 +60,7 @@ impl AntiSpin {
             single_durations: VecDeque::with_capacity(8),
             single_since: None,
             prev_count: 0,
+            single_track: Vec::new(),
             translation: None,
         }
     }
@@ -72,18 +79,11 @@ impl AntiSpin {
                 }
                 self.transitions.push_back((t, visible[0]));
                 self.single_since = Some(t);
-                let p = &self.params;
-                match &mut self.translation {
-                    None => {
-                        self.translation =
-                            Some(CvFilter::new(&visible[0], t, p.process_noise, p.meas_sigma))
-                    }
-                    Some(f) => {
-                        f.predict(t);
-                        f.update(&visible[0]);
-                    }
-                }
+                self.single_track.clear();
             }
+        }
+        if n == 1 && self.single_since.is_some() {
+            self.single_track.push((t, visible[0]));
         }
         if self.prev_count == 1 && n == 2 {
             if let Some(t0) = self.single_since.take() {
@@ -91,12 +91,37 @@ impl AntiSpin {
                     self.single_durations.pop_front();
                 }
                 self.single_durations.push_back(t - t0);
+                // The lone plate faced the gun half-way through the interval.
+                let mid = 0.5 * (t0 + t);
+                if let Some(&(tm, pm)) = self
+                    .single_track
+                    .iter()
+                    .min_by(|a, b| (a.0 - mid).abs().total_cmp(&(b.0 - mid).abs()))
+                {
+                    self.feed_translation(tm, &pm);
+                }
             }
+            self.single_track.clear();
         }
         if n != 1 && n != 2 {
             self.single_since = None;
+            self.single_track.clear();
         }
         self.prev_count = n;
+    }
+
+    fn feed_translation(&mut self, t: f64, p: &Point3<f64>) {
+        let params = &self.params;
+        match &mut self.translation {
+            None => {
+                self.translation =
+                    Some(CvFilter::new(p, t, params.process_noise, params.meas_sigma))
+            }
+            Some(f) => {
+                f.predict(t);
+                f.update(p);
+            }
+        }
     }
 
     fn recent(&self, t: f64) -> impl Iterator<Item = &(f64, Point3<f64>)> {
@@ -159,6 +184,7 @@ impl AntiSpin {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
 
     fn params() -> AntiSpinParams {
         AntiSpinParams {
@@ -225,6 +251,33 @@ mod tests {
         }
         let ts: Vec<f64> = a.transitions.iter().map(|(t, _)| *t).collect();
         assert_eq!(ts, vec![0.01, 0.21]);
+    }
+
+    #[test]
+    fn the_translation_filter_holds_where_the_plates_face_the_gun() {
+        // A 4-plate robot (r 0.25 m) 4 m ahead spinning at 7 rad/s; plates are seen while
+        // they face the gun within 60°. The facing point is 3.75 m ahead, on the axis.
+        let mut a = AntiSpin::new(params());
+        let (r, w, c) = (0.25, 7.0, Point3::new(4.0, 0.0, 0.0));
+        for k in 0..300 {
+            let t = k as f64 * 0.01;
+            let visible: Vec<Point3<f64>> = (0..4)
+                .filter_map(|i| {
+                    let yaw = w * t + std::f64::consts::FRAC_PI_2 * i as f64;
+                    let facing = -(yaw.cos());
+                    (facing > 60f64.to_radians().cos())
+                        .then(|| c + Vector3::new(r * yaw.cos(), r * yaw.sin(), 0.0))
+                })
+                .collect();
+            a.observe(t, &visible);
+        }
+        let p = a.aim_point(3.0).unwrap();
+        assert!(
+            (p - Point3::new(3.75, 0.0, 0.0)).norm() < 0.03,
+            "aim point {p} (the 2 → 1 positions are 12 cm to the side)"
+        );
+        let (_, at_transition) = *a.transitions.back().unwrap();
+        assert!(at_transition.y.abs() > 0.1, "{at_transition}");
     }
 
     #[test]

@@ -1,20 +1,31 @@
 //! Whole-robot extended Kalman filter, base frame (x forward, y left, z up; metres, radians,
 //! seconds).
 //!
-//! State (11): centre `x, vx, y, vy, z, vz` (z at the height of plates 0/2), yaw of plate 0's
-//! outward normal and its rate ω, radius `r1` of plates 0/2, radius `r2` of plates 1/3 and the
+//! State (13): centre `x, vx, y, vy, z, vz` (z at the height of plates 0/2), yaw of plate 0's
+//! outward normal and its rate ω, radius `r1` of plates 0/2, radius `r2` of plates 1/3, the
 //! height offset `dz` of plates 1/3 (4-plate robots; a 2-plate balance and the 3-plate outpost
-//! use `r1` only). Plate `i` sits at yaw `yaw + 2πi/n`, `centre + r_i (cos, sin)`.
+//! use `r1` only) and the horizontal centre acceleration `ax, ay`. Plate `i` sits at yaw
+//! `yaw + 2πi/n`, `centre + r_i (cos, sin)`.
+//!
+//! Motion model: the yaw is constant-rate; the centre is constant-velocity plus a Singer
+//! acceleration (first-order Gauss–Markov with time constant [`EkfParams::accel_tau`], driven by
+//! white jerk [`EkfParams::jerk_noise`]). A strafing robot's acceleration is smooth (a
+//! sinusoidal dodge reaches ~3 m/s² but its jerk stays ~5 m/s³), so estimating it removes most
+//! of the lag a constant-velocity model has at each reversal over a 0.2 s lead, while the decay
+//! keeps an old acceleration from being extrapolated for long. `jerk_noise = 0` pins the
+//! acceleration at zero: the plain constant-velocity filter.
 //! Measurement: one plate's centre (x, y, z) and its yaw; the plate index is the one whose
 //! predicted yaw is nearest the measured yaw (so plate switches are explicit).
 
 use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
 use std::f64::consts::TAU;
 
+/// Dimension of the state.
+pub const N: usize = 13;
 /// State vector.
-pub type State = SVector<f64, 11>;
+pub type State = SVector<f64, N>;
 /// State covariance.
-pub type Cov = SMatrix<f64, 11, 11>;
+pub type Cov = SMatrix<f64, N, N>;
 
 /// State indices.
 pub mod ix {
@@ -40,13 +51,21 @@ pub mod ix {
     pub const R2: usize = 9;
     /// Height of plates 1/3 above plates 0/2, m.
     pub const DZ: usize = 10;
+    /// Centre x acceleration, m/s².
+    pub const AX: usize = 11;
+    /// Centre y acceleration, m/s².
+    pub const AY: usize = 12;
 }
 
 /// Noise settings of the filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EkfParams {
-    /// Centre white-acceleration density, (m/s²)²·s.
+    /// Centre white-acceleration density, (m/s²)²·s (on top of the modelled acceleration).
     pub accel_noise: f64,
+    /// White-jerk density driving the centre acceleration states, (m/s³)²·s; 0 disables them.
+    pub jerk_noise: f64,
+    /// Correlation time of the centre acceleration, s.
+    pub accel_tau: f64,
     /// Yaw white angular-acceleration density, (rad/s²)²·s.
     pub yaw_accel_noise: f64,
     /// Lateral position sigma, m.
@@ -125,8 +144,9 @@ impl RobotEkf {
         x[ix::R1] = radius;
         x[ix::R2] = radius;
         let mut p = Cov::zeros();
+        let accel0 = if params.jerk_noise > 0.0 { 2.0 } else { 0.0 };
         for (i, v) in [
-            0.1f64, 1.5, 0.1, 1.5, 0.05, 0.3, 0.3, 12.0, 0.06, 0.06, 0.04,
+            0.1f64, 1.5, 0.1, 1.5, 0.05, 0.3, 0.3, 12.0, 0.06, 0.06, 0.04, accel0, accel0,
         ]
         .iter()
         .enumerate()
@@ -177,14 +197,36 @@ impl RobotEkf {
             .collect()
     }
 
-    /// The state extrapolated `dt` seconds ahead (constant velocity and yaw rate).
+    /// Singer-model coefficients over `dt`: (position gain, velocity gain, decay) of the
+    /// acceleration, so `p += v dt + a·g_p`, `v += a·g_v`, `a *= decay`.
+    fn singer(&self, dt: f64) -> (f64, f64, f64) {
+        if self.params.jerk_noise <= 0.0 {
+            return (0.0, 0.0, 0.0);
+        }
+        let tau = self.params.accel_tau.max(1e-3);
+        let e = (-dt / tau).exp();
+        (tau * tau * (e - 1.0 + dt / tau), tau * (1.0 - e), e)
+    }
+
+    /// The state extrapolated `dt` seconds ahead (constant yaw rate; centre velocity plus the
+    /// decaying acceleration).
     pub fn state_after(&self, dt: f64) -> State {
+        let (gp, gv, decay) = self.singer(dt);
         let mut x = self.x;
-        x[ix::X] += x[ix::VX] * dt;
-        x[ix::Y] += x[ix::VY] * dt;
+        x[ix::X] += x[ix::VX] * dt + x[ix::AX] * gp;
+        x[ix::Y] += x[ix::VY] * dt + x[ix::AY] * gp;
+        x[ix::VX] += x[ix::AX] * gv;
+        x[ix::VY] += x[ix::AY] * gv;
+        x[ix::AX] *= decay;
+        x[ix::AY] *= decay;
         x[ix::Z] += x[ix::VZ] * dt;
         x[ix::YAW] += x[ix::W] * dt;
         x
+    }
+
+    /// Centre acceleration (horizontal), m/s².
+    pub fn acceleration(&self) -> Vector3<f64> {
+        Vector3::new(self.x[ix::AX], self.x[ix::AY], 0.0)
     }
 
     /// The plates `dt` seconds after the estimate.
@@ -223,6 +265,12 @@ impl RobotEkf {
         ] {
             f[(a, b)] = dt;
         }
+        let (gp, gv, decay) = self.singer(dt);
+        for (p_, v_, a_) in [(ix::X, ix::VX, ix::AX), (ix::Y, ix::VY, ix::AY)] {
+            f[(p_, a_)] = gp;
+            f[(v_, a_)] = gv;
+            f[(a_, a_)] = decay;
+        }
         let mut q = Cov::zeros();
         let (q11, q12, q22) = (dt.powi(3) / 3.0, dt.powi(2) / 2.0, dt);
         for (a, b, s) in [
@@ -238,6 +286,22 @@ impl RobotEkf {
         }
         for i in [ix::R1, ix::R2, ix::DZ] {
             q[(i, i)] = 1e-6 * dt;
+        }
+        // White jerk into the (position, velocity, acceleration) triples.
+        let sj = self.params.jerk_noise;
+        if sj > 0.0 {
+            let m = [
+                [dt.powi(5) / 20.0, dt.powi(4) / 8.0, dt.powi(3) / 6.0],
+                [dt.powi(4) / 8.0, dt.powi(3) / 3.0, dt.powi(2) / 2.0],
+                [dt.powi(3) / 6.0, dt.powi(2) / 2.0, dt],
+            ];
+            for ids in [[ix::X, ix::VX, ix::AX], [ix::Y, ix::VY, ix::AY]] {
+                for (r, &i) in ids.iter().enumerate() {
+                    for (c, &j) in ids.iter().enumerate() {
+                        q[(i, j)] += m[r][c] * sj;
+                    }
+                }
+            }
         }
         self.x = self.state_after(dt);
         self.p = f * self.p * f.transpose() + q;
@@ -263,7 +327,7 @@ impl RobotEkf {
         let pp = self.plate_of(&self.x, plate);
         let ri = self.radius_index(plate);
         let r = self.x[ri];
-        let mut h = SMatrix::<f64, 4, 11>::zeros();
+        let mut h = SMatrix::<f64, 4, N>::zeros();
         h[(0, ix::X)] = 1.0;
         h[(0, ix::YAW)] = -r * pp.yaw.sin();
         h[(0, ri)] = pp.yaw.cos();
@@ -340,6 +404,8 @@ mod tests {
     fn params() -> EkfParams {
         EkfParams {
             accel_noise: 4.0,
+            jerk_noise: 0.0,
+            accel_tau: 0.5,
             yaw_accel_noise: 20.0,
             lateral_sigma: 0.01,
             depth_sigma: 0.04,
@@ -353,6 +419,20 @@ mod tests {
     /// camera frame, back to base). Returns the filter and the worst centre/ω errors over the
     /// last second.
     fn replay(robot: &Robot, secs: f64, plates: usize, seed: u64) -> (RobotEkf, f64, f64, f64) {
+        let (f, c, w, r, _) = replay_with(robot, secs, plates, seed, params());
+        (f, c, w, r)
+    }
+
+    /// [`replay`] with given noise settings; also returns the worst error of the centre
+    /// predicted 0.2 s ahead (the lead of a 4 m shot) across the line of sight over the last
+    /// second.
+    fn replay_with(
+        robot: &Robot,
+        secs: f64,
+        plates: usize,
+        seed: u64,
+        params: EkfParams,
+    ) -> (RobotEkf, f64, f64, f64, f64) {
         let ext = ExtrinsicsConfig {
             rotation_rpy_deg: [0.0; 3],
             translation_m: [0.08, 0.0, 0.04],
@@ -362,6 +442,7 @@ mod tests {
         let mut rng = SplitMix64(seed);
         let mut ekf: Option<RobotEkf> = None;
         let (mut worst_c, mut worst_w, mut worst_r) = (0.0f64, 0.0f64, 0.0f64);
+        let mut worst_ahead = 0.0f64;
         let n = (secs * 100.0) as usize;
         for k in 0..n {
             let t = k as f64 * 0.01;
@@ -388,7 +469,7 @@ mod tests {
             match &mut ekf {
                 None => {
                     if let Some((p, y)) = seen.first() {
-                        ekf = Some(RobotEkf::new(p, *y, 0.25, plates, t, params()));
+                        ekf = Some(RobotEkf::new(p, *y, 0.25, plates, t, params));
                     }
                 }
                 Some(f) => {
@@ -403,11 +484,15 @@ mod tests {
                         worst_c = worst_c.max((f.center().xy() - c.xy()).norm());
                         worst_w = worst_w.max((f.omega() - robot.spin_rate(t)).abs());
                         worst_r = worst_r.max((f.x[ix::R1] - 0.25).abs());
+                        let ahead = f.state_after(0.2);
+                        let truth = robot.center(t + 0.2);
+                        // Lateral (across the line of sight, base y here): what decides a hit.
+                        worst_ahead = worst_ahead.max((ahead[ix::Y] - truth.y).abs());
                     }
                 }
             }
         }
-        (ekf.unwrap(), worst_c, worst_w, worst_r)
+        (ekf.unwrap(), worst_c, worst_w, worst_r, worst_ahead)
     }
 
     fn spin(w: f64, variation: f64) -> Robot {
@@ -458,6 +543,38 @@ mod tests {
         assert!(w < 1.2, "ω error {w}");
         let v = robot.velocity(3.99);
         assert!((f.velocity() - v).norm() < 0.35, "{} vs {v}", f.velocity());
+    }
+
+    #[test]
+    fn the_acceleration_states_cut_the_lead_error_on_a_strafing_robot() {
+        // ±0.8 m at 1.5 m/s: up to 2.8 m/s² at the reversals.
+        let robot = Robot::new(&SimConfig {
+            scenario: Scenario::Translate,
+            distance_m: 4.0,
+            ..SimConfig::default()
+        });
+        let cv = EkfParams {
+            accel_noise: 150.0,
+            ..params()
+        };
+        let singer = EkfParams {
+            accel_noise: 1.0,
+            jerk_noise: 100.0,
+            ..params()
+        };
+        let mut worst = [0.0f64; 2];
+        for seed in 10..14 {
+            for (k, p) in [cv, singer].into_iter().enumerate() {
+                let (f, _, _, _, ahead) = replay_with(&robot, 6.0, 4, seed, p);
+                assert!(f.x.iter().all(|v| v.is_finite()));
+                worst[k] = worst[k].max(ahead);
+            }
+        }
+        let [cv_err, singer_err] = worst;
+        assert!(
+            singer_err < 0.12 && singer_err < 0.6 * cv_err,
+            "0.2 s-ahead centre error: Singer {singer_err:.3} m, constant velocity {cv_err:.3} m"
+        );
     }
 
     #[test]

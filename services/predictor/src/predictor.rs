@@ -144,6 +144,8 @@ impl Predictor {
         let c = &self.cfg;
         EkfParams {
             accel_noise: c.ekf_accel_noise,
+            jerk_noise: c.ekf_jerk_noise,
+            accel_tau: c.ekf_accel_tau_s,
             yaw_accel_noise: c.ekf_yaw_accel_noise,
             lateral_sigma: c.measurement_noise_m,
             depth_sigma: c.measurement_depth_noise_m,
