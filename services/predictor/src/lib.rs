@@ -4,7 +4,8 @@
 //! ([`chain`]); greedy inter-frame matching and Moore-vote number correction with a weight cap
 //! ("Inertia") feeding one constant-velocity Kalman filter per plate ([`tracker`]); gravity
 //! ballistics with flight-time and latency compensation ([`ballistics`]); target choice and fire
-//! control ([`predictor`]).
+//! control ([`predictor`]). Power-rune (能量机关) angle prediction, small and big rune, with
+//! the LM fit of the big rune's law and its EKF ([`rune`]).
 //!
 //! ```
 //! use hawkeye_predictor::ballistics::solve_pitch;
@@ -18,5 +19,6 @@ pub mod ballistics;
 pub mod chain;
 pub mod ekf;
 pub mod predictor;
+pub mod rune;
 pub mod stage;
 pub mod tracker;
