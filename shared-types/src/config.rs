@@ -690,6 +690,10 @@ pub struct PredictorConfig {
     /// Fire only when the predicted plate at impact faces the gun within this angle, degrees.
     /// Default: 55.
     pub fire_facing_deg: f64,
+    /// Power rune: after a shot, hold fire for its flight time plus `system_delay_ms` plus
+    /// this, ms — the next target lights when the shot lands and must be seen first (a second
+    /// shot into the target just hit resets the rune). Default: 120.
+    pub rune_fire_settle_ms: f64,
 }
 
 /// Predictor mode (`predictor.mode`).
@@ -746,6 +750,7 @@ impl Default for PredictorConfig {
             priority_hysteresis: 1.0,
             dispersion_mrad: 1.5,
             fire_facing_deg: 55.0,
+            rune_fire_settle_ms: 120.0,
         }
     }
 }
@@ -1130,6 +1135,12 @@ impl Config {
             return bad(
                 "predictor.nis_gate",
                 "nis_gate, spin_window_s and measurement_depth_noise_m must be > 0".into(),
+            );
+        }
+        if !(p.rune_fire_settle_ms >= 0.0 && p.rune_fire_settle_ms <= 5000.0) {
+            return bad(
+                "predictor.rune_fire_settle_ms",
+                format!("{} must be within 0..=5000 ms", p.rune_fire_settle_ms),
             );
         }
         if !(p.ekf_jerk_noise >= 0.0 && p.ekf_jerk_noise.is_finite()) {

@@ -532,6 +532,18 @@ pub struct AimScore {
     pub fired: u8,
     /// Reserved, zero.
     pub reserved: u8,
+    /// Rune shots only, see [`rune_event`]: what the shot did to the rune's activation.
+    pub rune_event: u8,
+}
+
+/// Bits of [`AimScore::rune_event`].
+pub mod rune_event {
+    /// The shot was scored against the power rune.
+    pub const RUNE: u8 = 1;
+    /// The fifth good hit: the rune is activated.
+    pub const ACTIVATED: u8 = 2;
+    /// A target other than the lit one was hit: the rune reset.
+    pub const RESET: u8 = 4;
 }
 
 #[cfg(test)]

@@ -235,6 +235,8 @@ pub struct RuneShot {
     pub miss_m: f64,
     /// Whether this hit completed the rune (fifth good hit).
     pub activated: bool,
+    /// The shot hit a target other than the active one and reset the rune.
+    pub reset: bool,
     /// Time of the crossing, seconds (interpolated linearly between the segment's end times).
     pub t_s: f64,
     /// Crossing point in plane coordinates (x right, y down, metres from the rotation centre).
@@ -573,6 +575,7 @@ impl Rune {
             hit_active: false,
             miss_m: self.active.map_or(nearest_d, |a| dist[a]),
             activated: false,
+            reset: false,
             t_s: tc,
             plane_xy: [x, y],
         };
@@ -608,6 +611,7 @@ impl Rune {
             }
             Some(_) => {
                 self.resets += 1;
+                shot.reset = true;
                 self.restart(tc);
             }
         }

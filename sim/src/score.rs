@@ -32,6 +32,10 @@ pub struct ShotScore {
     /// The shot was scored against the power rune: `plate` is the arm, `on_plate` a hit on the
     /// active target, `miss_m` the distance from the active target's centre in the rune plane.
     pub rune: bool,
+    /// Rune only: this hit was the fifth good one and activated the rune.
+    pub rune_activated: bool,
+    /// Rune only: the shot hit a target other than the active one and reset the rune.
+    pub rune_reset: bool,
 }
 
 /// Projectile physics: gravity `g` (m/s²) and quadratic drag, `a = −g ẑ − k |v| v` with
@@ -109,6 +113,8 @@ pub fn score_shot(
         plate: 0,
         robot: 0,
         rune: false,
+        rune_activated: false,
+        rune_reset: false,
     };
     let mut rune_copy = if real {
         None
@@ -139,6 +145,8 @@ pub fn score_shot(
                 plate: r.arm.unwrap_or(0),
                 robot: 0,
                 rune: true,
+                rune_activated: r.activated,
+                rune_reset: r.reset,
             };
         }
         let travel = (pos1 - pos).normalize();
@@ -168,6 +176,8 @@ pub fn score_shot(
                         plate: p0.index,
                         robot: p0.robot,
                         rune: false,
+                        rune_activated: false,
+                        rune_reset: false,
                     };
                 }
             }

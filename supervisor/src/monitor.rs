@@ -6,7 +6,7 @@
 use anyhow::Result;
 use hawkeye_shared::clock::monotonic_ns;
 use hawkeye_shared::messages::{
-    AimCommand, AimScore, ArmorColor, ArmorList, FrameHeader, StageStamps, Truth,
+    rune_event, AimCommand, AimScore, ArmorColor, ArmorList, FrameHeader, StageStamps, Truth,
 };
 use hawkeye_shared::services::{self, Ipc};
 use hawkeye_sim::truth::{match_detections, FrameMatch};
@@ -192,6 +192,15 @@ pub struct Monitor {
     pub shot_miss_sum_m: f64,
     /// Seconds from the monitor's start to the first hit.
     pub first_hit_s: Option<f64>,
+    /// Fired projectiles that activated the power rune (the fifth good hit).
+    pub rune_activations: u64,
+    /// Fired projectiles that hit a rune target other than the lit one (the rune reset).
+    pub rune_resets: u64,
+    /// Seconds from the monitor's start to the first detected frame whose ground truth shows
+    /// a target (a visible enemy plate, or a lit rune target): when aiming could begin.
+    pub first_target_s: Option<f64>,
+    /// Fired projectiles beyond this many are not counted (`bench aim --shots N`).
+    pub shot_limit: Option<u64>,
     started: std::time::Instant,
     recent_frames: VecDeque<u64>,
 }
@@ -247,6 +256,10 @@ impl Monitor {
             miss_mm: hist(),
             shot_miss_sum_m: 0.0,
             first_hit_s: None,
+            first_target_s: None,
+            rune_activations: 0,
+            rune_resets: 0,
+            shot_limit: None,
             started: std::time::Instant::now(),
             recent_frames: VecDeque::new(),
         })
@@ -294,8 +307,17 @@ impl Monitor {
                 .front()
                 .filter(|t| t.frame_seq == l.frame_seq)
             {
-                let m = match_detections(t, l, ArmorColor::from_u8(l.enemy_color));
+                let enemy = ArmorColor::from_u8(l.enemy_color);
+                let m = match_detections(t, l, enemy);
                 self.detection.add(&m);
+                let target_in_view = t
+                    .plates()
+                    .iter()
+                    .any(|p| p.visible == 1 && p.color == enemy as u8)
+                    || (t.rune_mode != 0 && t.rune_active != 255);
+                if target_in_view && self.first_target_s.is_none() {
+                    self.first_target_s = Some(self.started.elapsed().as_secs_f64());
+                }
             }
             self.detector_seq.see(l.frame_seq);
             let st = l.stamps;
@@ -332,8 +354,13 @@ impl Monitor {
         while let Ok(Some(s)) = self.scores.receive() {
             let sc = s.payload();
             if sc.fired == 1 {
+                if self.shot_limit.is_some_and(|n| self.shots >= n) {
+                    continue;
+                }
                 self.shots += 1;
                 self.hits += sc.on_plate as u64;
+                self.rune_activations += (sc.rune_event & rune_event::ACTIVATED != 0) as u64;
+                self.rune_resets += (sc.rune_event & rune_event::RESET != 0) as u64;
                 self.shot_miss_sum_m += sc.miss_m as f64;
                 if sc.on_plate == 1 && self.first_hit_s.is_none() {
                     self.first_hit_s = Some(self.started.elapsed().as_secs_f64());
@@ -346,6 +373,11 @@ impl Monitor {
                     .record(((sc.miss_m as f64 * 1000.0).max(1.0)) as u64);
             }
         }
+    }
+
+    /// Seconds from the first frame with a target in view to the first hit.
+    pub fn time_to_first_hit_s(&self) -> Option<f64> {
+        Some((self.first_hit_s? - self.first_target_s?).max(0.0))
     }
 
     /// Frames published in the last second.

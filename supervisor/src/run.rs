@@ -33,6 +33,9 @@ pub struct RunOptions {
     pub duration: Option<Duration>,
     /// Print the JSON summary.
     pub json: bool,
+    /// Stop once the simulated shooter has fired this many projectiles (later ones are not
+    /// counted); `duration` still bounds the run.
+    pub max_shots: Option<u64>,
 }
 
 /// `hawkeye run`.
@@ -47,6 +50,7 @@ pub fn execute_run(args: RunArgs) -> Result<ExitCode> {
         RunOptions {
             duration: args.duration.map(Duration::from_secs_f64),
             json: args.json,
+            max_shots: None,
         },
     )?;
     if args.json {
@@ -85,6 +89,7 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
     }
     let node = services::create_node(&instance, "hawkeye-supervisor")?;
     let mut monitor = Monitor::new(&node)?;
+    monitor.shot_limit = opts.max_shots;
     let control = ControlServer::bind(&paths::control_socket(&instance))?;
     let mut sup = Supervisor::new(&cfg, &config_path, &node)?;
     let started = Instant::now();
@@ -159,6 +164,10 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
             }
         }
         if opts.duration.is_some_and(|d| started.elapsed() >= d) {
+            break;
+        }
+        if opts.max_shots.is_some_and(|n| monitor.shots >= n) {
+            tracing::info!("{} shots fired; stopping", monitor.shots);
             break;
         }
     }
@@ -252,6 +261,10 @@ fn summary_json(
         "hits": m.hits,
         "shot_miss_sum_m": m.shot_miss_sum_m,
         "first_hit_s": m.first_hit_s,
+        "first_target_s": m.first_target_s,
+        "time_to_first_hit_s": m.time_to_first_hit_s(),
+        "rune_activations": m.rune_activations,
+        "rune_resets": m.rune_resets,
         "aim": m.aim_json(),
         "detection": m.detection.json(),
     })

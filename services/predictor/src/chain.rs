@@ -38,6 +38,11 @@ impl Chain {
         self.camera_to_gimbal.inverse() * (attitude.inverse() * p_base)
     }
 
+    /// Rotation of camera-frame directions into the gimbal frame.
+    pub fn camera_rotation(&self) -> UnitQuaternion<f64> {
+        self.camera_to_gimbal.rotation
+    }
+
     /// Base-frame orientation of a camera-frame orientation (e.g. a plate's, plate → camera)
     /// seen with gimbal attitude `attitude`: plate → base.
     pub fn rotation_to_base(

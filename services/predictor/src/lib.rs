@@ -20,5 +20,6 @@ pub mod chain;
 pub mod ekf;
 pub mod predictor;
 pub mod rune;
+pub mod rune_aim;
 pub mod stage;
 pub mod tracker;

@@ -7,11 +7,13 @@ use crate::antispin::{AntiSpin, AntiSpinParams};
 use crate::ballistics::{Ballistics, SpeedFilter};
 use crate::chain::Chain;
 use crate::ekf::{wrap, EkfParams, RobotEkf};
+use crate::rune::{RuneConfig, RuneKind};
+use crate::rune_aim::{RuneAimParams, RuneAimer};
 use crate::tracker::{closest_pair, Measurement, Tracker, TrackerParams};
 use hawkeye_shared::config::{Ammo, PredictorConfig, PredictorMode, SpinAim};
 use hawkeye_shared::frames::{plate_width_m, quat_from_wire, yaw_pitch_of};
 use hawkeye_shared::messages::{
-    frame_flags, label, plate_size, track_state, AimCommand, ArmorList,
+    frame_flags, label, plate_size, track_state, AimCommand, AimMode, ArmorList,
 };
 use hawkeye_shared::Config;
 use nalgebra::{Point3, Vector3};
@@ -82,6 +84,20 @@ pub struct Predictor {
     last_yaw_pitch: (f64, f64),
     sent: Vec<Sent>,
     last_t: f64,
+    /// The power rune being shot at (rune modes only).
+    rune: Option<RuneAimer>,
+}
+
+/// A rune detection older than this stops the rune aim, s.
+const RUNE_LOST_S: f64 = 0.5;
+
+/// The rune kind of an aim mode (wire value), `None` in the other modes.
+fn rune_kind(mode: u8) -> Option<RuneKind> {
+    match mode {
+        m if m == AimMode::SmallRune as u8 => Some(RuneKind::Small),
+        m if m == AimMode::BigRune as u8 => Some(RuneKind::Big),
+        _ => None,
+    }
 }
 
 /// Updates a robot needs before it can become the target.
@@ -127,6 +143,7 @@ impl Predictor {
             last_yaw_pitch: (0.0, 0.0),
             sent: Vec::new(),
             last_t: 0.0,
+            rune: None,
         }
     }
 
@@ -287,6 +304,20 @@ impl Predictor {
         let t = list.stamps.captured_ns as f64 * 1e-9;
         let now = now_ns as f64 * 1e-9;
         let speed = self.speed.observe(list.bullet_speed);
+        if let Some(kind) = rune_kind(list.mode) {
+            let aim = self.update_rune(
+                kind,
+                list,
+                &attitude,
+                t,
+                now,
+                speed,
+                gimbal_yaw,
+                gimbal_pitch,
+            );
+            return (self.command_from(now, cmd, aim, label::RUNE, 0), None);
+        }
+        self.rune = None;
         let mut rejection = None;
         let mut measurements = Vec::new();
         let mut extra = Vec::new();
@@ -383,6 +414,27 @@ impl Predictor {
         let Some(aim) = aim else {
             return (cmd, rejection);
         };
+        let (l, updates) = (self.robots[ri].label, self.robots[ri].updates);
+        (
+            self.command_from(now, cmd, Some(aim), l, updates),
+            rejection,
+        )
+    }
+
+    /// Fills `cmd` from `aim` at target `l` (a robot fused `updates` times; 0 for the rune,
+    /// whose fire rule is its own) and records it as sent; `cmd` unchanged when there is no
+    /// aim or a value is not finite.
+    fn command_from(
+        &mut self,
+        now: f64,
+        mut cmd: AimCommand,
+        aim: Option<Aim>,
+        l: u8,
+        updates: u32,
+    ) -> AimCommand {
+        let Some(aim) = aim else {
+            return cmd;
+        };
         let values = [
             aim.yaw,
             aim.pitch,
@@ -392,9 +444,8 @@ impl Predictor {
             aim.flight,
         ];
         if !values.iter().all(|v| v.is_finite()) {
-            return (cmd, rejection);
+            return cmd;
         }
-        let r = &self.robots[ri];
         self.last_yaw_pitch = (aim.yaw, aim.pitch);
         self.sent.push(Sent {
             t: now,
@@ -412,14 +463,110 @@ impl Predictor {
         cmd.pitch_velocity = aim.pitch_rate as f32;
         cmd.distance = aim.distance as f32;
         cmd.flight_time = aim.flight as f32;
-        cmd.target = r.label;
+        cmd.target = l;
         cmd.track_state = if aim.spinning {
             track_state::SPINNING
         } else {
             track_state::TRACKING
         };
-        cmd.fire = (r.updates >= self.cfg.fire_min_updates && aim.fire) as u8;
-        (cmd, rejection)
+        let confirmed = l == label::RUNE || updates >= self.cfg.fire_min_updates;
+        cmd.fire = (confirmed && aim.fire) as u8;
+        cmd
+    }
+
+    /// Rune mode: fuse the frame's rune detection and aim at where the lit target will be
+    /// when the projectile arrives.
+    #[allow(clippy::too_many_arguments)]
+    fn update_rune(
+        &mut self,
+        kind: RuneKind,
+        list: &ArmorList,
+        attitude: &nalgebra::UnitQuaternion<f64>,
+        t: f64,
+        now: f64,
+        speed: f64,
+        gy: f64,
+        gp: f64,
+    ) -> Option<Aim> {
+        if self.rune.as_ref().is_none_or(|r| r.kind() != kind) {
+            self.target = None;
+            self.robots.clear();
+            self.rune = Some(RuneAimer::new(
+                kind,
+                RuneAimParams {
+                    dispersion_rad: self.cfg.dispersion_mrad * 1e-3,
+                    fire_settle_s: self.cfg.rune_fire_settle_ms * 1e-3,
+                    ..RuneAimParams::default()
+                },
+                RuneConfig::default(),
+            ));
+        }
+        let chain = self.chain.clone();
+        let rot = *attitude * chain.camera_rotation();
+        let mut aimer = self.rune.take()?;
+        aimer.observe(t, &list.rune, |p| chain.camera_to_base(p, attitude), &rot);
+        let aim = self.rune_aim(&mut aimer, t, now, speed, gy, gp);
+        self.rune = Some(aimer);
+        self.last_t = t;
+        aim
+    }
+
+    fn rune_aim(
+        &self,
+        aimer: &mut RuneAimer,
+        t: f64,
+        now: f64,
+        speed: f64,
+        gy: f64,
+        gp: f64,
+    ) -> Option<Aim> {
+        if aimer.last_seen().is_none_or(|s| t - s > RUNE_LOST_S) {
+            return None;
+        }
+        let latency = self.cfg.system_delay_ms * 1e-3;
+        let base = now.max(t) + latency;
+        let mut flight = 0.0;
+        let mut sol = None;
+        for _ in 0..LEAD_ITERATIONS {
+            let a = aimer.aim_at(base + flight)?;
+            let (yaw, pitch, tf) = self.solve(&a.point, speed)?;
+            flight = tf;
+            sol = Some((a, yaw, pitch, tf));
+        }
+        let (a, yaw, pitch, flight) = sol?;
+        let h = 0.01;
+        let later = aimer.aim_at(base + flight + h)?;
+        let (y2, p2, _) = self.solve(&later.point, speed)?;
+        let distance = a.point.coords.norm();
+        let err = self.tracking_error(t, gy, gp).unwrap_or((0.0, 0.0));
+        let jump = self.jump_to(now, yaw, pitch);
+        let miss = ((err.0.abs() + jump.0.abs()) * distance)
+            .hypot((err.1.abs() + jump.1.abs()) * distance);
+        let fire = aimer.fire(now, &a, distance, miss, flight, latency);
+        Some(Aim {
+            yaw,
+            pitch,
+            yaw_rate: wrap(y2 - yaw) / h,
+            pitch_rate: (p2 - pitch) / h,
+            distance,
+            flight,
+            fire,
+            spinning: false,
+        })
+    }
+
+    /// The change from the last command (extrapolated to `now`) to (`yaw`, `pitch`), rad.
+    fn jump_to(&self, now: f64, yaw: f64, pitch: f64) -> (f64, f64) {
+        self.sent
+            .last()
+            .map(|s| {
+                let age = now - s.t;
+                (
+                    wrap(yaw - (s.yaw + s.yaw_rate * age)),
+                    pitch - (s.pitch + s.pitch_rate * age),
+                )
+            })
+            .unwrap_or((0.0, 0.0))
     }
 
     /// Baseline: aim at where the plate nearest the crosshair is now (ballistics only), fire
@@ -499,17 +646,7 @@ impl Predictor {
         let distance = plate.position.coords.norm();
         // Predicted miss: the gimbal's current tracking error plus the jump from the last
         // command (extrapolated to now) to this one.
-        let jump = self
-            .sent
-            .last()
-            .map(|s| {
-                let age = now - s.t;
-                (
-                    wrap(yaw - (s.yaw + s.yaw_rate * age)),
-                    pitch - (s.pitch + s.pitch_rate * age),
-                )
-            })
-            .unwrap_or((0.0, 0.0));
+        let jump = self.jump_to(now, yaw, pitch);
         let miss_yaw = (err.0.abs() + jump.0.abs()) * distance;
         let miss_pitch = (err.1.abs() + jump.1.abs()) * distance;
         let half_w = width / 2.0 * facing.clamp(0.0, 1.0);

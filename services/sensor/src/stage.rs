@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use hawkeye_shared::clock::{monotonic_ns, sleep_until_ns};
 use hawkeye_shared::frames::quat_to_wire;
 use hawkeye_shared::messages::{
-    counter, frame_flags, AimCommand, AimScore, FrameHeader, GimbalState, StageStamps,
+    counter, frame_flags, rune_event, AimCommand, AimScore, FrameHeader, GimbalState, StageStamps,
 };
 use hawkeye_shared::protocol::{AimCommandPacket, GimbalStatePacket};
 use hawkeye_shared::services::{self, names};
@@ -256,6 +256,17 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                                 had_target: o.had_target as u8,
                                 fired,
                                 reserved: 0,
+                                rune_event: if s.rune {
+                                    rune_event::RUNE
+                                        | if s.rune_activated {
+                                            rune_event::ACTIVATED
+                                        } else {
+                                            0
+                                        }
+                                        | if s.rune_reset { rune_event::RESET } else { 0 }
+                                } else {
+                                    0
+                                },
                             });
                         }
                     }

@@ -38,6 +38,7 @@ pub fn execute_pipeline(args: BenchPipelineArgs) -> Result<ExitCode> {
         RunOptions {
             duration: Some(Duration::from_secs_f64(args.duration)),
             json: args.json,
+            max_shots: None,
         },
     )?;
     if args.json {
@@ -67,6 +68,7 @@ struct AimRun {
     shots: u64,
     hits: u64,
     miss_sum_m: f64,
+    /// Seconds from the first frame with a target in view to the first hit.
     first_hit_s: Option<f64>,
 }
 
@@ -74,20 +76,22 @@ fn aim_run(cfg: &Config, mode: PredictorMode, shots: u64, tag: &str) -> Result<A
     let mut cfg = cfg.clone();
     cfg.predictor.mode = mode;
     cfg.instance = format!("aim{}{tag}", std::process::id());
-    // The shooter fires at most `fire_rate_hz`; the fire rule passes up some chances.
-    let secs = 3.0 + shots as f64 / cfg.sim.fire_rate_hz.max(0.1) * 1.6;
+    // Stops at exactly `shots` fired projectiles; the duration only bounds a run whose fire
+    // rule (rightly) holds fire most of the time: the shooter fires at most `fire_rate_hz`.
+    let secs = 10.0 + shots as f64 / cfg.sim.fire_rate_hz.max(0.1) * 6.0;
     let (_, summary) = run_pipeline(
         cfg,
         RunOptions {
             duration: Some(Duration::from_secs_f64(secs)),
             json: true,
+            max_shots: Some(shots),
         },
     )?;
     Ok(AimRun {
         shots: summary["shots"].as_u64().unwrap_or(0),
         hits: summary["hits"].as_u64().unwrap_or(0),
         miss_sum_m: summary["shot_miss_sum_m"].as_f64().unwrap_or(0.0),
-        first_hit_s: summary["first_hit_s"].as_f64(),
+        first_hit_s: summary["time_to_first_hit_s"].as_f64(),
     })
 }
 

@@ -1,0 +1,349 @@
+//! Aiming at the power rune (能量机关): from the detector's [`RuneTarget`] (camera frame) to the
+//! lit target's angle in the rune plane, through [`RunePredictor`] to the point the target will
+//! occupy when the projectile arrives, and the fire rule (one shot per lit target).
+//!
+//! Frames: the rune plane is estimated in the base frame (x forward, y left, z up, metres) from
+//! the logo (rotation centre) and the plane normal, both smoothed over frames (the rune does not
+//! move). Plane coordinates follow `hawkeye_sim::rune` and [`crate::rune`]: x to the right and y
+//! down as the shooter sees the face (y = gravity projected into the plane), angles from +x
+//! towards +y.
+
+use crate::rune::{RuneConfig, RuneKind, RunePredictor};
+use hawkeye_shared::messages::RuneTarget;
+use nalgebra::{Point3, UnitQuaternion, Vector3};
+
+/// Radius of the target circle (rotation centre to target centre), metres.
+pub const TARGET_RADIUS_M: f64 = 0.7;
+/// Radius of a target's outer ring (what counts as a hit), metres.
+pub const TARGET_OUTER_M: f64 = 0.15;
+
+/// Settings of the rune aim.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RuneAimParams {
+    /// Weight of a new frame in the plane's running estimate (centre, normal), 0..1.
+    pub plane_smoothing: f64,
+    /// After a shot, hold fire for its flight time plus the latency plus this, seconds: the
+    /// next target lights when the shot lands and must be seen before the next shot, or the
+    /// shot would hit the target just lit for good (which resets the rune).
+    pub fire_settle_s: f64,
+    /// Fire only when the predicted miss (gimbal error + aim jump) plus the dispersion margin
+    /// is within this fraction of the target's outer radius.
+    pub fire_tolerance: f64,
+    /// Angular dispersion of the shooter (standard deviation), rad.
+    pub dispersion_rad: f64,
+}
+
+impl Default for RuneAimParams {
+    fn default() -> Self {
+        Self {
+            plane_smoothing: 0.1,
+            fire_settle_s: 0.12,
+            fire_tolerance: 0.6,
+            dispersion_rad: 1.5e-3,
+        }
+    }
+}
+
+/// The rune plane in the base frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunePlane {
+    /// Rotation centre (the logo), metres.
+    pub center: Point3<f64>,
+    /// Unit normal, pointing from the rune towards the shooter.
+    pub normal: Vector3<f64>,
+    /// Unit plane x axis (right as the shooter sees the face).
+    pub x: Vector3<f64>,
+    /// Unit plane y axis (down, gravity projected into the plane).
+    pub y: Vector3<f64>,
+}
+
+impl RunePlane {
+    /// The plane through `center` with normal `normal` (base frame); `None` for a plane that
+    /// is (nearly) horizontal, where "down" is undefined.
+    pub fn new(center: Point3<f64>, normal: Vector3<f64>) -> Option<Self> {
+        let n = normal.try_normalize(1e-9)?;
+        let down = -Vector3::z();
+        let y = (down - n * n.dot(&down)).try_normalize(1e-3)?;
+        let x = n.cross(&y);
+        Some(Self {
+            center,
+            normal: n,
+            x,
+            y,
+        })
+    }
+
+    /// Angle of base point `p` around the centre, plane coordinates, radians.
+    pub fn angle_of(&self, p: &Point3<f64>) -> f64 {
+        let v = p - self.center;
+        v.dot(&self.y).atan2(v.dot(&self.x))
+    }
+
+    /// Base point at `radius` and `angle` in the plane.
+    pub fn point_at(&self, angle: f64, radius: f64) -> Point3<f64> {
+        self.center + (self.x * angle.cos() + self.y * angle.sin()) * radius
+    }
+}
+
+/// A rune aim solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RuneAim {
+    /// Point to hit, base frame, metres.
+    pub point: Point3<f64>,
+    /// Predicted angle of the lit target at impact, radians (plane coordinates).
+    pub angle: f64,
+    /// The prediction is ready (steady fit) and the aim is at the predicted position; false: at
+    /// the target's current position.
+    pub predicted: bool,
+}
+
+/// Per-rune aiming state: plane estimate, angle prediction, shot cooldown.
+#[derive(Debug, Clone)]
+pub struct RuneAimer {
+    params: RuneAimParams,
+    predictor: RunePredictor,
+    plane: Option<RunePlane>,
+    /// Last raw observation: time s, angle rad.
+    last: Option<(f64, f64)>,
+    hold_fire_until: f64,
+    shots: u32,
+}
+
+impl RuneAimer {
+    /// An aimer for a rune of `kind`.
+    pub fn new(kind: RuneKind, params: RuneAimParams, cfg: RuneConfig) -> Self {
+        Self {
+            params,
+            predictor: RunePredictor::new(kind, cfg),
+            plane: None,
+            last: None,
+            hold_fire_until: f64::NEG_INFINITY,
+            shots: 0,
+        }
+    }
+
+    /// The rune kind.
+    pub fn kind(&self) -> RuneKind {
+        self.predictor.kind()
+    }
+
+    /// The angle predictor.
+    pub fn predictor(&self) -> &RunePredictor {
+        &self.predictor
+    }
+
+    /// The plane estimate.
+    pub fn plane(&self) -> Option<&RunePlane> {
+        self.plane.as_ref()
+    }
+
+    /// Shots fired so far.
+    pub fn shots(&self) -> u32 {
+        self.shots
+    }
+
+    /// Fuses one detection captured at `t` (s), through `to_base` (camera → base for points,
+    /// with the attitude at capture) and `rotation_camera_to_base` (the same for directions).
+    /// Returns false (and changes nothing) when the detection is not valid or not finite.
+    pub fn observe(
+        &mut self,
+        t: f64,
+        rune: &RuneTarget,
+        to_base: impl Fn(&Point3<f64>) -> Point3<f64>,
+        rotation_camera_to_base: &UnitQuaternion<f64>,
+    ) -> bool {
+        if rune.valid != 1 {
+            return false;
+        }
+        let p = |v: [f32; 3]| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+        let (c_cam, t_cam) = (p(rune.center_camera), p(rune.target_camera));
+        let n_cam = p(rune.normal_camera).coords;
+        let finite = |q: &Point3<f64>| q.coords.iter().all(|v| v.is_finite());
+        if !(finite(&c_cam) && finite(&t_cam) && n_cam.iter().all(|v| v.is_finite()))
+            || c_cam.z <= 0.0
+        {
+            return false;
+        }
+        let center = to_base(&c_cam);
+        let target = to_base(&t_cam);
+        let Some(normal) = (rotation_camera_to_base * n_cam).try_normalize(1e-9) else {
+            return false;
+        };
+        let plane = match self.plane {
+            None => RunePlane::new(center, normal),
+            Some(old) => {
+                let a = self.params.plane_smoothing.clamp(0.0, 1.0);
+                let c = old.center + (center - old.center) * a;
+                let n = old.normal * (1.0 - a) + normal * a;
+                RunePlane::new(c, n)
+            }
+        };
+        let Some(plane) = plane else {
+            return false;
+        };
+        self.plane = Some(plane);
+        let angle = plane.angle_of(&target);
+        self.predictor.observe(t, angle);
+        self.last = Some((t, angle));
+        true
+    }
+
+    /// Where to aim for a projectile that meets the target at time `t_hit` (s).
+    pub fn aim_at(&self, t_hit: f64) -> Option<RuneAim> {
+        let plane = self.plane?;
+        let (_, raw) = self.last?;
+        if self.predictor.ready() {
+            let angle = self.predictor.predict_angle(t_hit)?;
+            return Some(RuneAim {
+                point: plane.point_at(angle, TARGET_RADIUS_M),
+                angle,
+                predicted: true,
+            });
+        }
+        Some(RuneAim {
+            point: plane.point_at(raw, TARGET_RADIUS_M),
+            angle: raw,
+            predicted: false,
+        })
+    }
+
+    /// Time of the last valid detection, s.
+    pub fn last_seen(&self) -> Option<f64> {
+        self.last.map(|(t, _)| t)
+    }
+
+    /// The fire rule at time `now` (s) for an aim `aim` at `distance` metres whose predicted
+    /// miss (gimbal tracking error plus the jump to this aim) is `miss_m` metres: the prediction
+    /// is ready, the cooldown of the last shot is over and the miss plus twice the dispersion
+    /// fits the target. Records the shot (and its cooldown of `flight` + `latency` +
+    /// settle seconds) when it fires.
+    pub fn fire(
+        &mut self,
+        now: f64,
+        aim: &RuneAim,
+        distance: f64,
+        miss_m: f64,
+        flight: f64,
+        latency: f64,
+    ) -> bool {
+        let margin = 2.0 * self.params.dispersion_rad * distance;
+        let ok = aim.predicted
+            && now >= self.hold_fire_until
+            && miss_m + margin < self.params.fire_tolerance * TARGET_OUTER_M;
+        if ok {
+            self.hold_fire_until = now + flight + latency + self.params.fire_settle_s;
+            self.shots += 1;
+        }
+        ok
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn the_plane_axes_follow_the_simulator_convention() {
+        // A rune 7 m ahead facing the shooter: normal −x; right as seen from the shooter is
+        // base −y, down is −z.
+        let p = RunePlane::new(Point3::new(7.0, 0.0, 1.0), Vector3::new(-1.0, 0.0, 0.0)).unwrap();
+        assert!(
+            (p.x - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12,
+            "{}",
+            p.x
+        );
+        assert!(
+            (p.y - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12,
+            "{}",
+            p.y
+        );
+        // A target straight below the centre is at +90° (clockwise from "right").
+        let below = Point3::new(7.0, 0.0, 0.3);
+        assert!((p.angle_of(&below) - FRAC_PI_2).abs() < 1e-12);
+        for a in [-3.0, -1.0, 0.0, 0.5, 2.0, 3.1] {
+            let q = p.point_at(a, 0.7);
+            assert!((p.angle_of(&q) - a).abs() < 1e-12);
+            assert!(((q - p.center).norm() - 0.7).abs() < 1e-12);
+        }
+        assert!(RunePlane::new(Point3::origin(), Vector3::z()).is_none());
+    }
+
+    fn target(center_cam: [f32; 3], target_cam: [f32; 3]) -> RuneTarget {
+        RuneTarget {
+            valid: 1,
+            center_camera: center_cam,
+            target_camera: target_cam,
+            normal_camera: [0.0, 0.0, -1.0],
+            ..Default::default()
+        }
+    }
+
+    /// Camera frame (x right, y down, z forward) to base (x forward, y left, z up) with the
+    /// gimbal level and the camera at the base origin.
+    fn cam_to_base(p: &Point3<f64>) -> Point3<f64> {
+        Point3::new(p.z, -p.x, -p.y)
+    }
+
+    fn cam_rotation() -> UnitQuaternion<f64> {
+        UnitQuaternion::from_matrix(&nalgebra::Matrix3::new(
+            0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0,
+        ))
+    }
+
+    #[test]
+    fn a_small_rune_is_predicted_fired_at_once_and_held_until_the_cooldown() {
+        let mut aimer = RuneAimer::new(
+            RuneKind::Small,
+            RuneAimParams::default(),
+            RuneConfig::default(),
+        );
+        let w = std::f64::consts::FRAC_PI_3;
+        let rot = cam_rotation();
+        let mut fired = Vec::new();
+        for k in 0..300 {
+            let t = 100.0 + k as f64 * 0.01;
+            let a = w * t;
+            // Plane x right = camera +x, plane y down = camera +y; rune 7 m ahead.
+            let c = [0.0f32, -1.0, 7.0];
+            let tc = [
+                (0.7 * a.cos()) as f32,
+                (-1.0 + 0.7 * a.sin()) as f32,
+                7.0f32,
+            ];
+            assert!(aimer.observe(t, &target(c, tc), cam_to_base, &rot));
+            let aim = aimer.aim_at(t + 0.3).unwrap();
+            if aim.predicted {
+                let truth = w * (t + 0.3);
+                let err = (aim.angle - truth).sin().abs();
+                assert!(err < 0.02, "angle error {err} at {t}");
+                if aimer.fire(t, &aim, 7.0, 0.01, 0.28, 0.02) {
+                    fired.push(t);
+                }
+            }
+        }
+        assert!(!fired.is_empty(), "never fired");
+        for w in fired.windows(2) {
+            assert!(w[1] - w[0] >= 0.28 + 0.02 + 0.12 - 1e-9, "{fired:?}");
+        }
+        // A large predicted miss holds fire.
+        let aim = aimer.aim_at(103.3).unwrap();
+        assert!(!aimer.fire(1e6, &aim, 7.0, 0.2, 0.28, 0.02));
+    }
+
+    #[test]
+    fn invalid_or_non_finite_detections_change_nothing() {
+        let mut aimer = RuneAimer::new(
+            RuneKind::Big,
+            RuneAimParams::default(),
+            RuneConfig::default(),
+        );
+        let rot = cam_rotation();
+        let mut bad = target([0.0, 0.0, 7.0], [0.7, 0.0, 7.0]);
+        bad.valid = 0;
+        assert!(!aimer.observe(0.0, &bad, cam_to_base, &rot));
+        let nan = target([f32::NAN, 0.0, 7.0], [0.7, 0.0, 7.0]);
+        assert!(!aimer.observe(0.0, &nan, cam_to_base, &rot));
+        assert!(aimer.plane().is_none() && aimer.aim_at(1.0).is_none());
+    }
+}
