@@ -136,6 +136,9 @@ pub enum BenchCommand {
     /// ±60°, both colours, every label, exposure, blur, distractors) and on the real frames of
     /// ../shared/data/armor_real.
     Detect(BenchDetectArgs),
+    /// Power rune: detector angle noise on arena frames, the predictor's fit and prediction over
+    /// many synthetic trials with that noise, and closed-loop shooting at the arena's rune.
+    Rune(BenchRuneArgs),
 }
 
 /// `hawkeye bench detect`.
@@ -225,6 +228,46 @@ pub struct BenchAimArgs {
     pub shots: u64,
     /// Print JSON: {"scenario","shots","hits","hit_rate","baseline_hit_rate","mean_miss_m",
     /// "time_to_first_hit_s"}
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Which rune `bench rune` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RuneBenchMode {
+    /// Small rune (constant π/3 rad/s), scenario `small-rune`.
+    Small,
+    /// Big rune (a·sin(ωt + φ) + 2.090 − a), scenario `big-rune`.
+    Big,
+}
+
+/// `hawkeye bench rune`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchRuneArgs {
+    /// Small or big rune.
+    #[arg(long, value_enum)]
+    pub mode: RuneBenchMode,
+    /// Synthetic prediction trials (10 s each at 100 Hz, random a, ω, φ, direction).
+    #[arg(long, default_value_t = 200)]
+    pub trials: usize,
+    /// Closed-loop trials on the arena (each a new rune seed).
+    #[arg(long, default_value_t = 3)]
+    pub closed_loop_trials: usize,
+    /// Seconds of each closed-loop trial.
+    #[arg(long, default_value_t = 15.0)]
+    pub closed_loop_s: f64,
+    /// Arena frames rendered to measure the detector's angle noise.
+    #[arg(long, default_value_t = 300)]
+    pub noise_frames: usize,
+    /// Angle noise of the synthetic trials, degrees (default: the measured detector noise).
+    #[arg(long)]
+    pub noise_deg: Option<f64>,
+    /// Seed of the trials.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print JSON: {"mode","trials","fit_ms_p50","a_err_p95","w_err_p95","converge_s_p95",
+    /// "ahead_1s_err_deg_p95","hit_rate","noise_deg","detector":{...},"prediction":{...},
+    /// "closed_loop":{...}}
     #[arg(long)]
     pub json: bool,
 }

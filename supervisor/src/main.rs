@@ -36,6 +36,7 @@ fn main() -> ExitCode {
         Command::Bench(cli::BenchCommand::Detect(a)) => bench::detect::execute(a),
         Command::Dataset(cli::DatasetCommand::Patches(a)) => dataset::execute_patches(a),
         Command::Bench(cli::BenchCommand::Aim(a)) => bench::execute_aim(a),
+        Command::Bench(cli::BenchCommand::Rune(a)) => bench::rune::execute(a),
         Command::BenchPeer(a) => bench::transport::run_peer(&a).map(|_| ExitCode::SUCCESS),
     };
     match result {

@@ -841,4 +841,74 @@ mod tests {
         assert!(pr.tracks().is_empty());
         assert!(cmd.yaw.is_finite());
     }
+
+    #[test]
+    fn in_small_rune_mode_the_lit_target_is_led_and_fired_at_once_per_target() {
+        // A small rune 7 m ahead, 1 m up, facing the gun, turning clockwise (as seen from the
+        // gun) at π/3 rad/s; the MCU reports mode 2 and the gimbal follows each command.
+        let cfg = Config::default();
+        let mut pr = Predictor::new(&cfg);
+        let c2g = camera_to_gimbal(&cfg.extrinsics);
+        let centre = Point3::new(7.0, 0.0, 1.0);
+        // Plane x (right as the gun sees it) = base −y, plane y (down) = base −z.
+        let at = |a: f64| centre + Vector3::new(0.0, -a.cos(), -a.sin()) * 0.7;
+        let w = std::f64::consts::FRAC_PI_3;
+        let mut fires = 0;
+        let mut cmd = AimCommand::default();
+        for k in 0..400u64 {
+            let att = attitude_from_yaw_pitch(cmd.yaw as f64, cmd.pitch as f64);
+            let to_cam = |p: Point3<f64>| c2g.inverse() * (att.inverse() * p);
+            let normal_cam = c2g.rotation.inverse() * (att.inverse() * -Vector3::x());
+            let t_ns = 5_000_000_000 + k * 10_000_000;
+            let t = t_ns as f64 * 1e-9;
+            let (c, tg) = (to_cam(centre), to_cam(at(w * t)));
+            let list = ArmorList {
+                frame_seq: k,
+                stamps: StageStamps {
+                    captured_ns: t_ns,
+                    ..Default::default()
+                },
+                attitude: quat_to_wire(&att),
+                bullet_speed: 25.0,
+                frame_flags: frame_flags::ATTITUDE_VALID,
+                mode: AimMode::SmallRune as u8,
+                rune: hawkeye_shared::messages::RuneTarget {
+                    valid: 1,
+                    center_camera: [c.x as f32, c.y as f32, c.z as f32],
+                    target_camera: [tg.x as f32, tg.y as f32, tg.z as f32],
+                    normal_camera: [
+                        normal_cam.x as f32,
+                        normal_cam.y as f32,
+                        normal_cam.z as f32,
+                    ],
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            cmd = pr.update(&list, t_ns + 2_000_000).0;
+            assert_eq!(cmd.target, label::RUNE);
+            fires += cmd.fire as u32;
+        }
+        // The last command leads the target by latency + flight (~0.3 s at 7 m, 25 m/s).
+        let lead = cmd.flight_time as f64 + 0.002 + cfg.predictor.system_delay_ms * 1e-3;
+        let t_end = (5_000_000_000u64 + 399 * 10_000_000) as f64 * 1e-9;
+        let expect = at(w * (t_end + lead));
+        assert!(
+            (cmd.yaw as f64 - expect.y.atan2(expect.x)).abs() < 3e-3,
+            "yaw {} vs {}",
+            cmd.yaw,
+            expect.y.atan2(expect.x)
+        );
+        assert!(cmd.flight_time > 0.25 && cmd.flight_time < 0.4);
+        // Fired, but never twice within flight + settle (one shot per lit target).
+        let cooldown = cmd.flight_time as f64 + cfg.predictor.rune_fire_settle_ms * 1e-3;
+        assert!(
+            fires >= 2 && (fires as f64) <= 4.0 / cooldown + 1.0,
+            "{fires} shots in 4 s"
+        );
+        // Back in armor mode the rune state is dropped.
+        let l = list_with_plate(&cfg, Point3::new(3.0, 0.0, 0.0), 1000, 10_000_000_000);
+        assert_eq!(pr.update(&l, 10_000_000_000).0.target, 0);
+        assert!(pr.rune.is_none());
+    }
 }

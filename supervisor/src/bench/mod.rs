@@ -2,6 +2,7 @@
 
 pub mod detect;
 pub mod real;
+pub mod rune;
 pub mod scene;
 pub mod transport;
 

@@ -1,0 +1,228 @@
+//! `hawkeye bench rune`: the power-rune predictor measured three ways in one command.
+//!
+//! 1. Detector angle noise: arena frames of the rune through the detector library, the lit
+//!    target's angle in the rune plane against the ground truth (the noise the predictor really
+//!    gets, not a guess).
+//! 2. Prediction: many synthetic trials (random `a`, `ω`, `φ`, direction, target switches) at
+//!    100 Hz with that noise through [`hawkeye_predictor::rune::eval`]: fit time, parameter
+//!    errors, convergence time, 1 s-ahead angle error.
+//! 3. Closed loop: the real pipeline on the arena's rune (each trial a new seed: new `a`, `ω`,
+//!    `φ`, direction), projectiles fired by the simulated shooter: hit rate, activations.
+
+use crate::cli::{BenchRuneArgs, RuneBenchMode};
+use crate::run::{run_pipeline, RunOptions};
+use anyhow::{Context, Result};
+use hawkeye_detector::rune::RuneDetector;
+use hawkeye_predictor::rune::{eval, EvalConfig, RuneKind};
+use hawkeye_predictor::rune_aim::RunePlane;
+use hawkeye_shared::config::RuneMode;
+use hawkeye_shared::messages::ArmorColor;
+use hawkeye_shared::rng::SplitMix64;
+use hawkeye_shared::Config;
+use hawkeye_sim::Arena;
+use nalgebra::{Point3, Vector3};
+use std::f64::consts::TAU;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Detector angle noise measured on arena frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AngleNoise {
+    /// Frames with a lit target in view.
+    pub frames: usize,
+    /// Frames where the detector reported the rune.
+    pub detected: usize,
+    /// Standard deviation of the angle error, degrees.
+    pub std_deg: f64,
+    /// 95th percentile of the absolute angle error, degrees.
+    pub p95_deg: f64,
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI
+}
+
+/// Renders `frames` arena frames of the rune scenario `cfg` at random instants (seeded) and
+/// measures the angle error of the detected lit target in the rune plane.
+pub fn measure_angle_noise(cfg: &Config, frames: usize, seed: u64) -> Result<AngleNoise> {
+    let mut arena = Arena::new(cfg);
+    let mut det = RuneDetector::new(&cfg.camera).context("creating the rune detector")?;
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
+    let stride = w as usize * 3;
+    let mut buf = vec![0u8; stride * h as usize];
+    let mut rng = SplitMix64(seed);
+    let own = cfg.sim.enemy_color.other();
+    let mut errs = Vec::new();
+    let mut seen = 0;
+    let mut t = 0.0;
+    for _ in 0..frames {
+        t += 0.02 + 0.2 * rng.next_f64();
+        arena.render(t, &mut buf, stride);
+        let truth = arena.truth(t);
+        if truth.rune_active == 255 || truth.rune_active as usize >= 5 {
+            continue;
+        }
+        let px = truth.rune_targets_px[truth.rune_active as usize];
+        if !px.iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        seen += 1;
+        let mut out = Default::default();
+        det.detect(&buf, w, h, stride as u32, own, &mut out)
+            .context("rune detection on an arena frame")?;
+        if out.valid != 1 {
+            continue;
+        }
+        let cam_to_base = arena.camera_to_base_at(t);
+        let p = |v: [f32; 3]| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+        let c = cam_to_base * p(out.center_camera);
+        let tg = cam_to_base * p(out.target_camera);
+        let n = cam_to_base.rotation * Vector3::from(p(out.normal_camera).coords);
+        let Some(plane) = RunePlane::new(c, n) else {
+            continue;
+        };
+        let measured = plane.angle_of(&tg);
+        let truth_angle = truth.rune_angle_rad as f64 + truth.rune_active as f64 * TAU / 5.0;
+        errs.push(wrap(measured - truth_angle).to_degrees());
+    }
+    let n = errs.len().max(1) as f64;
+    let mean = errs.iter().sum::<f64>() / n;
+    let std = (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let mut abs: Vec<f64> = errs.iter().map(|e| e.abs()).collect();
+    abs.sort_by(f64::total_cmp);
+    let p95 = abs
+        .get(((abs.len() as f64 * 0.95) as usize).min(abs.len().saturating_sub(1)))
+        .copied()
+        .unwrap_or(f64::NAN);
+    Ok(AngleNoise {
+        frames: seen,
+        detected: errs.len(),
+        std_deg: std,
+        p95_deg: p95,
+    })
+}
+
+/// One closed-loop trial's outcome.
+struct Trial {
+    shots: u64,
+    hits: u64,
+    activations: u64,
+    resets: u64,
+    first_hit_s: Option<f64>,
+}
+
+fn closed_loop(cfg: &Config, seed: u64, secs: f64, k: usize) -> Result<Trial> {
+    let mut cfg = cfg.clone();
+    cfg.sim.seed = seed;
+    cfg.instance = format!("rune{}t{k}", std::process::id());
+    let (_, s) = run_pipeline(
+        cfg,
+        RunOptions {
+            duration: Some(Duration::from_secs_f64(secs)),
+            json: true,
+            max_shots: None,
+        },
+    )?;
+    Ok(Trial {
+        shots: s["shots"].as_u64().unwrap_or(0),
+        hits: s["hits"].as_u64().unwrap_or(0),
+        activations: s["rune_activations"].as_u64().unwrap_or(0),
+        resets: s["rune_resets"].as_u64().unwrap_or(0),
+        first_hit_s: s["time_to_first_hit_s"].as_f64(),
+    })
+}
+
+fn round(v: f64, digits: i32) -> f64 {
+    let f = 10f64.powi(digits);
+    (v * f).round() / f
+}
+
+/// `hawkeye bench rune`.
+pub fn execute(args: BenchRuneArgs) -> Result<ExitCode> {
+    let (name, kind) = match args.mode {
+        RuneBenchMode::Small => ("small-rune", RuneKind::Small),
+        RuneBenchMode::Big => ("big-rune", RuneKind::Big),
+    };
+    let path = super::scenario_path(name)?;
+    let cfg = Config::load(Some(&path))
+        .with_context(|| format!("loading scenario {}", path.display()))?;
+    anyhow::ensure!(
+        cfg.sim.rune != RuneMode::None,
+        "scenario {} has no rune (sim.rune = \"none\")",
+        path.display()
+    );
+    let noise = measure_angle_noise(&cfg, args.noise_frames, args.seed)?;
+    tracing::info!(
+        "detector angle noise: std {:.3}°, p95 {:.3}° ({} of {} frames detected)",
+        noise.std_deg,
+        noise.p95_deg,
+        noise.detected,
+        noise.frames
+    );
+    let noise_deg = args.noise_deg.unwrap_or(noise.std_deg);
+    let stats = eval(&EvalConfig {
+        kind,
+        trials: args.trials,
+        noise_deg,
+        switches: true,
+        seed: args.seed,
+        ..EvalConfig::default()
+    });
+    let mut trials = Vec::new();
+    for k in 0..args.closed_loop_trials {
+        trials.push(closed_loop(
+            &cfg,
+            args.seed.wrapping_mul(1000) + k as u64,
+            args.closed_loop_s,
+            k,
+        )?);
+    }
+    let shots: u64 = trials.iter().map(|t| t.shots).sum();
+    let hits: u64 = trials.iter().map(|t| t.hits).sum();
+    let mut first: Vec<f64> = trials.iter().filter_map(|t| t.first_hit_s).collect();
+    first.sort_by(f64::total_cmp);
+    let detection_rate = noise.detected as f64 / noise.frames.max(1) as f64;
+    let v = serde_json::json!({
+        "mode": match kind { RuneKind::Small => "small", RuneKind::Big => "big" },
+        "trials": stats.trials,
+        "fit_ms_p50": round(stats.fit_ms_p50, 4),
+        "a_err_p95": round(stats.a_err_p95, 5),
+        "w_err_p95": round(stats.w_err_p95, 5),
+        "converge_s_p95": round(stats.converge_s_p95, 3),
+        "ahead_1s_err_deg_p95": round(stats.ahead_1s_err_deg_p95, 3),
+        "hit_rate": if shots > 0 { round(hits as f64 / shots as f64, 4) } else { 0.0 },
+        "noise_deg": round(noise_deg, 4),
+        "detector": {
+            "frames": noise.frames,
+            "detection_rate": round(detection_rate, 4),
+            "angle_err_std_deg": round(noise.std_deg, 4),
+            "angle_err_p95_deg": round(noise.p95_deg, 4),
+        },
+        "prediction": {
+            "fit_ms_p95": round(stats.fit_ms_p95, 4),
+            "a_err_first_fit_p95": round(stats.a_err_first_p95, 5),
+            "w_err_first_fit_p95": round(stats.w_err_first_p95, 5),
+            "ready_s_p50": round(stats.ready_s_p50, 3),
+            "converge_s_p50": round(stats.converge_s_p50, 3),
+            "not_converged": stats.not_converged,
+            "wrong_direction": stats.wrong_direction,
+            "ahead_1s_err_deg_p50": round(stats.ahead_1s_err_deg_p50, 3),
+            "ahead_1s_err_deg_p99": round(stats.ahead_1s_err_deg_p99, 3),
+        },
+        "closed_loop": {
+            "trials": trials.len(),
+            "seconds_each": args.closed_loop_s,
+            "shots": shots,
+            "hits": hits,
+            "activations": trials.iter().map(|t| t.activations).sum::<u64>(),
+            "resets_by_wrong_hit": trials.iter().map(|t| t.resets).sum::<u64>(),
+            "time_to_first_hit_s_p50": first.get(first.len() / 2).map(|v| round(*v, 3)),
+        },
+    });
+    if args.json {
+        println!("{v}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
