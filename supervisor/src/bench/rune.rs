@@ -46,7 +46,8 @@ fn wrap(a: f64) -> f64 {
 /// measures the angle error of the detected lit target in the rune plane.
 pub fn measure_angle_noise(cfg: &Config, frames: usize, seed: u64) -> Result<AngleNoise> {
     let mut arena = Arena::new(cfg);
-    let mut det = RuneDetector::new(&cfg.camera).context("creating the rune detector")?;
+    let mut det =
+        RuneDetector::new(&cfg.detector, &cfg.camera).context("creating the rune detector")?;
     let (w, h) = (cfg.camera.width, cfg.camera.height);
     let stride = w as usize * 3;
     let mut buf = vec![0u8; stride * h as usize];
@@ -67,13 +68,16 @@ pub fn measure_angle_noise(cfg: &Config, frames: usize, seed: u64) -> Result<Ang
             continue;
         }
         seen += 1;
+        let cam_to_base = arena.camera_to_base_at(t);
+        // The stage gives the detector gravity from the frame's IMU attitude; so does this.
+        let down = cam_to_base.rotation.inverse() * -Vector3::z();
+        det.set_gravity(Some([down.x, down.y, down.z]));
         let mut out = Default::default();
         det.detect(&buf, w, h, stride as u32, own, &mut out)
             .context("rune detection on an arena frame")?;
         if out.valid != 1 {
             continue;
         }
-        let cam_to_base = arena.camera_to_base_at(t);
         let p = |v: [f32; 3]| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64);
         let c = cam_to_base * p(out.center_camera);
         let tg = cam_to_base * p(out.target_camera);
