@@ -358,6 +358,14 @@ impl Monitor {
                     continue;
                 }
                 self.shots += 1;
+                tracing::debug!(
+                    "shot {} at {:.3} s: miss {:.3} m, on plate {}, rune event {}",
+                    self.shots,
+                    self.started.elapsed().as_secs_f64(),
+                    sc.miss_m,
+                    sc.on_plate,
+                    sc.rune_event
+                );
                 self.hits += sc.on_plate as u64;
                 self.rune_activations += (sc.rune_event & rune_event::ACTIVATED != 0) as u64;
                 self.rune_resets += (sc.rune_event & rune_event::RESET != 0) as u64;

@@ -542,7 +542,10 @@ impl Predictor {
         let jump = self.jump_to(now, yaw, pitch);
         let miss = ((err.0.abs() + jump.0.abs()) * distance)
             .hypot((err.1.abs() + jump.1.abs()) * distance);
-        let fire = aimer.fire(now, &a, distance, miss, flight, latency);
+        // Fire only on a target seen in this very frame: a lit target that just vanished (the
+        // rune activated, all arms lit for its hold) must not be shot at from the prediction.
+        let fresh = aimer.last_seen() == Some(t);
+        let fire = fresh && aimer.fire(now, &a, distance, miss, flight, latency);
         Some(Aim {
             yaw,
             pitch,

@@ -20,8 +20,12 @@ pub const TARGET_OUTER_M: f64 = 0.15;
 /// Settings of the rune aim.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RuneAimParams {
-    /// Weight of a new frame in the plane's running estimate (centre, normal), 0..1.
+    /// Weight of a new frame in the plane's running estimate (centre, normal), 0..1; the
+    /// first frames are averaged evenly (weight 1/k for the k-th) until 1/k falls below it.
     pub plane_smoothing: f64,
+    /// Valid detections fused before the first shot (the plane average and the angle filter
+    /// settle first).
+    pub min_observations: u32,
     /// After a shot, hold fire for its flight time plus the latency plus this, seconds: the
     /// next target lights when the shot lands and must be seen before the next shot, or the
     /// shot would hit the target just lit for good (which resets the rune).
@@ -31,15 +35,27 @@ pub struct RuneAimParams {
     pub fire_tolerance: f64,
     /// Angular dispersion of the shooter (standard deviation), rad.
     pub dispersion_rad: f64,
+    /// Self-check horizon, s: every frame the predictor's angle this far ahead is stored and,
+    /// when that time comes, compared with the angle then observed.
+    pub check_horizon_s: f64,
+    /// Fire only when the last [`RuneAimParams::checks`] self-checks all erred by less than
+    /// this, rad (modulo 72°, so a target switch in between does not count).
+    pub check_tolerance_rad: f64,
+    /// Self-checks that must pass in a row.
+    pub checks: usize,
 }
 
 impl Default for RuneAimParams {
     fn default() -> Self {
         Self {
-            plane_smoothing: 0.1,
+            plane_smoothing: 0.05,
+            min_observations: 40,
             fire_settle_s: 0.12,
             fire_tolerance: 0.6,
             dispersion_rad: 1.5e-3,
+            check_horizon_s: 0.3,
+            check_tolerance_rad: 1.5f64.to_radians(),
+            checks: 10,
         }
     }
 }
@@ -107,6 +123,11 @@ pub struct RuneAimer {
     last: Option<(f64, f64)>,
     hold_fire_until: f64,
     shots: u32,
+    observations: u32,
+    /// Stored predictions: (time s, predicted angle rad).
+    pending_checks: std::collections::VecDeque<(f64, f64)>,
+    /// Errors of the latest self-checks, rad.
+    check_errors: std::collections::VecDeque<f64>,
 }
 
 impl RuneAimer {
@@ -119,6 +140,9 @@ impl RuneAimer {
             last: None,
             hold_fire_until: f64::NEG_INFINITY,
             shots: 0,
+            observations: 0,
+            pending_checks: std::collections::VecDeque::new(),
+            check_errors: std::collections::VecDeque::new(),
         }
     }
 
@@ -172,7 +196,8 @@ impl RuneAimer {
         let plane = match self.plane {
             None => RunePlane::new(center, normal),
             Some(old) => {
-                let a = self.params.plane_smoothing.clamp(0.0, 1.0);
+                let k = f64::from(self.observations + 1);
+                let a = self.params.plane_smoothing.clamp(0.0, 1.0).max(1.0 / k);
                 let c = old.center + (center - old.center) * a;
                 let n = old.normal * (1.0 - a) + normal * a;
                 RunePlane::new(c, n)
@@ -182,10 +207,51 @@ impl RuneAimer {
             return false;
         };
         self.plane = Some(plane);
+        self.observations += 1;
         let angle = plane.angle_of(&target);
         self.predictor.observe(t, angle);
         self.last = Some((t, angle));
+        self.self_check(t, angle);
         true
+    }
+
+    /// Compares the predictions stored for about `t` with the angle observed at `t`, then
+    /// stores the prediction for `t` + horizon.
+    fn self_check(&mut self, t: f64, angle: f64) {
+        const SLACK_S: f64 = 0.006;
+        let step = std::f64::consts::TAU / 5.0;
+        while let Some(&(tc, pred)) = self.pending_checks.front() {
+            if tc > t + SLACK_S {
+                break;
+            }
+            self.pending_checks.pop_front();
+            if (tc - t).abs() <= SLACK_S {
+                let err = (pred - angle + step / 2.0).rem_euclid(step) - step / 2.0;
+                self.check_errors.push_back(err);
+                while self.check_errors.len() > self.params.checks.max(1) {
+                    self.check_errors.pop_front();
+                }
+            }
+        }
+        if !self.predictor.ready() {
+            self.check_errors.clear();
+            self.pending_checks.clear();
+            return;
+        }
+        let th = t + self.params.check_horizon_s;
+        if let Some(pred) = self.predictor.predict_angle(th) {
+            self.pending_checks.push_back((th, pred));
+        }
+    }
+
+    /// The last [`RuneAimParams::checks`] self-checks passed: the prediction made one horizon
+    /// ago matched what was then observed.
+    pub fn validated(&self) -> bool {
+        self.check_errors.len() >= self.params.checks.max(1)
+            && self
+                .check_errors
+                .iter()
+                .all(|e| e.abs() < self.params.check_tolerance_rad)
     }
 
     /// Where to aim for a projectile that meets the target at time `t_hit` (s).
@@ -214,7 +280,9 @@ impl RuneAimer {
 
     /// The fire rule at time `now` (s) for an aim `aim` at `distance` metres whose predicted
     /// miss (gimbal tracking error plus the jump to this aim) is `miss_m` metres: the prediction
-    /// is ready, the cooldown of the last shot is over and the miss plus twice the dispersion
+    /// is ready and its own recent predictions came true ([`RuneAimer::validated`]), enough
+    /// detections were fused, the cooldown of the last shot is over and the
+    /// miss plus twice the dispersion
     /// fits the target. Records the shot (and its cooldown of `flight` + `latency` +
     /// settle seconds) when it fires.
     pub fn fire(
@@ -228,6 +296,8 @@ impl RuneAimer {
     ) -> bool {
         let margin = 2.0 * self.params.dispersion_rad * distance;
         let ok = aim.predicted
+            && self.observations >= self.params.min_observations
+            && self.validated()
             && now >= self.hold_fire_until
             && miss_m + margin < self.params.fire_tolerance * TARGET_OUTER_M;
         if ok {

@@ -16,7 +16,6 @@ use hawkeye_detector::rune::RuneDetector;
 use hawkeye_predictor::rune::{eval, EvalConfig, RuneKind};
 use hawkeye_predictor::rune_aim::RunePlane;
 use hawkeye_shared::config::RuneMode;
-use hawkeye_shared::messages::ArmorColor;
 use hawkeye_shared::rng::SplitMix64;
 use hawkeye_shared::Config;
 use hawkeye_sim::Arena;
