@@ -1,7 +1,8 @@
 //! Detector cost per 1440×1080 arena frame on one OpenCV thread (the production setting).
 use criterion::{criterion_group, criterion_main, Criterion};
 use hawkeye_detector::detector::Detector;
-use hawkeye_shared::messages::{ArmorColor, ArmorList, PixelFormat};
+use hawkeye_detector::RuneDetector;
+use hawkeye_shared::messages::{ArmorColor, ArmorList, PixelFormat, RuneTarget};
 use hawkeye_shared::Config;
 use hawkeye_sim::Arena;
 
@@ -62,5 +63,41 @@ fn detect(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, detect);
+/// The rune detector on a big rune 7 m ahead (two arms hit), looking up at its centre.
+fn detect_rune(c: &mut Criterion) {
+    opencv::core::set_num_threads(1).expect("opencv threads");
+    let mut cfg = Config::default();
+    cfg.sim.rune = hawkeye_shared::config::RuneMode::Big;
+    cfg.sim.initial_yaw_deg = 0.0;
+    cfg.sim.initial_pitch_deg = (1.0f64 / 7.0).atan().to_degrees();
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
+    let stride = w as usize * 3;
+    let mut frame = vec![0u8; stride * h as usize];
+    let mut arena = Arena::new(&cfg);
+    for t in [0.2, 0.4] {
+        let mut r = arena.world.rune().expect("rune");
+        r.update(t);
+        let k = r.active().expect("an active arm");
+        let p = r.targets(t)[k];
+        let n = r.plane().1 * nalgebra::Vector3::z();
+        r.score_segment(p - n * 0.3, t, p + n * 0.3, t);
+    }
+    arena.render(0.5, &mut frame, stride);
+    let own = cfg.sim.enemy_color.other();
+    let mut det = RuneDetector::new(&cfg.detector, &cfg.camera).expect("rune detector");
+    let down = arena.camera_to_base().inverse().rotation * nalgebra::Vector3::new(0.0, 0.0, -1.0);
+    det.set_gravity(Some([down.x, down.y, down.z]));
+    let mut out = RuneTarget::default();
+    det.detect(&frame, w, h, stride as u32, own, &mut out)
+        .unwrap();
+    assert_eq!((out.valid, out.hit_arms), (1, 2), "the rune is detected");
+    c.bench_function("detect_rune_big_7m", |b| {
+        b.iter(|| {
+            det.detect(&frame, w, h, stride as u32, own, &mut out)
+                .unwrap()
+        })
+    });
+}
+
+criterion_group!(benches, detect, detect_rune);
 criterion_main!(benches);

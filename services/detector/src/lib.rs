@@ -7,7 +7,8 @@
 //! classification: the ONNX model of [`onnx`] by default) → [`pnp`] (pose in the camera frame). The frame is read in place from the
 //! caller's bytes (e.g. iceoryx2 shared memory); scratch images are kept between frames.
 //! [`stage`] is the process around it: frames in on `camera/frame`, lists out on
-//! `detector/armors`.
+//! `detector/armors`; in the rune modes it runs [`rune::RuneDetector`] instead (the power rune
+//! lit in our own colour, into `ArmorList::rune`).
 //!
 //! ```
 //! use hawkeye_detector::Detector;
@@ -34,6 +35,7 @@ pub mod light_bar;
 pub mod number;
 pub mod onnx;
 pub mod pnp;
+pub mod rune;
 pub mod stage;
 
 #[cfg(test)]
@@ -46,3 +48,4 @@ pub use light_bar::LightBar;
 pub use number::{Classification, NumberClassifier, TemplateClassifier};
 pub use onnx::{OnnxClassifier, OnnxLoadError};
 pub use pnp::{PlatePose, PnpSolver};
+pub use rune::{RuneDetector, RunePnpMethod};

@@ -173,7 +173,7 @@ fn choose(a: PlatePose, b: PlatePose) -> PlatePose {
 }
 
 /// Reads a 3×1 (or 1×3) f64 Mat.
-fn vec3(m: &Mat) -> opencv::Result<Vector3<f64>> {
+pub(crate) fn vec3(m: &Mat) -> opencv::Result<Vector3<f64>> {
     let d = m.data_typed::<f64>()?;
     if d.len() < 3 {
         return Err(opencv::Error::new(
