@@ -1,14 +1,22 @@
 //! The detector stage: takes the newest frame from `camera/frame`, detects, publishes one
 //! [`ArmorList`] per processed frame on `detector/armors` and notifies its wake-up event.
 //!
+//! What it detects follows the frame's aim mode ([`detect_into`]): armor plates of the enemy
+//! colour, or in the rune modes (small / big rune) the power rune lit in our own colour, into
+//! `ArmorList::rune` (no plates then).
+//!
 //! Frames are BGR8 or Bayer RG8 (debayered by the detector). Counters: [`counter::INPUTS`] every frame sample taken, [`counter::OUTPUTS`] every list sent,
 //! [`counter::REJECTED`] frames with an unusable header, [`counter::ERRORS`] failed receives,
 //! loans, sends, notifications and detections.
 
-use crate::detector::Detector;
+use crate::detector::{DetectError, Detector};
+use crate::rune::RuneDetector;
 use anyhow::{anyhow, Context};
 use hawkeye_shared::clock::monotonic_ns;
-use hawkeye_shared::messages::{counter, ArmorColor, ArmorList, FrameHeader, PixelFormat};
+use hawkeye_shared::frames::{camera_to_gimbal, quat_from_wire};
+use hawkeye_shared::messages::{
+    counter, AimMode, ArmorColor, ArmorList, FrameHeader, PixelFormat, RuneTarget,
+};
 use hawkeye_shared::services::{self, names, Ipc};
 use hawkeye_shared::stage::StageRuntime;
 use iceoryx2::port::listener::Listener;
@@ -16,6 +24,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::sample::Sample;
+use nalgebra::{Isometry3, Vector3};
 use tracing::{info, warn};
 
 /// Frames processed in one wake-up at most, so heartbeats and termination requests are served
@@ -108,6 +117,50 @@ pub fn list_for_frame(header: &FrameHeader, detector_start_ns: u64) -> ArmorList
     }
 }
 
+/// Whether an aim mode (wire value) is one of the power-rune modes.
+pub fn is_rune_mode(mode: u8) -> bool {
+    mode == AimMode::SmallRune as u8 || mode == AimMode::BigRune as u8
+}
+
+/// Gravity ("down") in the camera frame from a frame's attitude (`[w, x, y, z]`, gimbal to
+/// base) and the camera's mounting; `None` when the attitude is not a unit quaternion.
+pub fn down_in_camera(attitude: [f32; 4], camera_to_gimbal: &Isometry3<f64>) -> Option<[f64; 3]> {
+    let gimbal_to_base = quat_from_wire(attitude)?;
+    let camera_to_base = gimbal_to_base * camera_to_gimbal.rotation;
+    let down = camera_to_base.inverse() * Vector3::new(0.0, 0.0, -1.0);
+    Some([down.x, down.y, down.z])
+}
+
+/// Detects what the frame's mode asks for into `list` (made by [`list_for_frame`]): in the rune
+/// modes (2, 3) the rune lit in our own colour (the enemy colour's other) into `list.rune`,
+/// with gravity from the frame's attitude, and no plates; otherwise the plates of the enemy
+/// colour, `list.rune` left invalid. On an error `list` holds no plates and no rune.
+pub fn detect_into(
+    detector: &mut Detector,
+    rune: &mut RuneDetector,
+    camera_to_gimbal: &Isometry3<f64>,
+    header: &FrameHeader,
+    format: PixelFormat,
+    payload: &[u8],
+    list: &mut ArmorList,
+) -> Result<(), DetectError> {
+    let enemy = ArmorColor::from_u8(header.enemy_color);
+    list.count = 0;
+    list.rune = RuneTarget::default();
+    let (w, h, stride) = (header.width, header.height, header.stride);
+    let result = if is_rune_mode(header.mode) {
+        rune.set_gravity(down_in_camera(header.attitude, camera_to_gimbal));
+        rune.detect_frame(payload, w, h, stride, format, enemy.other(), &mut list.rune)
+    } else {
+        detector.detect_frame(payload, w, h, stride, format, enemy, list)
+    };
+    if result.is_err() {
+        list.count = 0;
+        list.rune = RuneTarget::default();
+    }
+    result
+}
+
 // Warned-once bits of failures other than frame rejections.
 const WARN_RECEIVE: u32 = 1 << 8;
 const WARN_LOAN: u32 = 1 << 9;
@@ -120,6 +173,8 @@ struct DetectorStage {
     publisher: Publisher<Ipc, ArmorList, ()>,
     notifier: Notifier<Ipc>,
     detector: Detector,
+    rune: RuneDetector,
+    camera_to_gimbal: Isometry3<f64>,
     warned: u32,
 }
 
@@ -168,11 +223,16 @@ impl DetectorStage {
         let detector = Detector::new(&rt.config.detector, &rt.config.camera)
             .map_err(hawkeye_shared::stage::ConfigFault::new)
             .context("cannot set up the detector")?;
+        let rune = RuneDetector::new(&rt.config.detector, &rt.config.camera)
+            .map_err(hawkeye_shared::stage::ConfigFault::new)
+            .context("cannot set up the rune detector")?;
         let stage = DetectorStage {
             subscriber,
             publisher,
             notifier,
             detector,
+            rune,
+            camera_to_gimbal: camera_to_gimbal(&rt.config.extrinsics),
             warned: 0,
         };
         Ok((stage, listener))
@@ -243,19 +303,17 @@ impl DetectorStage {
         };
         let mut sample = sample.write_payload(list_for_frame(&header, start));
         let list = sample.payload_mut();
-        let enemy = ArmorColor::from_u8(header.enemy_color);
-        let result = self.detector.detect_frame(
-            frame.payload(),
-            header.width,
-            header.height,
-            header.stride,
+        let result = detect_into(
+            &mut self.detector,
+            &mut self.rune,
+            &self.camera_to_gimbal,
+            &header,
             format,
-            enemy,
+            frame.payload(),
             list,
         );
         drop(frame);
         if let Err(e) = result {
-            list.count = 0;
             rt.count(counter::ERRORS, 1);
             self.warn_once(WARN_DETECT, || {
                 format!("detection failed on frame {}: {e}", header.seq)
@@ -456,6 +514,106 @@ mod tests {
         assert!(lists.receive().unwrap().is_none());
         assert_eq!(rt.counters[counter::OUTPUTS], 3);
         assert_eq!(rt.counters[counter::ERRORS], 0);
+    }
+
+    #[test]
+    fn the_frame_mode_picks_armor_or_rune_detection() {
+        use crate::test_scene::{render, Plate};
+        use hawkeye_shared::config::{Config, RuneMode};
+        use hawkeye_shared::frames::quat_to_wire;
+        use hawkeye_shared::messages::plate_size;
+        use hawkeye_sim::Arena;
+        use opencv::prelude::*;
+
+        let mut cfg = Config::default();
+        cfg.detector.classifier = "template".into(); // no ONNX Runtime needed
+        let mut det = Detector::new(&cfg.detector, &cfg.camera).unwrap();
+        let mut rune = RuneDetector::new(&cfg.detector, &cfg.camera).unwrap();
+        let c2g = camera_to_gimbal(&cfg.extrinsics);
+        let bgr = PixelFormat::Bgr8;
+        // A blue plate (the enemy in `header()`), armor mode: exactly the armor detector's list.
+        let plate = Plate::new(plate_size::SMALL, 3, ArmorColor::Blue, [0.1, 0.1, 3.0], 0.0);
+        let img = render(&cfg.camera, &[plate]);
+        let plate_frame = img.data_bytes().unwrap();
+        let h = header();
+        let mut want = list_for_frame(&h, 0);
+        det.detect(plate_frame, 1440, 1080, 4320, ArmorColor::Blue, &mut want)
+            .unwrap();
+        let mut got = list_for_frame(&h, 0);
+        detect_into(&mut det, &mut rune, &c2g, &h, bgr, plate_frame, &mut got).unwrap();
+        assert_eq!(got.count, 1);
+        assert_eq!(got, want);
+        assert_eq!(got.rune, RuneTarget::default());
+        // The rune modes look for the rune only: no plates, and no rune in this frame.
+        for mode in [AimMode::SmallRune as u8, AimMode::BigRune as u8] {
+            let h = FrameHeader { mode, ..header() };
+            let mut got = list_for_frame(&h, 0);
+            detect_into(&mut det, &mut rune, &c2g, &h, bgr, plate_frame, &mut got).unwrap();
+            assert_eq!(
+                (got.count, got.rune),
+                (0, RuneTarget::default()),
+                "mode {mode}"
+            );
+        }
+        // A big rune lit red (ours, the enemy being blue), seen from the arena's gimbal.
+        let mut rc = Config::default();
+        rc.sim.rune = RuneMode::Big;
+        rc.sim.enemy_color = ArmorColor::Blue;
+        rc.sim.initial_yaw_deg = 0.0;
+        rc.sim.initial_pitch_deg = (1.0f64 / 7.0).atan().to_degrees();
+        let mut arena = Arena::new(&rc);
+        let mut frame = vec![0u8; 4320 * 1080];
+        arena.render(0.3, &mut frame, 4320);
+        let truth = arena.truth(0.3);
+        let attitude = quat_to_wire(&arena.gimbal().attitude());
+        let h = FrameHeader {
+            mode: AimMode::BigRune as u8,
+            attitude,
+            ..header()
+        };
+        let mut got = list_for_frame(&h, 0);
+        detect_into(&mut det, &mut rune, &c2g, &h, bgr, &frame, &mut got).unwrap();
+        assert_eq!((got.count, got.rune.valid), (0, 1), "{:?}", got.rune);
+        let [u, v] = truth.rune_targets_px[truth.rune_active as usize];
+        let [x, y] = got.rune.target_px;
+        assert!((x - u).hypot(y - v) < 0.5, "{:?} vs {u}, {v}", got.rune);
+        // Its face is vertical: the normal is level in the base frame.
+        let cam_to_base = quat_from_wire(attitude).unwrap() * c2g.rotation;
+        let n = cam_to_base * Vector3::from(got.rune.normal_camera.map(f64::from));
+        assert!(n.z.abs() < 0.01, "{n}");
+        // Armor mode on the rune frame: no rune, and its lights are not the enemy's plates.
+        let h = FrameHeader {
+            attitude,
+            ..header()
+        };
+        let mut got = list_for_frame(&h, 0);
+        detect_into(&mut det, &mut rune, &c2g, &h, bgr, &frame, &mut got).unwrap();
+        assert_eq!(got.rune, RuneTarget::default());
+        // A bad payload is an error with an empty list.
+        let h = FrameHeader {
+            mode: AimMode::BigRune as u8,
+            ..header()
+        };
+        let mut got = list_for_frame(&h, 0);
+        got.rune.valid = 1;
+        assert!(detect_into(&mut det, &mut rune, &c2g, &h, bgr, &frame[1..], &mut got).is_err());
+        assert_eq!((got.count, got.rune), (0, RuneTarget::default()));
+    }
+
+    #[test]
+    fn gravity_in_the_camera_frame_follows_the_attitude() {
+        let c2g = camera_to_gimbal(&hawkeye_shared::config::ExtrinsicsConfig::default());
+        // Level gimbal: down is the camera's +y.
+        let d = down_in_camera([1.0, 0.0, 0.0, 0.0], &c2g).unwrap();
+        assert!((Vector3::from(d) - Vector3::y()).norm() < 1e-9, "{d:?}");
+        // Pitched up 30°: down tilts towards the camera's −z (behind the view).
+        let q = hawkeye_shared::frames::attitude_from_yaw_pitch(0.3, 30f64.to_radians());
+        let d = down_in_camera(hawkeye_shared::frames::quat_to_wire(&q), &c2g).unwrap();
+        assert!(
+            (d[1] - 30f64.to_radians().cos()).abs() < 1e-6 && d[2] < -0.49,
+            "{d:?}"
+        );
+        assert_eq!(down_in_camera([0.0; 4], &c2g), None);
     }
 
     struct ShmCleanup(String);
