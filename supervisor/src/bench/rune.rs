@@ -193,7 +193,8 @@ pub fn execute(args: BenchRuneArgs) -> Result<ExitCode> {
         "w_err_p95": round(stats.w_err_p95, 5),
         "converge_s_p95": round(stats.converge_s_p95, 3),
         "ahead_1s_err_deg_p95": round(stats.ahead_1s_err_deg_p95, 3),
-        "hit_rate": if shots > 0 { round(hits as f64 / shots as f64, 4) } else { 0.0 },
+        // null when nothing was fired (e.g. `--closed-loop-trials 0`), not a 0 % that never was.
+        "hit_rate": (shots > 0).then(|| round(hits as f64 / shots as f64, 4)),
         "noise_deg": round(noise_deg, 4),
         "detector": {
             "frames": noise.frames,
