@@ -543,7 +543,8 @@ impl Default for SimConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DetectorConfig {
-    /// Threshold on the enemy-colour channel for light-bar pixels, 0–255. Default: 150.
+    /// Threshold on the enemy-colour channel that seeds light-bar blobs, 0–255 (each bar's
+    /// shape is then measured on its own core, relative to its peak). Default: 100.
     pub binary_threshold: u8,
     /// Minimum mean (enemy − other) colour difference over a bar, 0–255. Default: 40.
     pub color_margin: f64,
@@ -584,7 +585,7 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         DetectorConfig {
-            binary_threshold: 150,
+            binary_threshold: 100,
             color_margin: 40.0,
             min_light_area_px: 12.0,
             light_ratio: [1.5, 20.0],

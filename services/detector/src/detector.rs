@@ -240,6 +240,19 @@ impl Detector {
         })
     }
 
+    /// Sets the direction of gravity in the camera frame (x right, y down, z forward, any
+    /// length) for the following frames, or `None` (the default) for unconstrained IPPE poses.
+    /// With gravity, each plate's pose is the upright plate (pitched back by
+    /// `PLATE_PITCH_RAD`, no roll) whose yaw best reprojects its corners, which resolves the
+    /// planar pose ambiguity; see [`PnpSolver::set_gravity`] and [`PnpSolver::solve`].
+    ///
+    /// Call it per frame before [`Detector::detect`] with the gimbal attitude at the frame's
+    /// exposure: `R_camera_from_world * [0, 0, -1]` for a z-up world (`[0, 1, 0]` for a level
+    /// camera).
+    pub fn set_gravity(&mut self, gravity_camera: Option<[f64; 3]>) {
+        self.pnp.set_gravity(gravity_camera);
+    }
+
     /// The light bars of the enemy colour found in the last frame.
     pub fn light_bars(&self) -> &[LightBar] {
         &self.bars
@@ -623,6 +636,27 @@ mod tests {
         let out = detect_in(&[p], Red);
         assert_eq!(out.count, 1, "{:?}", out.armors());
         check(&out.armors()[0], &p, 1.0);
+    }
+
+    #[test]
+    fn with_gravity_poses_are_upright_plates_with_their_yaw() {
+        let cam = CameraConfig::default();
+        let mut det = Detector::new(&DetectorConfig::default(), &cam).unwrap();
+        det.set_gravity(Some([0.0, 1.0, 0.0]));
+        for yaw in [-50.0, -15.0, 0.0, 30.0] {
+            let p = Plate::new(SMALL, 3, Red, [0.2, 0.1, 4.0], yaw);
+            let img = render(&cam, &[p]);
+            let mut out = ArmorList::default();
+            det.detect(img.data_bytes().unwrap(), 1440, 1080, 4320, Red, &mut out)
+                .unwrap();
+            assert_eq!(out.count, 1, "yaw {yaw}: {:?}", out.armors());
+            let a = &out.armors()[0];
+            check(a, &p, 1.0);
+            let q = hawkeye_shared::frames::quat_from_wire(a.orientation).unwrap();
+            let want = nalgebra::UnitQuaternion::from_rotation_matrix(&p.rotation());
+            assert!(q.angle_to(&want).to_degrees() < 5.0, "yaw {yaw}: {q:?}");
+            assert!(a.reprojection_error_px < 1.0, "{a:?}");
+        }
     }
 
     #[test]

@@ -24,8 +24,8 @@ pub struct LightBar {
     pub bottom: [f32; 2],
     /// Centre of the bar, pixels.
     pub center: [f32; 2],
-    /// Distance from `top` to `bottom`, pixels (the blob's extent along its axis, whole
-    /// pixels included).
+    /// Distance from `top` to `bottom`, pixels (the core's extent along its axis, to a
+    /// fraction of a pixel).
     pub length: f32,
     /// Extent across the bar, pixels.
     pub width: f32,
@@ -105,6 +105,12 @@ impl LightBarFinder {
     /// axis, and length and width are `sqrt(12 λ + 1)` of the two eigenvalues λ (the extent
     /// of a uniform strip of whole pixels with that variance). Unlike a bounding rectangle,
     /// this is not lengthened by the slanted ends of a bar seen at an angle.
+    ///
+    /// Exposure: `cfg.binary_threshold` only seeds the blobs (and their colour test). The
+    /// shape is measured on the blob's core, its pixels of at least [`CORE_FRACTION`] of the
+    /// bar's own peak, so that the halo a bright bar has at high exposure neither lengthens
+    /// nor widens it; then each end is placed to a fraction of a pixel where the brightness
+    /// profile along the axis crosses [`END_FRACTION`] of the peak.
     pub fn find(
         &mut self,
         frame: &impl core::ToInputArray,
@@ -131,6 +137,7 @@ impl LightBarFinder {
             Point::new(0, 0),
         )?;
         let binary = self.binary.data_bytes()?;
+        let channel = self.channel.data_bytes()?;
         let cols = self.binary.cols() as usize;
         for contour in self.contours.iter() {
             // A contour of fewer points cannot enclose min_light_area_px of a plausible bar.
@@ -141,7 +148,8 @@ impl LightBarFinder {
                 continue;
             }
             row_spans(&contour, &mut self.spans);
-            let Some(stats) = BlobStats::measure(bytes, stride, binary, cols, &self.spans) else {
+            let Some(stats) = BlobStats::measure(bytes, stride, binary, 1, cols, &self.spans)
+            else {
                 continue;
             };
             let color = if stats.color_difference >= cfg.color_margin {
@@ -154,7 +162,17 @@ impl LightBarFinder {
             if color != enemy {
                 continue;
             }
-            if let Some(bar) = stats.bar(color, cfg) {
+            // Shape from the bar's core (pixels near its own peak), not from the halo the
+            // seed threshold also took in; colour from the whole blob (a saturated core is
+            // nearly white, its halo is not).
+            let core = CoreLevels::measure(channel, cols, &self.spans, cfg.binary_threshold);
+            let shape = core
+                .and_then(|c| BlobStats::measure(bytes, stride, channel, c.core, cols, &self.spans))
+                .unwrap_or(stats);
+            if let Some(mut bar) = shape.bar(color, cfg) {
+                if let Some(c) = core {
+                    refine_ends(&mut bar, channel, cols, c.end);
+                }
                 out.push(bar);
             }
         }
@@ -186,6 +204,162 @@ fn row_spans(contour: &Vector<Point>, spans: &mut Vec<(i32, i32)>) {
     }
 }
 
+/// A bar's core takes the pixels of at least this fraction of its peak brightness (but never
+/// fewer than the seed threshold takes). The halo of a bright bar, which passes the fixed seed
+/// threshold at high exposure, stays below it (the simulated halo is at most 0.7 of the core).
+pub const CORE_FRACTION: f32 = 0.8;
+
+/// Where along its axis a bar ends: the profile crosses this fraction of the bar's peak.
+pub const END_FRACTION: f32 = 0.75;
+
+/// Brightness levels of one blob's core, enemy-channel grey levels.
+#[derive(Debug, Clone, Copy)]
+struct CoreLevels {
+    /// Pixels of the core are at least this bright.
+    core: u8,
+    /// A bar ends where its centre-line profile falls below this.
+    end: f32,
+}
+
+impl CoreLevels {
+    /// The levels of the blob within `spans` of the one-channel image `channel` (row length
+    /// `cols`): the peak is the median of the row maxima (the centre line's brightness, blurred
+    /// or not, robust to a few bright noise pixels and to the halo rows beyond the ends).
+    fn measure(channel: &[u8], cols: usize, spans: &[(i32, i32)], seed: u8) -> Option<Self> {
+        let (&(top, _), rows) = spans.split_first()?;
+        let mut maxima: Vec<u8> = Vec::with_capacity(rows.len());
+        for (i, &(x0, x1)) in rows.iter().enumerate() {
+            let y = i64::from(top) + i as i64;
+            if x0 > x1 || x0 < 0 || y < 0 {
+                continue;
+            }
+            let (a, b) = (
+                y as usize * cols + x0 as usize,
+                y as usize * cols + x1 as usize + 1,
+            );
+            if let Some(row) = channel.get(a..b) {
+                maxima.push(row.iter().copied().max().unwrap_or(0));
+            }
+        }
+        if maxima.is_empty() {
+            return None;
+        }
+        let mid = maxima.len() / 2;
+        let peak = f32::from(*maxima.select_nth_unstable(mid).1);
+        let core = (CORE_FRACTION * peak).round().clamp(f32::from(seed), 255.0) as u8;
+        Some(CoreLevels {
+            core,
+            end: (END_FRACTION * peak).max(1.0),
+        })
+    }
+}
+
+/// Bilinear sample of the one-channel image `channel` (row length `cols`) at pixel position
+/// (`x`, `y`); `None` outside the image.
+fn sample(channel: &[u8], cols: usize, x: f32, y: f32) -> Option<f32> {
+    if !(x >= 0.0 && y >= 0.0) || cols == 0 {
+        return None;
+    }
+    let rows = channel.len() / cols;
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    if x0 + 1 >= cols || y0 + 1 >= rows {
+        return None;
+    }
+    let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+    let at = |xx: usize, yy: usize| f32::from(channel[yy * cols + xx]);
+    let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
+    let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
+    Some(top * (1.0 - fy) + bottom * fy)
+}
+
+/// Step of the end search along the bar axis, pixels.
+const END_STEP_PX: f32 = 0.25;
+/// Farthest the end search moves an end from its moment estimate, pixels.
+const END_SEARCH_PX: f32 = 4.0;
+
+/// Longest dip below the end level inside a bar that the end search steps over, pixels.
+const END_GAP_PX: f32 = 1.5;
+/// How far inside the first crossing the profile gives the core level of an end, pixels.
+const END_INNER_PX: f32 = 1.5;
+/// How far beyond the first crossing the profile gives the level outside an end, pixels.
+const END_OUTER_PX: f32 = 1.0;
+/// Smallest core-to-outside step (grey levels) for which an end is placed at the step's
+/// half-way level rather than at the first crossing.
+const END_MIN_STEP: f32 = 8.0;
+
+/// Moves both ends of `bar` to the edge of its core along the enemy-channel profile of its
+/// centre line (mean of three bilinear samples across the bar), to a fraction of a pixel
+/// (linear interpolation between samples): where the profile falls below `level` going
+/// outwards, or, where that is higher (a bright halo beyond the end), half way between the
+/// levels just inside and just outside that first crossing. Dips of up to [`END_GAP_PX`]
+/// below the level (a thin, tilted, aliased bar between its staircase steps) are stepped
+/// over. An end whose profile does not start above `level` or does not cross it
+/// within [`END_SEARCH_PX`] keeps its estimate.
+fn refine_ends(bar: &mut LightBar, channel: &[u8], cols: usize, level: f32) {
+    let (dx, dy) = (bar.top[0] - bar.bottom[0], bar.top[1] - bar.bottom[1]);
+    let len = dx.hypot(dy);
+    if len < 2.0 {
+        return;
+    }
+    let u = [dx / len, dy / len]; // towards the top end
+    let v = [-u[1], u[0]];
+    let across = 0.25 * bar.width.max(1.0);
+    let profile = |p: [f32; 2], dir: [f32; 2], t: f32| -> Option<f32> {
+        let (cx, cy) = (p[0] + dir[0] * t, p[1] + dir[1] * t);
+        let mut sum = 0.0;
+        for s in [-across, 0.0, across] {
+            sum += sample(channel, cols, cx + v[0] * s, cy + v[1] * s)?;
+        }
+        Some(sum / 3.0)
+    };
+    let start = -(0.3 * len).min(END_SEARCH_PX);
+    // Where the profile from `end` along `dir` falls below `level` for good (for more than
+    // END_GAP_PX: an aliased thin bar dips between its steps), as an offset.
+    let crossing = |end: [f32; 2], dir: [f32; 2], level: f32| -> Option<f32> {
+        let mut t = start;
+        let mut prev = profile(end, dir, t)?;
+        if prev < level {
+            return None;
+        }
+        let mut found = None;
+        while t < END_SEARCH_PX {
+            let next_t = t + END_STEP_PX;
+            let next = profile(end, dir, next_t)?;
+            if next < level && prev >= level {
+                let f = (prev - level) / (prev - next);
+                found = Some(t + f * END_STEP_PX);
+            }
+            if let Some(at) = found {
+                if next_t - at > END_GAP_PX {
+                    return found;
+                }
+                if next >= level {
+                    found = None;
+                }
+            }
+            (t, prev) = (next_t, next);
+        }
+        found
+    };
+    let find = |end: [f32; 2], dir: [f32; 2]| -> Option<[f32; 2]> {
+        let c0 = crossing(end, dir, level)?;
+        // Half way between the levels either side of that first crossing: the edge of the
+        // core whether a halo (a plateau below the core) or the background lies beyond.
+        let inner = profile(end, dir, (c0 - END_INNER_PX).max(start))?;
+        let outer = profile(end, dir, c0 + END_OUTER_PX)?;
+        let half_way = 0.5 * (inner + outer);
+        let at = if inner - outer >= END_MIN_STEP && half_way > level {
+            crossing(end, dir, half_way).unwrap_or(c0)
+        } else {
+            c0
+        };
+        Some([end[0] + dir[0] * at, end[1] + dir[1] * at])
+    };
+    let top = find(bar.top, u).unwrap_or(bar.top);
+    let bottom = find(bar.bottom, [-u[0], -u[1]]).unwrap_or(bar.bottom);
+    *bar = LightBar::from_end_points(top, bottom, bar.width, bar.color);
+}
+
 /// Pixel statistics of one blob.
 struct BlobStats {
     n: f64,
@@ -198,12 +372,14 @@ struct BlobStats {
 }
 
 impl BlobStats {
-    /// Statistics of the set pixels of `binary` (row length `cols`) within `spans` (see
-    /// [`row_spans`]), reading colours from the BGR8 `bgr` (row `stride` bytes).
+    /// Statistics of the pixels of `mask` (one byte per pixel, row length `cols`) of at least
+    /// `level` within `spans` (see [`row_spans`]), reading colours from the BGR8 `bgr` (row
+    /// `stride` bytes).
     fn measure(
         bgr: &[u8],
         stride: usize,
         binary: &[u8],
+        level: u8,
         cols: usize,
         spans: &[(i32, i32)],
     ) -> Option<Self> {
@@ -223,7 +399,7 @@ impl BlobStats {
                 continue;
             };
             for (k, (m, px)) in mask.iter().zip(row.chunks_exact(3)).enumerate() {
-                if *m != 0 {
+                if *m >= level {
                     let x = x0 as i64 + k as i64;
                     n += 1;
                     sx += x;
@@ -357,6 +533,53 @@ mod tests {
             (core::Rect::new(200, 150, 2, 3), RED_CORE),  // too small
         ]);
         assert!(find(&m, ArmorColor::Red).is_empty());
+    }
+
+    #[test]
+    fn a_bright_halo_does_not_lengthen_or_widen_the_bar() {
+        // A saturated core (x 100..=105, y 50..=79) in a halo that passes the seed threshold
+        // (red 176, as a high exposure renders it) 4 px beyond each side and end.
+        let halo = Scalar::new(32.0, 32.0, 176.0, 0.0);
+        let core = Scalar::new(240.0, 240.0, 255.0, 0.0);
+        let m = frame_with(&[
+            (core::Rect::new(96, 46, 14, 38), halo),
+            (core::Rect::new(100, 50, 6, 30), core),
+        ]);
+        let bars = find(&m, ArmorColor::Red);
+        assert_eq!(bars.len(), 1, "{bars:?}");
+        let b = bars[0];
+        assert!((b.length - 30.0).abs() < 0.5, "{b:?}");
+        assert!((b.width - 6.0).abs() < 1.0, "{b:?}");
+        assert!(
+            (b.top[1] - 49.5).abs() < 0.3 && (b.bottom[1] - 79.5).abs() < 0.3,
+            "{b:?}"
+        );
+        assert_eq!(b.color, ArmorColor::Red);
+    }
+
+    #[test]
+    fn bar_ends_are_found_to_a_fraction_of_a_pixel() {
+        // Rows 50..=79 full, row 80 partly covered (its grey level is the covered fraction
+        // of the way from the background to the core): the end moves with the fraction.
+        let mut ends = Vec::new();
+        for fraction in [0.25, 0.5, 0.75] {
+            let mix = |core: f64| 24.0 + (core - 24.0) * fraction;
+            let partial = Scalar::new(mix(150.0), mix(150.0), mix(255.0), 0.0);
+            let m = frame_with(&[
+                (core::Rect::new(100, 50, 6, 30), RED_CORE),
+                (core::Rect::new(100, 80, 6, 1), partial),
+            ]);
+            let bars = find(&m, ArmorColor::Red);
+            assert_eq!(bars.len(), 1, "{bars:?}");
+            let b = bars[0];
+            // A perfectly sharp end (no optical blur at all) reads up to 0.4 px inside: the
+            // first crossing is at END_FRACTION of the peak, not half way to the background.
+            let want = 79.5 + fraction as f32;
+            assert!((b.bottom[1] - want).abs() < 0.45, "{fraction}: {b:?}");
+            assert!((b.top[1] - 49.5).abs() < 0.3, "{fraction}: {b:?}");
+            ends.push(b.bottom[1]);
+        }
+        assert!(ends[0] < ends[1] && ends[1] < ends[2], "{ends:?}");
     }
 
     #[test]

@@ -212,6 +212,8 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
     let cfg = load_config(&args.instance)?;
     let mut det =
         Detector::new(&cfg.detector, &cfg.camera).context("cannot set up the detector")?;
+    // The scenes are built in the frame of a level camera: gravity is camera +y.
+    det.set_gravity(Some(super::scene::GRAVITY_CAMERA));
     let mut scenes = SceneRenderer::new(&cfg);
     let mut rng = SplitMix64(args.seed);
     let spread = Spread {

@@ -19,6 +19,9 @@ use hawkeye_sim::truth::truth_plate;
 use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
 use serde::Serialize;
 
+/// Gravity in the camera frame of every scene (the camera is level: down is camera +y), unit.
+pub const GRAVITY_CAMERA: [f64; 3] = [0.0, 1.0, 0.0];
+
 /// Distance from the robot's spin axis to its plates, metres.
 const ROBOT_RADIUS_M: f64 = 0.25;
 
