@@ -1,4 +1,5 @@
-//! Plate pose from the four light-bar end points (perspective-n-point, IPPE).
+//! Plate pose from the four light-bar end points (perspective-n-point, IPPE; with gravity known,
+//! a yaw search over upright plates that resolves IPPE's planar ambiguity, see [`PnpSolver`]).
 //!
 //! Plate frame: x right, y down, z into the plate, metres, origin at the plate centre; the
 //! light-bar end points are at x = ±w/2, y = ±L/2, z = 0 (w = [`plate_width_m`],
