@@ -570,6 +570,10 @@ pub struct DetectorConfig {
     /// Reject labels that cannot appear on the plate's size (large: 1, 3–5, base; small: 2–7).
     /// Default: true.
     pub label_size_check: bool,
+    /// Armor PnP: with the frame's gravity (from the IMU attitude), search the plate yaw with
+    /// the plate's known 15° pitch instead of taking IPPE's pose (IPPE alone when false or when
+    /// the frame has no attitude). Default: true.
+    pub gravity_yaw_search: bool,
     /// Number classifier: "onnx" (the trained model `number_model`, run by ONNX Runtime) or
     /// "template" (correlation with the arena's glyphs). Default: "onnx".
     pub classifier: String,
@@ -596,6 +600,7 @@ impl Default for DetectorConfig {
             max_pair_angle_deg: 35.0,
             min_label_confidence: 0.55,
             label_size_check: true,
+            gravity_yaw_search: true,
             classifier: "onnx".into(),
             number_model: "models/number.onnx".into(),
             onnxruntime_path: String::new(),

@@ -253,6 +253,11 @@ impl Detector {
         self.pnp.set_gravity(gravity_camera);
     }
 
+    /// Whether the stage should give this detector gravity (`detector.gravity_yaw_search`).
+    pub fn gravity_yaw_search(&self) -> bool {
+        self.cfg.gravity_yaw_search
+    }
+
     /// The light bars of the enemy colour found in the last frame.
     pub fn light_bars(&self) -> &[LightBar] {
         &self.bars

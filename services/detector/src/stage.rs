@@ -15,7 +15,7 @@ use anyhow::{anyhow, Context};
 use hawkeye_shared::clock::monotonic_ns;
 use hawkeye_shared::frames::{camera_to_gimbal, quat_from_wire};
 use hawkeye_shared::messages::{
-    counter, AimMode, ArmorColor, ArmorList, FrameHeader, PixelFormat, RuneTarget,
+    counter, frame_flags, AimMode, ArmorColor, ArmorList, FrameHeader, PixelFormat, RuneTarget,
 };
 use hawkeye_shared::services::{self, names, Ipc};
 use hawkeye_shared::stage::StageRuntime;
@@ -148,10 +148,18 @@ pub fn detect_into(
     list.count = 0;
     list.rune = RuneTarget::default();
     let (w, h, stride) = (header.width, header.height, header.stride);
+    // Gravity lets both PnPs use what is known of the target's attitude (a plate pitched back
+    // 15°, an upright rune face); none when the frame has no valid attitude.
+    let gravity = if header.flags & frame_flags::ATTITUDE_VALID != 0 {
+        down_in_camera(header.attitude, camera_to_gimbal)
+    } else {
+        None
+    };
     let result = if is_rune_mode(header.mode) {
-        rune.set_gravity(down_in_camera(header.attitude, camera_to_gimbal));
+        rune.set_gravity(gravity);
         rune.detect_frame(payload, w, h, stride, format, enemy.other(), &mut list.rune)
     } else {
+        detector.set_gravity(gravity.filter(|_| detector.gravity_yaw_search()));
         detector.detect_frame(payload, w, h, stride, format, enemy, list)
     };
     if result.is_err() {
@@ -569,6 +577,7 @@ mod tests {
         let h = FrameHeader {
             mode: AimMode::BigRune as u8,
             attitude,
+            flags: frame_flags::ATTITUDE_VALID,
             ..header()
         };
         let mut got = list_for_frame(&h, 0);
