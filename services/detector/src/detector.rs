@@ -299,17 +299,9 @@ impl Detector {
         match format {
             PixelFormat::Bgr8 => self.detect(data, width, height, stride, enemy, out),
             PixelFormat::BayerRg8 => {
-                let raw = wrap(data, width, height, stride, format)?;
                 let mut bgr = std::mem::take(&mut self.debayered);
-                let result = debayer_rggb(&raw, &mut bgr)
-                    .and_then(|()| {
-                        let bytes = bgr.data_bytes_mut()?;
-                        let (w, h) = (width as usize, height as usize);
-                        let floor = self.cfg.binary_threshold;
-                        refine_red_blue(bytes, w, h, data, stride as usize, floor);
-                        Ok(())
-                    })
-                    .map_err(DetectError::from)
+                let floor = self.cfg.binary_threshold;
+                let result = debayer_refined(data, width, height, stride, floor, &mut bgr)
                     .and_then(|()| {
                         let bytes = bgr.data_bytes()?;
                         self.detect_in(&bgr, bytes, width as usize * 3, enemy, out)
@@ -388,6 +380,31 @@ impl Detector {
 }
 
 /// Wraps the caller's bytes as a BGR8 (`CV_8UC3`) or Bayer (`CV_8UC1`) Mat without copying.
+/// A Bayer RG8 mosaic (`width` × `height`, rows every `stride` bytes) debayered into `bgr`
+/// ([`debayer_rggb`]) and its red/blue refined near pixels brighter than `floor`
+/// ([`refine_red_blue`]); the buffer must match the geometry.
+pub(crate) fn debayer_refined(
+    data: &[u8],
+    width: u32,
+    height: u32,
+    stride: u32,
+    floor: u8,
+    bgr: &mut Mat,
+) -> Result<(), DetectError> {
+    let raw = wrap(data, width, height, stride, PixelFormat::BayerRg8)?;
+    debayer_rggb(&raw, bgr)?;
+    let bytes = bgr.data_bytes_mut()?;
+    refine_red_blue(
+        bytes,
+        width as usize,
+        height as usize,
+        data,
+        stride as usize,
+        floor,
+    );
+    Ok(())
+}
+
 pub(crate) fn wrap(
     bgr: &[u8],
     width: u32,

@@ -38,7 +38,7 @@
 //! Coordinates: image pixels (OpenCV convention); camera frame x right, y down, z forward,
 //! metres.
 
-use crate::detector::{debayer_rggb, refine_red_blue, wrap, DetectError, DetectorError};
+use crate::detector::{debayer_refined, wrap, DetectError, DetectorError};
 use crate::light_bar::channel_of;
 use hawkeye_shared::config::{CameraConfig, DetectorConfig};
 use hawkeye_shared::messages::{ArmorColor, PixelFormat, RuneTarget};
@@ -530,16 +530,9 @@ impl RuneDetector {
             PixelFormat::Bgr8 => self.detect(data, width, height, stride, rune_color, out),
             PixelFormat::BayerRg8 => {
                 *out = RuneTarget::default();
-                let raw = wrap(data, width, height, stride, format)?;
                 let mut bgr = std::mem::take(&mut self.debayered);
-                let result = debayer_rggb(&raw, &mut bgr)
-                    .and_then(|()| {
-                        let bytes = bgr.data_bytes_mut()?;
-                        let (w, h) = (width as usize, height as usize);
-                        refine_red_blue(bytes, w, h, data, stride as usize, self.threshold);
-                        Ok(())
-                    })
-                    .map_err(DetectError::from)
+                let floor = self.threshold;
+                let result = debayer_refined(data, width, height, stride, floor, &mut bgr)
                     .and_then(|()| {
                         let bytes = bgr.data_bytes()?;
                         let (w, h) = (width as usize, height as usize);
