@@ -17,6 +17,7 @@ pub mod glyphs;
 pub mod messages;
 pub mod protocol;
 pub mod rng;
+pub mod rune;
 pub mod services;
 pub mod stage;
 

@@ -26,24 +26,10 @@ use hawkeye_shared::rng::SplitMix64;
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 use std::f64::consts::{PI, TAU};
 
-/// Number of arms (and targets) of the rune.
-pub const ARM_COUNT: usize = 5;
-/// Distance from the rotation centre to each target centre, metres.
-pub const TARGET_RADIUS_M: f64 = 0.7;
-/// Outer radius of a target disc (also the hit radius of [`Rune::score_segment`]), metres.
-pub const TARGET_OUTER_M: f64 = 0.15;
-/// Inner radius of a target's outer lit ring (the ring spans this to [`TARGET_OUTER_M`]), metres.
-pub const TARGET_RING_INNER_M: f64 = 0.12;
-/// Side of the square "R" logo at the rotation centre, metres.
-pub const LOGO_SIDE_M: f64 = 0.08;
-/// Speed of the small rune, rad/s (unsigned).
-pub const SMALL_SPEED_RAD_S: f64 = PI / 3.0;
-/// Big rune: `spd = a·sin(ωt + φ) + BIG_SPEED_SUM − a`, rad/s.
-pub const BIG_SPEED_SUM: f64 = 2.090;
-/// Big rune: range of the amplitude `a` (rad/s), drawn uniformly.
-pub const BIG_A_RANGE: (f64, f64) = (0.780, 1.045);
-/// Big rune: range of the angular frequency `ω` (rad/s), drawn uniformly.
-pub const BIG_OMEGA_RANGE: (f64, f64) = (1.884, 2.000);
+pub use hawkeye_shared::rune::{
+    ARM_COUNT, BIG_A_RANGE, BIG_OMEGA_RANGE, BIG_SPEED_SUM, LOGO_SIDE_M, SMALL_SPEED_RAD_S,
+    TARGET_OUTER_M, TARGET_RADIUS_M, TARGET_RING_INNER_M,
+};
 
 /// Inner rings of a target: (inner, outer) radii from the target centre, metres.
 const INNER_RINGS: [(f64, f64); 2] = [(0.085, 0.095), (0.050, 0.060)];

@@ -49,16 +49,10 @@ use opencv::imgproc;
 use opencv::prelude::*;
 use std::f64::consts::{FRAC_PI_2, TAU};
 
-/// Distance from the rotation centre (the logo) to each target centre, metres.
-pub const TARGET_RADIUS_M: f64 = 0.7;
-/// Outer radius of a target's lit ring, metres.
-pub const RING_OUTER_M: f64 = 0.15;
-/// Inner radius of a target's lit ring, metres.
-pub const RING_INNER_M: f64 = 0.12;
-/// Side of the square "R" logo, metres.
-pub const LOGO_SIDE_M: f64 = 0.08;
-/// Number of arms of the rune.
-pub const ARM_COUNT: usize = 5;
+pub use hawkeye_shared::rune::{
+    ARM_COUNT, LOGO_SIDE_M, TARGET_OUTER_M as RING_OUTER_M, TARGET_RADIUS_M,
+    TARGET_RING_INNER_M as RING_INNER_M,
+};
 
 /// Fewest points of a hole contour worth fitting.
 const MIN_HOLE_POINTS: usize = 12;

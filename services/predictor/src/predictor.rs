@@ -501,7 +501,7 @@ impl Predictor {
                 RuneConfig::default(),
             ));
         }
-        let chain = self.chain.clone();
+        let chain = &self.chain;
         let rot = *attitude * chain.camera_rotation();
         let mut aimer = self.rune.take()?;
         aimer.observe(t, &list.rune, |p| chain.camera_to_base(p, attitude), &rot);

@@ -12,10 +12,7 @@ use crate::rune::{RuneConfig, RuneKind, RunePredictor};
 use hawkeye_shared::messages::RuneTarget;
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
-/// Radius of the target circle (rotation centre to target centre), metres.
-pub const TARGET_RADIUS_M: f64 = 0.7;
-/// Radius of a target's outer ring (what counts as a hit), metres.
-pub const TARGET_OUTER_M: f64 = 0.15;
+pub use hawkeye_shared::rune::{TARGET_OUTER_M, TARGET_RADIUS_M};
 
 /// Settings of the rune aim.
 #[derive(Debug, Clone, Copy, PartialEq)]

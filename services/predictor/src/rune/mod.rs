@@ -41,14 +41,7 @@ use ekf::{BigEkf, EkfConfig, SmallFilter};
 use fit::{fit_big, BigFit, FitConfig};
 use std::collections::VecDeque;
 
-/// Small rune speed, rad/s (unsigned).
-pub const SMALL_SPEED_RAD_S: f64 = std::f64::consts::FRAC_PI_3;
-/// Big rune: `spd = a·sin(ωt + φ) + BIG_SPEED_SUM − a`, rad/s.
-pub const BIG_SPEED_SUM: f64 = 2.090;
-/// Big rune: range of the amplitude `a`, rad/s.
-pub const BIG_A_RANGE: (f64, f64) = (0.780, 1.045);
-/// Big rune: range of the angular frequency `ω`, rad/s.
-pub const BIG_OMEGA_RANGE: (f64, f64) = (1.884, 2.000);
+pub use hawkeye_shared::rune::{BIG_A_RANGE, BIG_OMEGA_RANGE, BIG_SPEED_SUM, SMALL_SPEED_RAD_S};
 
 /// Which rune.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
