@@ -584,6 +584,26 @@ pub struct DetectorConfig {
     /// the project's `.venv` (installed by `scripts/setup.sh`). `ORT_DYLIB_PATH` wins over
     /// this key. Default: "".
     pub onnxruntime_path: String,
+    /// How plates are found: "classical" (light bars paired by geometry) or "keypoint" (the
+    /// keypoint network `keypoint_model` finds plates and their corners, then light bars refine
+    /// them). Default: "classical".
+    pub backend: String,
+    /// The keypoint backend's ONNX model (layout in the README), looked up as `number_model`.
+    /// Default: "models/keypoint.onnx".
+    pub keypoint_model: String,
+    /// Keypoint backend: minimum objectness of a network detection, 0–1. Default: 0.5.
+    pub keypoint_min_objectness: f64,
+    /// Keypoint backend: detections whose corner boxes overlap a better one by more than this
+    /// intersection-over-union are suppressed, 0–1. Default: 0.45.
+    pub keypoint_nms_iou: f64,
+    /// Keypoint backend: move each network corner pair onto the light bar found under it (the
+    /// classical bar finder, sub-pixel ends); a plate without both bars keeps the network's
+    /// corners. Default: true.
+    pub keypoint_refine: bool,
+    /// Keypoint backend: where the number comes from: "classifier" (the number classifier on
+    /// the refined corners, as the classical backend) or "network" (the network's own class).
+    /// Default: "classifier".
+    pub keypoint_number: String,
 }
 
 impl Default for DetectorConfig {
@@ -604,6 +624,12 @@ impl Default for DetectorConfig {
             classifier: "onnx".into(),
             number_model: "models/number.onnx".into(),
             onnxruntime_path: String::new(),
+            backend: "classical".into(),
+            keypoint_model: "models/keypoint.onnx".into(),
+            keypoint_min_objectness: 0.5,
+            keypoint_nms_iou: 0.45,
+            keypoint_refine: true,
+            keypoint_number: "classifier".into(),
         }
     }
 }

@@ -147,7 +147,7 @@ pub struct BenchDetectArgs {
     /// Instance selection (the config's `detector` and `camera` tables are used).
     #[command(flatten)]
     pub instance: InstanceArgs,
-    /// Detector backend: classical (keypoint: not built yet, exit 2).
+    /// Detector backend: classical or keypoint (overrides `detector.backend`).
     #[arg(long, default_value = "classical")]
     pub backend: String,
     /// Arena frames to render.
@@ -170,6 +170,28 @@ pub enum DatasetCommand {
     /// Number patches with labels from arena frames (the detector's candidates, labelled from
     /// the ground truth; unmatched candidates are negatives) and from the real frames.
     Patches(DatasetPatchesArgs),
+    /// Letterboxed frames (the keypoint backend's network input) with every plate's light-bar
+    /// end points, colour, size and number, from arena renders and the real frames.
+    Keypoints(DatasetKeypointsArgs),
+}
+
+/// `hawkeye dataset keypoints`: writes `images.u8` (N × 288 × 384 × 3 RGB bytes), `images.csv`,
+/// `plates.csv` (corners in input pixels) and, last, `meta.json`.
+#[derive(Debug, Clone, Args)]
+pub struct DatasetKeypointsArgs {
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Arena frames to render.
+    #[arg(long, default_value_t = 4000)]
+    pub count: usize,
+    /// Seed of the scene generator (not 1: `hawkeye bench detect` renders seed 1, so the
+    /// network is measured on scenes it was not trained on).
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Leave out the real frames of ../shared/data/armor_real.
+    #[arg(long)]
+    pub no_real: bool,
 }
 
 /// `hawkeye dataset patches`.

@@ -1,4 +1,5 @@
-//! `hawkeye dataset patches`: the number classifier's training and evaluation patches.
+//! `hawkeye dataset patches`: the number classifier's training and evaluation patches;
+//! `hawkeye dataset keypoints`: the keypoint network's letterboxed frames and plate corners.
 //!
 //! Arena frames over a spread of conditions ([`crate::bench::scene`]) go through the detector's
 //! candidate stage; every candidate's number patch is warped exactly as the ONNX classifier
@@ -15,9 +16,11 @@
 
 use crate::bench::real;
 use crate::bench::scene::{bar_length_px, sample_scene, SceneRenderer, Spread};
-use crate::cli::DatasetPatchesArgs;
+use crate::cli::{DatasetKeypointsArgs, DatasetPatchesArgs};
 use anyhow::{Context, Result};
 use hawkeye_detector::candidates::CandidateStage;
+use hawkeye_detector::keypoint::{KEYPOINT_CLASS_LABELS, KEYPOINT_INPUT_H, KEYPOINT_INPUT_W};
+use hawkeye_detector::letterbox::{Letterbox, PAD_VALUE};
 use hawkeye_detector::onnx::{self, warp_number_patch, PATCH_H, PATCH_W};
 use hawkeye_shared::config::Config;
 use hawkeye_shared::messages::{plate_size, ArmorColor, TruthPlate};
@@ -349,4 +352,258 @@ fn real_patches(dir: &std::path::Path, cfg: &Config, w: &mut Writer) -> Result<u
         }
     }
     Ok(w.count - start)
+}
+
+/// Plates turned further than this from the camera are neither positives nor negatives of the
+/// keypoint data set.
+const MAX_KEYPOINT_VIEW_DEG: f32 = 70.0;
+
+/// The keypoint data set files being written.
+struct KeypointWriter {
+    images: std::io::BufWriter<std::fs::File>,
+    images_csv: std::io::BufWriter<std::fs::File>,
+    plates_csv: std::io::BufWriter<std::fs::File>,
+    count: usize,
+    positives: usize,
+    ignored: usize,
+    resized: Mat,
+    padded: Mat,
+    rgb: Mat,
+}
+
+/// One plate row of `plates.csv`.
+struct KeypointPlate {
+    color: &'static str,
+    label: u8,
+    size: u8,
+    corners_px: [[f32; 2]; 4],
+    distance_m: f64,
+    view_angle_deg: f64,
+    ignore: bool,
+}
+
+impl KeypointWriter {
+    /// Letterboxes one BGR8 frame and writes it with its plates (frame pixels).
+    fn add(
+        &mut self,
+        bgr: &[u8],
+        (width, height): (u32, u32),
+        (source, split, fully_annotated, file): (&str, &str, bool, &str),
+        plates: &[KeypointPlate],
+    ) -> Result<()> {
+        let lb = Letterbox::new(width, height, KEYPOINT_INPUT_W, KEYPOINT_INPUT_H);
+        lb.apply_bytes(
+            bgr,
+            width * 3,
+            &mut self.resized,
+            &mut self.padded,
+            &mut self.rgb,
+        )?;
+        let bytes = self.rgb.data_bytes()?;
+        anyhow::ensure!(
+            bytes.len() == (KEYPOINT_INPUT_W * KEYPOINT_INPUT_H * 3) as usize,
+            "letterboxed image of {} bytes",
+            bytes.len()
+        );
+        self.images.write_all(bytes)?;
+        writeln!(
+            self.images_csv,
+            "{},{source},{split},{},{:.6},{},{},{width},{height},{file}",
+            self.count,
+            u8::from(fully_annotated),
+            lb.scale()[0],
+            lb.pad_x,
+            lb.pad_y,
+        )?;
+        for p in plates {
+            let q = p.corners_px.map(|c| lb.to_input(c));
+            writeln!(
+                self.plates_csv,
+                "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.1},{}",
+                self.count,
+                p.color,
+                p.label,
+                if p.size == plate_size::LARGE {
+                    "large"
+                } else {
+                    "small"
+                },
+                q[0][0],
+                q[0][1],
+                q[1][0],
+                q[1][1],
+                q[2][0],
+                q[2][1],
+                q[3][0],
+                q[3][1],
+                p.distance_m,
+                p.view_angle_deg,
+                u8::from(p.ignore)
+            )?;
+            if p.ignore {
+                self.ignored += 1;
+            } else {
+                self.positives += 1;
+            }
+        }
+        self.count += 1;
+        Ok(())
+    }
+}
+
+fn color_name(c: ArmorColor) -> &'static str {
+    match c {
+        ArmorColor::Red => "red",
+        ArmorColor::Blue => "blue",
+    }
+}
+
+/// `hawkeye dataset keypoints`.
+pub fn execute_keypoints(args: DatasetKeypointsArgs) -> Result<ExitCode> {
+    opencv::core::set_num_threads(1)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let file = |name: &str| -> Result<std::io::BufWriter<std::fs::File>> {
+        let p = args.out.join(name);
+        Ok(std::io::BufWriter::new(
+            std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+        ))
+    };
+    let mut w = KeypointWriter {
+        images: file("images.u8")?,
+        images_csv: file("images.csv")?,
+        plates_csv: file("plates.csv")?,
+        count: 0,
+        positives: 0,
+        ignored: 0,
+        resized: Mat::default(),
+        padded: Mat::default(),
+        rgb: Mat::default(),
+    };
+    writeln!(
+        w.images_csv,
+        "index,source,split,fully_annotated,scale,pad_x,pad_y,orig_w,orig_h,file"
+    )?;
+    writeln!(
+        w.plates_csv,
+        "image,color,label,size,x0,y0,x1,y1,x2,y2,x3,y3,distance_m,view_angle_deg,ignore"
+    )?;
+    let cfg = Config::default();
+    let mut scenes = SceneRenderer::new(&cfg);
+    let mut rng = SplitMix64(args.seed);
+    let spread = Spread {
+        distance_m: [1.0, 8.0],
+        max_yaw_deg: 70.0,
+    };
+    let (width, height) = (scenes.width, scenes.height);
+    let mut plates = Vec::new();
+    for i in 0..args.count {
+        let scene = sample_scene(i, &spread, scenes.camera(), &mut rng);
+        let truth = scenes.render(&scene, &mut rng);
+        plates.clear();
+        plates.extend(truth.plates().iter().map(|p| {
+            let c = p.center_camera;
+            KeypointPlate {
+                color: if p.color == ArmorColor::Red as u8 {
+                    "red"
+                } else {
+                    "blue"
+                },
+                label: p.label,
+                size: p.size,
+                corners_px: p.corners_px,
+                distance_m: f64::from(c[0].hypot(c[1]).hypot(c[2])),
+                view_angle_deg: f64::from(p.view_angle_deg),
+                ignore: p.visible != 1 || p.view_angle_deg > MAX_KEYPOINT_VIEW_DEG,
+            }
+        }));
+        let split = if i % 10 == 9 { "test" } else { "train" };
+        w.add(
+            &scenes.frame,
+            (width, height),
+            ("sim", split, true, ""),
+            &plates,
+        )?;
+    }
+    let sim_count = w.count;
+    if !args.no_real {
+        match real::data_dir() {
+            None => eprintln!(
+                "hawkeye: ../shared/data/armor_real not found (set {}); no real images",
+                real::ARMOR_REAL_ENV
+            ),
+            Some(dir) => {
+                for img in real::load(&dir)? {
+                    let (bgr, iw, ih) = real::decode_bgr(&dir.join(&img.file))?;
+                    // Every plate is listed only when each has a place (points or a box).
+                    let placed = img
+                        .plates
+                        .iter()
+                        .all(|p| p.points.is_some() || p.bbox.is_some());
+                    plates.clear();
+                    for p in &img.plates {
+                        let corners = match (p.points, p.bbox) {
+                            (Some(c), _) => c,
+                            (None, Some(b)) => {
+                                [[b[0], b[1]], [b[0], b[3]], [b[2], b[3]], [b[2], b[1]]]
+                            }
+                            (None, None) => continue,
+                        };
+                        let known = p.points.is_some() && p.color.is_some() && p.label.is_some();
+                        plates.push(KeypointPlate {
+                            color: p.color.map_or("", color_name),
+                            label: p.label.unwrap_or(0),
+                            size: real::plate_size_of(&img, p),
+                            corners_px: corners,
+                            distance_m: -1.0,
+                            view_angle_deg: -1.0,
+                            ignore: !known,
+                        });
+                    }
+                    let split = if real::held_out(&img.file) {
+                        "test"
+                    } else {
+                        "train"
+                    };
+                    w.add(
+                        &bgr,
+                        (iw, ih),
+                        ("real", split, img.fully_annotated && placed, &img.file),
+                        &plates,
+                    )?;
+                }
+            }
+        }
+    }
+    w.images.flush()?;
+    w.images_csv.flush()?;
+    w.plates_csv.flush()?;
+    let meta = serde_json::json!({
+        "input_w": KEYPOINT_INPUT_W,
+        "input_h": KEYPOINT_INPUT_H,
+        "pad_value": PAD_VALUE,
+        "count": w.count,
+        "sim": sim_count,
+        "real": w.count - sim_count,
+        "seed": args.seed,
+        "frames": args.count,
+        "class_labels": &KEYPOINT_CLASS_LABELS,
+        "positives": w.positives,
+        "ignored": w.ignored,
+    });
+    // Written last: its presence says the data set is complete.
+    std::fs::write(
+        args.out.join("meta.json"),
+        serde_json::to_string_pretty(&meta)?,
+    )?;
+    eprintln!(
+        "hawkeye: {} images ({} sim, {} real), {} plates to learn, {} ignored, in {}",
+        w.count,
+        sim_count,
+        w.count - sim_count,
+        w.positives,
+        w.ignored,
+        args.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }

@@ -35,6 +35,7 @@ fn main() -> ExitCode {
         Command::Bench(cli::BenchCommand::Serial(a)) => bench::execute_serial(a),
         Command::Bench(cli::BenchCommand::Detect(a)) => bench::detect::execute(a),
         Command::Dataset(cli::DatasetCommand::Patches(a)) => dataset::execute_patches(a),
+        Command::Dataset(cli::DatasetCommand::Keypoints(a)) => dataset::execute_keypoints(a),
         Command::Bench(cli::BenchCommand::Aim(a)) => bench::execute_aim(a),
         Command::Bench(cli::BenchCommand::Rune(a)) => bench::rune::execute(a),
         Command::BenchPeer(a) => bench::transport::run_peer(&a).map(|_| ExitCode::SUCCESS),

@@ -1,12 +1,17 @@
-//! The whole per-frame pipeline: light bars → pairs → numbers → poses → [`ArmorList`].
+//! The whole per-frame pipeline: light bars → pairs (classical backend) or the keypoint
+//! network's plates refined on the light bars (keypoint backend) → numbers → poses →
+//! [`ArmorList`].
 
 use crate::armor::{self, PairCandidate};
+use crate::keypoint::{refine_on_bars, KeypointDetection, KeypointModel};
 use crate::light_bar::{LightBar, LightBarFinder};
 use crate::number::{self, Classification, NumberClassifier};
 use crate::pnp::PnpSolver;
 use hawkeye_shared::config::{CameraConfig, DetectorConfig};
 use hawkeye_shared::frames::quat_to_wire;
-use hawkeye_shared::messages::{label, Armor, ArmorColor, ArmorList, PixelFormat, MAX_ARMORS};
+use hawkeye_shared::messages::{
+    label, plate_size, Armor, ArmorColor, ArmorList, PixelFormat, MAX_ARMORS,
+};
 use opencv::boxed_ref::BoxedRef;
 use opencv::core::{Mat, CV_8UC1, CV_8UC3};
 use opencv::imgproc;
@@ -79,6 +84,9 @@ pub enum DetectError {
     /// An OpenCV call failed.
     #[error("OpenCV error while detecting: {0}")]
     OpenCv(#[from] opencv::Error),
+    /// ONNX Runtime failed to run the keypoint network on the frame.
+    #[error("keypoint network inference failed: {0}")]
+    Inference(String),
 }
 
 /// OpenCV's colour-conversion code for a sensor whose mosaic is R G on even rows and G B on odd
@@ -208,7 +216,21 @@ pub struct Detector {
     debayered: Mat,
     candidates: Vec<([[f32; 2]; 4], u8)>,
     classes: Vec<Classification>,
+    /// The keypoint backend, when `detector.backend = "keypoint"`.
+    keypoint: Option<KeypointBackend>,
 }
+
+/// The keypoint backend's network and per-frame detections.
+struct KeypointBackend {
+    model: KeypointModel,
+    detections: Vec<KeypointDetection>,
+    /// The network's number is used (`detector.keypoint_number = "network"`).
+    network_number: bool,
+}
+
+/// A network plate size this sure is taken as is; a less sure one is read at both sizes and
+/// the number classifier decides (as for the classical backend's ambiguous pairs).
+const SURE_SIZE: f32 = 0.9;
 
 impl Detector {
     /// A detector with the number classifier `cfg.classifier` names (see
@@ -226,6 +248,14 @@ impl Detector {
         classifier: Box<dyn NumberClassifier + Send>,
     ) -> Result<Self, DetectorError> {
         validate(cfg)?;
+        let keypoint = match cfg.backend.as_str() {
+            "keypoint" => Some(KeypointBackend {
+                model: KeypointModel::new(&cfg.keypoint_model, &cfg.onnxruntime_path)?,
+                detections: Vec::with_capacity(64),
+                network_number: cfg.keypoint_number == "network",
+            }),
+            _ => None,
+        };
         Ok(Detector {
             cfg: cfg.clone(),
             finder: LightBarFinder::new(),
@@ -237,6 +267,7 @@ impl Detector {
             debayered: Mat::default(),
             candidates: Vec::with_capacity(64),
             classes: Vec::with_capacity(64),
+            keypoint,
         })
     }
 
@@ -329,15 +360,52 @@ impl Detector {
         out.armors = [Armor::default(); MAX_ARMORS];
         self.finder
             .find(frame, bgr, stride, enemy, &self.cfg, &mut self.bars)?;
-        armor::find_pairs(&self.bars, enemy, &self.cfg, &mut self.pairs);
-        self.candidates.clear();
-        self.candidates
-            .extend(self.pairs.iter().map(|p| (p.corners, p.size)));
-        self.classifier.classify_batch(
-            self.finder.enemy_channel(),
-            &self.candidates,
-            &mut self.classes,
-        )?;
+        let network_number = match self.keypoint.as_mut() {
+            None => {
+                armor::find_pairs(&self.bars, enemy, &self.cfg, &mut self.pairs);
+                false
+            }
+            Some(kp) => {
+                let channel = self.finder.enemy_channel();
+                let (width, height) = (channel.cols() as u32, channel.rows() as u32);
+                kp.model.detect(
+                    frame,
+                    width,
+                    height,
+                    self.cfg.keypoint_min_objectness as f32,
+                    self.cfg.keypoint_nms_iou as f32,
+                    &mut kp.detections,
+                )?;
+                keypoint_pairs(
+                    &kp.detections,
+                    &self.bars,
+                    enemy,
+                    self.cfg.keypoint_refine,
+                    kp.network_number,
+                    &mut self.pairs,
+                );
+                kp.network_number
+            }
+        };
+        self.classes.clear();
+        if network_number {
+            self.classes.extend(self.pairs.iter().map(|p| {
+                let sure = f64::from(p.confidence) >= self.cfg.min_label_confidence;
+                Classification {
+                    label: if sure { p.label } else { label::NONE },
+                    confidence: p.confidence,
+                }
+            }));
+        } else {
+            self.candidates.clear();
+            self.candidates
+                .extend(self.pairs.iter().map(|p| (p.corners, p.size)));
+            self.classifier.classify_batch(
+                self.finder.enemy_channel(),
+                &self.candidates,
+                &mut self.classes,
+            )?;
+        }
         for (p, c) in self.pairs.iter_mut().zip(&self.classes) {
             p.label = if !self.cfg.label_size_check || number::label_fits_size(c.label, p.size) {
                 c.label
@@ -376,6 +444,56 @@ impl Detector {
             }
         }
         Ok(())
+    }
+}
+
+/// Plate candidates from the keypoint network's detections of colour `enemy` (into `out`,
+/// cleared first): corners moved onto the light bars under them when `refine` and both are
+/// found, else the network's; ranked by objectness. A detection uses the indices of its bars (so
+/// two detections of one bar pair compete in [`armor::select_disjoint`]) or, unrefined, two
+/// indices of its own past the bars. With `network_number` the network's number and its
+/// probability are the label and confidence; otherwise an unsure size is tried both ways.
+pub fn keypoint_pairs(
+    detections: &[KeypointDetection],
+    bars: &[LightBar],
+    enemy: ArmorColor,
+    refine: bool,
+    network_number: bool,
+    out: &mut Vec<PairCandidate>,
+) {
+    out.clear();
+    for (k, d) in detections.iter().filter(|d| d.color == enemy).enumerate() {
+        let (left, right, corners) = refine
+            .then(|| refine_on_bars(d, bars))
+            .flatten()
+            .unwrap_or((bars.len() + 2 * k, bars.len() + 2 * k + 1, d.corners));
+        let other = if d.size == plate_size::LARGE {
+            plate_size::SMALL
+        } else {
+            plate_size::LARGE
+        };
+        let sizes = if network_number || d.size_prob >= SURE_SIZE {
+            &[d.size][..]
+        } else {
+            &[d.size, other][..]
+        };
+        for &size in sizes {
+            let size_prob = if size == d.size {
+                d.size_prob
+            } else {
+                1.0 - d.size_prob
+            };
+            out.push(PairCandidate {
+                left,
+                right,
+                size,
+                corners,
+                center_ratio: 0.0,
+                cost: (1.0 - d.objectness) + 0.5 * (1.0 - size_prob),
+                label: if network_number { d.label } else { label::NONE },
+                confidence: if network_number { d.label_prob } else { 0.0 },
+            });
+        }
     }
 }
 
@@ -509,9 +627,34 @@ fn validate(cfg: &DetectorConfig) -> Result<(), DetectorError> {
             0.0,
             1.0,
         ),
+        (
+            "detector.keypoint_min_objectness",
+            cfg.keypoint_min_objectness,
+            0.0,
+            1.0,
+        ),
+        ("detector.keypoint_nms_iou", cfg.keypoint_nms_iou, 0.0, 1.0),
     ] {
         if !(v.is_finite() && v >= lo && v <= hi) {
             return bad(key, format!("{v} must be in [{lo}, {hi}]"));
+        }
+    }
+    match cfg.backend.as_str() {
+        "classical" | "keypoint" => {}
+        other => {
+            return bad(
+                "detector.backend",
+                format!("{other:?} is not a backend; use \"classical\" or \"keypoint\""),
+            )
+        }
+    }
+    match cfg.keypoint_number.as_str() {
+        "classifier" | "network" => {}
+        other => {
+            return bad(
+                "detector.keypoint_number",
+                format!("{other:?} is not a number source; use \"classifier\" or \"network\""),
+            )
         }
     }
     Ok(())

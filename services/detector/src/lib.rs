@@ -31,6 +31,8 @@
 pub mod armor;
 pub mod candidates;
 pub mod detector;
+pub mod keypoint;
+pub mod letterbox;
 pub mod light_bar;
 pub mod number;
 pub mod onnx;

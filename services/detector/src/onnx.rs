@@ -43,7 +43,7 @@ pub const SETUP_COMMAND: &str = "bash scripts/setup.sh";
 /// Environment variable naming the ONNX Runtime library; wins over the configuration.
 pub const ORT_DYLIB_ENV: &str = "ORT_DYLIB_PATH";
 
-/// Error setting up the ONNX number classifier.
+/// Error setting up an ONNX model (the number classifier or the keypoint network).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum OnnxLoadError {
     /// No ONNX Runtime library was found where it is looked for.
@@ -69,6 +69,18 @@ pub enum OnnxLoadError {
     /// The number model is missing, unreadable, not ONNX, or of the wrong shape.
     #[error("number model {path}: {reason}; rebuild it with `{REBUILD_COMMAND}`")]
     Model {
+        /// The model file (as resolved; every candidate when it was not found).
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The keypoint model (`detector.keypoint_model`) is missing, unreadable, not ONNX, or of
+    /// the wrong shape.
+    #[error(
+        "keypoint model {path}: {reason}; rebuild it with `{}` or set detector.backend = \"classical\"",
+        crate::keypoint::KEYPOINT_REBUILD_COMMAND
+    )]
+    KeypointModel {
         /// The model file (as resolved; every candidate when it was not found).
         path: String,
         /// What is wrong.

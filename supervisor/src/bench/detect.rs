@@ -201,15 +201,16 @@ fn yaw_deg(n: &Vector3<f64>) -> f64 {
 
 /// `hawkeye bench detect`.
 pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
-    if args.backend != "classical" {
+    if !matches!(args.backend.as_str(), "classical" | "keypoint") {
         eprintln!(
-            "hawkeye: detector backend {:?} is not built yet (only \"classical\")",
+            "hawkeye: --backend {:?} is not a detector backend; use classical or keypoint",
             args.backend
         );
         return Ok(ExitCode::from(2));
     }
     opencv::core::set_num_threads(1)?;
-    let cfg = load_config(&args.instance)?;
+    let mut cfg = load_config(&args.instance)?;
+    cfg.detector.backend = args.backend.clone();
     let mut det =
         Detector::new(&cfg.detector, &cfg.camera).context("cannot set up the detector")?;
     // The scenes are built in the frame of a level camera: gravity is camera +y.

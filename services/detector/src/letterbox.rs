@@ -1,0 +1,190 @@
+//! Letterboxing: a camera frame scaled to fit a network's fixed input, keeping its aspect
+//! ratio, centred and padded with grey ([`PAD_VALUE`]), as YOLO-style detectors are trained.
+//!
+//! Pixel convention (both sides): pixel `i` covers `[i − 0.5, i + 0.5]`, so an image point `u`
+//! maps to `(u + 0.5)·s − 0.5 + pad` in the input, with `s` the ratio of the resized width to
+//! the frame width (and likewise in y). `tools/train_keypoint.py`'s labels are written through
+//! [`Letterbox::to_input`] by `hawkeye dataset keypoints`, and detections come back through
+//! [`Letterbox::to_image`].
+
+use crate::detector::{wrap, DetectError};
+use hawkeye_shared::messages::PixelFormat;
+use opencv::core::{self, Mat, Scalar, Size};
+use opencv::imgproc;
+
+/// Grey level of the padding (YOLO's convention).
+pub const PAD_VALUE: u8 = 114;
+
+/// The mapping between a frame of `src_w` × `src_h` pixels and an input of `in_w` × `in_h`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Letterbox {
+    /// Frame width, pixels.
+    pub src_w: u32,
+    /// Frame height, pixels.
+    pub src_h: u32,
+    /// Network input width, pixels.
+    pub in_w: u32,
+    /// Network input height, pixels.
+    pub in_h: u32,
+    /// Width of the resized frame inside the input, pixels.
+    pub resized_w: u32,
+    /// Height of the resized frame inside the input, pixels.
+    pub resized_h: u32,
+    /// Padding columns left of the resized frame.
+    pub pad_x: u32,
+    /// Padding rows above the resized frame.
+    pub pad_y: u32,
+}
+
+impl Letterbox {
+    /// The letterbox of a `src_w` × `src_h` frame into an `in_w` × `in_h` input (all > 0).
+    pub fn new(src_w: u32, src_h: u32, in_w: u32, in_h: u32) -> Self {
+        let s = (f64::from(in_w) / f64::from(src_w)).min(f64::from(in_h) / f64::from(src_h));
+        let resized_w = ((f64::from(src_w) * s).round() as u32).clamp(1, in_w);
+        let resized_h = ((f64::from(src_h) * s).round() as u32).clamp(1, in_h);
+        Letterbox {
+            src_w,
+            src_h,
+            in_w,
+            in_h,
+            resized_w,
+            resized_h,
+            pad_x: (in_w - resized_w) / 2,
+            pad_y: (in_h - resized_h) / 2,
+        }
+    }
+
+    /// Scale from frame to input pixels in x and y (equal up to rounding).
+    pub fn scale(&self) -> [f32; 2] {
+        [
+            self.resized_w as f32 / self.src_w as f32,
+            self.resized_h as f32 / self.src_h as f32,
+        ]
+    }
+
+    /// A frame point in input pixels.
+    pub fn to_input(&self, p: [f32; 2]) -> [f32; 2] {
+        let [sx, sy] = self.scale();
+        [
+            (p[0] + 0.5) * sx - 0.5 + self.pad_x as f32,
+            (p[1] + 0.5) * sy - 0.5 + self.pad_y as f32,
+        ]
+    }
+
+    /// An input point in frame pixels.
+    pub fn to_image(&self, q: [f32; 2]) -> [f32; 2] {
+        let [sx, sy] = self.scale();
+        [
+            (q[0] - self.pad_x as f32 + 0.5) / sx - 0.5,
+            (q[1] - self.pad_y as f32 + 0.5) / sy - 0.5,
+        ]
+    }
+
+    /// Letterboxes a BGR8 frame of this letterbox's source size into `rgb` (`in_h` × `in_w`,
+    /// RGB8): area-averaged down-scaling (so that thin, far light bars keep their light),
+    /// grey borders. `resized` and `padded` are scratch.
+    pub fn apply(
+        &self,
+        bgr: &impl core::ToInputArray,
+        resized: &mut Mat,
+        padded: &mut Mat,
+        rgb: &mut Mat,
+    ) -> opencv::Result<()> {
+        let size = Size::new(self.resized_w as i32, self.resized_h as i32);
+        let interpolation = if self.resized_w < self.src_w {
+            imgproc::INTER_AREA
+        } else {
+            imgproc::INTER_LINEAR
+        };
+        imgproc::resize(bgr, resized, size, 0.0, 0.0, interpolation)?;
+        core::copy_make_border(
+            resized,
+            padded,
+            self.pad_y as i32,
+            (self.in_h - self.resized_h - self.pad_y) as i32,
+            self.pad_x as i32,
+            (self.in_w - self.resized_w - self.pad_x) as i32,
+            core::BORDER_CONSTANT,
+            Scalar::all(f64::from(PAD_VALUE)),
+        )?;
+        imgproc::cvt_color_def(padded, rgb, imgproc::COLOR_BGR2RGB)
+    }
+
+    /// [`Letterbox::apply`] on a BGR8 frame given as bytes, rows every `stride` bytes (the
+    /// buffer must hold exactly `src_h` rows).
+    pub fn apply_bytes(
+        &self,
+        bgr: &[u8],
+        stride: u32,
+        resized: &mut Mat,
+        padded: &mut Mat,
+        rgb: &mut Mat,
+    ) -> Result<(), DetectError> {
+        let frame = wrap(bgr, self.src_w, self.src_h, stride, PixelFormat::Bgr8)?;
+        Ok(self.apply(&frame, resized, padded, rgb)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opencv::prelude::*;
+
+    #[test]
+    fn a_4_3_frame_fills_a_4_3_input_and_points_round_trip() {
+        let lb = Letterbox::new(1440, 1080, 384, 288);
+        assert_eq!(
+            (lb.resized_w, lb.resized_h, lb.pad_x, lb.pad_y),
+            (384, 288, 0, 0)
+        );
+        // Pixel-centre convention: the frame's outer edges map onto the input's.
+        let q = lb.to_input([-0.5, -0.5]);
+        assert!(
+            (q[0] + 0.5).abs() < 1e-4 && (q[1] + 0.5).abs() < 1e-4,
+            "{q:?}"
+        );
+        let q = lb.to_input([1439.5, 1079.5]);
+        assert!(
+            (q[0] - 383.5).abs() < 1e-3 && (q[1] - 287.5).abs() < 1e-3,
+            "{q:?}"
+        );
+        for p in [[0.0, 0.0], [720.3, 540.7], [1439.0, 3.0]] {
+            let r = lb.to_image(lb.to_input(p));
+            assert!((r[0] - p[0]).abs() < 1e-3 && (r[1] - p[1]).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn a_wide_frame_is_padded_above_and_below_and_its_pixels_land_where_mapped() {
+        let lb = Letterbox::new(1280, 720, 384, 288);
+        assert_eq!((lb.resized_w, lb.resized_h), (384, 216));
+        assert_eq!((lb.pad_x, lb.pad_y), (0, 36));
+        // A bright 20×20 square at (600..620, 300..320) in BGR.
+        let mut bgr =
+            Mat::new_rows_cols_with_default(720, 1280, core::CV_8UC3, Scalar::all(0.0)).unwrap();
+        imgproc::rectangle(
+            &mut bgr,
+            core::Rect::new(600, 300, 20, 20),
+            Scalar::new(0.0, 0.0, 255.0, 0.0),
+            -1,
+            imgproc::LINE_8,
+            0,
+        )
+        .unwrap();
+        let (mut a, mut b, mut rgb) = (Mat::default(), Mat::default(), Mat::default());
+        lb.apply(&bgr, &mut a, &mut b, &mut rgb).unwrap();
+        assert_eq!((rgb.cols(), rgb.rows()), (384, 288));
+        let px = |x: i32, y: i32| *rgb.at_2d::<core::Vec3b>(y, x).unwrap();
+        assert_eq!(px(10, 10).0, [PAD_VALUE; 3], "padding");
+        assert_eq!(px(10, 280).0, [PAD_VALUE; 3], "padding");
+        // The square's centre (609.5, 309.5) in the input, red in channel 0 (RGB).
+        let c = lb.to_input([609.5, 309.5]);
+        let v = px(c[0].round() as i32, c[1].round() as i32);
+        assert!(v.0[0] > 200 && v.0[2] == 0, "{v:?} at {c:?}");
+        let outside = lb.to_input([640.0, 309.5]);
+        assert_eq!(
+            px(outside[0].round() as i32, outside[1].round() as i32).0[0],
+            0
+        );
+    }
+}
