@@ -109,8 +109,12 @@ impl LightBarFinder {
     /// Exposure: `cfg.binary_threshold` only seeds the blobs (and their colour test). The
     /// shape is measured on the blob's core, its pixels of at least [`CORE_FRACTION`] of the
     /// bar's own peak, so that the halo a bright bar has at high exposure neither lengthens
-    /// nor widens it; then each end is placed to a fraction of a pixel where the brightness
-    /// profile along the axis crosses [`END_FRACTION`] of the peak.
+    /// nor widens it; then each end is placed to a fraction of a pixel half way between the
+    /// core and what lies beyond it on the brightness profile along the axis. The profile is
+    /// read on the brightest channel that does not saturate along the bar (a bright bar clips
+    /// its own colour, whose clipped edge reads about a pixel long at high exposure), unless
+    /// that gives a much shorter bar than the enemy channel (a white hot spot in a coloured
+    /// glow, as real bloom makes).
     pub fn find(
         &mut self,
         frame: &impl core::ToInputArray,
@@ -171,7 +175,20 @@ impl LightBarFinder {
                 .unwrap_or(stats);
             if let Some(mut bar) = shape.bar(color, cfg) {
                 if let Some(c) = core {
-                    refine_ends(&mut bar, channel, cols, c.end);
+                    let mut on_enemy = bar;
+                    refine_ends(&mut on_enemy, Plane::single(channel, cols), c.end);
+                    bar = match end_plane(bytes, stride, cols, &bar) {
+                        Some((plane, level)) => {
+                            let mut on_other = bar;
+                            refine_ends(&mut on_other, plane, level);
+                            if on_other.length >= MIN_OTHER_LENGTH * on_enemy.length {
+                                on_other
+                            } else {
+                                on_enemy
+                            }
+                        }
+                        None => on_enemy,
+                    };
                 }
                 out.push(bar);
             }
@@ -254,22 +271,107 @@ impl CoreLevels {
     }
 }
 
-/// Bilinear sample of the one-channel image `channel` (row length `cols`) at pixel position
-/// (`x`, `y`); `None` outside the image.
-fn sample(channel: &[u8], cols: usize, x: f32, y: f32) -> Option<f32> {
-    if !(x >= 0.0 && y >= 0.0) || cols == 0 {
-        return None;
+/// One channel of an 8-bit image whose pixels may be interleaved (a plane of BGR8 bytes or a
+/// one-channel image), for bilinear sampling.
+#[derive(Debug, Clone, Copy)]
+struct Plane<'a> {
+    data: &'a [u8],
+    /// Bytes per row.
+    stride: usize,
+    /// Bytes per pixel.
+    step: usize,
+    /// Byte offset of the channel in a pixel.
+    offset: usize,
+    cols: usize,
+    rows: usize,
+}
+
+impl<'a> Plane<'a> {
+    /// A one-channel image of rows `cols` bytes long.
+    fn single(data: &'a [u8], cols: usize) -> Self {
+        Plane {
+            data,
+            stride: cols,
+            step: 1,
+            offset: 0,
+            cols,
+            rows: data.len().checked_div(cols).unwrap_or(0),
+        }
     }
-    let rows = channel.len() / cols;
-    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-    if x0 + 1 >= cols || y0 + 1 >= rows {
-        return None;
+
+    /// Channel `offset` of BGR8 bytes with rows every `stride` bytes, `cols` pixels wide.
+    fn bgr(data: &'a [u8], stride: usize, cols: usize, offset: usize) -> Self {
+        Plane {
+            data,
+            stride,
+            step: 3,
+            offset,
+            cols,
+            rows: data.len().checked_div(stride).unwrap_or(0),
+        }
     }
-    let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-    let at = |xx: usize, yy: usize| f32::from(channel[yy * cols + xx]);
-    let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
-    let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
-    Some(top * (1.0 - fy) + bottom * fy)
+
+    /// Bilinear sample at pixel position (`x`, `y`); `None` outside the image.
+    fn sample(&self, x: f32, y: f32) -> Option<f32> {
+        if !(x >= 0.0 && y >= 0.0) {
+            return None;
+        }
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        if x0 + 1 >= self.cols || y0 + 1 >= self.rows {
+            return None;
+        }
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let at = |xx: usize, yy: usize| {
+            f32::from(self.data[yy * self.stride + xx * self.step + self.offset])
+        };
+        let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
+        let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
+        Some(top * (1.0 - fy) + bottom * fy)
+    }
+}
+
+/// The ends placed on an unclipped channel are kept when that bar is at least this fraction
+/// of the bar placed on the enemy channel; a much shorter one is a small white hot spot inside
+/// a coloured glow (real bloom), whose ends are not the bar's. (Swept on `hawkeye bench
+/// detect`: 0.8 keeps every real plate with corners; 0.95 and above gives back the arena's
+/// high-exposure length bias.)
+const MIN_OTHER_LENGTH: f32 = 0.8;
+/// A channel at least this bright along a bar's centre line is taken as saturated there.
+const SATURATED: f32 = 248.0;
+/// Dimmest centre-line brightness of a channel the bar ends are placed on.
+const MIN_END_PEAK: f32 = 60.0;
+
+/// The channel a bar's ends are placed on, and its end level ([`END_FRACTION`] of its
+/// centre-line peak): the brightest channel of the BGR8 frame along the bar's centre line that
+/// does not saturate there. A bright bar clips its own colour's channel; a clipped profile
+/// reaches the end level further out (the clipped core's edge is stretched), which lengthens
+/// the bar by about a pixel at high exposure, while the unclipped channels still have the
+/// core's true edge (and a darker halo). `None` when every channel saturates (a white core)
+/// or none is bright enough: the enemy channel is used.
+fn end_plane<'a>(
+    bgr: &'a [u8],
+    stride: usize,
+    cols: usize,
+    bar: &LightBar,
+) -> Option<(Plane<'a>, f32)> {
+    let (dx, dy) = (bar.top[0] - bar.bottom[0], bar.top[1] - bar.bottom[1]);
+    let mut best: Option<(Plane<'a>, f32)> = None;
+    for offset in 0..3 {
+        let plane = Plane::bgr(bgr, stride, cols, offset);
+        let mut v = [0f32; 5];
+        for (k, t) in [-0.25f32, -0.125, 0.0, 0.125, 0.25].into_iter().enumerate() {
+            v[k] = plane.sample(bar.center[0] + dx * t, bar.center[1] + dy * t)?;
+        }
+        v.sort_by(f32::total_cmp);
+        let peak = v[2];
+        if v[4] >= SATURATED || peak < MIN_END_PEAK {
+            continue;
+        }
+        if best.is_none_or(|(_, b)| peak > b) {
+            best = Some((plane, peak));
+        }
+    }
+    best.map(|(plane, peak)| (plane, END_FRACTION * peak))
 }
 
 /// Step of the end search along the bar axis, pixels.
@@ -287,15 +389,15 @@ const END_OUTER_PX: f32 = 1.0;
 /// half-way level rather than at the first crossing.
 const END_MIN_STEP: f32 = 8.0;
 
-/// Moves both ends of `bar` to the edge of its core along the enemy-channel profile of its
-/// centre line (mean of three bilinear samples across the bar), to a fraction of a pixel
-/// (linear interpolation between samples): where the profile falls below `level` going
-/// outwards, or, where that is higher (a bright halo beyond the end), half way between the
-/// levels just inside and just outside that first crossing. Dips of up to [`END_GAP_PX`]
+/// Moves both ends of `bar` to the edge of its core along the profile of its centre line in
+/// `plane` (mean of three bilinear samples across the bar), to a fraction of a pixel (linear
+/// interpolation between samples): half way between the levels just inside and just outside
+/// the first crossing of `level` going outwards (the edge of a blurred step, whether a halo
+/// or the background lies beyond), or at that crossing when the two differ too little. Dips of up to [`END_GAP_PX`]
 /// below the level (a thin, tilted, aliased bar between its staircase steps) are stepped
 /// over. An end whose profile does not start above `level` or does not cross it
 /// within [`END_SEARCH_PX`] keeps its estimate.
-fn refine_ends(bar: &mut LightBar, channel: &[u8], cols: usize, level: f32) {
+fn refine_ends(bar: &mut LightBar, plane: Plane<'_>, level: f32) {
     let (dx, dy) = (bar.top[0] - bar.bottom[0], bar.top[1] - bar.bottom[1]);
     let len = dx.hypot(dy);
     if len < 2.0 {
@@ -308,7 +410,7 @@ fn refine_ends(bar: &mut LightBar, channel: &[u8], cols: usize, level: f32) {
         let (cx, cy) = (p[0] + dir[0] * t, p[1] + dir[1] * t);
         let mut sum = 0.0;
         for s in [-across, 0.0, across] {
-            sum += sample(channel, cols, cx + v[0] * s, cy + v[1] * s)?;
+            sum += plane.sample(cx + v[0] * s, cy + v[1] * s)?;
         }
         Some(sum / 3.0)
     };
@@ -348,7 +450,7 @@ fn refine_ends(bar: &mut LightBar, channel: &[u8], cols: usize, level: f32) {
         let inner = profile(end, dir, (c0 - END_INNER_PX).max(start))?;
         let outer = profile(end, dir, c0 + END_OUTER_PX)?;
         let half_way = 0.5 * (inner + outer);
-        let at = if inner - outer >= END_MIN_STEP && half_way > level {
+        let at = if inner - outer >= END_MIN_STEP {
             crossing(end, dir, half_way).unwrap_or(c0)
         } else {
             c0
@@ -572,14 +674,52 @@ mod tests {
             let bars = find(&m, ArmorColor::Red);
             assert_eq!(bars.len(), 1, "{bars:?}");
             let b = bars[0];
-            // A perfectly sharp end (no optical blur at all) reads up to 0.4 px inside: the
-            // first crossing is at END_FRACTION of the peak, not half way to the background.
             let want = 79.5 + fraction as f32;
             assert!((b.bottom[1] - want).abs() < 0.45, "{fraction}: {b:?}");
             assert!((b.top[1] - 49.5).abs() < 0.3, "{fraction}: {b:?}");
             ends.push(b.bottom[1]);
         }
         assert!(ends[0] < ends[1] && ends[1] < ends[2], "{ends:?}");
+    }
+
+    #[test]
+    fn a_clipped_bar_is_measured_on_its_unclipped_channel() {
+        // A bar over-exposed 1.6×: red clips at 255 in the core and in the rows its ends half
+        // cover (49 and 80: the true ends are at y 49.0 and 80.0), the green channel does not.
+        // A halo (red 176) beyond.
+        let level = |f: f64| {
+            let (r, g) = (408.0 * f + 176.0 * (1.0 - f), 240.0 * f + 32.0 * (1.0 - f));
+            Scalar::new(g, g, r.min(255.0), 0.0)
+        };
+        let m = frame_with(&[
+            (core::Rect::new(96, 44, 14, 42), level(0.0)),
+            (core::Rect::new(100, 49, 6, 1), level(0.5)),
+            (core::Rect::new(100, 50, 6, 30), level(1.0)),
+            (core::Rect::new(100, 80, 6, 1), level(0.5)),
+        ]);
+        let bars = find(&m, ArmorColor::Red);
+        assert_eq!(bars.len(), 1, "{bars:?}");
+        let b = bars[0];
+        // On the clipped red channel the ends read at y 48.5 / 80.5 (half a pixel each too
+        // long); on green about 0.2 px inside (the level beyond is sampled 1 px past the first
+        // crossing, still on the interpolated edge).
+        assert!((b.top[1] - 49.0).abs() < 0.3, "{b:?}");
+        assert!((b.bottom[1] - 80.0).abs() < 0.3, "{b:?}");
+        assert!((b.length - 31.0).abs() < 0.5, "{b:?}");
+    }
+
+    #[test]
+    fn a_white_hot_spot_in_a_coloured_bar_does_not_shorten_it() {
+        // Real bloom: a red bar (rows 50..=79) whose middle third is nearly white.
+        let glow = Scalar::new(60.0, 60.0, 255.0, 0.0);
+        let spot = Scalar::new(200.0, 200.0, 255.0, 0.0);
+        let m = frame_with(&[
+            (core::Rect::new(100, 50, 6, 30), glow),
+            (core::Rect::new(101, 60, 4, 10), spot),
+        ]);
+        let bars = find(&m, ArmorColor::Red);
+        assert_eq!(bars.len(), 1, "{bars:?}");
+        assert!((bars[0].length - 30.0).abs() < 0.6, "{:?}", bars[0]);
     }
 
     #[test]

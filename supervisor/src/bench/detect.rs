@@ -40,6 +40,8 @@ pub struct DistanceBucket {
     pub plates: u32,
     /// Distance error p95 of the bucket's matched plates, percent.
     pub distance_err_pct_p95: f64,
+    /// Median signed distance error (PnP − true) of the bucket, percent: the bias.
+    pub distance_bias_pct_p50: f64,
 }
 
 /// Figures of the frames under one condition.
@@ -55,6 +57,8 @@ pub struct ConditionReport {
     pub label_accuracy: f64,
     /// Distance error p95, percent.
     pub distance_err_pct_p95: f64,
+    /// Median signed distance error (PnP − true), percent: the bias.
+    pub distance_bias_pct_p50: f64,
     /// RMS of the light-bar end points, pixels.
     pub corner_rms_px: f64,
     /// Yaw error p95, degrees.
@@ -68,6 +72,7 @@ struct Tally {
     matched: u32,
     label_ok: u32,
     dist_err: Vec<f64>,
+    dist_signed: Vec<f64>,
     yaw_err: Vec<f64>,
     sq_corner: f64,
     n_corner: u32,
@@ -145,6 +150,8 @@ pub struct DetectReport {
     pub recall_all_distances: f64,
     /// Distance error p95 of plates at 4.5–5.5 m, percent.
     pub distance_err_pct_p95_at_5m: f64,
+    /// Median signed distance error (PnP − true), percent: the bias.
+    pub distance_bias_pct_p50: f64,
     /// The same figures per image condition (exposure, blur, noise, distractors).
     pub by_condition: Vec<ConditionReport>,
 }
@@ -229,6 +236,8 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
     let (mut dets_total, mut fp, mut fp_labelled) = (0u32, 0u32, 0u32);
     let mut bucket = [(0u32, 0u32); 9];
     let mut bucket_dist: Vec<Vec<f64>> = vec![Vec::new(); 9];
+    let mut bucket_signed: Vec<Vec<f64>> = vec![Vec::new(); 9];
+    let mut dist_signed = Vec::new();
     let (mut sq_corner, mut n_corner) = (0.0f64, 0u32);
     let mut dist_err = Vec::new();
     let mut yaw_err = Vec::new();
@@ -305,12 +314,18 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
             let c = p.center_camera;
             let true_d = f64::from(c[0].hypot(c[1]).hypot(c[2]));
             let est_d = f64::from(d.position[0].hypot(d.position[1]).hypot(d.position[2]));
-            let e = (est_d - true_d).abs() / true_d * 100.0;
+            let signed = (est_d - true_d) / true_d * 100.0;
+            let e = signed.abs();
             dist_err.push(e);
+            dist_signed.push(signed);
             for k in &keys {
-                conditions.entry(k.clone()).or_default().dist_err.push(e);
+                let t = conditions.entry(k.clone()).or_default();
+                t.dist_err.push(e);
+                t.dist_signed.push(signed);
             }
-            bucket_dist[(true_d.round() as usize).clamp(1, 8)].push(e);
+            let m = (true_d.round() as usize).clamp(1, 8);
+            bucket_dist[m].push(e);
+            bucket_signed[m].push(signed);
             if let Some(q) = quat_from_wire(d.orientation) {
                 let n_est = q * Vector3::z();
                 let tn = p.normal_base;
@@ -366,6 +381,7 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
                 recall: ratio(bucket[m].1, bucket[m].0),
                 plates: bucket[m].0,
                 distance_err_pct_p95: percentile(&mut bucket_dist[m], 0.95),
+                distance_bias_pct_p50: percentile(&mut bucket_signed[m], 0.5),
             })
             .collect(),
         real,
@@ -377,6 +393,7 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
         false_positives_labelled: fp_labelled,
         recall_all_distances: ratio(found60, all60),
         distance_err_pct_p95_at_5m: percentile(&mut bucket_dist[5], 0.95),
+        distance_bias_pct_p50: percentile(&mut dist_signed, 0.5),
         by_condition: conditions
             .into_iter()
             .map(|(condition, mut t)| ConditionReport {
@@ -385,6 +402,7 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
                 plates: t.plates,
                 label_accuracy: ratio(t.label_ok, t.matched),
                 distance_err_pct_p95: percentile(&mut t.dist_err, 0.95),
+                distance_bias_pct_p50: percentile(&mut t.dist_signed, 0.5),
                 corner_rms_px: (t.sq_corner / f64::from(t.n_corner.max(1))).sqrt(),
                 yaw_err_deg_p95: percentile(&mut t.yaw_err, 0.95),
             })
