@@ -217,21 +217,15 @@ impl PnpSolver {
             self.image
                 .push(Point2d::new(f64::from(c[0]), f64::from(c[1])));
         }
-        let n = calib3d::solve_pnp_generic(
+        let found = ippe(
             &self.object,
             &self.image,
-            &self.camera_matrix,
-            &self.distortion,
+            (&self.camera_matrix, &self.distortion),
             &mut self.rvecs,
             &mut self.tvecs,
-            false,
-            calib3d::SolvePnPMethod::SOLVEPNP_IPPE,
-            &core::no_array(),
-            &core::no_array(),
-            &mut core::no_array(),
-        )?;
+        )?
+        .min(2);
         let mut poses = [None, None];
-        let found = (n.max(0) as usize).min(2);
         for (k, slot) in poses.iter_mut().enumerate().take(found) {
             let rvec = self.rvecs.get(k)?;
             let tvec = self.tvecs.get(k)?;
@@ -408,6 +402,31 @@ fn choose(a: PlatePose, b: PlatePose) -> PlatePose {
     } else {
         best
     }
+}
+
+/// Both IPPE poses (`rvecs`, `tvecs`, camera from object) of coplanar `object` points (z = 0,
+/// metres) seen at `image` pixels through `(camera_matrix, distortion)`; how many were found.
+pub(crate) fn ippe(
+    object: &Vector<Point3d>,
+    image: &Vector<Point2d>,
+    (camera_matrix, distortion): (&Mat, &Mat),
+    rvecs: &mut Vector<Mat>,
+    tvecs: &mut Vector<Mat>,
+) -> opencv::Result<usize> {
+    let n = calib3d::solve_pnp_generic(
+        object,
+        image,
+        camera_matrix,
+        distortion,
+        rvecs,
+        tvecs,
+        false,
+        calib3d::SolvePnPMethod::SOLVEPNP_IPPE,
+        &core::no_array(),
+        &core::no_array(),
+        &mut core::no_array(),
+    )?;
+    Ok((n.max(0) as usize).min(rvecs.len()))
 }
 
 /// Reads a 3×1 (or 1×3) f64 Mat.

@@ -784,20 +784,14 @@ impl PlanePnp {
         let mut starts: Vec<(Mat, Mat)> = Vec::with_capacity(2);
         match self.method {
             RunePnpMethod::Ippe => {
-                let n = calib3d::solve_pnp_generic(
+                let n = crate::pnp::ippe(
                     &self.object,
                     &self.image,
-                    &self.camera_matrix,
-                    &self.distortion,
+                    (&self.camera_matrix, &self.distortion),
                     &mut self.rvecs,
                     &mut self.tvecs,
-                    false,
-                    calib3d::SolvePnPMethod::SOLVEPNP_IPPE,
-                    &core::no_array(),
-                    &core::no_array(),
-                    &mut core::no_array(),
                 )?;
-                for k in 0..(n.max(0) as usize).min(self.rvecs.len()) {
+                for k in 0..n {
                     starts.push((self.rvecs.get(k)?, self.tvecs.get(k)?));
                 }
             }

@@ -1,0 +1,168 @@
+//! The keypoint backend (`detector.backend = "keypoint"`) with the committed model
+//! (`models/keypoint.onnx`) on arena renders: plates of both colours and sizes, 1.5–7 m, yaw
+//! ±45°, found with their corners refined onto the light bars and their numbers read; the
+//! network's own corners are close; a model of the wrong shape or a bad backend name is refused
+//! with a message that says what to do.
+
+mod common;
+
+use common::{corners, plate, Scene};
+use hawkeye_detector::keypoint::{KeypointModel, KEYPOINT_INPUT_H, KEYPOINT_INPUT_W};
+use hawkeye_detector::{Detector, DetectorError};
+use hawkeye_shared::config::Config;
+use hawkeye_shared::messages::{label, plate_size, ArmorColor, ArmorList};
+
+fn keypoint_config(refine: bool) -> Config {
+    let mut cfg = Config::default();
+    cfg.detector.backend = "keypoint".into();
+    cfg.detector.keypoint_refine = refine;
+    cfg
+}
+
+/// Largest corner distance, pixels.
+fn max_corner_err(a: &[[f32; 2]; 4], b: &[[f32; 2]; 4]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+        .fold(0.0, f32::max)
+}
+
+#[derive(Debug, Default)]
+struct Score {
+    plates: u32,
+    found: u32,
+    labelled: u32,
+    /// Largest corner error of each found plate, pixels.
+    errs: Vec<f32>,
+    extra: u32,
+}
+
+fn score(refine: bool) -> Score {
+    let mut scene = Scene::new();
+    let cfg = keypoint_config(refine);
+    let mut det = Detector::new(&cfg.detector, &cfg.camera).unwrap();
+    det.set_gravity(Some([0.0, 1.0, 0.0]));
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
+    let mut s = Score::default();
+    let cases = [
+        (3u8, plate_size::SMALL),
+        (1, plate_size::LARGE),
+        (label::SENTRY, plate_size::SMALL),
+        (4, plate_size::LARGE),
+    ];
+    for (k, (lbl, size)) in cases.into_iter().enumerate() {
+        for color in [ArmorColor::Red, ArmorColor::Blue] {
+            for (i, z) in [1.5, 3.0, 5.0, 7.0].into_iter().enumerate() {
+                for yaw in [-45.0, 0.0, 30.0] {
+                    let x = 0.25 * (i as f64 - 1.5) * z / 4.0 + 0.05 * k as f64;
+                    let p = plate(size, lbl, color, [x, 0.1, z], yaw);
+                    let want = corners(&scene.cam, &p);
+                    let frame = scene.render(&[p]);
+                    let mut list = ArmorList::default();
+                    det.detect(frame, w, h, w * 3, color, &mut list).unwrap();
+                    s.plates += 1;
+                    let best = list
+                        .armors()
+                        .iter()
+                        .map(|a| (max_corner_err(&a.corners, &want), a))
+                        .min_by(|a, b| a.0.total_cmp(&b.0));
+                    match best {
+                        Some((e, a)) if e < 8.0 => {
+                            s.found += 1;
+                            s.errs.push(e);
+                            s.labelled += u32::from(a.label == lbl && a.size == size);
+                            s.extra += list.count.saturating_sub(1);
+                        }
+                        _ => s.extra += list.count,
+                    }
+                }
+            }
+        }
+    }
+    s
+}
+
+fn median(v: &[f32]) -> f32 {
+    let mut v = v.to_vec();
+    v.sort_by(f32::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn the_keypoint_backend_finds_plates_and_refines_their_corners_onto_the_light_bars() {
+    let refined = score(true);
+    assert_eq!(refined.plates, 96);
+    assert!(
+        refined.found >= 94,
+        "{} of {} plates found: {refined:?}",
+        refined.found,
+        refined.plates
+    );
+    assert!(refined.extra <= 1, "spurious detections: {refined:?}");
+    assert!(
+        refined.labelled + 2 >= refined.found,
+        "{} of {} found plates read right",
+        refined.labelled,
+        refined.found
+    );
+    // Refined on the light bars, corners are as good as the classical backend's (the arena's
+    // corner RMS is ~0.3 px); the network alone is within a few pixels.
+    let network = score(false);
+    assert!(network.found >= 90, "network alone: {network:?}");
+    let (m_ref, m_net) = (median(&refined.errs), median(&network.errs));
+    assert!(m_ref < 1.0, "refined corner error median {m_ref} px");
+    assert!(m_net < 6.0, "network corner error median {m_net} px");
+    assert!(
+        m_ref < 0.5 * m_net,
+        "refining helps: {m_ref} vs {m_net} px"
+    );
+}
+
+#[test]
+fn the_committed_model_has_the_documented_input() {
+    let cfg = Config::default();
+    let m = KeypointModel::new(&cfg.detector.keypoint_model, &cfg.detector.onnxruntime_path)
+        .unwrap();
+    assert_eq!(m.input_size(), (KEYPOINT_INPUT_W, KEYPOINT_INPUT_H));
+}
+
+#[test]
+fn a_model_of_the_wrong_shape_is_refused_naming_it_and_the_rebuild_command() {
+    let mut cfg = keypoint_config(true);
+    // The number classifier is an ONNX model, but not a keypoint one.
+    cfg.detector.keypoint_model = cfg.detector.number_model.clone();
+    let err = Detector::new(&cfg.detector, &cfg.camera).err().unwrap();
+    assert!(matches!(err, DetectorError::NumberModel(_)), "{err}");
+    let msg = err.to_string();
+    assert!(msg.contains("number.onnx"), "{msg}");
+    assert!(msg.contains("float32[N, 3, H, W]"), "{msg}");
+    assert!(msg.contains("tools/train_keypoint.py"), "{msg}");
+    cfg.detector.keypoint_model = "/nonexistent/keypoint.onnx".into();
+    let msg = Detector::new(&cfg.detector, &cfg.camera)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(msg.contains("/nonexistent/keypoint.onnx"), "{msg}");
+    assert!(msg.contains("detector.backend = \"classical\""), "{msg}");
+}
+
+#[test]
+fn an_unknown_backend_or_number_source_is_a_configuration_error() {
+    let mut cfg = Config::default();
+    cfg.detector.backend = "yolo".into();
+    match Detector::new(&cfg.detector, &cfg.camera) {
+        Err(DetectorError::InvalidConfig { key, message }) => {
+            assert_eq!(key, "detector.backend");
+            assert!(message.contains("classical"), "{message}");
+        }
+        other => panic!("{:?}", other.err()),
+    }
+    let mut cfg = keypoint_config(true);
+    cfg.detector.keypoint_number = "both".into();
+    match Detector::new(&cfg.detector, &cfg.camera) {
+        Err(DetectorError::InvalidConfig { key, .. }) => {
+            assert_eq!(key, "detector.keypoint_number")
+        }
+        other => panic!("{:?}", other.err()),
+    }
+}
