@@ -366,6 +366,7 @@ struct KeypointWriter {
     count: usize,
     positives: usize,
     ignored: usize,
+    half: Mat,
     resized: Mat,
     padded: Mat,
     rgb: Mat,
@@ -395,7 +396,7 @@ impl KeypointWriter {
         lb.apply_bytes(
             bgr,
             width * 3,
-            &mut self.resized,
+            (&mut self.half, &mut self.resized),
             &mut self.padded,
             &mut self.rgb,
         )?;
@@ -476,6 +477,7 @@ pub fn execute_keypoints(args: DatasetKeypointsArgs) -> Result<ExitCode> {
         count: 0,
         positives: 0,
         ignored: 0,
+        half: Mat::default(),
         resized: Mat::default(),
         padded: Mat::default(),
         rgb: Mat::default(),

@@ -1,10 +1,13 @@
 //! Detector cost per 1440×1080 arena frame on one OpenCV thread (the production setting).
 use criterion::{criterion_group, criterion_main, Criterion};
 use hawkeye_detector::detector::Detector;
+use hawkeye_detector::keypoint::{KEYPOINT_INPUT_H, KEYPOINT_INPUT_W};
+use hawkeye_detector::letterbox::Letterbox;
 use hawkeye_detector::RuneDetector;
 use hawkeye_shared::messages::{ArmorColor, ArmorList, PixelFormat, RuneTarget};
 use hawkeye_shared::Config;
 use hawkeye_sim::Arena;
+use opencv::core::Mat;
 
 fn detect(c: &mut Criterion) {
     opencv::core::set_num_threads(1).expect("opencv threads");
@@ -63,6 +66,43 @@ fn detect(c: &mut Criterion) {
     });
 }
 
+/// The keypoint backend on the same arena frame: the whole detector, and its letterbox alone
+/// (the network input of 384 × 288 from 1440 × 1080).
+fn detect_keypoint(c: &mut Criterion) {
+    opencv::core::set_num_threads(1).expect("opencv threads");
+    let mut cfg = Config::default();
+    cfg.detector.backend = "keypoint".into();
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
+    let stride = w as usize * 3;
+    let mut frame = vec![0u8; stride * h as usize];
+    Arena::new(&cfg).render(0.0, &mut frame, stride);
+    let mut det = Detector::new(&cfg.detector, &cfg.camera).expect("keypoint detector");
+    let mut out = ArmorList::default();
+    det.detect(&frame, w, h, stride as u32, ArmorColor::Red, &mut out)
+        .unwrap();
+    assert_eq!(out.count, 1, "the arena's front plate is detected");
+    c.bench_function("detect_keypoint_arena_frame_one_plate", |b| {
+        b.iter(|| {
+            det.detect(&frame, w, h, stride as u32, ArmorColor::Red, &mut out)
+                .unwrap()
+        })
+    });
+    let lb = Letterbox::new(w, h, KEYPOINT_INPUT_W, KEYPOINT_INPUT_H);
+    let mut m = [
+        Mat::default(),
+        Mat::default(),
+        Mat::default(),
+        Mat::default(),
+    ];
+    c.bench_function("keypoint_letterbox_1440x1080", |b| {
+        b.iter(|| {
+            let [h2, r, p, rgb] = &mut m;
+            lb.apply_bytes(&frame, stride as u32, (h2, r), p, rgb)
+                .unwrap()
+        })
+    });
+}
+
 /// The rune detector on a big rune 7 m ahead (two arms hit), looking up at its centre.
 fn detect_rune(c: &mut Criterion) {
     opencv::core::set_num_threads(1).expect("opencv threads");
@@ -99,5 +139,5 @@ fn detect_rune(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, detect, detect_rune);
+criterion_group!(benches, detect, detect_keypoint, detect_rune);
 criterion_main!(benches);

@@ -448,11 +448,13 @@ impl Detector {
 }
 
 /// Plate candidates from the keypoint network's detections of colour `enemy` (into `out`,
-/// cleared first): corners moved onto the light bars under them when `refine` and both are
-/// found, else the network's; ranked by objectness. A detection uses the indices of its bars (so
-/// two detections of one bar pair compete in [`armor::select_disjoint`]) or, unrefined, two
-/// indices of its own past the bars. With `network_number` the network's number and its
-/// probability are the label and confidence; otherwise an unsure size is tried both ways.
+/// cleared first), ranked by objectness. With `refine`, corners move onto the light bars under
+/// them ([`refine_on_bars`]) and a detection with no light bar of the enemy colour under
+/// either side is dropped (the light-bar finder's colour test confirms the network's); without,
+/// the network's corners stand. A detection uses the indices of its bars (so two detections of
+/// one bar pair compete in [`armor::select_disjoint`]) or indices of its own past the bars.
+/// With `network_number` the network's number and its probability are the label and
+/// confidence; otherwise an unsure size is tried both ways.
 pub fn keypoint_pairs(
     detections: &[KeypointDetection],
     bars: &[LightBar],
@@ -463,10 +465,16 @@ pub fn keypoint_pairs(
 ) {
     out.clear();
     for (k, d) in detections.iter().filter(|d| d.color == enemy).enumerate() {
-        let (left, right, corners) = refine
-            .then(|| refine_on_bars(d, bars))
-            .flatten()
-            .unwrap_or((bars.len() + 2 * k, bars.len() + 2 * k + 1, d.corners));
+        let own = (bars.len() + 2 * k, bars.len() + 2 * k + 1);
+        let (left, right, corners) = if refine {
+            let r = refine_on_bars(d, bars);
+            if r.left.is_none() && r.right.is_none() {
+                continue;
+            }
+            (r.left.unwrap_or(own.0), r.right.unwrap_or(own.1), r.corners)
+        } else {
+            (own.0, own.1, d.corners)
+        };
         let other = if d.size == plate_size::LARGE {
             plate_size::SMALL
         } else {

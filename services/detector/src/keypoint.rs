@@ -147,38 +147,88 @@ pub fn suppress(dets: &mut Vec<KeypointDetection>, max_iou: f32) {
     *dets = kept;
 }
 
-/// The light bar under a network bar estimate from `top` to `bottom` (pixels): the bar of
-/// `bars` whose end points lie closest (summed distance), accepted within
-/// max(0.6 × the estimate's length, 4 px); its index.
+/// The light bar under a network bar estimate from `top` to `bottom` (pixels): of the bars of
+/// `bars` whose centre lies within max(0.5 × the estimate's length, [`BAR_GATE_PX`]) of the
+/// estimate's and whose length is within a factor 2.5 of it, the one closest in centre and
+/// length; its index. (The network's corners are a few pixels off at any distance: its
+/// error is about a pixel of its 384-wide input.)
 pub fn bar_under(bars: &[LightBar], top: [f32; 2], bottom: [f32; 2]) -> Option<usize> {
     let dist = |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
-    let (top, bottom) = if top[1] <= bottom[1] {
-        (top, bottom)
-    } else {
-        (bottom, top)
-    };
-    let limit = (0.6 * dist(top, bottom)).max(4.0);
+    let center = [(top[0] + bottom[0]) * 0.5, (top[1] + bottom[1]) * 0.5];
+    let len = dist(top, bottom).max(1.0);
+    let gate = (0.5 * len).max(BAR_GATE_PX);
     bars.iter()
         .enumerate()
-        .map(|(i, b)| (i, dist(b.top, top) + dist(b.bottom, bottom)))
-        .filter(|&(_, e)| e < limit)
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i)
+        .filter(|(_, b)| b.length < 2.5 * len && b.length * 2.5 > len)
+        .map(|(i, b)| (i, dist(b.center, center), (b.length - len).abs()))
+        .filter(|&(_, d, _)| d < gate)
+        .min_by(|a, b| (a.1 + 0.5 * a.2).total_cmp(&(b.1 + 0.5 * b.2)))
+        .map(|(i, _, _)| i)
 }
 
-/// The light bars under a detection's left and right bar, when both are found and differ:
-/// `(left, right, corners from the bars' sub-pixel ends)`.
-pub fn refine_on_bars(
-    det: &KeypointDetection,
-    bars: &[LightBar],
-) -> Option<(usize, usize, [[f32; 2]; 4])> {
-    let c = &det.corners;
-    let l = bar_under(bars, c[0], c[1])?;
-    let r = bar_under(bars, c[3], c[2])?;
-    (l != r).then(|| {
-        let (a, b) = (&bars[l], &bars[r]);
-        (l, r, [a.top, a.bottom, b.bottom, b.top])
-    })
+/// Smallest distance between a network bar estimate's centre and a light bar's that still
+/// counts as the same bar, pixels.
+pub const BAR_GATE_PX: f32 = 12.0;
+
+/// A detection's corners after [`refine_on_bars`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refined {
+    /// Index of the light bar found under the left bar, if any.
+    pub left: Option<usize>,
+    /// Index of the light bar found under the right bar, if any.
+    pub right: Option<usize>,
+    /// Corners (left top, left bottom, right bottom, right top), pixels: a found bar's
+    /// sub-pixel ends; a side without a bar keeps the network's ends, moved by the correction
+    /// the other side got (the network's errors of one plate are alike).
+    pub corners: [[f32; 2]; 4],
+}
+
+/// Moves a detection's corners onto the light bars under its left and right bar
+/// ([`bar_under`]); one bar cannot serve both sides, and the left one must lie left of the
+/// right one.
+pub fn refine_on_bars(det: &KeypointDetection, bars: &[LightBar]) -> Refined {
+    let c = det.corners;
+    let mut left = bar_under(bars, c[0], c[1]);
+    let mut right = bar_under(bars, c[3], c[2]);
+    if let (Some(l), Some(r)) = (left, right) {
+        if l == r || bars[l].center[0] >= bars[r].center[0] {
+            (left, right) = (None, None);
+        }
+    }
+    let mut corners = c;
+    let mut shift = None;
+    if let Some(l) = left {
+        corners[0] = bars[l].top;
+        corners[1] = bars[l].bottom;
+        shift = Some(mean_shift(&c[..2], &corners[..2]));
+    }
+    if let Some(r) = right {
+        corners[3] = bars[r].top;
+        corners[2] = bars[r].bottom;
+        shift = Some(mean_shift(&c[2..], &corners[2..]));
+    }
+    if let (Some(s), true) = (shift, left.is_none() != right.is_none()) {
+        let keep = if left.is_none() { 0..2 } else { 2..4 };
+        for k in keep {
+            corners[k] = [c[k][0] + s[0], c[k][1] + s[1]];
+        }
+    }
+    Refined {
+        left,
+        right,
+        corners,
+    }
+}
+
+/// Mean displacement from `a` to `b`, pixels.
+fn mean_shift(a: &[[f32; 2]], b: &[[f32; 2]]) -> [f32; 2] {
+    let n = a.len() as f32;
+    let mut s = [0.0; 2];
+    for (p, q) in a.iter().zip(b) {
+        s[0] += (q[0] - p[0]) / n;
+        s[1] += (q[1] - p[1]) / n;
+    }
+    s
 }
 
 /// How the model lays out its output.
@@ -251,6 +301,7 @@ pub struct KeypointModel {
     input_w: u32,
     input_h: u32,
     layout: Layout,
+    half: Mat,
     resized: Mat,
     padded: Mat,
     rgb: Mat,
@@ -299,6 +350,7 @@ impl KeypointModel {
             input_w,
             input_h,
             layout,
+            half: Mat::default(),
             resized: Mat::default(),
             padded: Mat::default(),
             rgb: Mat::default(),
@@ -330,7 +382,12 @@ impl KeypointModel {
     ) -> Result<(), DetectError> {
         out.clear();
         let lb = Letterbox::new(width, height, self.input_w, self.input_h);
-        lb.apply(frame, &mut self.resized, &mut self.padded, &mut self.rgb)?;
+        lb.apply(
+            frame,
+            (&mut self.half, &mut self.resized),
+            &mut self.padded,
+            &mut self.rgb,
+        )?;
         let bytes = self.rgb.data_bytes()?;
         let plane = (self.input_w * self.input_h) as usize;
         self.input.resize(3 * plane, 0.0);
@@ -443,7 +500,7 @@ mod tests {
     }
 
     #[test]
-    fn network_corners_move_onto_the_light_bars_under_them_and_stay_without_bars() {
+    fn network_corners_move_onto_the_light_bars_under_them() {
         let bar = |x: f32, y0: f32, y1: f32| {
             LightBar::from_end_points([x, y0], [x, y1], 3.0, ArmorColor::Red)
         };
@@ -454,47 +511,41 @@ mod tests {
             bar(100.4, 49.8, 69.9),
         ];
         let lb = Letterbox::new(384, 288, 384, 288);
-        // The network's estimate is ~2 px off.
-        let d = decode_row(
-            &row(
-                [[102.0, 48.0], [99.0, 72.0], [158.0, 71.0], [161.0, 52.0]],
-                0.9,
-                false,
-                false,
-                0,
-            ),
-            &lb,
+        let det = |c: [[f32; 2]; 4]| decode_row(&row(c, 0.9, false, false, 0), &lb);
+        // The network's estimate is ~2 px off: both sides land on their bars.
+        let r = refine_on_bars(
+            &det([[102.0, 48.0], [99.0, 72.0], [158.0, 71.0], [161.0, 52.0]]),
+            &bars,
         );
-        let (l, r, c) = refine_on_bars(&d, &bars).expect("both bars found");
-        assert_eq!((l, r), (2, 0));
-        assert_eq!(
-            c,
-            [bars[2].top, bars[2].bottom, bars[0].bottom, bars[0].top]
+        assert_eq!((r.left, r.right), (Some(2), Some(0)));
+        let want = [bars[2].top, bars[2].bottom, bars[0].bottom, bars[0].top];
+        assert_eq!(r.corners, want);
+        // Far from every bar (a plate whose bars the finder did not confirm): nothing found.
+        let r = refine_on_bars(
+            &det([[40.0, 48.0], [40.0, 72.0], [70.0, 71.0], [70.0, 52.0]]),
+            &bars,
         );
-        // Too far from any bar (10 px): no refinement.
-        let far = decode_row(
-            &row(
-                [[112.0, 48.0], [112.0, 72.0], [172.0, 71.0], [172.0, 52.0]],
-                0.9,
-                false,
-                false,
-                0,
-            ),
-            &lb,
+        assert_eq!((r.left, r.right), (None, None));
+        // Only the left bar is under the estimate (the right one is 20 px off): the right side
+        // moves by the left side's correction.
+        let r = refine_on_bars(
+            &det([[102.0, 48.0], [99.0, 72.0], [178.0, 71.0], [181.0, 52.0]]),
+            &bars,
         );
-        assert_eq!(refine_on_bars(&far, &bars), None);
-        // One bar under both estimates (a degenerate detection): no refinement.
-        let same = decode_row(
-            &row(
-                [[100.0, 50.0], [100.0, 70.0], [101.0, 70.0], [101.0, 50.0]],
-                0.9,
-                false,
-                false,
-                0,
-            ),
-            &lb,
+        assert_eq!((r.left, r.right), (Some(2), None));
+        let shift = [
+            ((bars[2].top[0] - 102.0) + (bars[2].bottom[0] - 99.0)) / 2.0,
+            ((bars[2].top[1] - 48.0) + (bars[2].bottom[1] - 72.0)) / 2.0,
+        ];
+        assert_eq!(r.corners[..2], want[..2]);
+        assert!((r.corners[3][0] - (181.0 + shift[0])).abs() < 1e-4, "{r:?}");
+        assert!((r.corners[2][1] - (71.0 + shift[1])).abs() < 1e-4, "{r:?}");
+        // One bar under both estimates (a degenerate detection): not refined.
+        let r = refine_on_bars(
+            &det([[100.0, 50.0], [100.0, 70.0], [101.0, 70.0], [101.0, 50.0]]),
+            &bars,
         );
-        assert_eq!(refine_on_bars(&same, &bars), None);
+        assert_eq!((r.left, r.right), (None, None));
     }
 
     #[test]

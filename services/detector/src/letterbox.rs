@@ -82,21 +82,35 @@ impl Letterbox {
 
     /// Letterboxes a BGR8 frame of this letterbox's source size into `rgb` (`in_h` × `in_w`,
     /// RGB8): area-averaged down-scaling (so that thin, far light bars keep their light),
-    /// grey borders. `resized` and `padded` are scratch.
+    /// grey borders. `half`, `resized` and `padded` are scratch.
+    ///
+    /// A frame more than twice the input size is first averaged over 2 × 2 blocks (OpenCV's
+    /// fast integer-factor path), then resized bilinearly the rest of the way (at most 2×
+    /// more, so every half-size pixel still reaches the input): 1440 × 1080 → 384 × 288 takes
+    /// under a millisecond instead of 4 ms for a fractional area resize.
     pub fn apply(
         &self,
         bgr: &impl core::ToInputArray,
-        resized: &mut Mat,
+        (half, resized): (&mut Mat, &mut Mat),
         padded: &mut Mat,
         rgb: &mut Mat,
     ) -> opencv::Result<()> {
         let size = Size::new(self.resized_w as i32, self.resized_h as i32);
-        let interpolation = if self.resized_w < self.src_w {
-            imgproc::INTER_AREA
+        if self.resized_w < self.src_w {
+            if self.src_w >= 2 * self.resized_w
+                && self.src_h >= 2 * self.resized_h
+                && self.src_w % 2 == 0
+                && self.src_h % 2 == 0
+            {
+                let halved = Size::new(self.src_w as i32 / 2, self.src_h as i32 / 2);
+                imgproc::resize(bgr, half, halved, 0.0, 0.0, imgproc::INTER_AREA)?;
+                imgproc::resize(&*half, resized, size, 0.0, 0.0, imgproc::INTER_LINEAR)?;
+            } else {
+                imgproc::resize(bgr, resized, size, 0.0, 0.0, imgproc::INTER_AREA)?;
+            }
         } else {
-            imgproc::INTER_LINEAR
-        };
-        imgproc::resize(bgr, resized, size, 0.0, 0.0, interpolation)?;
+            imgproc::resize(bgr, resized, size, 0.0, 0.0, imgproc::INTER_LINEAR)?;
+        }
         core::copy_make_border(
             resized,
             padded,
@@ -116,12 +130,12 @@ impl Letterbox {
         &self,
         bgr: &[u8],
         stride: u32,
-        resized: &mut Mat,
+        scratch: (&mut Mat, &mut Mat),
         padded: &mut Mat,
         rgb: &mut Mat,
     ) -> Result<(), DetectError> {
         let frame = wrap(bgr, self.src_w, self.src_h, stride, PixelFormat::Bgr8)?;
-        Ok(self.apply(&frame, resized, padded, rgb)?)
+        Ok(self.apply(&frame, scratch, padded, rgb)?)
     }
 }
 
@@ -171,8 +185,13 @@ mod tests {
             0,
         )
         .unwrap();
-        let (mut a, mut b, mut rgb) = (Mat::default(), Mat::default(), Mat::default());
-        lb.apply(&bgr, &mut a, &mut b, &mut rgb).unwrap();
+        let (mut a, mut b, mut c, mut rgb) = (
+            Mat::default(),
+            Mat::default(),
+            Mat::default(),
+            Mat::default(),
+        );
+        lb.apply(&bgr, (&mut a, &mut b), &mut c, &mut rgb).unwrap();
         assert_eq!((rgb.cols(), rgb.rows()), (384, 288));
         let px = |x: i32, y: i32| *rgb.at_2d::<core::Vec3b>(y, x).unwrap();
         assert_eq!(px(10, 10).0, [PAD_VALUE; 3], "padding");
