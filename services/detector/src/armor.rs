@@ -71,11 +71,71 @@ fn pair(
     cfg: &DetectorConfig,
 ) -> Option<PairCandidate> {
     let (a, b) = (&bars[l], &bars[r]);
-    let (short, long) = if a.length <= b.length {
-        (a.length, b.length)
-    } else {
-        (b.length, a.length)
-    };
+    let corners = [a.top, a.bottom, b.bottom, b.top];
+    let PairShape {
+        center_ratio,
+        length_ratio,
+        angle_deg,
+    } = plausible_plate(&corners, size, cfg)?;
+    let blocked = bars
+        .iter()
+        .enumerate()
+        .any(|(k, o)| k != l && k != r && inside_convex_quad(&corners, o.center));
+    if blocked {
+        return None;
+    }
+    // Prefer tight pairs of equal bars that line up: the smaller centre ratio wins between
+    // pairs sharing a bar (a plate's own bars are closer than bars of neighbouring plates).
+    let cost = PairShape {
+        center_ratio,
+        length_ratio,
+        angle_deg,
+    }
+    .cost();
+    Some(PairCandidate {
+        left: l,
+        right: r,
+        size,
+        corners,
+        center_ratio,
+        cost,
+        label: label::NONE,
+        confidence: 0.0,
+    })
+}
+
+/// The pairing measures of a plate's light bars.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairShape {
+    /// Bar-centre distance over mean bar length.
+    pub center_ratio: f32,
+    /// Shorter over longer bar length.
+    pub length_ratio: f32,
+    /// Angle of the line joining the bar centres from horizontal, degrees.
+    pub angle_deg: f32,
+}
+
+impl PairShape {
+    /// Ranking cost of the shape (smaller is better): tight pairs of equal bars that line up.
+    pub fn cost(&self) -> f32 {
+        self.center_ratio + 2.0 * (1.0 - self.length_ratio) + self.angle_deg.to_radians()
+    }
+}
+
+/// The shape of the plate whose light-bar end points are `corners` (left top, left bottom,
+/// right bottom, right top, pixels) if it passes the pairing tests of `cfg` as a plate of
+/// `size`: bars of similar length (`min_bar_length_ratio`), a centre distance in the size's
+/// range of bar lengths (`small_center_ratio` / `large_center_ratio`, which bound how far the
+/// plate is turned), a near-horizontal line between them (`max_pair_angle_deg`).
+pub fn plausible_plate(
+    corners: &[[f32; 2]; 4],
+    size: u8,
+    cfg: &DetectorConfig,
+) -> Option<PairShape> {
+    let len = |p: [f32; 2], q: [f32; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+    let mid = |p: [f32; 2], q: [f32; 2]| [(p[0] + q[0]) * 0.5, (p[1] + q[1]) * 0.5];
+    let (la, lb) = (len(corners[0], corners[1]), len(corners[3], corners[2]));
+    let (short, long) = if la <= lb { (la, lb) } else { (lb, la) };
     if long <= 0.0 {
         return None;
     }
@@ -83,11 +143,10 @@ fn pair(
     if f64::from(length_ratio) < cfg.min_bar_length_ratio {
         return None;
     }
-    let dx = b.center[0] - a.center[0];
-    let dy = b.center[1] - a.center[1];
-    let distance = dx.hypot(dy);
-    let mean_length = 0.5 * (a.length + b.length);
-    let center_ratio = distance / mean_length;
+    let (ca, cb) = (mid(corners[0], corners[1]), mid(corners[3], corners[2]));
+    let dx = cb[0] - ca[0];
+    let dy = cb[1] - ca[1];
+    let center_ratio = dx.hypot(dy) / (0.5 * (la + lb));
     let cr = f64::from(center_ratio);
     let range = if size == plate_size::LARGE {
         cfg.large_center_ratio
@@ -101,26 +160,10 @@ fn pair(
     if f64::from(angle_deg) > cfg.max_pair_angle_deg {
         return None;
     }
-    let corners = [a.top, a.bottom, b.bottom, b.top];
-    let blocked = bars
-        .iter()
-        .enumerate()
-        .any(|(k, o)| k != l && k != r && inside_convex_quad(&corners, o.center));
-    if blocked {
-        return None;
-    }
-    // Prefer tight pairs of equal bars that line up: the smaller centre ratio wins between
-    // pairs sharing a bar (a plate's own bars are closer than bars of neighbouring plates).
-    let cost = center_ratio + 2.0 * (1.0 - length_ratio) + angle_deg.to_radians();
-    Some(PairCandidate {
-        left: l,
-        right: r,
-        size,
-        corners,
+    Some(PairShape {
         center_ratio,
-        cost,
-        label: label::NONE,
-        confidence: 0.0,
+        length_ratio,
+        angle_deg,
     })
 }
 

@@ -380,7 +380,7 @@ impl Detector {
                     &kp.detections,
                     &self.bars,
                     enemy,
-                    self.cfg.keypoint_refine,
+                    (self.cfg.keypoint_refine, Some(&self.cfg)),
                     kp.network_number,
                     &mut self.pairs,
                 );
@@ -448,18 +448,19 @@ impl Detector {
 }
 
 /// Plate candidates from the keypoint network's detections of colour `enemy` (into `out`,
-/// cleared first), ranked by objectness. With `refine`, corners move onto the light bars under
+/// cleared first), ranked by their shape (as classical pairs) and objectness. With `refine`, corners move onto the light bars under
 /// them ([`refine_on_bars`]) and a detection with no light bar of the enemy colour under
 /// either side is dropped (the light-bar finder's colour test confirms the network's); without,
 /// the network's corners stand. A detection uses the indices of its bars (so two detections of
 /// one bar pair compete in [`armor::select_disjoint`]) or indices of its own past the bars.
 /// With `network_number` the network's number and its probability are the label and
-/// confidence; otherwise an unsure size is tried both ways.
+/// confidence; otherwise an unsure size is tried both ways. With `geometry`, a candidate must
+/// pass the classical pairing tests ([`armor::plausible_plate`]) for its size.
 pub fn keypoint_pairs(
     detections: &[KeypointDetection],
     bars: &[LightBar],
     enemy: ArmorColor,
-    refine: bool,
+    (refine, geometry): (bool, Option<&DetectorConfig>),
     network_number: bool,
     out: &mut Vec<PairCandidate>,
 ) {
@@ -486,6 +487,16 @@ pub fn keypoint_pairs(
             &[d.size, other][..]
         };
         for &size in sizes {
+            // The classical pairing tests bound how far a plate may be turned (and how
+            // crooked its bars): the network, trained on plates up to 70°, also fires on
+            // nearly edge-on ones whose poses are poor.
+            let shape = match geometry {
+                Some(cfg) => match armor::plausible_plate(&corners, size, cfg) {
+                    Some(s) => s.cost(),
+                    None => continue,
+                },
+                None => 0.0,
+            };
             let size_prob = if size == d.size {
                 d.size_prob
             } else {
@@ -497,7 +508,7 @@ pub fn keypoint_pairs(
                 size,
                 corners,
                 center_ratio: 0.0,
-                cost: (1.0 - d.objectness) + 0.5 * (1.0 - size_prob),
+                cost: shape + (1.0 - d.objectness) + 0.5 * (1.0 - size_prob),
                 label: if network_number { d.label } else { label::NONE },
                 confidence: if network_number { d.label_prob } else { 0.0 },
             });

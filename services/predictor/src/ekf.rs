@@ -320,6 +320,41 @@ impl RobotEkf {
             .unwrap_or(0)
     }
 
+    /// Plate indices for plates seen with outward-normal yaws `yaws` (distinct plates of one
+    /// robot): one plate takes its nearest; two take the pair of distinct indices with the
+    /// smaller total yaw distance, whatever order they come in (a greedy choice in list order
+    /// lets a badly measured, turned plate take the index the other one needs).
+    pub fn assign_plates(&self, yaws: &[f64]) -> Vec<usize> {
+        let d = |i: usize, y: f64| wrap(self.plate_of(&self.x, i).yaw - y).abs();
+        match yaws {
+            [a, b] => {
+                let (ia, ib) = {
+                    let ia = self.nearest_plate(*a, None);
+                    (ia, self.nearest_plate(*b, Some(ia)))
+                };
+                let (ja, jb) = {
+                    let jb = self.nearest_plate(*b, None);
+                    (self.nearest_plate(*a, Some(jb)), jb)
+                };
+                if d(ja, *a) + d(jb, *b) < d(ia, *a) + d(ib, *b) {
+                    vec![ja, jb]
+                } else {
+                    vec![ia, ib]
+                }
+            }
+            _ => {
+                let mut taken = None;
+                yaws.iter()
+                    .map(|y| {
+                        let i = self.nearest_plate(*y, taken);
+                        taken = Some(i);
+                        i
+                    })
+                    .collect()
+            }
+        }
+    }
+
     /// Fuses one plate seen at `pos` with outward-normal yaw `yaw`, assigned to plate `plate`
     /// (see [`RobotEkf::nearest_plate`]). Position noise is lateral/depth along the line of sight
     /// from the gimbal. Rejected when the NIS exceeds the gate.
@@ -574,6 +609,26 @@ mod tests {
         assert!(
             singer_err < 0.12 && singer_err < 0.6 * cv_err,
             "0.2 s-ahead centre error: Singer {singer_err:.3} m, constant velocity {cv_err:.3} m"
+        );
+    }
+
+    #[test]
+    fn two_plates_get_the_same_indices_in_either_order() {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        // A new 4-plate track whose plate 0 faces the gun (yaw π). Seen: the plate facing the
+        // gun at +10° and a turned one at +40° that the PnP measured badly (it is the +90°
+        // plate). Greedy in the order (turned, facing) gives the turned plate index 0 and
+        // pushes the facing one to a neighbour 80° off; the joint choice does not.
+        let f = RobotEkf::new(&Point3::new(3.0, 0.0, 0.0), PI, 0.25, 4, 0.0, params());
+        let (facing, turned) = (PI + 10f64.to_radians(), PI + 40f64.to_radians());
+        let a = f.assign_plates(&[turned, facing]);
+        let b = f.assign_plates(&[facing, turned]);
+        assert_eq!(a, vec![b[1], b[0]], "{a:?} vs {b:?}");
+        assert_eq!(b[0], 0, "the facing plate keeps plate 0: {b:?}");
+        let turned_plate_yaw = f.plate_of(&f.x, b[1]).yaw;
+        assert!(
+            wrap(turned_plate_yaw - (PI + FRAC_PI_2)).abs() < 1e-9,
+            "the turned plate is the +90° neighbour: {turned_plate_yaw}"
         );
     }
 

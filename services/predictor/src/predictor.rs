@@ -208,11 +208,9 @@ impl Predictor {
         };
         let r = &mut self.robots[idx];
         r.ekf.predict(t);
-        let mut taken = None;
+        let yaws: Vec<f64> = plates.iter().map(|(_, y)| *y).collect();
         let mut any = false;
-        for (p, y) in plates {
-            let i = r.ekf.nearest_plate(*y, taken);
-            taken = Some(i);
+        for ((p, y), i) in plates.iter().zip(r.ekf.assign_plates(&yaws)) {
             let out = r.ekf.update(p, *y, i);
             any |= out.accepted;
         }
