@@ -228,10 +228,6 @@ struct KeypointBackend {
     network_number: bool,
 }
 
-/// A network plate size this sure is taken as is; a less sure one is read at both sizes and
-/// the number classifier decides (as for the classical backend's ambiguous pairs).
-const SURE_SIZE: f32 = 0.9;
-
 impl Detector {
     /// A detector with the number classifier `cfg.classifier` names (see
     /// [`crate::onnx::classifier_from_config`]).
@@ -448,14 +444,17 @@ impl Detector {
 }
 
 /// Plate candidates from the keypoint network's detections of colour `enemy` (into `out`,
-/// cleared first), ranked by their shape (as classical pairs) and objectness. With `refine`, corners move onto the light bars under
-/// them ([`refine_on_bars`]) and a detection with no light bar of the enemy colour under
-/// either side is dropped (the light-bar finder's colour test confirms the network's); without,
-/// the network's corners stand. A detection uses the indices of its bars (so two detections of
-/// one bar pair compete in [`armor::select_disjoint`]) or indices of its own past the bars.
-/// With `network_number` the network's number and its probability are the label and
-/// confidence; otherwise an unsure size is tried both ways. With `geometry`, a candidate must
-/// pass the classical pairing tests ([`armor::plausible_plate`]) for its size.
+/// cleared first), ranked by their shape (as classical pairs) and objectness. With `refine`,
+/// corners move onto the light bars under them ([`refine_on_bars`]) and a detection with no
+/// light bar of the enemy colour under either side is dropped (the light-bar finder's colour
+/// test confirms the network's); without, the network's corners stand. A detection uses the
+/// indices of its bars (so two detections of one bar pair compete in
+/// [`armor::select_disjoint`]) or indices of its own past the bars. With `network_number` the
+/// network's number, size and their probabilities are taken; otherwise both sizes are tried
+/// and the number classifier decides, as for the classical backend's ambiguous pairs (the
+/// network's size, learnt on the arena's plates, is confidently wrong on some real ones), the
+/// network's size ranked first. With `geometry`, a candidate must pass the classical pairing
+/// tests ([`armor::plausible_plate`]) for its size.
 pub fn keypoint_pairs(
     detections: &[KeypointDetection],
     bars: &[LightBar],
@@ -481,7 +480,7 @@ pub fn keypoint_pairs(
         } else {
             plate_size::LARGE
         };
-        let sizes = if network_number || d.size_prob >= SURE_SIZE {
+        let sizes = if network_number {
             &[d.size][..]
         } else {
             &[d.size, other][..]
