@@ -145,17 +145,20 @@ fn other_size(s: u8) -> u8 {
     }
 }
 
+/// A buffered new file `name` in `dir`.
+fn create_in(dir: &std::path::Path, name: &str) -> Result<std::io::BufWriter<std::fs::File>> {
+    let p = dir.join(name);
+    Ok(std::io::BufWriter::new(
+        std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+    ))
+}
+
 /// `hawkeye dataset patches`.
 pub fn execute_patches(args: DatasetPatchesArgs) -> Result<ExitCode> {
     opencv::core::set_num_threads(1)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let file = |name: &str| -> Result<std::io::BufWriter<std::fs::File>> {
-        let p = args.out.join(name);
-        Ok(std::io::BufWriter::new(
-            std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?,
-        ))
-    };
+    let file = |name: &str| create_in(&args.out, name);
     let mut w = Writer {
         bin: file("patches.u8")?,
         csv: file("patches.csv")?,
@@ -464,12 +467,7 @@ pub fn execute_keypoints(args: DatasetKeypointsArgs) -> Result<ExitCode> {
     opencv::core::set_num_threads(1)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let file = |name: &str| -> Result<std::io::BufWriter<std::fs::File>> {
-        let p = args.out.join(name);
-        Ok(std::io::BufWriter::new(
-            std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?,
-        ))
-    };
+    let file = |name: &str| create_in(&args.out, name);
     let mut w = KeypointWriter {
         images: file("images.u8")?,
         images_csv: file("images.csv")?,

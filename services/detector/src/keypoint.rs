@@ -18,7 +18,7 @@
 use crate::detector::DetectError;
 use crate::letterbox::Letterbox;
 use crate::light_bar::LightBar;
-use crate::onnx::{environment, resolve_model_path, OnnxLoadError};
+use crate::onnx::{load_session, resolve_model_path, OnnxLoadError};
 use hawkeye_shared::messages::{label, plate_size, ArmorColor};
 use opencv::core::{self, Mat};
 use opencv::prelude::*;
@@ -332,13 +332,7 @@ impl KeypointModel {
             path: path.display().to_string(),
             reason,
         };
-        let bytes = std::fs::read(&path).map_err(|e| bad(format!("cannot read it: {e}")))?;
-        let env = environment(onnxruntime_path)?;
-        let session = Session::builder(&env)
-            .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
-            .and_then(|b| b.with_inter_threads(1).map_err(Into::into))
-            .and_then(|mut b| b.commit_from_memory(&bytes))
-            .map_err(|e| bad(format!("not a usable ONNX model: {e}")))?;
+        let session = load_session(&path, onnxruntime_path, bad)?;
         let (input_w, input_h, layout) = check_io(&session).map_err(bad)?;
         info!(
             "keypoint model {} loaded ({input_w}x{input_h} input)",

@@ -254,6 +254,22 @@ pub fn environment(config_path: &str) -> Result<Environment, OnnxLoadError> {
     Ok(built)
 }
 
+/// An ONNX Runtime session of the model file `path` with one intra-op and one inter-op thread
+/// (the stages share the cores); `bad` words a model that cannot be read or is not ONNX.
+pub(crate) fn load_session(
+    path: &Path,
+    onnxruntime_path: &str,
+    bad: impl Fn(String) -> OnnxLoadError,
+) -> Result<Session, OnnxLoadError> {
+    let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read it: {e}")))?;
+    let env = environment(onnxruntime_path)?;
+    Session::builder(&env)
+        .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
+        .and_then(|b| b.with_inter_threads(1).map_err(Into::into))
+        .and_then(|mut b| b.commit_from_memory(&bytes))
+        .map_err(|e| bad(format!("not a usable ONNX model: {e}")))
+}
+
 /// Number classifier running the ONNX model; one session, buffers reused between frames.
 pub struct OnnxClassifier {
     session: Session,
@@ -336,13 +352,7 @@ impl OnnxClassifier {
             path: path.display().to_string(),
             reason,
         };
-        let bytes = std::fs::read(&path).map_err(|e| bad(format!("cannot read it: {e}")))?;
-        let env = environment(onnxruntime_path)?;
-        let session = Session::builder(&env)
-            .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
-            .and_then(|b| b.with_inter_threads(1).map_err(Into::into))
-            .and_then(|mut b| b.commit_from_memory(&bytes))
-            .map_err(|e| bad(format!("not a usable ONNX model: {e}")))?;
+        let session = load_session(&path, onnxruntime_path, bad)?;
         check_io(&session).map_err(bad)?;
         info!("number model {} loaded", path.display());
         Ok(OnnxClassifier {

@@ -435,18 +435,7 @@ impl SceneRenderer {
 
 /// Axis-aligned box [x0, y0, x1, y1] of four points, grown by `grow` pixels.
 fn bbox(c: &[[f32; 2]; 4], grow: f32) -> [f32; 4] {
-    let mut b = [
-        f32::INFINITY,
-        f32::INFINITY,
-        f32::NEG_INFINITY,
-        f32::NEG_INFINITY,
-    ];
-    for p in c {
-        b[0] = b[0].min(p[0]);
-        b[1] = b[1].min(p[1]);
-        b[2] = b[2].max(p[0]);
-        b[3] = b[3].max(p[1]);
-    }
+    let b = hawkeye_detector::keypoint::corner_box(c);
     [b[0] - grow, b[1] - grow, b[2] + grow, b[3] + grow]
 }
 
