@@ -18,6 +18,10 @@ use opencv::imgproc;
 use opencv::prelude::*;
 use std::ffi::c_void;
 
+/// A network plate size this sure (and geometrically plausible) is taken as is; otherwise the
+/// plate is read at both sizes and the number classifier decides.
+const SURE_SIZE: f32 = 0.9;
+
 /// Added to the ranking cost of a pair whose number was rejected, so that a pair with a number
 /// always wins a shared light bar over one without (e.g. the gap between two adjacent plates).
 const NO_NUMBER_PENALTY: f32 = 1000.0;
@@ -450,10 +454,11 @@ impl Detector {
 /// test confirms the network's); without, the network's corners stand. A detection uses the
 /// indices of its bars (so two detections of one bar pair compete in
 /// [`armor::select_disjoint`]) or indices of its own past the bars. With `network_number` the
-/// network's number, size and their probabilities are taken; otherwise both sizes are tried
-/// and the number classifier decides, as for the classical backend's ambiguous pairs (the
-/// network's size, learnt on the arena's plates, is confidently wrong on some real ones), the
-/// network's size ranked first. With `geometry`, a candidate must pass the classical pairing
+/// network's number, size and their probabilities are taken; otherwise a sure size
+/// ([`SURE_SIZE`]) whose pairing test passes stands, and any other plate is tried at both sizes
+/// for the number classifier to decide, as for the classical backend's ambiguous pairs (the
+/// network's size, learnt on the arena's plates, is confidently wrong on some real ones; the
+/// pairing test catches that), the network's size ranked first. With `geometry`, a candidate must pass the classical pairing
 /// tests ([`armor::plausible_plate`]) for its size.
 pub fn keypoint_pairs(
     detections: &[KeypointDetection],
@@ -480,7 +485,10 @@ pub fn keypoint_pairs(
         } else {
             plate_size::LARGE
         };
-        let sizes = if network_number {
+        // A sure size that fits the geometry stands; otherwise both are read.
+        let fits = |cfg: &DetectorConfig| armor::plausible_plate(&corners, d.size, cfg).is_some();
+        let sure = d.size_prob >= SURE_SIZE && geometry.is_none_or(fits);
+        let sizes = if network_number || sure {
             &[d.size][..]
         } else {
             &[d.size, other][..]
