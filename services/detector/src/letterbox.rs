@@ -99,8 +99,8 @@ impl Letterbox {
         if self.resized_w < self.src_w {
             if self.src_w >= 2 * self.resized_w
                 && self.src_h >= 2 * self.resized_h
-                && self.src_w % 2 == 0
-                && self.src_h % 2 == 0
+                && self.src_w.is_multiple_of(2)
+                && self.src_h.is_multiple_of(2)
             {
                 let halved = Size::new(self.src_w as i32 / 2, self.src_h as i32 / 2);
                 imgproc::resize(bgr, half, halved, 0.0, 0.0, imgproc::INTER_AREA)?;
