@@ -78,10 +78,7 @@ impl Writer {
             row.origin,
             row.distance_m,
             row.view_angle_deg,
-            match row.color {
-                ArmorColor::Red => "red",
-                ArmorColor::Blue => "blue",
-            },
+            color_name(row.color),
             row.image
         )?;
         self.count += 1;
@@ -504,11 +501,7 @@ pub fn execute_keypoints(args: DatasetKeypointsArgs) -> Result<ExitCode> {
         plates.extend(truth.plates().iter().map(|p| {
             let c = p.center_camera;
             KeypointPlate {
-                color: if p.color == ArmorColor::Red as u8 {
-                    "red"
-                } else {
-                    "blue"
-                },
+                color: color_name(ArmorColor::from_u8(p.color)),
                 label: p.label,
                 size: p.size,
                 corners_px: p.corners_px,

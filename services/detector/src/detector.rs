@@ -380,7 +380,7 @@ impl Detector {
                     &kp.detections,
                     &self.bars,
                     enemy,
-                    (self.cfg.keypoint_refine, Some(&self.cfg)),
+                    &self.cfg,
                     kp.network_number,
                     &mut self.pairs,
                 );
@@ -448,30 +448,30 @@ impl Detector {
 }
 
 /// Plate candidates from the keypoint network's detections of colour `enemy` (into `out`,
-/// cleared first), ranked by their shape (as classical pairs) and objectness. With `refine`,
-/// corners move onto the light bars under them ([`refine_on_bars`]) and a detection with no
-/// light bar of the enemy colour under either side is dropped (the light-bar finder's colour
-/// test confirms the network's); without, the network's corners stand. A detection uses the
-/// indices of its bars (so two detections of one bar pair compete in
-/// [`armor::select_disjoint`]) or indices of its own past the bars. With `network_number` the
-/// network's number, size and their probabilities are taken; otherwise a sure size
-/// ([`SURE_SIZE`]) whose pairing test passes stands, and any other plate is tried at both sizes
-/// for the number classifier to decide, as for the classical backend's ambiguous pairs (the
-/// network's size, learnt on the arena's plates, is confidently wrong on some real ones; the
-/// pairing test catches that), the network's size ranked first. With `geometry`, a candidate must pass the classical pairing
-/// tests ([`armor::plausible_plate`]) for its size.
+/// cleared first), ranked by their shape (as classical pairs) and objectness. With
+/// `cfg.keypoint_refine`, corners move onto the light bars under them ([`refine_on_bars`]) and
+/// a detection with no light bar of the enemy colour under either side is dropped (the
+/// light-bar finder's colour test confirms the network's); without, the network's corners
+/// stand. A detection uses the indices of its bars (so two detections of one bar pair compete
+/// in [`armor::select_disjoint`]) or indices of its own past the bars. Every candidate must
+/// pass the classical pairing tests of `cfg` ([`armor::plausible_plate`]) for its size. With
+/// `network_number` the network's number, size and their probabilities are taken; otherwise a
+/// sure size ([`SURE_SIZE`]) whose pairing test passes stands, and any other plate is tried at
+/// both sizes for the number classifier to decide, as for the classical backend's ambiguous
+/// pairs (the network's size, learnt on the arena's plates, is confidently wrong on some real
+/// ones; the pairing test catches that), the network's size ranked first.
 pub fn keypoint_pairs(
     detections: &[KeypointDetection],
     bars: &[LightBar],
     enemy: ArmorColor,
-    (refine, geometry): (bool, Option<&DetectorConfig>),
+    cfg: &DetectorConfig,
     network_number: bool,
     out: &mut Vec<PairCandidate>,
 ) {
     out.clear();
     for (k, d) in detections.iter().filter(|d| d.color == enemy).enumerate() {
         let own = (bars.len() + 2 * k, bars.len() + 2 * k + 1);
-        let (left, right, corners) = if refine {
+        let (left, right, corners) = if cfg.keypoint_refine {
             let r = refine_on_bars(d, bars);
             if r.left.is_none() && r.right.is_none() {
                 continue;
@@ -485,24 +485,25 @@ pub fn keypoint_pairs(
         } else {
             plate_size::LARGE
         };
-        // A sure size that fits the geometry stands; otherwise both are read.
-        let fits = |cfg: &DetectorConfig| armor::plausible_plate(&corners, d.size, cfg).is_some();
-        let sure = d.size_prob >= SURE_SIZE && geometry.is_none_or(fits);
+        // The classical pairing tests bound how far a plate may be turned (and how crooked
+        // its bars): the network, trained on plates up to 70°, also fires on nearly edge-on
+        // ones whose poses are poor. A sure size that passes them stands; otherwise both
+        // sizes are read.
+        let own_shape = armor::plausible_plate(&corners, d.size, cfg);
+        let sure = d.size_prob >= SURE_SIZE && own_shape.is_some();
         let sizes = if network_number || sure {
             &[d.size][..]
         } else {
             &[d.size, other][..]
         };
         for &size in sizes {
-            // The classical pairing tests bound how far a plate may be turned (and how
-            // crooked its bars): the network, trained on plates up to 70°, also fires on
-            // nearly edge-on ones whose poses are poor.
-            let shape = match geometry {
-                Some(cfg) => match armor::plausible_plate(&corners, size, cfg) {
-                    Some(s) => s.cost(),
-                    None => continue,
-                },
-                None => 0.0,
+            let shape = if size == d.size {
+                own_shape
+            } else {
+                armor::plausible_plate(&corners, size, cfg)
+            };
+            let Some(shape) = shape.map(|s| s.cost()) else {
+                continue;
             };
             let size_prob = if size == d.size {
                 d.size_prob

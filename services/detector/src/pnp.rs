@@ -234,22 +234,12 @@ impl PnpSolver {
             if !(r.iter().chain(t.iter()).all(|v| v.is_finite())) || t.z <= 0.0 {
                 continue;
             }
-            calib3d::project_points(
-                &self.object,
-                &rvec,
-                &tvec,
-                &self.camera_matrix,
-                &self.distortion,
+            let sq = reprojection_sq(
+                (&self.object, &self.image),
+                (&rvec, &tvec),
+                (&self.camera_matrix, &self.distortion),
                 &mut self.projected,
-                &mut core::no_array(),
-                0.0,
             )?;
-            let sq: f64 = self
-                .projected
-                .iter()
-                .zip(self.image.iter())
-                .map(|(a, b)| (a.x - b.x).powi(2) + (a.y - b.y).powi(2))
-                .sum();
             *slot = Some(PlatePose {
                 position: t,
                 orientation: UnitQuaternion::from_scaled_axis(r),
@@ -427,6 +417,31 @@ pub(crate) fn ippe(
         &mut core::no_array(),
     )?;
     Ok((n.max(0) as usize).min(rvecs.len()))
+}
+
+/// Sum of squared pixel distances between `image` and the `object` points projected with the
+/// pose (`rvec`, `tvec`) through `(camera_matrix, distortion)`; `projected` is scratch.
+pub(crate) fn reprojection_sq(
+    (object, image): (&Vector<Point3d>, &Vector<Point2d>),
+    (rvec, tvec): (&Mat, &Mat),
+    (camera_matrix, distortion): (&Mat, &Mat),
+    projected: &mut Vector<Point2d>,
+) -> opencv::Result<f64> {
+    calib3d::project_points(
+        object,
+        rvec,
+        tvec,
+        camera_matrix,
+        distortion,
+        projected,
+        &mut core::no_array(),
+        0.0,
+    )?;
+    Ok(projected
+        .iter()
+        .zip(image.iter())
+        .map(|(a, b)| (a.x - b.x).powi(2) + (a.y - b.y).powi(2))
+        .sum())
 }
 
 /// Reads a 3×1 (or 1×3) f64 Mat.

@@ -1069,22 +1069,12 @@ impl PlanePnp {
         if into.dot(&t) <= 0.0 {
             return Ok(None); // the face would look away from the camera
         }
-        calib3d::project_points(
-            &self.object,
-            rvec,
-            tvec,
-            &self.camera_matrix,
-            &self.distortion,
+        let sq = crate::pnp::reprojection_sq(
+            (&self.object, &self.image),
+            (rvec, tvec),
+            (&self.camera_matrix, &self.distortion),
             &mut self.projected,
-            &mut core::no_array(),
-            0.0,
         )?;
-        let sq: f64 = self
-            .projected
-            .iter()
-            .zip(self.image.iter())
-            .map(|(a, b)| (a.x - b.x).powi(2) + (a.y - b.y).powi(2))
-            .sum();
         let rms = (sq / self.image.len().max(1) as f64).sqrt();
         Ok(rms.is_finite().then_some(Pose {
             rvec: r,
