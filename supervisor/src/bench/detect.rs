@@ -93,6 +93,15 @@ pub struct RealReport {
     pub false_positives_per_image: f64,
     /// p95 distance of detected light-bar end points from the labelled ones, pixels.
     pub bar_end_err_px_p95: f64,
+    /// Median signed error of the detected end points along the labelled bar, pixels
+    /// (positive: beyond the labelled end, negative: inside the bar). A labelling convention
+    /// (where on the bloom an end is marked) shows here, not across the bar.
+    pub bar_end_along_px_p50: f64,
+    /// p95 distance of the detected end points from the labelled bar's axis, pixels.
+    pub bar_end_across_px_p95: f64,
+    /// The bar-end figures per source of the labels (`purdue`: that team's threshold
+    /// detector; `pylrm`: hand-labelled).
+    pub bar_ends_by_source: Vec<BarEndsBySource>,
     /// Plates with light-bar points.
     pub plates_with_corners: u32,
     /// Found / plates with light-bar points.
@@ -105,6 +114,21 @@ pub struct RealReport {
     pub fully_annotated_images: u32,
     /// Images.
     pub images: u32,
+}
+
+/// Bar-end figures of the plates of one label source.
+#[derive(Debug, Serialize)]
+pub struct BarEndsBySource {
+    /// Source: the image name's prefix (`purdue`, `pylrm`).
+    pub source: String,
+    /// End points scored.
+    pub points: u32,
+    /// See [`RealReport::bar_end_err_px_p95`].
+    pub err_px_p95: f64,
+    /// See [`RealReport::bar_end_along_px_p50`].
+    pub along_px_p50: f64,
+    /// See [`RealReport::bar_end_across_px_p95`].
+    pub across_px_p95: f64,
 }
 
 /// The whole report (`--json` prints it as one object).
@@ -427,6 +451,9 @@ fn score_real(dir: &Path, det: &mut Detector) -> Result<RealReport> {
         label_accuracy: 0.0,
         false_positives_per_image: 0.0,
         bar_end_err_px_p95: 0.0,
+        bar_end_along_px_p50: 0.0,
+        bar_end_across_px_p95: 0.0,
+        bar_ends_by_source: Vec::new(),
         plates_with_corners: 0,
         recall_corners: 0.0,
         recall_boxes: 0.0,
@@ -439,6 +466,10 @@ fn score_real(dir: &Path, det: &mut Detector) -> Result<RealReport> {
     let (mut boxes, mut found_boxes) = (0u32, 0u32);
     let mut fps = 0u32;
     let mut bar_err = Vec::new();
+    let (mut bar_along, mut bar_across) = (Vec::new(), Vec::new());
+    // Source → (errors, along, |across|).
+    type Errors = (Vec<f64>, Vec<f64>, Vec<f64>);
+    let mut by_source: std::collections::BTreeMap<String, Errors> = Default::default();
     let mut list = ArmorList::default();
     for img in &images {
         let (bgr, w, h) = real::decode_bgr(&dir.join(&img.file))?;
@@ -498,8 +529,17 @@ fn score_real(dir: &Path, det: &mut Detector) -> Result<RealReport> {
                 label_ok += (d.label == lbl) as u32;
             }
             if let (Some(d), Some(pts)) = (hit, &p.points) {
-                for (a, b) in d.corners.iter().zip(pts) {
+                for (k, (a, b)) in d.corners.iter().zip(pts).enumerate() {
                     bar_err.push(f64::from(a[0] - b[0]).hypot(f64::from(a[1] - b[1])));
+                    // The other end of the same bar (points run left top, left bottom,
+                    // right bottom, right top).
+                    let (along, across) = along_across(*a, *b, pts[[1, 0, 3, 2][k]]);
+                    bar_along.push(along);
+                    bar_across.push(across.abs());
+                    let s = by_source.entry(label_source(&img.file)).or_default();
+                    s.0.push(*bar_err.last().unwrap_or(&0.0));
+                    s.1.push(along);
+                    s.2.push(across.abs());
                 }
             }
         }
@@ -520,14 +560,66 @@ fn score_real(dir: &Path, det: &mut Detector) -> Result<RealReport> {
     r.label_accuracy = ratio(label_ok, r.labelled_matched);
     r.false_positives_per_image = ratio(fps, r.fully_annotated_images);
     r.bar_end_err_px_p95 = percentile(&mut bar_err, 0.95);
+    r.bar_end_along_px_p50 = percentile(&mut bar_along, 0.5);
+    r.bar_end_across_px_p95 = percentile(&mut bar_across, 0.95);
+    r.bar_ends_by_source = by_source
+        .into_iter()
+        .map(
+            |(source, (mut err, mut along, mut across))| BarEndsBySource {
+                source,
+                points: err.len() as u32,
+                err_px_p95: percentile(&mut err, 0.95),
+                along_px_p50: percentile(&mut along, 0.5),
+                across_px_p95: percentile(&mut across, 0.95),
+            },
+        )
+        .collect();
     r.recall_corners = ratio(found_corners, r.plates_with_corners);
     r.recall_boxes = ratio(found_boxes, boxes);
     Ok(r)
 }
 
+/// The label source of a real image: its name's prefix (`images/purdue_easy_0001.jpg` →
+/// `purdue`).
+fn label_source(file: &str) -> String {
+    let name = file.rsplit('/').next().unwrap_or(file);
+    name.split(['_', '.']).next().unwrap_or(name).to_string()
+}
+
+/// The error of the detected end point `found` from the labelled end `end` of a bar whose
+/// other labelled end is `other`, split into (along the bar, outwards positive; across it),
+/// pixels.
+fn along_across(found: [f32; 2], end: [f32; 2], other: [f32; 2]) -> (f64, f64) {
+    let u = [f64::from(end[0] - other[0]), f64::from(end[1] - other[1])];
+    let len = u[0].hypot(u[1]).max(1e-9);
+    let u = [u[0] / len, u[1] / len];
+    let e = [f64::from(found[0] - end[0]), f64::from(found[1] - end[1])];
+    (e[0] * u[0] + e[1] * u[1], e[1] * u[0] - e[0] * u[1])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn end_errors_split_along_and_across_the_bar() {
+        // A vertical bar from (10, 0) (top) to (10, 30); the found top end is 2 px above the
+        // labelled one (outwards) and 1 px to the right.
+        let (along, across) = along_across([11.0, -2.0], [10.0, 0.0], [10.0, 30.0]);
+        assert!((along - 2.0).abs() < 1e-9, "{along}");
+        assert!((across.abs() - 1.0).abs() < 1e-9, "{across}");
+        // The bottom end found 3 px inside the bar.
+        let (along, across) = along_across([10.0, 27.0], [10.0, 30.0], [10.0, 0.0]);
+        assert!((along + 3.0).abs() < 1e-9, "{along}");
+        assert!(across.abs() < 1e-9);
+    }
+
+    #[test]
+    fn label_sources_are_name_prefixes() {
+        assert_eq!(label_source("images/purdue_easy_0001.jpg"), "purdue");
+        assert_eq!(label_source("images/pylrm_03.jpg"), "pylrm");
+        assert_eq!(label_source("aichal.jpg"), "aichal");
+    }
     use nalgebra::{Rotation3, UnitQuaternion};
 
     fn rotation_yaw_deg(r: &Rotation3<f64>) -> f64 {
