@@ -342,6 +342,8 @@ pub struct TruthPlate {
     /// Angle between the plate's outward normal and the line of sight from the camera,
     /// degrees (0 head-on, 90 edge-on).
     pub view_angle_deg: f32,
+    /// Outward normal in the camera frame (x right, y down, z forward), unit.
+    pub normal_camera: [f32; 3],
 }
 
 /// Ground truth of one simulated frame (`sim/truth`): for scorers and benches only; the

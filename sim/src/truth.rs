@@ -64,6 +64,7 @@ pub fn truth_plate(
         visible: (inside && facing > MIN_VISIBLE_COS) as u8,
         reserved: [0; 2],
         view_angle_deg: facing.clamp(-1.0, 1.0).acos().to_degrees() as f32,
+        normal_camera: f32x3(&(world_to_camera.rotation * p.normal()).into()),
     }
 }
 
@@ -124,6 +125,10 @@ pub struct PlateMatch {
     pub label_ok: bool,
     /// View angle of the true plate, degrees (0 head-on).
     pub view_angle_deg: f32,
+    /// Error of the detected plate's yaw (its outward normal's heading about the camera's
+    /// vertical axis, from the PnP orientation) against the true one, degrees, signed
+    /// (wrapped to ±180°). The one that spin tracking and plate switching read.
+    pub yaw_err_deg: f64,
 }
 
 /// One frame's detection scored against its truth.
@@ -198,11 +203,29 @@ pub fn match_detections(truth: &Truth, list: &ArmorList, color: ArmorColor) -> F
                 distance_m: ((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) as f64).sqrt(),
                 label_ok: d.label == tp.label,
                 view_angle_deg: tp.view_angle_deg,
+                yaw_err_deg: yaw_error_deg(&d.orientation, &tp.normal_camera),
             });
         }
     }
     out.false_positives = used.iter().filter(|u| !**u).count() as u32;
     out
+}
+
+/// Heading of a camera-frame direction about the camera's vertical (y) axis, radians (atan2 of
+/// x over z).
+fn heading(v: [f64; 3]) -> f64 {
+    v[0].atan2(v[2])
+}
+
+/// Signed yaw error (degrees, ±180) of a detected orientation (quaternion `[w, x, y, z]`,
+/// plate → camera, plate z into the plate) against a true outward normal (camera frame).
+fn yaw_error_deg(orientation: &[f32; 4], true_normal: &[f32; 3]) -> f64 {
+    let [w, x, y, z] = orientation.map(f64::from);
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+    let n = q * nalgebra::Vector3::new(0.0, 0.0, -1.0);
+    let t = true_normal.map(f64::from);
+    let e = (heading([n.x, n.y, n.z]) - heading(t)).to_degrees();
+    (e + 180.0).rem_euclid(360.0) - 180.0
 }
 
 #[cfg(test)]
@@ -282,8 +305,19 @@ mod tests {
         for c in &mut corners {
             c[0] += 0.5;
         }
+        // The detected plate is turned 10° further about the camera's vertical axis.
+        let n = tp.normal_camera.map(f64::from);
+        let turned =
+            nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), 10f64.to_radians())
+                * nalgebra::Vector3::new(n[0], n[1], n[2]);
+        let q = nalgebra::UnitQuaternion::rotation_between(
+            &nalgebra::Vector3::new(0.0, 0.0, -1.0),
+            &turned,
+        )
+        .unwrap();
         list.push(Armor {
             corners,
+            orientation: [q.w, q.i, q.j, q.k].map(|v| v as f32),
             label: 3,
             position: [
                 tp.center_camera[0],
@@ -302,6 +336,9 @@ mod tests {
         let pm = m.matched[0];
         assert!((pm.corner_err_px - 0.5).abs() < 1e-4, "{pm:?}");
         assert!((pm.position_err_m - 0.03).abs() < 1e-4 && pm.label_ok);
+        assert!((pm.yaw_err_deg - 10.0).abs() < 1e-3, "{pm:?}");
+        // The true normal faces the camera (outward towards it: -z in the camera frame).
+        assert!(tp.normal_camera[2] < -0.5, "{:?}", tp.normal_camera);
         // The detector looked for blue: nothing to find, both are false positives.
         let m = match_detections(&t, &list, ArmorColor::Blue);
         assert_eq!((m.visible, m.matched.len(), m.false_positives), (0, 0, 2));

@@ -99,7 +99,16 @@ pub struct DetectionStats {
     pub corner_err_cpx: Histogram<u64>,
     /// PnP position error, millimetres.
     pub position_err_mm: Histogram<u64>,
+    /// |Plate yaw error| of the PnP orientation, hundredths of a degree.
+    pub yaw_err_cdeg: Histogram<u64>,
+    /// (visible, detected) true plates by view angle, [`ANGLE_BIN_DEG`]-wide bins from head-on.
+    pub by_angle: [(u64, u64); ANGLE_BINS],
 }
+
+/// Width of the view-angle bins of [`DetectionStats::by_angle`], degrees.
+pub const ANGLE_BIN_DEG: f32 = 15.0;
+/// Bins of [`DetectionStats::by_angle`] (0–90°; the last takes anything steeper).
+pub const ANGLE_BINS: usize = 6;
 
 impl Default for DetectionStats {
     fn default() -> Self {
@@ -111,6 +120,8 @@ impl Default for DetectionStats {
             false_positives: 0,
             corner_err_cpx: hist(),
             position_err_mm: hist(),
+            yaw_err_cdeg: hist(),
+            by_angle: [(0, 0); ANGLE_BINS],
         }
     }
 }
@@ -122,6 +133,11 @@ impl DetectionStats {
         self.visible += u64::from(m.visible);
         self.detected += m.matched.len() as u64;
         self.false_positives += u64::from(m.false_positives);
+        for &(angle, found) in &m.by_angle {
+            let bin = ((angle.max(0.0) / ANGLE_BIN_DEG) as usize).min(ANGLE_BINS - 1);
+            self.by_angle[bin].0 += 1;
+            self.by_angle[bin].1 += u64::from(found);
+        }
         for p in &m.matched {
             self.label_ok += p.label_ok as u64;
             let _ = self
@@ -130,6 +146,9 @@ impl DetectionStats {
             let _ = self
                 .position_err_mm
                 .record((p.position_err_m * 1000.0).round().max(1.0) as u64);
+            let _ = self
+                .yaw_err_cdeg
+                .record((p.yaw_err_deg.abs() * 100.0).round().max(1.0) as u64);
         }
     }
 
@@ -151,6 +170,22 @@ impl DetectionStats {
                 "max": self.corner_err_cpx.max() as f64 / 100.0,
             },
             "position_err_mm": percentiles(&self.position_err_mm),
+            "recall_by_view_angle": self
+                .by_angle
+                .iter()
+                .enumerate()
+                .filter(|(_, (visible, _))| *visible > 0)
+                .map(|(i, &(visible, detected))| serde_json::json!({
+                    "deg": i as f32 * ANGLE_BIN_DEG,
+                    "visible": visible,
+                    "recall": ratio(detected, visible),
+                }))
+                .collect::<Vec<_>>(),
+            "yaw_err_deg": {
+                "p50": px(&self.yaw_err_cdeg, 0.5),
+                "p95": px(&self.yaw_err_cdeg, 0.95),
+                "p99": px(&self.yaw_err_cdeg, 0.99),
+            },
         })
     }
 }
