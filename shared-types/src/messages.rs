@@ -378,6 +378,9 @@ pub struct Truth {
     pub rune_targets_px: [[f32; 2]; 5],
     /// The plates; only the first `count` are valid.
     pub plates: [TruthPlate; MAX_TRUTH_PLATES],
+    /// The true gimbal attitude (gimbal → base, `[w, x, y, z]` as [`FrameHeader::attitude`])
+    /// the frame was rendered through, at its exposure instant; all zero when unknown.
+    pub gimbal_attitude: [f32; 4],
 }
 
 impl Truth {

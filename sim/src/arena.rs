@@ -8,7 +8,7 @@ use crate::render::{sub_exposure_times, ArmorSprite, PlanarSprite, RenderOptions
 use crate::rune::RuneSprite;
 use crate::world::World;
 
-use hawkeye_shared::frames::camera_to_gimbal;
+use hawkeye_shared::frames::{camera_to_gimbal, quat_to_wire};
 use hawkeye_shared::Config;
 use nalgebra::{Isometry3, Translation3};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -80,7 +80,10 @@ impl Arena {
     pub fn truth(&self, t: f64) -> hawkeye_shared::messages::Truth {
         let t = t + self.exposure_offset_s;
         let world_to_camera = self.camera_to_base_at(t).inverse();
-        crate::truth::truth_at(&self.world, t, &world_to_camera, &self.pinhole, &self.lens)
+        let mut truth =
+            crate::truth::truth_at(&self.world, t, &world_to_camera, &self.pinhole, &self.lens);
+        truth.gimbal_attitude = quat_to_wire(&self.gimbal().attitude_at(t));
+        truth
     }
 
     /// Renders the frame stamped at time `t` into a buffer in the configured pixel layout with

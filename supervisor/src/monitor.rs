@@ -5,6 +5,7 @@
 
 use anyhow::Result;
 use hawkeye_shared::clock::monotonic_ns;
+use hawkeye_shared::frames::quat_from_wire;
 use hawkeye_shared::messages::{
     rune_event, AimCommand, AimScore, ArmorColor, ArmorList, FrameHeader, StageStamps, Truth,
 };
@@ -101,6 +102,9 @@ pub struct DetectionStats {
     pub position_err_mm: Histogram<u64>,
     /// |Plate yaw error| of the PnP orientation, hundredths of a degree.
     pub yaw_err_cdeg: Histogram<u64>,
+    /// Angle between the attitude a frame's header carried (the IMU's, at the capture stamp)
+    /// and the true gimbal attitude the frame was rendered through, millidegrees.
+    pub attitude_err_mdeg: Histogram<u64>,
     /// (visible, detected) true plates by view angle, [`ANGLE_BIN_DEG`]-wide bins from head-on.
     pub by_angle: [(u64, u64); ANGLE_BINS],
 }
@@ -121,12 +125,23 @@ impl Default for DetectionStats {
             corner_err_cpx: hist(),
             position_err_mm: hist(),
             yaw_err_cdeg: hist(),
+            attitude_err_mdeg: hist(),
             by_angle: [(0, 0); ANGLE_BINS],
         }
     }
 }
 
 impl DetectionStats {
+    /// Adds the attitude a list carried (from its frame's header) against its frame's truth;
+    /// nothing when either is not a unit quaternion.
+    pub fn add_attitude(&mut self, header: [f32; 4], truth: [f32; 4]) {
+        if let (Some(a), Some(b)) = (quat_from_wire(header), quat_from_wire(truth)) {
+            let _ = self
+                .attitude_err_mdeg
+                .record((a.angle_to(&b).to_degrees() * 1000.0).round().max(1.0) as u64);
+        }
+    }
+
     /// Adds one scored frame.
     pub fn add(&mut self, m: &FrameMatch) {
         self.frames += 1;
@@ -181,6 +196,11 @@ impl DetectionStats {
                     "recall": ratio(detected, visible),
                 }))
                 .collect::<Vec<_>>(),
+            "attitude_err_deg": {
+                "p50": self.attitude_err_mdeg.value_at_quantile(0.5) as f64 / 1000.0,
+                "p99": self.attitude_err_mdeg.value_at_quantile(0.99) as f64 / 1000.0,
+                "max": self.attitude_err_mdeg.max() as f64 / 1000.0,
+            },
             "yaw_err_deg": {
                 "p50": px(&self.yaw_err_cdeg, 0.5),
                 "p95": px(&self.yaw_err_cdeg, 0.95),
@@ -345,6 +365,7 @@ impl Monitor {
                 let enemy = ArmorColor::from_u8(l.enemy_color);
                 let m = match_detections(t, l, enemy);
                 self.detection.add(&m);
+                self.detection.add_attitude(l.attitude, t.gimbal_attitude);
                 let target_in_view = t
                     .plates()
                     .iter()
@@ -502,5 +523,20 @@ mod tests {
         let p = percentiles(&h);
         assert_eq!(p.p50 as u64, 50);
         assert_eq!(p.max as u64, 100);
+    }
+
+    #[test]
+    fn attitude_errors_are_angles_and_invalid_attitudes_are_skipped() {
+        use hawkeye_shared::frames::quat_to_wire;
+        use nalgebra::UnitQuaternion;
+        let mut s = DetectionStats::default();
+        let truth = UnitQuaternion::from_euler_angles(0.0, 0.1, 0.4);
+        let header = truth * UnitQuaternion::from_euler_angles(0.0, 0.0, 0.5f64.to_radians());
+        s.add_attitude(quat_to_wire(&header), quat_to_wire(&truth));
+        // A frame without a valid attitude (all zero) is not scored.
+        s.add_attitude([0.0; 4], quat_to_wire(&truth));
+        assert_eq!(s.attitude_err_mdeg.len(), 1);
+        let v = s.json()["attitude_err_deg"]["p50"].as_f64().unwrap();
+        assert!((v - 0.5).abs() < 0.002, "{v}");
     }
 }
