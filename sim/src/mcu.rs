@@ -141,7 +141,10 @@ impl SimMcu {
         let (attitude, yaw_rate, pitch_rate) = {
             let mut g = self.gimbal();
             g.advance_to(t);
-            let (yaw, pitch) = (g.yaw, g.pitch);
+            // The gimbal may already be past `t` (a command taken when it was read, a frame
+            // rendered): the sample is of `t`, so go back along the current rates.
+            let back = (t - g.time()).min(0.0);
+            let (yaw, pitch) = (g.yaw + g.yaw_rate * back, g.pitch + g.pitch_rate * back);
             (
                 attitude_from_yaw_pitch(yaw + by, pitch + bp),
                 g.yaw_rate + self.yaw_drift_rad_s,
@@ -271,36 +274,64 @@ pub fn run_on_port<P: Read + Write>(
         if now > next + 10 * period {
             next = now;
         }
-        loop {
-            match port.read(&mut buf) {
-                Ok(0) => break,
-                Ok(n) => {
-                    for o in mcu.receive(&buf[..n], t) {
-                        if let Some(tx) = &outcomes {
-                            let _ = tx.send(o);
-                        }
-                    }
-                }
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-                    ) =>
-                {
-                    break
-                }
-                // The host closed its side (EIO on a pty master): keep ticking, it may reopen.
-                Err(_) => break,
-            }
-        }
-        out.clear();
-        mcu.state_frame(t, &mut out);
-        match port.write(&out) {
-            Ok(n) if n == out.len() => mcu.stats.frames_tx += 1,
-            _ => mcu.stats.frames_dropped += 1,
-        }
+        let t_rx = now.saturating_sub(start_ns) as f64 * 1e-9;
+        tick(
+            &mut port,
+            &mut mcu,
+            t,
+            t_rx,
+            &mut buf,
+            &mut out,
+            outcomes.as_ref(),
+        );
     }
     mcu.stats
+}
+
+/// One tick of [`run_on_port`]: the IMU sample of the scheduled instant `t` (arena seconds) is
+/// sent, then the bytes the host wrote are read and their commands taken at `t_rx`, the
+/// instant they are read (never before `t`). A thread that wakes late (a loaded host) thus
+/// neither moves the gimbal nor fires earlier than the commands arrived: a real MCU handles a
+/// command when its bytes come in, and taking them at the scheduled instant instead fired up to
+/// ten periods early, a miss on a fast-spinning plate.
+fn tick<P: Read + Write>(
+    port: &mut P,
+    mcu: &mut SimMcu,
+    t: f64,
+    t_rx: f64,
+    buf: &mut [u8],
+    out: &mut Vec<u8>,
+    outcomes: Option<&Sender<CommandOutcome>>,
+) {
+    out.clear();
+    mcu.state_frame(t, out);
+    match port.write(out) {
+        Ok(n) if n == out.len() => mcu.stats.frames_tx += 1,
+        _ => mcu.stats.frames_dropped += 1,
+    }
+    let t_rx = t_rx.max(t);
+    loop {
+        match port.read(buf) {
+            Ok(0) => break,
+            Ok(n) => {
+                for o in mcu.receive(&buf[..n], t_rx) {
+                    if let Some(tx) = outcomes {
+                        let _ = tx.send(o);
+                    }
+                }
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                break
+            }
+            // The host closed its side (EIO on a pty master): keep ticking, it may reopen.
+            Err(_) => break,
+        }
+    }
 }
 
 /// A pseudo-terminal pair for the simulated MCU: the master for the MCU, and the slave's path
@@ -358,6 +389,93 @@ mod tests {
             .collect();
         let dt = times[1].wrapping_sub(times[0]);
         assert!((1000..=1001).contains(&dt), "{dt}");
+    }
+
+    /// A port that yields `input` once, then would block, and keeps what is written.
+    struct Port {
+        input: Vec<u8>,
+        written: Vec<u8>,
+    }
+
+    impl Read for Port {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            if self.input.is_empty() {
+                return Err(ErrorKind::WouldBlock.into());
+            }
+            let n = self.input.len().min(buf.len());
+            buf[..n].copy_from_slice(&self.input[..n]);
+            self.input.drain(..n);
+            Ok(n)
+        }
+    }
+
+    impl Write for Port {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            self.written.extend_from_slice(buf);
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_late_tick_takes_commands_when_they_are_read_and_samples_its_own_instant() {
+        let (mut m, g) = mcu();
+        let cmd = AimCommandPacket {
+            yaw: 0.2,
+            fire: 1,
+            track_state: track_state::TRACKING,
+            ..AimCommandPacket::default()
+        };
+        let mut port = Port {
+            input: cmd.encode(0),
+            written: Vec::new(),
+        };
+        let (mut buf, mut out) = ([0u8; 64], Vec::new());
+        let (tx, rx) = std::sync::mpsc::channel();
+        // The tick scheduled at 1.000 s woke 8 ms late.
+        tick(&mut port, &mut m, 1.0, 1.008, &mut buf, &mut out, Some(&tx));
+        let o = rx.try_recv().expect("the command was taken");
+        assert!(o.shot.is_some());
+        // Taken at 1.008 s: the shooter is ready again one fire interval after that, not
+        // after 1.000 s.
+        assert!((m.next_fire_t - (1.008 + m.fire_interval_s)).abs() < 1e-9);
+        assert!((g.lock().unwrap().time() - 1.008).abs() < 1e-9);
+        // The state frame went out first, stamped with the scheduled instant.
+        let mut parser = FrameParser::default();
+        parser.push(&port.written);
+        match parser.next_frame() {
+            Some(Frame::GimbalState { packet, .. }) => {
+                assert_eq!(packet.mcu_time_us, m.mcu_time_us(1.0));
+            }
+            other => panic!("expected a state frame, got {other:?}"),
+        }
+        // The gimbal is now at 1.008 s, turning towards the command: a sample of an earlier
+        // instant goes back along its rate instead of reporting where it is now.
+        let (yaw_now, rate) = {
+            let mut gg = g.lock().unwrap();
+            gg.advance_to(1.02);
+            (gg.yaw, gg.yaw_rate)
+        };
+        assert!(rate.abs() > 0.1, "turning: {rate}");
+        out.clear();
+        m.state_frame(1.01, &mut out);
+        parser.push(&out);
+        let Some(Frame::GimbalState { packet, .. }) = parser.next_frame() else {
+            panic!("no state frame");
+        };
+        let q = hawkeye_shared::frames::quat_from_wire([
+            packet.q_w, packet.q_x, packet.q_y, packet.q_z,
+        ])
+        .unwrap();
+        let (yaw, _) = hawkeye_shared::frames::yaw_pitch_of(&q);
+        let (by, _) = m.imu_bias(1.01);
+        let expect = yaw_now - rate * 0.01 + by;
+        assert!(
+            (yaw - expect).abs() < 2e-3,
+            "{yaw} vs {expect} (now {yaw_now})"
+        );
     }
 
     #[test]
