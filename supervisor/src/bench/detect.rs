@@ -276,6 +276,7 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
             format!("noise={}", scene.noise),
             format!("distractors={}", scene.distractors.min(1)),
             format!("other_color_plate={}", scene.other_color_plate),
+            format!("real_look={}", scene.real_look),
         ];
         let t0 = Instant::now();
         det.detect(&scenes.frame, w, h, stride, scene.color, &mut list)?;

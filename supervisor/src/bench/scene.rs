@@ -74,6 +74,13 @@ pub struct Scene {
     pub distractors: u32,
     /// A plate of the other colour somewhere in the frame.
     pub other_color_plate: bool,
+    /// The frame is made to look like the real ones of `../shared/data/armor_real`: lens bloom
+    /// around bright lights (glow a few pixels beyond a bar's ends, a hotter middle) and a
+    /// textured background (a smooth gradient and dim panels with edges); see
+    /// [`SceneRenderer::render`]. Every fourth scene.
+    pub real_look: bool,
+    /// Seed of the real look's background (its own stream: the other draws stay as they were).
+    pub look_seed: u64,
 }
 
 /// The plate size a label is printed on: 1 and base large, 2 / outpost / sentry small, 3–5
@@ -135,6 +142,8 @@ pub fn sample_scene(i: usize, spread: &Spread, cam: &Pinhole, rng: &mut SplitMix
             1 + rng.below(4) as u32
         },
         other_color_plate: rng.below(4) == 0,
+        real_look: i % 4 == 3,
+        look_seed: i as u64,
     }
 }
 
@@ -280,8 +289,111 @@ impl SceneRenderer {
         for _ in 0..scene.distractors {
             self.draw_distractor(scene.color, &keep_out, rng);
         }
+        if scene.real_look {
+            self.textured_background(scene.look_seed);
+            self.bloom();
+        }
         self.apply_effects(scene, rng);
         truth
+    }
+
+    /// Replaces the plain background (pixels the clean render left at the background level)
+    /// with a texture like the real frames': a smooth gradient and a slow ripple (±10 grey
+    /// levels) and a few dim panels with sharp edges (up to +30), never near the light bars'
+    /// brightness.
+    fn textured_background(&mut self, seed: u64) {
+        let mut rng = SplitMix64(seed ^ 0x5eed_1007);
+        let (w, h) = (self.width as usize, self.height as usize);
+        let (gx, gy) = (rng.range(-10.0, 10.0), rng.range(-10.0, 10.0));
+        let (fx, fy) = (rng.range(0.004, 0.02), rng.range(0.004, 0.02));
+        let (px, py) = (rng.range(0.0, 6.3), rng.range(0.0, 6.3));
+        let panels: Vec<([f64; 4], f64)> = (0..3)
+            .map(|_| {
+                let (x0, y0) = (rng.range(0.0, w as f64), rng.range(0.0, h as f64));
+                let (pw, ph) = (rng.range(80.0, 500.0), rng.range(40.0, 300.0));
+                ([x0, y0, x0 + pw, y0 + ph], rng.range(8.0, 30.0))
+            })
+            .collect();
+        let bg = self.background;
+        let stride = self.stride();
+        for y in 0..h {
+            let v = y as f64 / h as f64 - 0.5;
+            let ripple_y = (fy * y as f64 + py).sin();
+            for x in 0..w {
+                let i = y * stride + x * 3;
+                if self.clean[i..i + 3] != [bg; 3] || self.frame[i..i + 3] != [bg; 3] {
+                    continue;
+                }
+                let u = x as f64 / w as f64 - 0.5;
+                let mut t = gx * u + gy * v + 6.0 * (fx * x as f64 + px).sin() * ripple_y;
+                for (b, lift) in &panels {
+                    if (x as f64) >= b[0]
+                        && (x as f64) < b[2]
+                        && (y as f64) >= b[1]
+                        && (y as f64) < b[3]
+                    {
+                        t += lift;
+                    }
+                }
+                let g = (f64::from(bg) + t).round().clamp(0.0, 255.0) as u8;
+                // A slightly warm tint, as the real frames' dim surroundings have.
+                self.frame[i] = g;
+                self.frame[i + 1] = g;
+                self.frame[i + 2] = g.saturating_add(2);
+            }
+        }
+    }
+
+    /// Lens bloom: the light above [`BLOOM_FLOOR`] in each channel, spread at the two scales of
+    /// [`BLOOM_SCALES`] (three box passes each way) and added back. A bar's glow
+    /// reaches a few pixels beyond its ends and its middle (lit from both sides) ends up
+    /// hotter than its ends, as on the real frames.
+    fn bloom(&mut self) {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let stride = self.stride();
+        // The bright region, grown by the spread's reach.
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * stride + x * 3;
+                if self.frame[i..i + 3].iter().any(|&v| v > BLOOM_FLOOR) {
+                    (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+                }
+            }
+        }
+        if x0 > x1 {
+            return;
+        }
+        const REACH: usize = BLOOM_REACH;
+        let (x0, y0) = (x0.saturating_sub(REACH), y0.saturating_sub(REACH));
+        let (x1, y1) = ((x1 + REACH).min(w - 1), (y1 + REACH).min(h - 1));
+        let (bw, bh) = (x1 - x0 + 1, y1 - y0 + 1);
+        for ch in 0..3 {
+            let mut a: Vec<f32> = (0..bw * bh)
+                .map(|k| {
+                    let (x, y) = (x0 + k % bw, y0 + k / bw);
+                    f32::from(self.frame[y * stride + x * 3 + ch].saturating_sub(BLOOM_FLOOR))
+                })
+                .collect();
+            let mut b = vec![0f32; a.len()];
+            let mut glow = vec![0f32; a.len()];
+            for (radius, gain) in BLOOM_SCALES {
+                let mut s = a.clone();
+                for _ in 0..3 {
+                    box_blur(&s, &mut b, bw, bh, 1, bw, radius);
+                    box_blur(&b, &mut s, bh, bw, bw, 1, radius);
+                }
+                for (g, v) in glow.iter_mut().zip(&s) {
+                    *g += gain * v;
+                }
+            }
+            a = glow;
+            for (k, glow) in a.iter().enumerate() {
+                let (x, y) = (x0 + k % bw, y0 + k / bw);
+                let v = &mut self.frame[y * stride + x * 3 + ch];
+                *v = (f32::from(*v) + glow).round().min(255.0) as u8;
+            }
+        }
     }
 
     fn truth(&self) -> Truth {
@@ -433,6 +545,38 @@ impl SceneRenderer {
     }
 }
 
+/// Brightness (per channel) above which light blooms, grey levels.
+const BLOOM_FLOOR: u8 = 120;
+/// The bloom's two spreads: (radius of each of three box passes, pixels; how much of the
+/// light above [`BLOOM_FLOOR`] comes back). The gains exceed 1 because a lit strip is far
+/// brighter than the 255 it clips to. Matched to the real `purdue_easy` bars: the saturated red
+/// falls to the background over about 4 px beyond a bar's end, with a short tail.
+const BLOOM_SCALES: [(usize, f32); 2] = [(2, 2.0), (5, 0.8)];
+/// Reach of the widest spread, pixels.
+const BLOOM_REACH: usize = 16;
+
+/// One box-blur pass of radius `r` along lines of `n` samples: `lines` lines, the k-th sample
+/// of line l at `l * line_step + k * step` in both `src` and `dst` (edges clamp).
+fn box_blur(
+    src: &[f32],
+    dst: &mut [f32],
+    n: usize,
+    lines: usize,
+    step: usize,
+    line_step: usize,
+    r: usize,
+) {
+    let norm = 1.0 / (2 * r + 1) as f32;
+    for l in 0..lines {
+        let at = |k: isize| src[l * line_step + (k.clamp(0, n as isize - 1) as usize) * step];
+        let mut acc: f32 = (-(r as isize)..=r as isize).map(at).sum();
+        for k in 0..n {
+            dst[l * line_step + k * step] = acc * norm;
+            acc += at(k as isize + r as isize + 1) - at(k as isize - r as isize);
+        }
+    }
+}
+
 /// Axis-aligned box [x0, y0, x1, y1] of four points, grown by `grow` pixels.
 fn bbox(c: &[[f32; 2]; 4], grow: f32) -> [f32; 4] {
     let b = hawkeye_detector::keypoint::corner_box(c);
@@ -443,4 +587,82 @@ fn bbox(c: &[[f32; 2]; 4], grow: f32) -> [f32; 4] {
 pub fn bar_length_px(c: &[[f32; 2]; 4]) -> f32 {
     let l = |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
     (l(c[0], c[1]) + l(c[2], c[3])) / 2.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A head-on red plate 3 m ahead at the image centre, nothing else.
+    fn plain_scene(real_look: bool) -> Scene {
+        Scene {
+            distance_m: 3.0,
+            yaw_deg: 0.0,
+            center_px: [720.0, 540.0],
+            color: ArmorColor::Red,
+            label: 3,
+            size: plate_size::SMALL,
+            exposure: Exposure::Normal,
+            blur_px: 1,
+            noise: 0.0,
+            distractors: 0,
+            other_color_plate: false,
+            real_look,
+            look_seed: 3,
+        }
+    }
+
+    #[test]
+    fn the_real_look_blooms_past_the_bar_ends_and_textures_the_background() {
+        let cfg = Config::default();
+        let mut r = SceneRenderer::new(&cfg);
+        let mut rng = SplitMix64(1);
+        let truth = r.render(&plain_scene(false), &mut rng);
+        let plain = r.frame.clone();
+        r.render(&plain_scene(true), &mut rng);
+        let look = r.frame.clone();
+        let stride = r.stride();
+        let red =
+            |f: &[u8], x: f32, y: f32| f[y.round() as usize * stride + x.round() as usize * 3 + 2];
+        // 3 px beyond the left bar's top end (light-bar end points: left top first).
+        let c = truth.plates[0].corners_px;
+        let (top, bottom) = (c[0], c[1]);
+        let len = (bottom[1] - top[1]).hypot(bottom[0] - top[0]);
+        let (ux, uy) = ((top[0] - bottom[0]) / len, (top[1] - bottom[1]) / len);
+        let beyond = (top[0] + 3.0 * ux, top[1] + 3.0 * uy);
+        assert!(
+            red(&look, beyond.0, beyond.1) > red(&plain, beyond.0, beyond.1) + 20,
+            "glow beyond the end: {} vs {}",
+            red(&look, beyond.0, beyond.1),
+            red(&plain, beyond.0, beyond.1)
+        );
+        // The bar's middle is lit from both sides: hotter (green, unclipped) than near its end.
+        let green =
+            |f: &[u8], x: f32, y: f32| f[y.round() as usize * stride + x.round() as usize * 3 + 1];
+        let mid = (0.5 * (top[0] + bottom[0]), 0.5 * (top[1] + bottom[1]));
+        let near_end = (top[0] - 1.5 * ux, top[1] - 1.5 * uy);
+        assert!(green(&look, mid.0, mid.1) > green(&look, near_end.0, near_end.1));
+        // The background (the top 300 rows, far from the plate) is no longer flat, and stays
+        // far below the light bars' threshold.
+        let bg: Vec<u8> = (0..300)
+            .step_by(20)
+            .flat_map(|y| (0..r.width as usize).step_by(40).map(move |x| (x, y)))
+            .map(|(x, y)| look[y * stride + x * 3])
+            .collect();
+        let (lo, hi) = (bg.iter().min().unwrap(), bg.iter().max().unwrap());
+        assert!(hi - lo >= 10, "texture spans {lo}..{hi}");
+        assert!(*hi < cfg.detector.binary_threshold, "{hi}");
+        // Scenes are drawn as before: only every fourth one has the look.
+        let spread = Spread {
+            distance_m: [1.0, 8.0],
+            max_yaw_deg: 60.0,
+        };
+        let looks: Vec<bool> = (0..8)
+            .map(|i| sample_scene(i, &spread, r.camera(), &mut SplitMix64(1)).real_look)
+            .collect();
+        assert_eq!(
+            looks,
+            [false, false, false, true, false, false, false, true]
+        );
+    }
 }
