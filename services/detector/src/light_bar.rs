@@ -347,7 +347,9 @@ const MIN_END_PEAK: f32 = 60.0;
 /// reaches the end level further out (the clipped core's edge is stretched), which lengthens
 /// the bar by about a pixel at high exposure, while the unclipped channels still have the
 /// core's true edge (and a darker halo). `None` when every channel saturates (a white core)
-/// or none is bright enough: the enemy channel is used.
+/// or none is bright enough: then the dimmest other channel that clips too (a white, blooming
+/// core: its clipped extent is the shortest, the nearest to the strip's end; `hawkeye bench
+/// detect`'s real-look scenes: distance p95 12.9 → 9.4 %), else the enemy channel.
 fn end_plane<'a>(
     bgr: &'a [u8],
     stride: usize,
@@ -356,6 +358,10 @@ fn end_plane<'a>(
 ) -> Option<(Plane<'a>, f32)> {
     let (dx, dy) = (bar.top[0] - bar.bottom[0], bar.top[1] - bar.bottom[1]);
     let mut best: Option<(Plane<'a>, f32)> = None;
+    // The dimmest other channel that clips too (a white, blooming core): its clipped extent
+    // is the shortest, the nearest to the strip's end.
+    let mut dimmest_clipped: Option<(Plane<'a>, f32)> = None;
+    let enemy = channel_of(bar.color);
     for offset in 0..3 {
         let plane = Plane::bgr(bgr, stride, cols, offset);
         let mut v = [0f32; 5];
@@ -364,6 +370,9 @@ fn end_plane<'a>(
         }
         v.sort_by(f32::total_cmp);
         let peak = v[2];
+        if v[4] >= SATURATED && offset != enemy && dimmest_clipped.is_none_or(|(_, b)| peak < b) {
+            dimmest_clipped = Some((plane, peak));
+        }
         if v[4] >= SATURATED || peak < MIN_END_PEAK {
             continue;
         }
@@ -371,7 +380,8 @@ fn end_plane<'a>(
             best = Some((plane, peak));
         }
     }
-    best.map(|(plane, peak)| (plane, END_FRACTION * peak))
+    best.or(dimmest_clipped)
+        .map(|(plane, peak)| (plane, END_FRACTION * peak))
 }
 
 /// Step of the end search along the bar axis, pixels.
@@ -706,6 +716,37 @@ mod tests {
         assert!((b.top[1] - 49.0).abs() < 0.3, "{b:?}");
         assert!((b.bottom[1] - 80.0).abs() < 0.3, "{b:?}");
         assert!((b.length - 31.0).abs() < 0.5, "{b:?}");
+    }
+
+    #[test]
+    fn a_white_blooming_core_is_measured_on_its_least_bloomed_channel() {
+        // A bar so bright that every channel clips in its core (rows 50..=79, the ends half
+        // cover rows 49 and 80: true ends at y 49.0 and 80.0), and its red bloom, clipped too,
+        // reaches 3 px beyond the ends. Green and blue clip only on the core.
+        let m = frame_with(&[
+            (
+                core::Rect::new(98, 46, 10, 38),
+                Scalar::new(60.0, 60.0, 255.0, 0.0),
+            ),
+            (
+                core::Rect::new(100, 49, 6, 1),
+                Scalar::new(158.0, 158.0, 255.0, 0.0),
+            ),
+            (
+                core::Rect::new(100, 50, 6, 30),
+                Scalar::new(255.0, 255.0, 255.0, 0.0),
+            ),
+            (
+                core::Rect::new(100, 80, 6, 1),
+                Scalar::new(158.0, 158.0, 255.0, 0.0),
+            ),
+        ]);
+        let bars = find(&m, ArmorColor::Red);
+        assert_eq!(bars.len(), 1, "{bars:?}");
+        let b = bars[0];
+        // On red the ends would read at the bloom's end, 3 px out on each side.
+        assert!((b.top[1] - 49.0).abs() < 0.5, "{b:?}");
+        assert!((b.bottom[1] - 80.0).abs() < 0.5, "{b:?}");
     }
 
     #[test]
