@@ -343,7 +343,7 @@ const MIN_END_PEAK: f32 = 60.0;
 
 /// The channel a bar's ends are placed on, and its end level ([`END_FRACTION`] of its
 /// centre-line peak): the brightest channel of the BGR8 frame along the bar's centre line that
-/// does not saturate there. A bright bar clips its own colour's channel; a clipped profile
+/// does not saturate there and is flat along it ([`flat_along`]). A bright bar clips its own colour's channel; a clipped profile
 /// reaches the end level further out (the clipped core's edge is stretched), which lengthens
 /// the bar by about a pixel at high exposure, while the unclipped channels still have the
 /// core's true edge (and a darker halo). `None` when every channel saturates (a white core)
@@ -373,7 +373,7 @@ fn end_plane<'a>(
         if v[4] >= SATURATED && offset != enemy && dimmest_clipped.is_none_or(|(_, b)| peak < b) {
             dimmest_clipped = Some((plane, peak));
         }
-        if v[4] >= SATURATED || peak < MIN_END_PEAK {
+        if v[4] >= SATURATED || peak < MIN_END_PEAK || !flat_along(&plane, bar) {
             continue;
         }
         if best.is_none_or(|(_, b)| peak > b) {
@@ -383,6 +383,39 @@ fn end_plane<'a>(
     best.or(dimmest_clipped)
         .map(|(plane, peak)| (plane, END_FRACTION * peak))
 }
+
+/// Whether `plane` is flat along the bar's centre line between points near its ends (the
+/// larger of [`END_FLAT_INSET_PX`] and [`END_FLAT_INSET`] of the length inside each): seven
+/// samples spanning at most [`END_FLAT_SPREAD`] of their median. A channel that varies along
+/// the bar is a colour gradient (a real bar's hotter, yellower middle), not a scaled copy of
+/// the bar: its level crossings are not the bar's ends and fall inside it (real `purdue_easy`
+/// tops read 6–8 px short without this).
+fn flat_along(plane: &Plane<'_>, bar: &LightBar) -> bool {
+    let (dx, dy) = (bar.top[0] - bar.bottom[0], bar.top[1] - bar.bottom[1]);
+    let len = dx.hypot(dy).max(1.0);
+    let near_end = 0.5 - (END_FLAT_INSET_PX.max(END_FLAT_INSET * len) / len).min(0.25);
+    let mut v = [0f32; 7];
+    for (k, s) in v.iter_mut().enumerate() {
+        let t = near_end * (k as f32 / 3.0 - 1.0);
+        match plane.sample(bar.center[0] + dx * t, bar.center[1] + dy * t) {
+            Some(x) => *s = x,
+            None => return false,
+        }
+    }
+    v.sort_by(f32::total_cmp);
+    v[6] - v[0] <= END_FLAT_SPREAD * v[3]
+}
+
+/// See [`flat_along`], pixels.
+const END_FLAT_INSET_PX: f32 = 2.0;
+/// See [`flat_along`], fraction of the bar's length.
+const END_FLAT_INSET: f32 = 0.15;
+/// See [`flat_along`].
+const END_FLAT_SPREAD: f32 = 0.3;
+
+/// Farthest from the centre line the end profile is sampled (a quarter of the bar's width
+/// either side, at most this), pixels.
+const END_ACROSS_MAX_PX: f32 = 1.0;
 
 /// Step of the end search along the bar axis, pixels.
 const END_STEP_PX: f32 = 0.25;
@@ -415,7 +448,8 @@ fn refine_ends(bar: &mut LightBar, plane: Plane<'_>, level: f32) {
     }
     let u = [dx / len, dy / len]; // towards the top end
     let v = [-u[1], u[0]];
-    let across = 0.25 * bar.width.max(1.0);
+    // Near the centre line: a bloomed blob is wider than the core whose ends are sought.
+    let across = (0.25 * bar.width.max(1.0)).min(END_ACROSS_MAX_PX);
     let profile = |p: [f32; 2], dir: [f32; 2], t: f32| -> Option<f32> {
         let (cx, cy) = (p[0] + dir[0] * t, p[1] + dir[1] * t);
         let mut sum = 0.0;
@@ -716,6 +750,29 @@ mod tests {
         assert!((b.top[1] - 49.0).abs() < 0.3, "{b:?}");
         assert!((b.bottom[1] - 80.0).abs() < 0.3, "{b:?}");
         assert!((b.length - 31.0).abs() < 0.5, "{b:?}");
+    }
+
+    #[test]
+    fn a_channel_brighter_in_the_bar_middle_is_not_flat() {
+        // One channel, 40 × 60 pixels, a vertical bar in columns 18..22 from row 10 to 50.
+        let bar = LightBar::from_end_points([20.0, 10.0], [20.0, 50.0], 4.0, ArmorColor::Red);
+        let image = |shade: &dyn Fn(f32) -> u8| -> Vec<u8> {
+            (0..60)
+                .flat_map(|y| (0..40).map(move |x| (x, y)))
+                .map(|(x, y)| {
+                    if (18..22).contains(&x) && (10..50).contains(&y) {
+                        shade(y as f32)
+                    } else {
+                        20
+                    }
+                })
+                .collect()
+        };
+        let uniform = image(&|_| 150);
+        assert!(flat_along(&Plane::single(&uniform, 40), &bar));
+        // A real bar's yellow middle: green 80 at the ends rising to 200 at the centre.
+        let hump = image(&|y| (200.0 - 6.0 * (y - 30.0).abs()) as u8);
+        assert!(!flat_along(&Plane::single(&hump, 40), &bar));
     }
 
     #[test]
