@@ -210,6 +210,104 @@ impl DetectionStats {
     }
 }
 
+/// Recent frames kept to join a fired shot with its command's latency.
+const SHOT_JOIN_BACKLOG: usize = 512;
+/// Missed shots listed in the summary (the first ones of the run).
+const MISSED_SHOTS_LISTED: usize = 50;
+
+/// One fired projectile that missed, with the command it came from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MissedShot {
+    /// Frame the command was computed from.
+    pub frame_seq: u64,
+    /// Seconds from the monitor's start.
+    pub t_s: f64,
+    /// Closest approach to the nearest plate centre, metres.
+    pub miss_m: f32,
+    /// Capture → command written to the MCU, microseconds; `None` when not known.
+    pub capture_to_sent_us: Option<u64>,
+}
+
+/// Fired shots joined with their commands' capture → sent latency (simulated MCU only, which
+/// scores each command with its frame): whether misses come from late commands.
+pub struct ShotLog {
+    captured: VecDeque<(u64, u64)>,
+    sent: VecDeque<(u64, u64)>,
+    hit_latency_us: Histogram<u64>,
+    miss_latency_us: Histogram<u64>,
+    misses: Vec<MissedShot>,
+    missed: u64,
+}
+
+impl Default for ShotLog {
+    fn default() -> Self {
+        ShotLog {
+            captured: VecDeque::new(),
+            sent: VecDeque::new(),
+            hit_latency_us: hist(),
+            miss_latency_us: hist(),
+            misses: Vec::new(),
+            missed: 0,
+        }
+    }
+}
+
+impl ShotLog {
+    /// A detector list: frame `seq` was captured at `captured_ns`.
+    pub fn list(&mut self, seq: u64, captured_ns: u64) {
+        if self.captured.len() >= SHOT_JOIN_BACKLOG {
+            self.captured.pop_front();
+        }
+        self.captured.push_back((seq, captured_ns));
+    }
+
+    /// A command of the frame captured at `captured_ns` was written to the MCU at `sent_ns`.
+    pub fn sent(&mut self, captured_ns: u64, sent_ns: u64) {
+        if self.sent.len() >= SHOT_JOIN_BACKLOG {
+            self.sent.pop_front();
+        }
+        self.sent.push_back((captured_ns, sent_ns));
+    }
+
+    /// A fired shot of the command of frame `frame_seq` (0: unknown), `t_s` into the run.
+    pub fn shot(&mut self, frame_seq: u64, on_plate: bool, miss_m: f32, t_s: f64) {
+        let latency = (frame_seq != 0)
+            .then(|| self.captured.iter().rev().find(|(s, _)| *s == frame_seq))
+            .flatten()
+            .and_then(|&(_, c)| self.sent.iter().rev().find(|(cap, _)| *cap == c))
+            .map(|&(c, s)| s.saturating_sub(c) / 1_000);
+        if let Some(us) = latency {
+            let h = if on_plate {
+                &mut self.hit_latency_us
+            } else {
+                &mut self.miss_latency_us
+            };
+            let _ = h.record(us.max(1));
+        }
+        if !on_plate {
+            self.missed += 1;
+            if self.misses.len() < MISSED_SHOTS_LISTED {
+                self.misses.push(MissedShot {
+                    frame_seq,
+                    t_s,
+                    miss_m,
+                    capture_to_sent_us: latency,
+                });
+            }
+        }
+    }
+
+    /// Summary: capture → sent latency of hits and of misses, and the first missed shots.
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "hit_capture_to_sent_us": percentiles(&self.hit_latency_us),
+            "miss_capture_to_sent_us": percentiles(&self.miss_latency_us),
+            "missed": self.missed,
+            "missed_shots": self.misses,
+        })
+    }
+}
+
 /// The monitor.
 pub struct Monitor {
     meta: Subscriber<Ipc, FrameHeader, ()>,
@@ -247,6 +345,8 @@ pub struct Monitor {
     pub shot_miss_sum_m: f64,
     /// Seconds from the monitor's start to the first hit.
     pub first_hit_s: Option<f64>,
+    /// Fired shots joined with their commands.
+    pub shot_log: ShotLog,
     /// Fired projectiles that activated the power rune (the fifth good hit).
     pub rune_activations: u64,
     /// Fired projectiles that hit a rune target other than the lit one (the rune reset).
@@ -311,6 +411,7 @@ impl Monitor {
             miss_mm: hist(),
             shot_miss_sum_m: 0.0,
             first_hit_s: None,
+            shot_log: ShotLog::default(),
             first_target_s: None,
             rune_activations: 0,
             rune_resets: 0,
@@ -376,6 +477,7 @@ impl Monitor {
                 }
             }
             self.detector_seq.see(l.frame_seq);
+            self.shot_log.list(l.frame_seq, l.stamps.captured_ns);
             let st = l.stamps;
             record(
                 &mut self.hops.capture_to_detector,
@@ -406,6 +508,7 @@ impl Monitor {
         while let Ok(Some(s)) = self.sent.receive() {
             let st = s.payload();
             record(&mut self.hops.capture_to_sent, st.captured_ns, st.sent_ns);
+            self.shot_log.sent(st.captured_ns, st.sent_ns);
         }
         while let Ok(Some(s)) = self.scores.receive() {
             let sc = s.payload();
@@ -423,6 +526,12 @@ impl Monitor {
                     sc.rune_event
                 );
                 self.hits += sc.on_plate as u64;
+                self.shot_log.shot(
+                    sc.frame_seq,
+                    sc.on_plate == 1,
+                    sc.miss_m,
+                    self.started.elapsed().as_secs_f64(),
+                );
                 self.rune_activations += (sc.rune_event & rune_event::ACTIVATED != 0) as u64;
                 self.rune_resets += (sc.rune_event & rune_event::RESET != 0) as u64;
                 self.shot_miss_sum_m += sc.miss_m as f64;
@@ -472,6 +581,7 @@ impl Monitor {
             "scored": self.scored,
             "on_plate": self.on_plate,
             "miss_mm": percentiles(&self.miss_mm),
+            "shots": self.shot_log.json(),
         })
     }
 }
@@ -523,6 +633,36 @@ mod tests {
         let p = percentiles(&h);
         assert_eq!(p.p50 as u64, 50);
         assert_eq!(p.max as u64, 100);
+    }
+
+    #[test]
+    fn missed_shots_carry_their_commands_latency() {
+        let mut log = ShotLog::default();
+        for seq in 1..=3u64 {
+            let cap = seq * 10_000_000;
+            log.list(seq, cap);
+            log.sent(cap, cap + seq * 4_000_000);
+        }
+        log.shot(1, true, 0.01, 0.1);
+        log.shot(3, false, 0.09, 0.3);
+        log.shot(0, false, 0.2, 0.4); // an unknown frame still counts as a miss
+        let j = log.json();
+        assert_eq!(j["missed"], 2);
+        let first = &j["missed_shots"][0];
+        assert_eq!(
+            (
+                first["frame_seq"].as_u64(),
+                first["capture_to_sent_us"].as_u64()
+            ),
+            (Some(3), Some(12_000))
+        );
+        assert!(j["missed_shots"][1]["capture_to_sent_us"].is_null());
+        assert_eq!(
+            j["hit_capture_to_sent_us"]["p50"]
+                .as_f64()
+                .map(|v| v.round()),
+            Some(4000.0)
+        );
     }
 
     #[test]

@@ -26,6 +26,9 @@ const LINK_CYCLE_NS: u64 = 1_000_000;
 /// Head start of the simulated MCU before the first frame, so the clock mapping has locked.
 const MCU_HEAD_START_NS: u64 = 60_000_000;
 
+/// Most commands waiting for the simulated MCU's outcome (about a second at 100 fps).
+const MAX_UNSCORED: usize = 128;
+
 /// The simulated MCU thread, stopped on drop.
 struct SimMcuThread {
     stop: Arc<AtomicBool>,
@@ -185,6 +188,9 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
     let mut enemy_color = cfg.sim.enemy_color as u8;
     let mut mode = hawkeye_shared::messages::AimMode::Armor as u8;
     let mut warned_no_attitude = false;
+    // Frames of the commands sent to the simulated MCU and not yet scored: it takes them in
+    // order, one outcome each (a command the MCU drops shifts the rest; bounded).
+    let mut unscored: std::collections::VecDeque<u64> = std::collections::VecDeque::new();
 
     tracing::info!(
         "sensor: {}{}, MCU on {device}",
@@ -240,6 +246,12 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                     }
                     let now = monotonic_ns();
                     if link.send(&to_packet(&cmd, now), now) {
+                        if sim_mcu.is_some() {
+                            if unscored.len() >= MAX_UNSCORED {
+                                unscored.pop_front();
+                            }
+                            unscored.push_back(cmd.frame_seq);
+                        }
                         let mut stamps = cmd.stamps;
                         stamps.sent_ns = monotonic_ns();
                         let _ = sent.send_copy(stamps);
@@ -247,10 +259,11 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                 }
                 if let Some(m) = &sim_mcu {
                     while let Ok(o) = m.outcomes.try_recv() {
+                        let frame_seq = unscored.pop_front().unwrap_or(0);
                         let fired = o.shot.map(|s| (s, 1u8));
                         for (s, fired) in std::iter::once((o.score, 0u8)).chain(fired) {
                             let _ = scores.send_copy(AimScore {
-                                frame_seq: 0,
+                                frame_seq,
                                 miss_m: s.miss_m.min(1e3) as f32,
                                 on_plate: s.on_plate as u8,
                                 had_target: o.had_target as u8,
