@@ -657,12 +657,9 @@ mod tests {
             (Some(3), Some(12_000))
         );
         assert!(j["missed_shots"][1]["capture_to_sent_us"].is_null());
-        assert_eq!(
-            j["hit_capture_to_sent_us"]["p50"]
-                .as_f64()
-                .map(|v| v.round()),
-            Some(4000.0)
-        );
+        // Histogram buckets: within 0.1 %.
+        let p50 = j["hit_capture_to_sent_us"]["p50"].as_f64().unwrap();
+        assert!((p50 - 4000.0).abs() <= 4.0, "{p50}");
     }
 
     #[test]
