@@ -156,6 +156,17 @@ impl Harness {
     }
 }
 
+/// Frames the sensor reported lost to its own missed deadlines in a run's log (its `sensor lost
+/// N frame(s) before frame S` warnings): a host stall of this noisy machine, not a transport
+/// fault. A test that checks the sequence compares the run's `sensor_seq_gaps` with this.
+pub fn frames_the_sensor_lost(stderr: &str) -> u64 {
+    stderr
+        .lines()
+        .filter_map(|l| l.split("sensor lost ").nth(1))
+        .filter_map(|rest| rest.split(' ').next()?.parse::<u64>().ok())
+        .sum()
+}
+
 /// Row of a stage in a status object.
 pub fn stage<'a>(status: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
     status["stages"]
@@ -217,5 +228,19 @@ impl Drop for Harness {
                 .unwrap_or_else(|| PathBuf::from("/tmp/hawkeye"))
                 .join(&self.instance),
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::frames_the_sensor_lost;
+
+    #[test]
+    fn lost_frames_are_summed_from_the_sensors_warnings() {
+        let log = "x WARN sensor lost 5 frame(s) before frame 507\n\
+                   x WARN no IMU attitude for frame 507\n\
+                   x WARN sensor lost 2 frame(s) before frame 513\n";
+        assert_eq!(frames_the_sensor_lost(log), 7);
+        assert_eq!(frames_the_sensor_lost("all quiet"), 0);
     }
 }

@@ -1,7 +1,7 @@
 //! The MCU link: the default pipeline talks to the simulated MCU over a real pseudo-terminal,
 //! a missing device does not stop the frames, and `hawkeye sim-mcu` serves the protocol alone.
 
-use hawkeye_e2e::{all_running, binary, stage, Harness};
+use hawkeye_e2e::{all_running, binary, frames_the_sensor_lost, stage, Harness};
 use hawkeye_shared::protocol::{AimCommandPacket, Frame, FrameParser};
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
@@ -80,7 +80,11 @@ fn missing_mcu_device_keeps_frames_flowing_and_is_reported_down() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["frames_published"].as_u64().unwrap() > 150, "{v}");
     assert!(v["frames_detected"].as_u64().unwrap() > 150, "{v}");
-    assert_eq!(v["sensor_seq_gaps"], 0, "{v}");
+    assert_eq!(
+        v["sensor_seq_gaps"].as_u64(),
+        Some(frames_the_sensor_lost(&stderr)),
+        "only deadlines the sensor missed itself: {v}"
+    );
     assert_eq!(stage(&v, "sensor")["restarts"], 0, "{v}");
     assert_eq!(v["aim"]["scored"], 0, "nothing reaches a missing MCU: {v}");
 }

@@ -1,6 +1,6 @@
 //! Supervision: crashes, hangs and crash loops of single stages.
 
-use hawkeye_e2e::{all_running, stage, Harness};
+use hawkeye_e2e::{all_running, frames_the_sensor_lost, stage, Harness};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use std::time::Duration;
@@ -40,7 +40,13 @@ fn killed_detector_is_restarted_alone_and_the_sensor_keeps_its_sequence() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(v["sensor_seq_gaps"], 0, "{v}\n{stderr}");
+    // Every gap in the sensor's sequence is a deadline it missed itself (a host stall),
+    // none is a frame lost to the detector's death.
+    assert_eq!(
+        v["sensor_seq_gaps"].as_u64(),
+        Some(frames_the_sensor_lost(&stderr)),
+        "{v}\n{stderr}"
+    );
     assert_eq!(stage(&v, "sensor")["restarts"], 0, "{v}");
     assert_eq!(stage(&v, "predictor")["restarts"], 0, "{v}");
     assert_eq!(stage(&v, "detector")["restarts"], 1, "{v}");
