@@ -1,6 +1,13 @@
 //! The simulated gimbal: yaw and pitch are second-order systems (critically damped, natural
 //! frequency 1/`time_constant`) with rate and acceleration limits, following the last aim
 //! command plus its velocity feed-forward after a command latency. Radians, seconds.
+//!
+//! Two threads move one gimbal: the simulated MCU (every IMU tick) and the camera (each
+//! sub-exposure of a frame). Whichever comes later asks for an instant the other has already
+//! passed, so the gimbal keeps its recent trajectory and answers such queries from it, exactly
+//! as the integration went; going back along the current rates instead would show the camera
+//! (or the IMU) an attitude the gimbal never had, off by ½·a·Δt² (0.2° for a 5 ms-late frame
+//! at 300 rad/s²), an error that grew with the host's load.
 
 use hawkeye_shared::frames::attitude_from_yaw_pitch;
 use nalgebra::UnitQuaternion;
@@ -24,6 +31,19 @@ pub struct SimGimbal {
     max_accel: f64,
     latency: f64,
     time: f64,
+    /// States after each integration step, oldest first, the current one last; bounded to
+    /// [`HISTORY_S`].
+    history: VecDeque<State>,
+}
+
+/// One point of the trajectory: angles (rad) and rates (rad/s) at `time` (s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct State {
+    time: f64,
+    yaw: f64,
+    pitch: f64,
+    yaw_rate: f64,
+    pitch_rate: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -40,6 +60,9 @@ struct Command {
 const MAX_STEP_S: f64 = 0.0005;
 /// Commands waiting for their latency to pass; older ones are dropped beyond this.
 const MAX_PENDING: usize = 64;
+/// How much trajectory the gimbal keeps for queries of instants it has passed, seconds (a
+/// frame rendered later than this goes back along the oldest state's rates).
+pub const HISTORY_S: f64 = 0.25;
 
 impl SimGimbal {
     /// A gimbal at rest at `yaw`, `pitch` at time 0, without acceleration limit or latency.
@@ -56,6 +79,13 @@ impl SimGimbal {
             max_accel: f64::INFINITY,
             latency: 0.0,
             time: 0.0,
+            history: VecDeque::from([State {
+                time: 0.0,
+                yaw,
+                pitch,
+                yaw_rate: 0.0,
+                pitch_rate: 0.0,
+            }]),
         }
     }
 
@@ -130,7 +160,68 @@ impl SimGimbal {
             self.yaw += self.yaw_rate * dt;
             self.pitch += self.pitch_rate * dt;
             self.time += dt;
+            self.remember();
         }
+    }
+
+    /// Appends the current state to the trajectory and forgets what is older than
+    /// [`HISTORY_S`] (the current state always stays).
+    fn remember(&mut self) {
+        self.history.push_back(State {
+            time: self.time,
+            yaw: self.yaw,
+            pitch: self.pitch,
+            yaw_rate: self.yaw_rate,
+            pitch_rate: self.pitch_rate,
+        });
+        while self.history.len() > 1
+            && self.history.front().is_some_and(|s| s.time < self.time - HISTORY_S)
+        {
+            self.history.pop_front();
+        }
+    }
+
+    /// Yaw, pitch (rad) and their rates (rad/s) at time `t` (seconds): after the current time,
+    /// the current state moved on at its rates; inside the kept trajectory, the integration's
+    /// own path (angles linear within a step, as the step moved them; rates those of the step
+    /// ending after `t`); before it, the oldest state gone back along its rates.
+    pub fn state_at(&self, t: f64) -> (f64, f64, f64, f64) {
+        let along = |s: &State, dt: f64| {
+            (
+                s.yaw + s.yaw_rate * dt,
+                s.pitch + s.pitch_rate * dt,
+                s.yaw_rate,
+                s.pitch_rate,
+            )
+        };
+        let current = State {
+            time: self.time,
+            yaw: self.yaw,
+            pitch: self.pitch,
+            yaw_rate: self.yaw_rate,
+            pitch_rate: self.pitch_rate,
+        };
+        // The kept trajectory ends with the current state unless a caller moved the public
+        // fields since; then the fields win.
+        if t >= self.time || self.history.back() != Some(&current) {
+            return along(&current, t - self.time);
+        }
+        let i = self.history.partition_point(|s| s.time <= t);
+        if i == 0 {
+            let oldest = &self.history[0];
+            return along(oldest, t - oldest.time);
+        }
+        let a = &self.history[i - 1];
+        let Some(b) = self.history.get(i).filter(|_| t > a.time) else {
+            return along(a, t - a.time);
+        };
+        let u = (t - a.time) / (b.time - a.time);
+        (
+            a.yaw + (b.yaw - a.yaw) * u,
+            a.pitch + (b.pitch - a.pitch) * u,
+            b.yaw_rate,
+            b.pitch_rate,
+        )
     }
 
     /// Attitude (gimbal → base).
@@ -138,15 +229,12 @@ impl SimGimbal {
         attitude_from_yaw_pitch(self.yaw, self.pitch)
     }
 
-    /// Attitude (gimbal → base) at time `t` (seconds) near the state's time: the state moved
-    /// on at its current rates by `t − time()` (for the sub-exposures of a frame, which may lie
-    /// a millisecond before the simulated MCU's last advance).
+    /// Attitude (gimbal → base) at time `t` (seconds), from [`state_at`](Self::state_at): the
+    /// trajectory the gimbal took for instants it has passed (a frame's sub-exposures, rendered
+    /// after the simulated MCU moved on), its current rates beyond.
     pub fn attitude_at(&self, t: f64) -> UnitQuaternion<f64> {
-        let dt = t - self.time;
-        attitude_from_yaw_pitch(
-            self.yaw + self.yaw_rate * dt,
-            self.pitch + self.pitch_rate * dt,
-        )
+        let (yaw, pitch, _, _) = self.state_at(t);
+        attitude_from_yaw_pitch(yaw, pitch)
     }
 }
 
@@ -233,5 +321,38 @@ mod tests {
         g.advance_to(0.1);
         assert_eq!(g.yaw, 0.2);
         assert!((wrap_angle(3.5) - (3.5 - std::f64::consts::TAU)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn an_instant_the_gimbal_has_passed_is_answered_from_its_trajectory() {
+        // A hard slew (the acceleration limit holds for the first ~6 ms): the camera asks for
+        // 10 ms after the MCU thread moved the gimbal on to 30 ms.
+        let mut g = SimGimbal::new(0.0, 0.0, 0.02, 12.0).with_limits(300.0, 0.0);
+        g.command(0.5, -0.2, 0.0, 0.0);
+        g.advance_to(0.010);
+        let then = (g.yaw, g.pitch, g.yaw_rate, g.pitch_rate);
+        let attitude_then = g.attitude();
+        g.advance_to(0.030);
+        let (yaw, pitch, yaw_rate, pitch_rate) = g.state_at(0.010);
+        assert!((yaw - then.0).abs() < 1e-12 && (pitch - then.1).abs() < 1e-12);
+        assert!((yaw_rate - then.2).abs() < 1e-12 && (pitch_rate - then.3).abs() < 1e-12);
+        assert!(g.attitude_at(0.010).angle_to(&attitude_then) < 1e-12);
+        // Going back along the current rates would have been far off.
+        let back = g.yaw + g.yaw_rate * (0.010 - 0.030);
+        assert!((back - then.0).abs() > 0.01, "{back} vs {}", then.0);
+        // Between steps: on the step's straight line; past the present: the current rates.
+        let (mid, ..) = g.state_at(0.01025);
+        let (lo, ..) = g.state_at(0.0100);
+        let (hi, ..) = g.state_at(0.0105);
+        assert!((mid - (lo + hi) / 2.0).abs() < 1e-12);
+        let (ahead, ..) = g.state_at(0.031);
+        assert!((ahead - (g.yaw + g.yaw_rate * 0.001)).abs() < 1e-12);
+        // The trajectory kept is bounded; older instants go back from its oldest state.
+        g.advance_to(0.030 + HISTORY_S + 0.1);
+        assert!(g.history.len() <= (HISTORY_S / MAX_STEP_S) as usize + 2);
+        let oldest = g.history[0];
+        assert!(oldest.time > 0.1);
+        let (old, ..) = g.state_at(0.0);
+        assert!((old - (oldest.yaw - oldest.yaw_rate * oldest.time)).abs() < 1e-12);
     }
 }

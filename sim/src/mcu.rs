@@ -142,13 +142,12 @@ impl SimMcu {
             let mut g = self.gimbal();
             g.advance_to(t);
             // The gimbal may already be past `t` (a command taken when it was read, a frame
-            // rendered): the sample is of `t`, so go back along the current rates.
-            let back = (t - g.time()).min(0.0);
-            let (yaw, pitch) = (g.yaw + g.yaw_rate * back, g.pitch + g.pitch_rate * back);
+            // rendered): the sample is of `t`, from the trajectory the gimbal kept.
+            let (yaw, pitch, yaw_rate, pitch_rate) = g.state_at(t);
             (
                 attitude_from_yaw_pitch(yaw + by, pitch + bp),
-                g.yaw_rate + self.yaw_drift_rad_s,
-                g.pitch_rate,
+                yaw_rate + self.yaw_drift_rad_s,
+                pitch_rate,
             )
         };
         let noise = Vector3::new(
@@ -451,8 +450,11 @@ mod tests {
             }
             other => panic!("expected a state frame, got {other:?}"),
         }
-        // The gimbal is now at 1.008 s, turning towards the command: a sample of an earlier
-        // instant goes back along its rate instead of reporting where it is now.
+        // The gimbal is now at 1.008 s, turning towards the command. Moved on to 1.02 s (a
+        // frame rendered), a sample of 1.01 s reports where it was then, not where it is now
+        // nor a step back along its present rate.
+        let mut then = g.lock().unwrap().clone();
+        then.advance_to(1.01);
         let (yaw_now, rate) = {
             let mut gg = g.lock().unwrap();
             gg.advance_to(1.02);
@@ -471,11 +473,13 @@ mod tests {
         .unwrap();
         let (yaw, _) = hawkeye_shared::frames::yaw_pitch_of(&q);
         let (by, _) = m.imu_bias(1.01);
-        let expect = yaw_now - rate * 0.01 + by;
+        let expect = then.yaw + by;
         assert!(
-            (yaw - expect).abs() < 2e-3,
+            (yaw - expect).abs() < 1e-3,
             "{yaw} vs {expect} (now {yaw_now})"
         );
+        let along_rate = yaw_now - rate * 0.01 + by;
+        assert!((along_rate - expect).abs() > 3e-3, "{along_rate} vs {expect}");
     }
 
     #[test]
