@@ -175,7 +175,10 @@ impl SimGimbal {
             pitch_rate: self.pitch_rate,
         });
         while self.history.len() > 1
-            && self.history.front().is_some_and(|s| s.time < self.time - HISTORY_S)
+            && self
+                .history
+                .front()
+                .is_some_and(|s| s.time < self.time - HISTORY_S)
         {
             self.history.pop_front();
         }

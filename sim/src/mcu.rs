@@ -479,7 +479,10 @@ mod tests {
             "{yaw} vs {expect} (now {yaw_now})"
         );
         let along_rate = yaw_now - rate * 0.01 + by;
-        assert!((along_rate - expect).abs() > 3e-3, "{along_rate} vs {expect}");
+        assert!(
+            (along_rate - expect).abs() > 3e-3,
+            "{along_rate} vs {expect}"
+        );
     }
 
     #[test]
