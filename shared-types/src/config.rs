@@ -554,7 +554,9 @@ pub struct DetectorConfig {
     pub light_ratio: [f64; 2],
     /// Maximum tilt of a light bar from vertical, degrees. Default: 40.
     pub max_light_tilt_deg: f64,
-    /// Minimum ratio of the shorter to the longer bar of a pair. Default: 0.7.
+    /// Minimum ratio of the shorter to the longer bar of a pair. Default: 0.6 (labelled real
+    /// pairs of steep plates reach 0.67; 0.7 lost them, and 0.6 admits no false pair in the
+    /// arena bench or on the real frames).
     pub min_bar_length_ratio: f64,
     /// Bar-centre distance over mean bar length for small plates (2.4 head-on, 1.2 at 60° yaw).
     /// Where it overlaps the large range, a pair is tried as both sizes and the number decides.
@@ -614,7 +616,7 @@ impl Default for DetectorConfig {
             min_light_area_px: 12.0,
             light_ratio: [1.5, 20.0],
             max_light_tilt_deg: 40.0,
-            min_bar_length_ratio: 0.7,
+            min_bar_length_ratio: 0.6,
             small_center_ratio: [1.0, 2.7],
             large_center_ratio: [1.2, 5.6],
             max_pair_angle_deg: 35.0,

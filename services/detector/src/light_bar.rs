@@ -342,11 +342,18 @@ const SATURATED: f32 = 248.0;
 const MIN_END_PEAK: f32 = 60.0;
 
 /// The channel a bar's ends are placed on, and its end level ([`END_FRACTION`] of its
-/// centre-line peak): the brightest channel of the BGR8 frame along the bar's centre line that
-/// does not saturate there and is flat along it ([`flat_along`]). A bright bar clips its own colour's channel; a clipped profile
-/// reaches the end level further out (the clipped core's edge is stretched), which lengthens
-/// the bar by about a pixel at high exposure, while the unclipped channels still have the
-/// core's true edge (and a darker halo). `None` when every channel saturates (a white core)
+/// centre-line peak): the dimmest channel of the BGR8 frame along the bar's centre line that is
+/// still at least [`MIN_END_PEAK`] bright, does not saturate there and is flat along it
+/// ([`flat_along`]). A bright bar clips its own colour's channel; a clipped profile reaches the
+/// end level further out (the clipped core's edge is stretched), which lengthens the bar by
+/// about a pixel at high exposure, while the unclipped channels still have the core's true
+/// edge. Of those, the dimmest blooms least: bloom is light spilled past the strip's end in
+/// proportion to how far a channel rises above the sensor's bloom floor, so a bright unclipped
+/// red channel carries a tail a few pixels long past the end that its white core's green
+/// channel does not (the brightest such channel read the real-look quarter of `hawkeye bench
+/// detect` 1.5 px long per end at low exposure; the dimmest: distance p95 3.7 → 2.8 %, at 5 m
+/// 3.1 → 2.6 %, corners 0.38 → 0.31 px, real frames unchanged). `None` when every channel
+/// saturates (a white core)
 /// or none is bright enough: then the dimmest other channel that clips too (a white, blooming
 /// core: its clipped extent is the shortest, the nearest to the strip's end; `hawkeye bench
 /// detect`'s real-look scenes: distance p95 12.9 → 9.4 %), else the enemy channel.
@@ -376,7 +383,7 @@ fn end_plane<'a>(
         if v[4] >= SATURATED || peak < MIN_END_PEAK || !flat_along(&plane, bar) {
             continue;
         }
-        if best.is_none_or(|(_, b)| peak > b) {
+        if best.is_none_or(|(_, b)| peak < b) {
             best = Some((plane, peak));
         }
     }
@@ -804,6 +811,34 @@ mod tests {
         // On red the ends would read at the bloom's end, 3 px out on each side.
         assert!((b.top[1] - 49.0).abs() < 0.5, "{b:?}");
         assert!((b.bottom[1] - 80.0).abs() < 0.5, "{b:?}");
+    }
+
+    #[test]
+    fn an_unclipped_bar_is_measured_on_its_least_bloomed_channel() {
+        // Low exposure: nothing clips. The core (rows 50..=79, pixel centres at integers: true
+        // ends at y 49.5 and 79.5)
+        // is red 170 over green and blue 140; red's bloom falls off past the ends (150 for
+        // 2 px, then 110 for 2 px), the other channels end sharply. Red, the brightest
+        // channel, would put the ends 2 px out.
+        let m = frame_with(&[
+            (
+                core::Rect::new(99, 46, 8, 38),
+                Scalar::new(25.0, 25.0, 110.0, 0.0),
+            ),
+            (
+                core::Rect::new(100, 48, 6, 34),
+                Scalar::new(25.0, 25.0, 150.0, 0.0),
+            ),
+            (
+                core::Rect::new(100, 50, 6, 30),
+                Scalar::new(140.0, 140.0, 170.0, 0.0),
+            ),
+        ]);
+        let bars = find(&m, ArmorColor::Red);
+        assert_eq!(bars.len(), 1, "{bars:?}");
+        let b = bars[0];
+        assert!((b.top[1] - 49.5).abs() < 0.5, "{b:?}");
+        assert!((b.bottom[1] - 79.5).abs() < 0.5, "{b:?}");
     }
 
     #[test]

@@ -65,6 +65,29 @@ pub struct ConditionReport {
     pub yaw_err_deg_p95: f64,
 }
 
+/// Figures of the plates seen within one 15° band of view angles (all distances).
+#[derive(Debug, Serialize)]
+pub struct ViewAngleBucket {
+    /// Lower edge of the band, degrees between the plate normal and the line of sight (the
+    /// band is `deg` to `deg + 15`; the last one, 75, holds everything steeper).
+    pub deg: u32,
+    /// Visible plates in the band.
+    pub plates: u32,
+    /// Found / visible plates in the band.
+    pub recall: f64,
+    /// Distance error p95 of the band's matched plates, percent.
+    pub distance_err_pct_p95: f64,
+    /// Yaw error p95, degrees.
+    pub yaw_err_deg_p95: f64,
+    /// RMS of the light-bar end points, pixels.
+    pub corner_rms_px: f64,
+}
+
+/// The 15° view-angle band (lower edge, degrees) of a plate seen at `deg`.
+fn view_band(deg: f32) -> u32 {
+    ((deg.max(0.0) / 15.0) as u32 * 15).min(75)
+}
+
 #[derive(Debug, Default)]
 struct Tally {
     plates: u32,
@@ -178,6 +201,10 @@ pub struct DetectReport {
     pub distance_bias_pct_p50: f64,
     /// The same figures per image condition (exposure, blur, noise, distractors).
     pub by_condition: Vec<ConditionReport>,
+    /// Distance error p95 of plates at 4.5–5.5 m seen within 60° (the recall spread), percent.
+    pub distance_err_pct_p95_at_5m_within_60deg: f64,
+    /// Recall and geometry per 15° band of view angle (all distances).
+    pub by_view_angle: Vec<ViewAngleBucket>,
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -267,6 +294,8 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
     let mut yaw_err = Vec::new();
     let mut list = ArmorList::default();
     let mut conditions: std::collections::BTreeMap<String, Tally> = Default::default();
+    let mut views: std::collections::BTreeMap<u32, Tally> = Default::default();
+    let mut dist_5m_within = Vec::new();
     for i in 0..args.frames {
         let scene = sample_scene(i, &spread, scenes.camera(), &mut rng);
         let truth = scenes.render(&scene, &mut rng);
@@ -291,6 +320,9 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
         for (p, (angle, hit)) in visible.iter().zip(&m.by_angle) {
             let c = p.center_camera;
             let d = f64::from(c[0].hypot(c[1]).hypot(c[2]));
+            let v = views.entry(view_band(*angle)).or_default();
+            v.plates += 1;
+            v.found += *hit as u32;
             if *angle > RECALL_MAX_VIEW_DEG {
                 continue;
             }
@@ -327,6 +359,9 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
             }
             sq_corner += sq;
             n_corner += 4;
+            let view = views.entry(view_band(p.view_angle_deg)).or_default();
+            view.sq_corner += sq;
+            view.n_corner += 4;
             for k in &keys {
                 let t = conditions.entry(k.clone()).or_default();
                 t.sq_corner += sq;
@@ -351,6 +386,14 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
             let m = (true_d.round() as usize).clamp(1, 8);
             bucket_dist[m].push(e);
             bucket_signed[m].push(signed);
+            if m == 5 && within {
+                dist_5m_within.push(e);
+            }
+            views
+                .entry(view_band(p.view_angle_deg))
+                .or_default()
+                .dist_err
+                .push(e);
             if let Some(q) = quat_from_wire(d.orientation) {
                 let n_est = q * Vector3::z();
                 let tn = p.normal_base;
@@ -361,6 +404,11 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
                     e = 360.0 - e;
                 }
                 yaw_err.push(e);
+                views
+                    .entry(view_band(p.view_angle_deg))
+                    .or_default()
+                    .yaw_err
+                    .push(e);
                 for k in &keys {
                     conditions.entry(k.clone()).or_default().yaw_err.push(e);
                 }
@@ -430,6 +478,18 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
                 distance_bias_pct_p50: percentile(&mut t.dist_signed, 0.5),
                 corner_rms_px: (t.sq_corner / f64::from(t.n_corner.max(1))).sqrt(),
                 yaw_err_deg_p95: percentile(&mut t.yaw_err, 0.95),
+            })
+            .collect(),
+        distance_err_pct_p95_at_5m_within_60deg: percentile(&mut dist_5m_within, 0.95),
+        by_view_angle: views
+            .into_iter()
+            .map(|(deg, mut t)| ViewAngleBucket {
+                deg,
+                plates: t.plates,
+                recall: ratio(t.found, t.plates),
+                distance_err_pct_p95: percentile(&mut t.dist_err, 0.95),
+                yaw_err_deg_p95: percentile(&mut t.yaw_err, 0.95),
+                corner_rms_px: (t.sq_corner / f64::from(t.n_corner.max(1))).sqrt(),
             })
             .collect(),
     };
@@ -613,6 +673,16 @@ mod tests {
         let (along, across) = along_across([10.0, 27.0], [10.0, 30.0], [10.0, 0.0]);
         assert!((along + 3.0).abs() < 1e-9, "{along}");
         assert!(across.abs() < 1e-9);
+    }
+
+    #[test]
+    fn view_angles_fall_in_15_degree_bands_up_to_75() {
+        assert_eq!(view_band(0.0), 0);
+        assert_eq!(view_band(14.9), 0);
+        assert_eq!(view_band(15.0), 15);
+        assert_eq!(view_band(59.0), 45);
+        assert_eq!(view_band(88.0), 75);
+        assert_eq!(view_band(-1.0), 0);
     }
 
     #[test]
