@@ -472,6 +472,10 @@ pub struct OpticsConfig {
     /// Seed of the distractor placement, the fixed pattern and the temporal noise.
     /// Default: 1.
     pub seed: u64,
+    /// Lens bloom like the real armor frames' (light above grey 120 spills a few pixels past
+    /// a bar's ends; `hawkeye bench detect`'s real-look scenes use 1), as a strength: 0 for
+    /// none, 1 for the real frames' look, at most 4. BGR8 frames only. Default: 0.0.
+    pub bloom: f64,
 }
 
 impl Default for OpticsConfig {
@@ -484,6 +488,7 @@ impl Default for OpticsConfig {
             distractors: 4,
             glow_growth_m: 0.004,
             seed: 1,
+            bloom: 0.0,
         }
     }
 }
@@ -1105,10 +1110,21 @@ impl Config {
             ("sim.optics.shot_noise", o.shot_noise, 10.0),
             ("sim.optics.fixed_pattern_sd", o.fixed_pattern_sd, 50.0),
             ("sim.optics.glow_growth_m", o.glow_growth_m, 0.05),
+            ("sim.optics.bloom", o.bloom, 4.0),
         ] {
             if !(v.is_finite() && (0.0..=hi).contains(&v)) {
                 return bad(key, format!("{v} must be in [0, {hi}]"));
             }
+        }
+        if o.bloom > 0.0 && c.pixel_format == CameraPixelFormat::BayerRg8 {
+            return bad(
+                "sim.optics.bloom",
+                format!(
+                    "{} needs camera.pixel_format = \"bgr8\" (the arena blooms BGR8 frames \
+                     only); set bloom = 0.0 for Bayer frames",
+                    o.bloom
+                ),
+            );
         }
         if !(1..=64).contains(&o.motion_blur_samples) {
             return bad(
@@ -1367,6 +1383,11 @@ mod tests {
                 "sim.optics.distractors",
             ),
             ("[camera]\nexposure_us = 0.0\n", "camera.exposure_us"),
+            ("[sim.optics]\nbloom = 5.0\n", "sim.optics.bloom"),
+            (
+                "[camera]\npixel_format = \"bayer_rg8\"\n[sim.optics]\nbloom = 1.0\n",
+                "sim.optics.bloom",
+            ),
         ] {
             let err = Config::from_toml_str(text, "c.toml")
                 .unwrap_err()

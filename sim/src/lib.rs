@@ -21,6 +21,7 @@
 #![warn(missing_docs)]
 
 pub mod arena;
+pub mod bloom;
 pub mod camera;
 pub mod distractors;
 pub mod gimbal;

@@ -18,6 +18,7 @@
 //! sub-exposures ([`Renderer::render_exposure`]); Bayer RG8 output that shades only the colour
 //! of each pixel's site.
 
+use crate::bloom::{self, Bloom};
 use crate::camera::{Distortion, Pinhole, UndistortTable};
 use crate::robot::PlatePose;
 use hawkeye_shared::config::{CameraPixelFormat, Config};
@@ -237,6 +238,9 @@ pub struct RenderOptions {
     pub pixel_format: CameraPixelFormat,
     /// Seed of the fixed pattern and the temporal noise.
     pub seed: u64,
+    /// Lens bloom strength ([`crate::bloom`]; 1 = the real frames' look), 0 for none. BGR8
+    /// only: a Bayer frame is rendered without it.
+    pub bloom: f64,
 }
 
 impl RenderOptions {
@@ -252,6 +256,7 @@ impl RenderOptions {
             fixed_pattern_sd: 0.0,
             pixel_format: CameraPixelFormat::Bgr8,
             seed: 0,
+            bloom: 0.0,
         }
     }
 
@@ -268,6 +273,7 @@ impl RenderOptions {
             fixed_pattern_sd: o.fixed_pattern_sd,
             pixel_format: cfg.camera.pixel_format,
             seed: o.seed,
+            bloom: o.bloom,
         }
     }
 }
@@ -349,6 +355,10 @@ pub struct Renderer {
     painted: Vec<(usize, Vec<Rect>)>,
     spans: Vec<Span>,
     acc: Vec<u16>,
+    /// Bloom strength (0: none) and its scratch.
+    bloom_gain: f32,
+    bloom: Bloom,
+    bloom_boxes: Vec<[usize; 4]>,
 }
 
 impl std::fmt::Debug for Renderer {
@@ -362,6 +372,7 @@ impl std::fmt::Debug for Renderer {
             .field("background", &self.bg_level)
             .field("fixed_pattern", &self.bg_image.is_some())
             .field("noise", &self.noise.is_some())
+            .field("bloom", &self.bloom_gain)
             .field("buffers", &self.painted.len())
             .finish()
     }
@@ -431,6 +442,9 @@ impl Renderer {
             painted: Vec::new(),
             spans: Vec::new(),
             acc: Vec::new(),
+            bloom_gain: if bayer { 0.0 } else { o.bloom.max(0.0) as f32 },
+            bloom: Bloom::default(),
+            bloom_boxes: Vec::new(),
         }
     }
 
@@ -566,7 +580,8 @@ impl Renderer {
     /// the camera may move between them); one view is a sharp frame, none an empty one.
     ///
     /// Only the union of the sprites' rectangles is repainted (and, with noise, noised); the
-    /// rest of a known buffer keeps its background.
+    /// rest of a known buffer keeps its background. With bloom the rectangles reach
+    /// [`bloom::REACH`] further, which holds the glow.
     ///
     /// # Panics
     /// When `buf` is smaller than one frame or `stride` is shorter than a row: a caller bug.
@@ -574,7 +589,18 @@ impl Renderer {
         assert!(stride >= self.row_bytes() && buf.len() >= self.frame_bytes(stride));
         let idx = self.restore(buf, stride);
         let placed: Vec<Vec<Placed<'_>>> = views.iter().map(|v| self.place_all(v)).collect();
-        let rects: Vec<Rect> = placed.iter().flatten().map(|p| p.rect).collect();
+        let mut rects: Vec<Rect> = placed.iter().flatten().map(|p| p.rect).collect();
+        if self.bloom_gain > 0.0 {
+            let (w, h) = (self.cam.width as usize, self.cam.height as usize);
+            for r in &mut rects {
+                *r = Rect {
+                    x0: r.x0.saturating_sub(bloom::REACH),
+                    y0: r.y0.saturating_sub(bloom::REACH),
+                    x1: (r.x1 + bloom::REACH).min(w),
+                    y1: (r.y1 + bloom::REACH).min(h),
+                };
+            }
+        }
         let blur = placed.len() > 1;
         if blur || self.noise.is_some() {
             merge_spans(&rects, &mut self.spans);
@@ -587,6 +613,17 @@ impl Renderer {
             }
         }
         drop(placed);
+        if self.bloom_gain > 0.0 {
+            self.bloom_boxes.clear();
+            self.bloom_boxes
+                .extend(rects.iter().map(|r| [r.x0, r.y0, r.x1, r.y1]));
+            bloom::disjoint_boxes(&mut self.bloom_boxes);
+            let (w, h) = (self.cam.width as usize, self.cam.height as usize);
+            for b in &self.bloom_boxes {
+                self.bloom
+                    .apply_bgr8(buf, w, h, stride, *b, self.bloom_gain);
+            }
+        }
         self.apply_noise(buf, stride);
         self.painted[idx].1 = rects;
     }
@@ -1246,6 +1283,50 @@ mod tests {
             let bg = &fresh[..W * bpp];
             assert!(bg.iter().any(|&b| b != 30) && bg.iter().all(|&b| b.abs_diff(30) < 20));
         }
+    }
+
+    #[test]
+    fn bloom_glows_past_the_sprites_and_a_repaint_leaves_none_behind() {
+        let bloomed = RenderOptions {
+            bloom: 1.0,
+            ..RenderOptions::plain(24)
+        };
+        let stride = W * 3;
+        let mut r = Renderer::with_options(cam(), &bloomed);
+        let mut reused = frame(3);
+        let mut fresh = frame(3);
+        r.render(&mut reused, stride, &w2c(), &spinning_plates(0.0));
+        r.render(&mut reused, stride, &w2c(), &spinning_plates(0.13));
+        r.render(&mut fresh, stride, &w2c(), &spinning_plates(0.13));
+        assert!(reused == fresh, "the old frame's glow was left behind");
+        let mut plain = Renderer::with_options(cam(), &RenderOptions::plain(24));
+        let mut sharp = frame(3);
+        plain.render(&mut sharp, stride, &w2c(), &spinning_plates(0.13));
+        let rects = plain.painted_rects(sharp.as_ptr() as usize).to_vec();
+        let within = |x: usize, y: usize, m: usize| {
+            rects.iter().any(|q| {
+                (q.x0.saturating_sub(m)..q.x1 + m).contains(&x)
+                    && (q.y0.saturating_sub(m)..q.y1 + m).contains(&y)
+            })
+        };
+        let (mut outside, mut brighter) = (0, 0);
+        for y in 0..H {
+            for x in 0..W {
+                for k in 0..3 {
+                    let (a, b) = (fresh[y * stride + x * 3 + k], sharp[y * stride + x * 3 + k]);
+                    assert!(a >= b, "bloom only adds light ({x}, {y})");
+                    if a != b {
+                        brighter += 1;
+                        assert!(within(x, y, bloom::REACH), "glow too far out at ({x}, {y})");
+                        outside += usize::from(!within(x, y, 0));
+                    }
+                }
+            }
+        }
+        assert!(
+            brighter > 100 && outside > 0,
+            "{brighter} brighter, {outside} outside"
+        );
     }
 
     #[test]

@@ -11,6 +11,7 @@ use hawkeye_shared::config::Config;
 use hawkeye_shared::frames::{plate_width_m, PLATE_PITCH_RAD};
 use hawkeye_shared::messages::{label, plate_size, ArmorColor, Truth};
 use hawkeye_shared::rng::SplitMix64;
+use hawkeye_sim::bloom::{self, Bloom};
 use hawkeye_sim::camera::Distortion;
 use hawkeye_sim::camera::Pinhole;
 use hawkeye_sim::render::{bar_colors, Renderer};
@@ -176,6 +177,7 @@ pub struct SceneRenderer {
     /// Frame height, pixels.
     pub height: u32,
     plates: Vec<PlatePose>,
+    bloom: Bloom,
 }
 
 impl SceneRenderer {
@@ -193,6 +195,7 @@ impl SceneRenderer {
             width: cfg.camera.width,
             height: cfg.camera.height,
             plates: Vec::new(),
+            bloom: Bloom::default(),
         }
     }
 
@@ -344,8 +347,7 @@ impl SceneRenderer {
         }
     }
 
-    /// Lens bloom: the light above [`BLOOM_FLOOR`] in each channel, spread at the two scales of
-    /// [`BLOOM_SCALES`] (three box passes each way) and added back. A bar's glow
+    /// Lens bloom ([`hawkeye_sim::bloom`]) over the frame's bright region: a bar's glow
     /// reaches a few pixels beyond its ends and its middle (lit from both sides) ends up
     /// hotter than its ends, as on the real frames.
     fn bloom(&mut self) {
@@ -356,7 +358,7 @@ impl SceneRenderer {
         for y in 0..h {
             for x in 0..w {
                 let i = y * stride + x * 3;
-                if self.frame[i..i + 3].iter().any(|&v| v > BLOOM_FLOOR) {
+                if self.frame[i..i + 3].iter().any(|&v| v > bloom::FLOOR) {
                     (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
                 }
             }
@@ -364,36 +366,11 @@ impl SceneRenderer {
         if x0 > x1 {
             return;
         }
-        const REACH: usize = BLOOM_REACH;
+        const REACH: usize = bloom::REACH;
         let (x0, y0) = (x0.saturating_sub(REACH), y0.saturating_sub(REACH));
-        let (x1, y1) = ((x1 + REACH).min(w - 1), (y1 + REACH).min(h - 1));
-        let (bw, bh) = (x1 - x0 + 1, y1 - y0 + 1);
-        for ch in 0..3 {
-            let mut a: Vec<f32> = (0..bw * bh)
-                .map(|k| {
-                    let (x, y) = (x0 + k % bw, y0 + k / bw);
-                    f32::from(self.frame[y * stride + x * 3 + ch].saturating_sub(BLOOM_FLOOR))
-                })
-                .collect();
-            let mut b = vec![0f32; a.len()];
-            let mut glow = vec![0f32; a.len()];
-            for (radius, gain) in BLOOM_SCALES {
-                let mut s = a.clone();
-                for _ in 0..3 {
-                    box_blur(&s, &mut b, bw, bh, 1, bw, radius);
-                    box_blur(&b, &mut s, bh, bw, bw, 1, radius);
-                }
-                for (g, v) in glow.iter_mut().zip(&s) {
-                    *g += gain * v;
-                }
-            }
-            a = glow;
-            for (k, glow) in a.iter().enumerate() {
-                let (x, y) = (x0 + k % bw, y0 + k / bw);
-                let v = &mut self.frame[y * stride + x * 3 + ch];
-                *v = (f32::from(*v) + glow).round().min(255.0) as u8;
-            }
-        }
+        let (x1, y1) = ((x1 + REACH + 1).min(w), (y1 + REACH + 1).min(h));
+        self.bloom
+            .apply_bgr8(&mut self.frame, w, h, stride, [x0, y0, x1, y1], 1.0);
     }
 
     fn truth(&self) -> Truth {
@@ -541,38 +518,6 @@ impl SceneRenderer {
                     g as u8
                 };
             }
-        }
-    }
-}
-
-/// Brightness (per channel) above which light blooms, grey levels.
-const BLOOM_FLOOR: u8 = 120;
-/// The bloom's two spreads: (radius of each of three box passes, pixels; how much of the
-/// light above [`BLOOM_FLOOR`] comes back). The gains exceed 1 because a lit strip is far
-/// brighter than the 255 it clips to. Matched to the real `purdue_easy` bars: the saturated red
-/// falls to the background over about 4 px beyond a bar's end, with a short tail.
-const BLOOM_SCALES: [(usize, f32); 2] = [(2, 2.0), (5, 0.8)];
-/// Reach of the widest spread, pixels.
-const BLOOM_REACH: usize = 16;
-
-/// One box-blur pass of radius `r` along lines of `n` samples: `lines` lines, the k-th sample
-/// of line l at `l * line_step + k * step` in both `src` and `dst` (edges clamp).
-fn box_blur(
-    src: &[f32],
-    dst: &mut [f32],
-    n: usize,
-    lines: usize,
-    step: usize,
-    line_step: usize,
-    r: usize,
-) {
-    let norm = 1.0 / (2 * r + 1) as f32;
-    for l in 0..lines {
-        let at = |k: isize| src[l * line_step + (k.clamp(0, n as isize - 1) as usize) * step];
-        let mut acc: f32 = (-(r as isize)..=r as isize).map(at).sum();
-        for k in 0..n {
-            dst[l * line_step + k * step] = acc * norm;
-            acc += at(k as isize + r as isize + 1) - at(k as isize - r as isize);
         }
     }
 }
