@@ -433,8 +433,15 @@ const END_SEARCH_PX: f32 = 4.0;
 const END_GAP_PX: f32 = 1.5;
 /// How far inside the first crossing the profile gives the core level of an end, pixels.
 const END_INNER_PX: f32 = 1.5;
-/// How far beyond the first crossing the profile gives the level outside an end, pixels.
-const END_OUTER_PX: f32 = 1.0;
+/// How far beyond the first crossing the profile gives the level outside an end, pixels. The
+/// first crossing of the end level ([`END_FRACTION`] of the peak) lies inside a blurred edge,
+/// so 1 px beyond it the profile was still on the edge's lower shoulder and the half-way level
+/// fell inside the strip: small, far or blurred bars read ~0.5 px short per end. 1.5 reaches
+/// the level outside (`hawkeye bench detect`: distance p95 2.8 → 1.8 %, at 5 m 2.55 → 1.25 %,
+/// corner RMS 0.31 → 0.26 px, yaw p95 2.3 → 1.5°; real bar ends 3.41 → 3.25 px, 0 false
+/// positives). Further out (1.75, 2.0) the real ends improve a little more (3.09, 2.94 px) but
+/// unread pairs of tiny real bars start to pass as plates (0.06, 0.09 false positives per image).
+const END_OUTER_PX: f32 = 1.5;
 /// Smallest core-to-outside step (grey levels) for which an end is placed at the step's
 /// half-way level rather than at the first crossing.
 const END_MIN_STEP: f32 = 8.0;
@@ -811,6 +818,33 @@ mod tests {
         // On red the ends would read at the bloom's end, 3 px out on each side.
         assert!((b.top[1] - 49.0).abs() < 0.5, "{b:?}");
         assert!((b.bottom[1] - 80.0).abs() < 0.5, "{b:?}");
+    }
+
+    #[test]
+    fn a_blurred_short_bar_keeps_its_length() {
+        // A far bar (x 100..=102, y 50..=69: true ends at y 49.5 and 69.5) seen through a lens
+        // blur of sigma 1.2 px: its ends soften over ~3 px. The half-way estimate still reads
+        // a blurred end inside the strip; sampling the level outside 1 px past the first
+        // crossing (on the edge's shoulder) put each end 0.69 px inside, 1.5 px puts it 0.41.
+        let sharp = frame_with(&[(
+            core::Rect::new(100, 50, 3, 20),
+            Scalar::new(140.0, 140.0, 230.0, 0.0),
+        )]);
+        let mut m = Mat::default();
+        imgproc::gaussian_blur(
+            &sharp,
+            &mut m,
+            core::Size::new(0, 0),
+            1.2,
+            1.2,
+            core::BORDER_REPLICATE,
+        )
+        .unwrap();
+        let bars = find(&m, ArmorColor::Red);
+        assert_eq!(bars.len(), 1, "{bars:?}");
+        let b = bars[0];
+        assert!((b.top[1] - 49.5).abs() < 0.45, "{b:?}");
+        assert!((b.bottom[1] - 69.5).abs() < 0.45, "{b:?}");
     }
 
     #[test]
