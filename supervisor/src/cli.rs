@@ -63,7 +63,7 @@ pub struct RunArgs {
     /// Print exactly one JSON summary object on stdout when the run ends:
     /// {"instance","duration_s","fps_target","frames_published","frames_detected","aim_commands",
     /// "sensor_seq_gaps","e2e_us":{"p50","p99","max"},"hops_us":{...},"stages":[{"name","restarts"}],
-    /// "shm_bytes",...}
+    /// "shm_bytes",...,"serial":{"frames_rx","frames_tx","crc_errors",...}}
     #[arg(long)]
     pub json: bool,
     /// Override `camera.fps`.

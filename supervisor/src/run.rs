@@ -267,6 +267,8 @@ fn summary_json(
         "rune_resets": m.rune_resets,
         "aim": m.aim_json(),
         "detection": m.detection.json(),
+        // The MCU link's counters at the end (frames each way, CRC errors, reconnects).
+        "serial": sup.status_rows().into_iter().find_map(|r| r.get("serial").cloned()),
     })
 }
 

@@ -88,8 +88,33 @@ fn aim_run(cfg: &Config, mode: PredictorMode, shots: u64, tag: &str) -> Result<A
             max_shots: Some(shots),
         },
     )?;
+    let fired = summary["shots"].as_u64().unwrap_or(0);
+    if fired < shots {
+        // A run that runs out of time before its shots: say what the pipeline did, so a rare
+        // one (fire held nearly all run) can be told apart from a slow one after the fact.
+        let aim = &summary["aim"];
+        tracing::warn!(
+            "bench aim: the {} run fired {fired} of {shots} shots in {secs:.0} s: {} frames \
+             published, {} detected, {} aim commands, virtual on-plate {} of {} (miss p50 {} \
+             mm), detection recall {}, stages {}, MCU link {}; whole summary: {summary}",
+            if mode == PredictorMode::Baseline {
+                "baseline"
+            } else {
+                "main"
+            },
+            summary["frames_published"],
+            summary["frames_detected"],
+            summary["aim_commands"],
+            aim["on_plate"],
+            aim["scored"],
+            aim["miss_mm"]["p50"],
+            summary["detection"]["recall"],
+            summary["stages"],
+            summary["serial"],
+        );
+    }
     Ok(AimRun {
-        shots: summary["shots"].as_u64().unwrap_or(0),
+        shots: fired,
         hits: summary["hits"].as_u64().unwrap_or(0),
         miss_sum_m: summary["shot_miss_sum_m"].as_f64().unwrap_or(0.0),
         first_hit_s: summary["time_to_first_hit_s"].as_f64(),
