@@ -36,7 +36,6 @@ impl Bloom {
     /// bytes, into the same box, at `gain` × the calibrated strength (1 is the real frames'
     /// look). Light outside the box neither blooms nor receives bloom, so the box should reach
     /// [`REACH`] beyond the bright pixels.
-    #[allow(clippy::too_many_arguments)]
     pub fn apply_bgr8(
         &mut self,
         frame: &mut [u8],

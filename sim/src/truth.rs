@@ -219,9 +219,11 @@ fn heading(v: [f64; 3]) -> f64 {
 
 /// Signed yaw error (degrees, ±180) of a detected orientation (quaternion `[w, x, y, z]`,
 /// plate → camera, plate z into the plate) against a true outward normal (camera frame).
+/// NaN when the orientation is not a unit quaternion.
 fn yaw_error_deg(orientation: &[f32; 4], true_normal: &[f32; 3]) -> f64 {
-    let [w, x, y, z] = orientation.map(f64::from);
-    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+    let Some(q) = hawkeye_shared::frames::quat_from_wire(*orientation) else {
+        return f64::NAN;
+    };
     let n = q * nalgebra::Vector3::new(0.0, 0.0, -1.0);
     let t = true_normal.map(f64::from);
     let e = (heading([n.x, n.y, n.z]) - heading(t)).to_degrees();

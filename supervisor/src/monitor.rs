@@ -114,6 +114,12 @@ pub const ANGLE_BIN_DEG: f32 = 15.0;
 /// Bins of [`DetectionStats::by_angle`] (0–90°; the last takes anything steeper).
 pub const ANGLE_BINS: usize = 6;
 
+/// The view-angle bin (0..[`ANGLE_BINS`]) of a plate seen `deg` degrees off head-on: bins are
+/// [`ANGLE_BIN_DEG`] wide, the last takes anything steeper, negative angles fall in the first.
+pub fn view_angle_bin(deg: f32) -> usize {
+    ((deg.max(0.0) / ANGLE_BIN_DEG) as usize).min(ANGLE_BINS - 1)
+}
+
 impl Default for DetectionStats {
     fn default() -> Self {
         DetectionStats {
@@ -149,7 +155,7 @@ impl DetectionStats {
         self.detected += m.matched.len() as u64;
         self.false_positives += u64::from(m.false_positives);
         for &(angle, found) in &m.by_angle {
-            let bin = ((angle.max(0.0) / ANGLE_BIN_DEG) as usize).min(ANGLE_BINS - 1);
+            let bin = view_angle_bin(angle);
             self.by_angle[bin].0 += 1;
             self.by_angle[bin].1 += u64::from(found);
         }

@@ -352,11 +352,11 @@ const MIN_END_PEAK: f32 = 60.0;
 /// red channel carries a tail a few pixels long past the end that its white core's green
 /// channel does not (the brightest such channel read the real-look quarter of `hawkeye bench
 /// detect` 1.5 px long per end at low exposure; the dimmest: distance p95 3.7 → 2.8 %, at 5 m
-/// 3.1 → 2.6 %, corners 0.38 → 0.31 px, real frames unchanged). `None` when every channel
-/// saturates (a white core)
-/// or none is bright enough: then the dimmest other channel that clips too (a white, blooming
-/// core: its clipped extent is the shortest, the nearest to the strip's end; `hawkeye bench
-/// detect`'s real-look scenes: distance p95 12.9 → 9.4 %), else the enemy channel.
+/// 3.1 → 2.6 %, corners 0.38 → 0.31 px, real frames unchanged). When every channel saturates
+/// (a white core) or none is bright enough: the dimmest other channel that clips too (a white,
+/// blooming core: its clipped extent is the shortest, the nearest to the strip's end; `hawkeye
+/// bench detect`'s real-look scenes: distance p95 12.9 → 9.4 %), else `None` (the enemy
+/// channel is used).
 fn end_plane<'a>(
     bgr: &'a [u8],
     stride: usize,
@@ -850,10 +850,9 @@ mod tests {
     #[test]
     fn an_unclipped_bar_is_measured_on_its_least_bloomed_channel() {
         // Low exposure: nothing clips. The core (rows 50..=79, pixel centres at integers: true
-        // ends at y 49.5 and 79.5)
-        // is red 170 over green and blue 140; red's bloom falls off past the ends (150 for
-        // 2 px, then 110 for 2 px), the other channels end sharply. Red, the brightest
-        // channel, would put the ends 2 px out.
+        // ends at y 49.5 and 79.5) is red 170 over green and blue 140; red's bloom falls off
+        // past the ends (150 for 2 px, then 110 for 2 px), the other channels end sharply.
+        // Red, the brightest channel, would put the ends 2 px out.
         let m = frame_with(&[
             (
                 core::Rect::new(99, 46, 8, 38),

@@ -83,9 +83,10 @@ pub struct ViewAngleBucket {
     pub corner_rms_px: f64,
 }
 
-/// The 15° view-angle band (lower edge, degrees) of a plate seen at `deg`.
+/// The 15° view-angle band (lower edge, degrees) of a plate seen at `deg`: the monitor's bins
+/// ([`crate::monitor::view_angle_bin`]), so `run --json` and this bench band alike.
 fn view_band(deg: f32) -> u32 {
-    ((deg.max(0.0) / 15.0) as u32 * 15).min(75)
+    crate::monitor::view_angle_bin(deg) as u32 * crate::monitor::ANGLE_BIN_DEG as u32
 }
 
 #[derive(Debug, Default)]
@@ -389,11 +390,7 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
             if m == 5 && within {
                 dist_5m_within.push(e);
             }
-            views
-                .entry(view_band(p.view_angle_deg))
-                .or_default()
-                .dist_err
-                .push(e);
+            view.dist_err.push(e);
             if let Some(q) = quat_from_wire(d.orientation) {
                 let n_est = q * Vector3::z();
                 let tn = p.normal_base;
@@ -404,11 +401,7 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
                     e = 360.0 - e;
                 }
                 yaw_err.push(e);
-                views
-                    .entry(view_band(p.view_angle_deg))
-                    .or_default()
-                    .yaw_err
-                    .push(e);
+                view.yaw_err.push(e);
                 for k in &keys {
                     conditions.entry(k.clone()).or_default().yaw_err.push(e);
                 }

@@ -366,9 +366,14 @@ impl SceneRenderer {
         if x0 > x1 {
             return;
         }
-        const REACH: usize = bloom::REACH;
-        let (x0, y0) = (x0.saturating_sub(REACH), y0.saturating_sub(REACH));
-        let (x1, y1) = ((x1 + REACH + 1).min(w), (y1 + REACH + 1).min(h));
+        let (x0, y0) = (
+            x0.saturating_sub(bloom::REACH),
+            y0.saturating_sub(bloom::REACH),
+        );
+        let (x1, y1) = (
+            (x1 + bloom::REACH + 1).min(w),
+            (y1 + bloom::REACH + 1).min(h),
+        );
         self.bloom
             .apply_bgr8(&mut self.frame, w, h, stride, [x0, y0, x1, y1], 1.0);
     }
