@@ -111,10 +111,10 @@ impl LightBarFinder {
     /// bar's own peak, so that the halo a bright bar has at high exposure neither lengthens
     /// nor widens it; then each end is placed to a fraction of a pixel half way between the
     /// core and what lies beyond it on the brightness profile along the axis. The profile is
-    /// read on the brightest channel that does not saturate along the bar (a bright bar clips
-    /// its own colour, whose clipped edge reads about a pixel long at high exposure), unless
-    /// that gives a much shorter bar than the enemy channel (a white hot spot in a coloured
-    /// glow, as real bloom makes).
+    /// read on the least bloomed channel that does not saturate along the bar ([`end_plane`]:
+    /// a bright bar clips its own colour, whose clipped edge reads long at high exposure),
+    /// unless that gives a much shorter bar than the enemy channel (a white hot spot in a
+    /// coloured glow, as real bloom makes).
     pub fn find(
         &mut self,
         frame: &impl core::ToInputArray,
@@ -332,9 +332,9 @@ impl<'a> Plane<'a> {
 
 /// The ends placed on an unclipped channel are kept when that bar is at least this fraction
 /// of the bar placed on the enemy channel; a much shorter one is a small white hot spot inside
-/// a coloured glow (real bloom), whose ends are not the bar's. (Swept on `hawkeye bench
-/// detect`: 0.8 keeps every real plate with corners; 0.95 and above gives back the arena's
-/// high-exposure length bias.)
+/// a coloured glow (real bloom), whose ends are not the bar's. Low enough to keep every real
+/// plate with corners, high enough not to give back the arena's high-exposure length bias
+/// (the sweep is in docs/decisions/bar-ends-and-bloom.md).
 const MIN_OTHER_LENGTH: f32 = 0.8;
 /// A channel at least this bright along a bar's centre line is taken as saturated there.
 const SATURATED: f32 = 248.0;
@@ -350,13 +350,10 @@ const MIN_END_PEAK: f32 = 60.0;
 /// edge. Of those, the dimmest blooms least: bloom is light spilled past the strip's end in
 /// proportion to how far a channel rises above the sensor's bloom floor, so a bright unclipped
 /// red channel carries a tail a few pixels long past the end that its white core's green
-/// channel does not (the brightest such channel read the real-look quarter of `hawkeye bench
-/// detect` 1.5 px long per end at low exposure; the dimmest: distance p95 3.7 → 2.8 %, at 5 m
-/// 3.1 → 2.6 %, corners 0.38 → 0.31 px, real frames unchanged). When every channel saturates
-/// (a white core) or none is bright enough: the dimmest other channel that clips too (a white,
-/// blooming core: its clipped extent is the shortest, the nearest to the strip's end; `hawkeye
-/// bench detect`'s real-look scenes: distance p95 12.9 → 9.4 %), else `None` (the enemy
-/// channel is used).
+/// channel does not, and would read the bar long. When every channel saturates (a white core)
+/// or none is bright enough: the dimmest other channel that clips too (a white, blooming core:
+/// its clipped extent is the shortest, the nearest to the strip's end), else `None` (the enemy
+/// channel is used). What each choice measured: docs/decisions/bar-ends-and-bloom.md.
 fn end_plane<'a>(
     bgr: &'a [u8],
     stride: usize,
@@ -395,8 +392,8 @@ fn end_plane<'a>(
 /// larger of [`END_FLAT_INSET_PX`] and [`END_FLAT_INSET`] of the length inside each): seven
 /// samples spanning at most [`END_FLAT_SPREAD`] of their median. A channel that varies along
 /// the bar is a colour gradient (a real bar's hotter, yellower middle), not a scaled copy of
-/// the bar: its level crossings are not the bar's ends and fall inside it (real `purdue_easy`
-/// tops read 6–8 px short without this).
+/// the bar: its level crossings are not the bar's ends and fall inside it (a real bar's top
+/// reads several pixels short on such a channel).
 fn flat_along(plane: &Plane<'_>, bar: &LightBar) -> bool {
     let (dx, dy) = (bar.top[0] - bar.bottom[0], bar.top[1] - bar.bottom[1]);
     let len = dx.hypot(dy).max(1.0);
@@ -434,13 +431,10 @@ const END_GAP_PX: f32 = 1.5;
 /// How far inside the first crossing the profile gives the core level of an end, pixels.
 const END_INNER_PX: f32 = 1.5;
 /// How far beyond the first crossing the profile gives the level outside an end, pixels. The
-/// first crossing of the end level ([`END_FRACTION`] of the peak) lies inside a blurred edge,
-/// so 1 px beyond it the profile was still on the edge's lower shoulder and the half-way level
-/// fell inside the strip: small, far or blurred bars read ~0.5 px short per end. 1.5 reaches
-/// the level outside (`hawkeye bench detect`: distance p95 2.8 → 1.8 %, at 5 m 2.55 → 1.25 %,
-/// corner RMS 0.31 → 0.26 px, yaw p95 2.3 → 1.5°; real bar ends 3.41 → 3.25 px, 0 false
-/// positives). Further out (1.75, 2.0) the real ends improve a little more (3.09, 2.94 px) but
-/// unread pairs of tiny real bars start to pass as plates (0.06, 0.09 false positives per image).
+/// first crossing of the end level ([`END_FRACTION`] of the peak) lies inside a blurred edge;
+/// closer to it the profile is still on the edge's lower shoulder, the half-way level falls
+/// inside the strip and small, far or blurred bars read short. Further out, unread pairs of
+/// tiny real bars start to pass as plates. Why 1.5: docs/decisions/bar-ends-and-bloom.md.
 const END_OUTER_PX: f32 = 1.5;
 /// Smallest core-to-outside step (grey levels) for which an end is placed at the step's
 /// half-way level rather than at the first crossing.
@@ -759,8 +753,8 @@ mod tests {
         assert_eq!(bars.len(), 1, "{bars:?}");
         let b = bars[0];
         // On the clipped red channel the ends read at y 48.5 / 80.5 (half a pixel each too
-        // long); on green about 0.2 px inside (the level beyond is sampled 1 px past the first
-        // crossing, still on the interpolated edge).
+        // long); on green a little inside (the level beyond is sampled END_OUTER_PX past the
+        // first crossing, still on the interpolated edge).
         assert!((b.top[1] - 49.0).abs() < 0.3, "{b:?}");
         assert!((b.bottom[1] - 80.0).abs() < 0.3, "{b:?}");
         assert!((b.length - 31.0).abs() < 0.5, "{b:?}");
