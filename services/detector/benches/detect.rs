@@ -3,7 +3,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use hawkeye_detector::detector::Detector;
 use hawkeye_detector::keypoint::{KEYPOINT_INPUT_H, KEYPOINT_INPUT_W};
 use hawkeye_detector::letterbox::Letterbox;
-use hawkeye_detector::RuneDetector;
+use hawkeye_detector::{FrameView, RuneDetector};
 use hawkeye_shared::messages::{ArmorColor, ArmorList, PixelFormat, RuneTarget};
 use hawkeye_shared::Config;
 use hawkeye_sim::Arena;
@@ -33,30 +33,11 @@ fn detect(c: &mut Criterion) {
     bayer_cfg.camera.pixel_format = hawkeye_shared::config::CameraPixelFormat::BayerRg8;
     let mut raw = vec![0u8; bayer_cfg.camera.frame_bytes()];
     Arena::new(&bayer_cfg).render(0.0, &mut raw, w as usize);
-    det.detect_frame(
-        &raw,
-        w,
-        h,
-        w,
-        PixelFormat::BayerRg8,
-        ArmorColor::Red,
-        &mut out,
-    )
-    .unwrap();
+    let bayer = FrameView::new(&raw, w, h, w, PixelFormat::BayerRg8);
+    det.detect_frame(bayer, ArmorColor::Red, &mut out).unwrap();
     assert_eq!(out.count, 1, "the Bayer frame's front plate is detected");
     c.bench_function("detect_bayer_rg8_arena_frame", |b| {
-        b.iter(|| {
-            det.detect_frame(
-                &raw,
-                w,
-                h,
-                w,
-                PixelFormat::BayerRg8,
-                ArmorColor::Red,
-                &mut out,
-            )
-            .unwrap()
-        })
+        b.iter(|| det.detect_frame(bayer, ArmorColor::Red, &mut out).unwrap())
     });
     c.bench_function("detect_empty_frame", |b| {
         b.iter(|| {

@@ -167,9 +167,10 @@ pub fn plausible_plate(
     })
 }
 
-/// Whether `p` lies strictly inside the convex quadrilateral `q` (vertices in order, either
-/// winding).
-pub fn inside_convex_quad(q: &[[f32; 2]; 4], p: [f32; 2]) -> bool {
+/// Whether `point` lies strictly inside the convex quadrilateral `quad` (vertices in order,
+/// either winding), pixels.
+pub fn inside_convex_quad(quad: &[[f32; 2]; 4], point: [f32; 2]) -> bool {
+    let (q, p) = (quad, point);
     let mut sign = 0.0f32;
     for k in 0..4 {
         let a = q[k];

@@ -1,20 +1,24 @@
-//! The detector's candidate stage alone — light bars, then pairs, before any number is read —
-//! for tools that need every plate hypothesis of a frame (the classifier's training patches,
-//! `hawkeye dataset patches`).
+//! The detector's candidate stage — light bars, then pairs, before any number is read. It is the
+//! first part of [`crate::Detector::detect`] (which keeps one inside) and, on its own
+//! ([`CandidateStage::run`]), serves tools that need every plate hypothesis of a frame (the
+//! classifier's training patches, `hawkeye dataset patches`).
 
 use crate::armor::{self, PairCandidate};
-use crate::detector::{wrap, DetectError};
+use crate::error::DetectError;
+use crate::frame::FrameView;
 use crate::light_bar::{LightBar, LightBarFinder};
 use hawkeye_shared::config::DetectorConfig;
-use hawkeye_shared::messages::{ArmorColor, PixelFormat};
-use opencv::core::Mat;
+use hawkeye_shared::messages::ArmorColor;
+use opencv::core::{Mat, ToInputArray};
 
 /// Light-bar finding and pairing with the detector's settings; scratch kept between frames.
 pub struct CandidateStage {
     cfg: DetectorConfig,
     finder: LightBarFinder,
-    bars: Vec<LightBar>,
-    pairs: Vec<PairCandidate>,
+    /// The light bars of the enemy colour found in the last frame.
+    pub(crate) bars: Vec<LightBar>,
+    /// The plate candidates of the last frame.
+    pub(crate) pairs: Vec<PairCandidate>,
 }
 
 impl CandidateStage {
@@ -39,17 +43,42 @@ impl CandidateStage {
         stride: u32,
         enemy: ArmorColor,
     ) -> Result<&[PairCandidate], DetectError> {
-        let frame = wrap(bgr, width, height, stride, PixelFormat::Bgr8)?;
+        let frame = FrameView::bgr8(bgr, width, height, stride);
+        let image = frame.mat()?;
+        self.find_candidates(&image, frame, enemy)?;
+        Ok(&self.pairs)
+    }
+
+    /// The light bars of colour `enemy` in a BGR8 frame, given as an OpenCV image (`image`) and
+    /// as its bytes (`frame`), into `bars`; the first step of every backend.
+    pub(crate) fn find_light_bars(
+        &mut self,
+        image: &impl ToInputArray,
+        frame: FrameView<'_>,
+        enemy: ArmorColor,
+    ) -> Result<(), DetectError> {
         self.finder.find(
-            &frame,
-            bgr,
-            stride as usize,
+            image,
+            frame.data,
+            frame.stride as usize,
             enemy,
             &self.cfg,
             &mut self.bars,
         )?;
+        Ok(())
+    }
+
+    /// The classical backend's candidates: the light bars ([`CandidateStage::find_light_bars`])
+    /// paired into plates ([`armor::find_pairs`]), into `pairs`.
+    pub(crate) fn find_candidates(
+        &mut self,
+        image: &impl ToInputArray,
+        frame: FrameView<'_>,
+        enemy: ArmorColor,
+    ) -> Result<(), DetectError> {
+        self.find_light_bars(image, frame, enemy)?;
         armor::find_pairs(&self.bars, enemy, &self.cfg, &mut self.pairs);
-        Ok(&self.pairs)
+        Ok(())
     }
 
     /// The enemy-colour channel of the last frame (what the classifier reads patches from).

@@ -3,8 +3,11 @@
 //! [`ArmorList`].
 
 use crate::armor::{self, PairCandidate};
+use crate::candidates::CandidateStage;
+use crate::debayer::debayer_refined;
+use crate::frame::FrameView;
 use crate::keypoint::{refine_on_bars, KeypointDetection, KeypointModel};
-use crate::light_bar::{LightBar, LightBarFinder};
+use crate::light_bar::LightBar;
 use crate::number::{self, Classification, NumberClassifier};
 use crate::pnp::PnpSolver;
 use hawkeye_shared::config::{CameraConfig, DetectorConfig};
@@ -12,11 +15,13 @@ use hawkeye_shared::frames::quat_to_wire;
 use hawkeye_shared::messages::{
     label, plate_size, Armor, ArmorColor, ArmorList, PixelFormat, MAX_ARMORS,
 };
-use opencv::boxed_ref::BoxedRef;
-use opencv::core::{Mat, CV_8UC1, CV_8UC3};
-use opencv::imgproc;
+use opencv::core::{Mat, ToInputArray};
 use opencv::prelude::*;
-use std::ffi::c_void;
+
+// The error types and the debayering lived here before they got their own modules; their
+// former paths keep working.
+pub use crate::debayer::{debayer_rggb, refine_red_blue, DEBAYER_RGGB};
+pub use crate::error::{DetectError, DetectorError};
 
 /// A network plate size this sure (and geometrically plausible) is taken as is; otherwise the
 /// plate is read at both sizes and the number classifier decides.
@@ -26,199 +31,19 @@ const SURE_SIZE: f32 = 0.9;
 /// always wins a shared light bar over one without (e.g. the gap between two adjacent plates).
 const NO_NUMBER_PENALTY: f32 = 1000.0;
 
-/// Error building a [`Detector`].
-#[derive(Debug, thiserror::Error)]
-pub enum DetectorError {
-    /// A detector setting is out of range.
-    #[error("invalid detector setting `{key}`: {message}")]
-    InvalidConfig {
-        /// Dotted configuration key.
-        key: &'static str,
-        /// What is wrong.
-        message: String,
-    },
-    /// OpenCV refused to build a matrix.
-    #[error("OpenCV error while setting up the detector: {0}")]
-    OpenCv(#[from] opencv::Error),
-    /// The ONNX number classifier cannot start (model or ONNX Runtime); a configuration error.
-    #[error(transparent)]
-    NumberModel(#[from] crate::onnx::OnnxLoadError),
-}
-
-/// Error detecting armors in one frame.
-#[derive(Debug, thiserror::Error)]
-pub enum DetectError {
-    /// The frame has no pixels or does not fit OpenCV's `i32` sizes.
-    #[error("frame size {width}x{height} is not usable")]
-    BadSize {
-        /// Width, pixels.
-        width: u32,
-        /// Height, pixels.
-        height: u32,
-    },
-    /// The row stride is shorter than a row of pixels.
-    #[error("stride {stride} bytes is shorter than a {width}-pixel row ({row} bytes)")]
-    BadStride {
-        /// Bytes per row given.
-        stride: u32,
-        /// Width, pixels.
-        width: u32,
-        /// Bytes one row of pixels needs.
-        row: u64,
-    },
-    /// The buffer length does not equal `height * stride`.
-    #[error(
-        "frame buffer is {len} bytes but {width}x{height} with stride {stride} is {expected} bytes"
-    )]
-    BufferSize {
-        /// Bytes given.
-        len: usize,
-        /// Bytes expected (`height * stride`).
-        expected: u64,
-        /// Width, pixels.
-        width: u32,
-        /// Height, pixels.
-        height: u32,
-        /// Bytes per row.
-        stride: u32,
-    },
-    /// The detector reads BGR8 and Bayer RG8 frames only.
-    #[error("pixel format {0:?} is not supported (use Bgr8 or BayerRg8)")]
-    UnsupportedFormat(PixelFormat),
-    /// An OpenCV call failed.
-    #[error("OpenCV error while detecting: {0}")]
-    OpenCv(#[from] opencv::Error),
-    /// ONNX Runtime failed to run the keypoint network on the frame.
-    #[error("keypoint network inference failed: {0}")]
-    Inference(String),
-}
-
-/// OpenCV's colour-conversion code for a sensor whose mosaic is R G on even rows and G B on odd
-/// rows (RGGB from the top-left pixel). OpenCV names its Bayer codes after the second and third
-/// pixels of the second row, so this is `COLOR_BayerBG2BGR` (newer headers alias it
-/// `COLOR_BayerRGGB2BGR`), not `COLOR_BayerRG2BGR`, which swaps red and blue.
-pub const DEBAYER_RGGB: i32 = imgproc::COLOR_BayerBG2BGR;
-
-/// Debayers an 8-bit RGGB mosaic (`CV_8UC1`) into a BGR8 image (OpenCV's bilinear
-/// demosaicing), reusing `bgr`'s buffer when it already has the size.
-pub fn debayer_rggb(raw: &impl opencv::core::ToInputArray, bgr: &mut Mat) -> opencv::Result<()> {
-    imgproc::cvt_color(raw, bgr, DEBAYER_RGGB, 0)
-}
-
-/// Re-estimates red and blue of a bilinearly debayered RGGB frame (`bgr`: tight BGR8 rows of
-/// `width` pixels) where the sensor did not sample them, assuming constant hue: the channel is
-/// the pixel's green plus the mean (channel − green) of the sites bilinear interpolation used
-/// ("smooth hue transition" demosaicing on top of OpenCV's green).
-///
-/// Red and blue are sampled every second row and column only, so bilinear interpolation moves
-/// a light bar's thresholded end by up to a pixel depending on where it falls on the mosaic,
-/// and gives white strokes (the number sticker) coloured fringes that can pass for a light
-/// bar. A bar's core and halo differ in brightness but hardly in hue, and green, sampled
-/// twice as densely, puts the end back within a few tenths of a pixel and the fringes out.
-///
-/// Only rows that can hold a value of at least `floor` afterwards are processed: a row whose
-/// mosaic neighbourhood (`raw`, rows of `raw_stride` bytes, two rows either side) stays below
-/// `floor / 2` cannot (the new value is at most twice the largest sample), and keeps OpenCV's
-/// values, as do sampled sites and the one-pixel border.
-pub fn refine_red_blue(
-    bgr: &mut [u8],
-    width: usize,
-    height: usize,
-    raw: &[u8],
-    raw_stride: usize,
-    floor: u8,
-) {
-    if width < 4 || height < 4 || bgr.len() < width * height * 3 {
-        return;
-    }
-    let row_max: Vec<u8> = (0..height)
-        .map(|y| {
-            raw.get(y * raw_stride..y * raw_stride + width)
-                .map_or(u8::MAX, |r| r.iter().copied().max().unwrap_or(0))
-        })
-        .collect();
-    let busy: Vec<bool> = (0..height)
-        .map(|y| {
-            let lo = y.saturating_sub(2);
-            let hi = (y + 3).min(height);
-            let m = row_max[lo..hi].iter().copied().max().unwrap_or(0);
-            u16::from(m) * 2 >= u16::from(floor)
-        })
-        .collect();
-    // BGR byte of each channel and the parity of its sites (row and column): R G / G B.
-    refine_channel(bgr, width, height, &busy, 2, 0);
-    refine_channel(bgr, width, height, &busy, 0, 1);
-}
-
-/// [`refine_red_blue`] for one channel (`ch`: BGR byte) sampled where row and column parity
-/// are both `site`, on the rows marked `busy`.
-fn refine_channel(
-    bgr: &mut [u8],
-    width: usize,
-    height: usize,
-    busy: &[bool],
-    ch: usize,
-    site: usize,
-) {
-    const G: usize = 1;
-    let row = width * 3;
-    // (channel − green) of every pixel of a row; only the sites' values are used.
-    let diffs = |line: &[u8], out: &mut Vec<i16>| {
-        out.clear();
-        out.extend(
-            line.chunks_exact(3)
-                .map(|p| i16::from(p[ch]) - i16::from(p[G])),
-        );
-    };
-    let (mut up, mut down) = (Vec::with_capacity(width), Vec::with_capacity(width));
-    let first = 1 + site; // first non-site column of a site row
-    for y in 1..height - 1 {
-        if !busy[y] {
-            continue;
-        }
-        if y & 1 == site {
-            // A site row: the non-site columns between two sites.
-            let line = &mut bgr[y * row..(y + 1) * row];
-            diffs(line, &mut up);
-            for x in (first..width - 1).step_by(2) {
-                let d = (i32::from(up[x - 1]) + i32::from(up[x + 1])) / 2;
-                let p = &mut line[x * 3..x * 3 + 3];
-                p[ch] = (i32::from(p[G]) + d).clamp(0, 255) as u8;
-            }
-        } else {
-            // Rows y ± 1 are site rows; only their (unchanged) sites are read.
-            diffs(&bgr[(y - 1) * row..y * row], &mut up);
-            diffs(&bgr[(y + 1) * row..(y + 2) * row], &mut down);
-            let line = &mut bgr[y * row..(y + 1) * row];
-            for x in 1..width - 1 {
-                let d = if x & 1 == site {
-                    (i32::from(up[x]) + i32::from(down[x])) / 2
-                } else {
-                    (i32::from(up[x - 1])
-                        + i32::from(up[x + 1])
-                        + i32::from(down[x - 1])
-                        + i32::from(down[x + 1]))
-                        / 4
-                };
-                let p = &mut line[x * 3..x * 3 + 3];
-                p[ch] = (i32::from(p[G]) + d).clamp(0, 255) as u8;
-            }
-        }
-    }
-}
-
 /// The armor detector for one camera; keeps its scratch images between frames.
 pub struct Detector {
     cfg: DetectorConfig,
-    finder: LightBarFinder,
+    /// Light bars and the classical backend's pairs (the stage [`CandidateStage::run`] runs
+    /// alone), or the keypoint backend's candidates.
+    candidates: CandidateStage,
     classifier: Box<dyn NumberClassifier + Send>,
     pnp: PnpSolver,
-    bars: Vec<LightBar>,
-    pairs: Vec<PairCandidate>,
     used: Vec<bool>,
     /// Debayered copy of the last Bayer frame (reused between frames).
     debayered: Mat,
-    candidates: Vec<([[f32; 2]; 4], u8)>,
+    /// Corners and size of each candidate, as the number classifier takes them.
+    plates: Vec<([[f32; 2]; 4], u8)>,
     classes: Vec<Classification>,
     /// The keypoint backend, when `detector.backend = "keypoint"`.
     keypoint: Option<KeypointBackend>,
@@ -234,10 +59,10 @@ struct KeypointBackend {
 
 impl Detector {
     /// A detector with the number classifier `cfg.classifier` names (see
-    /// [`crate::onnx::classifier_from_config`]).
+    /// [`number::classifier_from_config`]).
     pub fn new(cfg: &DetectorConfig, camera: &CameraConfig) -> Result<Self, DetectorError> {
         validate(cfg)?;
-        let classifier = crate::onnx::classifier_from_config(cfg)?;
+        let classifier = number::classifier_from_config(cfg)?;
         Self::with_classifier(cfg, camera, classifier)
     }
 
@@ -258,14 +83,12 @@ impl Detector {
         };
         Ok(Detector {
             cfg: cfg.clone(),
-            finder: LightBarFinder::new(),
+            candidates: CandidateStage::new(cfg),
             classifier,
             pnp: PnpSolver::new(camera)?,
-            bars: Vec::with_capacity(64),
-            pairs: Vec::with_capacity(64),
             used: Vec::with_capacity(64),
             debayered: Mat::default(),
-            candidates: Vec::with_capacity(64),
+            plates: Vec::with_capacity(64),
             classes: Vec::with_capacity(64),
             keypoint,
         })
@@ -291,7 +114,7 @@ impl Detector {
 
     /// The light bars of the enemy colour found in the last frame.
     pub fn light_bars(&self) -> &[LightBar] {
-        &self.bars
+        &self.candidates.bars
     }
 
     /// Detects the plates with light bars of colour `enemy` in a BGR8 frame of `width` ×
@@ -309,87 +132,108 @@ impl Detector {
         enemy: ArmorColor,
         out: &mut ArmorList,
     ) -> Result<(), DetectError> {
-        let frame = wrap(bgr, width, height, stride, PixelFormat::Bgr8)?;
-        self.detect_in(&frame, bgr, stride as usize, enemy, out)
+        let frame = FrameView::bgr8(bgr, width, height, stride);
+        let image = frame.mat()?;
+        self.detect_in(&image, frame, enemy, out)
     }
 
     /// Detects the plates in a frame of either layout: BGR8 as [`Detector::detect`], or a
     /// Bayer RG8 mosaic (1 byte per pixel, R G on even rows, G B on odd rows; rows every
-    /// `stride` bytes), which is first debayered into a reused BGR8 image.
-    #[allow(clippy::too_many_arguments)]
+    /// `frame.stride` bytes), which is first debayered into a reused BGR8 image.
     pub fn detect_frame(
         &mut self,
-        data: &[u8],
-        width: u32,
-        height: u32,
-        stride: u32,
-        format: PixelFormat,
+        frame: FrameView<'_>,
         enemy: ArmorColor,
         out: &mut ArmorList,
     ) -> Result<(), DetectError> {
-        match format {
-            PixelFormat::Bgr8 => self.detect(data, width, height, stride, enemy, out),
+        match frame.format {
+            PixelFormat::Bgr8 => self.detect(
+                frame.data,
+                frame.width,
+                frame.height,
+                frame.stride,
+                enemy,
+                out,
+            ),
             PixelFormat::BayerRg8 => {
                 let mut bgr = std::mem::take(&mut self.debayered);
                 let floor = self.cfg.binary_threshold;
-                let result = debayer_refined(data, width, height, stride, floor, &mut bgr)
-                    .and_then(|()| {
-                        let bytes = bgr.data_bytes()?;
-                        self.detect_in(&bgr, bytes, width as usize * 3, enemy, out)
-                    });
+                let result = debayer_refined(frame, floor, &mut bgr).and_then(|()| {
+                    let bytes = bgr.data_bytes()?;
+                    let debayered =
+                        FrameView::bgr8(bytes, frame.width, frame.height, frame.width * 3);
+                    self.detect_in(&bgr, debayered, enemy, out)
+                });
                 self.debayered = bgr;
                 result
             }
             PixelFormat::Mono8 => {
                 out.count = 0;
-                Err(DetectError::UnsupportedFormat(format))
+                Err(DetectError::UnsupportedFormat(frame.format))
             }
         }
     }
 
-    /// The pipeline on a BGR8 frame given as a Mat and as its bytes (rows every `stride`).
+    /// The pipeline on a BGR8 frame given as an OpenCV image (`image`) and as its bytes
+    /// (`frame`).
     fn detect_in(
         &mut self,
-        frame: &impl opencv::core::ToInputArray,
-        bgr: &[u8],
-        stride: usize,
+        image: &impl ToInputArray,
+        frame: FrameView<'_>,
         enemy: ArmorColor,
         out: &mut ArmorList,
     ) -> Result<(), DetectError> {
         out.count = 0;
         out.armors = [Armor::default(); MAX_ARMORS];
-        self.finder
-            .find(frame, bgr, stride, enemy, &self.cfg, &mut self.bars)?;
-        let network_number = match self.keypoint.as_mut() {
-            None => {
-                armor::find_pairs(&self.bars, enemy, &self.cfg, &mut self.pairs);
-                false
-            }
-            Some(kp) => {
-                let channel = self.finder.enemy_channel();
-                let (width, height) = (channel.cols() as u32, channel.rows() as u32);
-                kp.model.detect(
-                    frame,
-                    width,
-                    height,
-                    self.cfg.keypoint_min_objectness as f32,
-                    self.cfg.keypoint_nms_iou as f32,
-                    &mut kp.detections,
-                )?;
-                keypoint_pairs(
-                    &kp.detections,
-                    &self.bars,
-                    enemy,
-                    &self.cfg,
-                    kp.network_number,
-                    &mut self.pairs,
-                );
-                kp.network_number
-            }
+        let network_number = self.find_plate_candidates(image, frame, enemy)?;
+        self.read_numbers(network_number)?;
+        armor::select_disjoint(&mut self.candidates.pairs, &mut self.used);
+        self.push_armors(enemy, out)
+    }
+
+    /// The plate candidates of the frame into `self.candidates.pairs`: the light bars, then
+    /// the classical pairs or the keypoint network's plates. Returns whether the candidates
+    /// carry the network's number (`detector.keypoint_number = "network"`).
+    fn find_plate_candidates(
+        &mut self,
+        image: &impl ToInputArray,
+        frame: FrameView<'_>,
+        enemy: ArmorColor,
+    ) -> Result<bool, DetectError> {
+        let Some(kp) = self.keypoint.as_mut() else {
+            self.candidates.find_candidates(image, frame, enemy)?;
+            return Ok(false);
         };
+        self.candidates.find_light_bars(image, frame, enemy)?;
+        let channel = self.candidates.enemy_channel();
+        let (width, height) = (channel.cols() as u32, channel.rows() as u32);
+        kp.model.detect(
+            image,
+            width,
+            height,
+            self.cfg.keypoint_min_objectness as f32,
+            self.cfg.keypoint_nms_iou as f32,
+            &mut kp.detections,
+        )?;
+        keypoint_pairs(
+            &kp.detections,
+            &self.candidates.bars,
+            enemy,
+            &self.cfg,
+            kp.network_number,
+            &mut self.candidates.pairs,
+        );
+        Ok(kp.network_number)
+    }
+
+    /// Reads each candidate's number (the network's when `network_number`, else the number
+    /// classifier's on the enemy-colour channel) and ranks the candidates by it: a better-read
+    /// number costs less, no number (or one that does not fit the plate size, with
+    /// `detector.label_size_check`) costs [`NO_NUMBER_PENALTY`] more.
+    fn read_numbers(&mut self, network_number: bool) -> Result<(), DetectError> {
         self.classes.clear();
         if network_number {
-            self.classes.extend(self.pairs.iter().map(|p| {
+            self.classes.extend(self.candidates.pairs.iter().map(|p| {
                 let sure = f64::from(p.confidence) >= self.cfg.min_label_confidence;
                 Classification {
                     label: if sure { p.label } else { label::NONE },
@@ -397,16 +241,17 @@ impl Detector {
                 }
             }));
         } else {
-            self.candidates.clear();
-            self.candidates
-                .extend(self.pairs.iter().map(|p| (p.corners, p.size)));
+            self.plates.clear();
+            let pairs = &self.candidates.pairs;
+            self.plates
+                .extend(pairs.iter().map(|p| (p.corners, p.size)));
             self.classifier.classify_batch(
-                self.finder.enemy_channel(),
-                &self.candidates,
+                self.candidates.enemy_channel(),
+                &self.plates,
                 &mut self.classes,
             )?;
         }
-        for (p, c) in self.pairs.iter_mut().zip(&self.classes) {
+        for (p, c) in self.candidates.pairs.iter_mut().zip(&self.classes) {
             p.label = if !self.cfg.label_size_check || number::label_fits_size(c.label, p.size) {
                 c.label
             } else {
@@ -419,8 +264,13 @@ impl Detector {
                 p.cost += NO_NUMBER_PENALTY;
             }
         }
-        armor::select_disjoint(&mut self.pairs, &mut self.used);
-        for p in &self.pairs {
+        Ok(())
+    }
+
+    /// Solves the pose of each selected candidate and appends the plates to `out` (at most
+    /// [`MAX_ARMORS`]); a candidate without a pose is left out.
+    fn push_armors(&mut self, enemy: ArmorColor, out: &mut ArmorList) -> Result<(), DetectError> {
+        for p in &self.candidates.pairs {
             let Some(pose) = self.pnp.solve(&p.corners, p.size)? else {
                 continue;
             };
@@ -522,80 +372,6 @@ pub fn keypoint_pairs(
             });
         }
     }
-}
-
-/// Wraps the caller's bytes as a BGR8 (`CV_8UC3`) or Bayer (`CV_8UC1`) Mat without copying.
-/// A Bayer RG8 mosaic (`width` × `height`, rows every `stride` bytes) debayered into `bgr`
-/// ([`debayer_rggb`]) and its red/blue refined near pixels brighter than `floor`
-/// ([`refine_red_blue`]); the buffer must match the geometry.
-pub(crate) fn debayer_refined(
-    data: &[u8],
-    width: u32,
-    height: u32,
-    stride: u32,
-    floor: u8,
-    bgr: &mut Mat,
-) -> Result<(), DetectError> {
-    let raw = wrap(data, width, height, stride, PixelFormat::BayerRg8)?;
-    debayer_rggb(&raw, bgr)?;
-    let bytes = bgr.data_bytes_mut()?;
-    refine_red_blue(
-        bytes,
-        width as usize,
-        height as usize,
-        data,
-        stride as usize,
-        floor,
-    );
-    Ok(())
-}
-
-pub(crate) fn wrap(
-    bgr: &[u8],
-    width: u32,
-    height: u32,
-    stride: u32,
-    format: PixelFormat,
-) -> Result<BoxedRef<'_, Mat>, DetectError> {
-    let bad_size = DetectError::BadSize { width, height };
-    if width == 0 || height == 0 || width > i32::MAX as u32 / 3 || height > i32::MAX as u32 {
-        return Err(bad_size);
-    }
-    let (bpp, typ) = match format {
-        PixelFormat::Bgr8 => (3, CV_8UC3),
-        PixelFormat::BayerRg8 => (1, CV_8UC1),
-        PixelFormat::Mono8 => return Err(DetectError::UnsupportedFormat(format)),
-    };
-    let row = u64::from(width) * bpp;
-    if u64::from(stride) < row {
-        return Err(DetectError::BadStride { stride, width, row });
-    }
-    let expected = u64::from(stride) * u64::from(height);
-    if bgr.len() as u64 != expected {
-        return Err(DetectError::BufferSize {
-            len: bgr.len(),
-            expected,
-            width,
-            height,
-            stride,
-        });
-    }
-    // SAFETY: the Mat header points into `bgr`, which holds exactly `height` rows of `stride`
-    // bytes (checked above), each with at least `width * bpp` bytes of pixels, so every pixel
-    // OpenCV can address through it lies inside the slice. The Mat does not own or free the
-    // memory, and the returned BoxedRef borrows `bgr` for its whole life, so the data outlives
-    // the Mat. OpenCV only reads through it (it is passed only as an input array); the `*mut`
-    // is what the C++ constructor's signature demands.
-    let m = unsafe {
-        Mat::new_rows_cols_with_data_unsafe(
-            height as i32,
-            width as i32,
-            typ,
-            bgr.as_ptr().cast::<c_void>().cast_mut(),
-            stride as usize,
-        )
-    }?;
-    Ok(BoxedRef::from(m))
 }
 
 fn validate(cfg: &DetectorConfig) -> Result<(), DetectorError> {

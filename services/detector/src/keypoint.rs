@@ -15,10 +15,10 @@
 //!   probabilities), and 8 class probabilities in the order of [`KEYPOINT_CLASS_LABELS`].
 //!   Non-maximum suppression is done here ([`suppress`]), not in the graph.
 
-use crate::detector::DetectError;
+use crate::error::DetectError;
 use crate::letterbox::Letterbox;
 use crate::light_bar::LightBar;
-use crate::onnx::{load_session, resolve_model_path, OnnxLoadError};
+use crate::ort_runtime::{load_session, resolve_model_path, OnnxLoadError};
 use hawkeye_shared::messages::{label, plate_size, ArmorColor};
 use opencv::core::{self, Mat};
 use opencv::prelude::*;
@@ -37,7 +37,7 @@ pub const ROW_LEN: usize = 21;
 pub const KEYPOINT_CLASS_LABELS: [u8; 8] =
     [1, 2, 3, 4, 5, label::OUTPOST, label::SENTRY, label::BASE];
 /// The command that rebuilds the committed keypoint model.
-pub const KEYPOINT_REBUILD_COMMAND: &str = ".venv/bin/python tools/train_keypoint.py";
+pub use crate::ort_runtime::KEYPOINT_REBUILD_COMMAND;
 
 /// One plate the network found, in frame pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -100,14 +100,14 @@ fn argmax(v: &[f32]) -> (usize, f32) {
 }
 
 /// Axis-aligned box `[x0, y0, x1, y1]` around four corners, pixels.
-pub fn corner_box(c: &[[f32; 2]; 4]) -> [f32; 4] {
+pub fn corner_box(corners: &[[f32; 2]; 4]) -> [f32; 4] {
     let mut b = [
         f32::INFINITY,
         f32::INFINITY,
         f32::NEG_INFINITY,
         f32::NEG_INFINITY,
     ];
-    for p in c {
+    for p in corners {
         b[0] = b[0].min(p[0]);
         b[1] = b[1].min(p[1]);
         b[2] = b[2].max(p[0]);
@@ -117,7 +117,8 @@ pub fn corner_box(c: &[[f32; 2]; 4]) -> [f32; 4] {
 }
 
 /// Intersection over union of two boxes `[x0, y0, x1, y1]`.
-pub fn iou(a: &[f32; 4], b: &[f32; 4]) -> f32 {
+pub fn iou(first: &[f32; 4], second: &[f32; 4]) -> f32 {
+    let (a, b) = (first, second);
     let w = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
     let h = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
     let inter = w * h;

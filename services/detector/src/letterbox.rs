@@ -7,8 +7,8 @@
 //! [`Letterbox::to_input`] by `hawkeye dataset keypoints`, and detections come back through
 //! [`Letterbox::to_image`].
 
-use crate::detector::{wrap, DetectError};
-use hawkeye_shared::messages::PixelFormat;
+use crate::error::DetectError;
+use crate::frame::FrameView;
 use opencv::core::{self, Mat, Scalar, Size};
 use opencv::imgproc;
 
@@ -63,20 +63,20 @@ impl Letterbox {
     }
 
     /// A frame point in input pixels.
-    pub fn to_input(&self, p: [f32; 2]) -> [f32; 2] {
+    pub fn to_input(&self, image_point: [f32; 2]) -> [f32; 2] {
         let [sx, sy] = self.scale();
         [
-            (p[0] + 0.5) * sx - 0.5 + self.pad_x as f32,
-            (p[1] + 0.5) * sy - 0.5 + self.pad_y as f32,
+            (image_point[0] + 0.5) * sx - 0.5 + self.pad_x as f32,
+            (image_point[1] + 0.5) * sy - 0.5 + self.pad_y as f32,
         ]
     }
 
     /// An input point in frame pixels.
-    pub fn to_image(&self, q: [f32; 2]) -> [f32; 2] {
+    pub fn to_image(&self, input_point: [f32; 2]) -> [f32; 2] {
         let [sx, sy] = self.scale();
         [
-            (q[0] - self.pad_x as f32 + 0.5) / sx - 0.5,
-            (q[1] - self.pad_y as f32 + 0.5) / sy - 0.5,
+            (input_point[0] - self.pad_x as f32 + 0.5) / sx - 0.5,
+            (input_point[1] - self.pad_y as f32 + 0.5) / sy - 0.5,
         ]
     }
 
@@ -134,7 +134,7 @@ impl Letterbox {
         padded: &mut Mat,
         rgb: &mut Mat,
     ) -> Result<(), DetectError> {
-        let frame = wrap(bgr, self.src_w, self.src_h, stride, PixelFormat::Bgr8)?;
+        let frame = FrameView::bgr8(bgr, self.src_w, self.src_h, stride).mat()?;
         Ok(self.apply(&frame, scratch, padded, rgb)?)
     }
 }

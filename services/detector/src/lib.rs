@@ -3,12 +3,15 @@
 //! pairs them into plates, reads the number sticker and solves each plate's pose.
 //!
 //! Pipeline per frame ([`Detector::detect`]): [`light_bar`] (threshold the enemy colour channel,
-//! contours, shape and colour tests) → [`armor`] (pairing) → [`number`] (sticker
-//! classification: the ONNX model of [`onnx`] by default) → [`pnp`] (pose in the camera frame). The frame is read in place from the
-//! caller's bytes (e.g. iceoryx2 shared memory); scratch images are kept between frames.
-//! [`stage`] is the process around it: frames in on `camera/frame`, lists out on
+//! contours, shape and colour tests) → [`armor`] (pairing; the two together are
+//! [`candidates`]) → [`number`] (sticker classification: the ONNX model of [`number::onnx`] by
+//! default, ONNX Runtime loaded by [`ort_runtime`]) → [`pnp`] (pose in the camera frame). The
+//! frame is read in place from the caller's bytes ([`frame::FrameView`], e.g. iceoryx2 shared
+//! memory; Bayer frames through [`debayer`]); scratch images are kept between frames. The
+//! keypoint backend ([`keypoint`], on a [`letterbox`]ed frame) replaces the pairing by a network's
+//! plates. [`stage`] is the process around it: frames in on `camera/frame`, lists out on
 //! `detector/armors`; in the rune modes it runs [`rune::RuneDetector`] instead (the power rune
-//! lit in our own colour, into `ArmorList::rune`).
+//! lit in our own colour, into `ArmorList::rune`). Errors: [`error`].
 //!
 //! ```
 //! use hawkeye_detector::Detector;
@@ -30,12 +33,16 @@
 
 pub mod armor;
 pub mod candidates;
+pub mod debayer;
 pub mod detector;
+pub mod error;
+pub mod frame;
 pub mod keypoint;
 pub mod letterbox;
 pub mod light_bar;
 pub mod number;
 pub mod onnx;
+pub mod ort_runtime;
 pub mod pnp;
 pub mod rune;
 pub mod stage;
@@ -45,9 +52,13 @@ mod optics_tests;
 #[cfg(test)]
 mod test_scene;
 
-pub use detector::{debayer_rggb, DetectError, Detector, DetectorError};
+pub use debayer::debayer_rggb;
+pub use detector::Detector;
+pub use error::{DetectError, DetectorError};
+pub use frame::FrameView;
 pub use light_bar::LightBar;
+pub use number::onnx::OnnxClassifier;
 pub use number::{Classification, NumberClassifier, TemplateClassifier};
-pub use onnx::{OnnxClassifier, OnnxLoadError};
+pub use ort_runtime::OnnxLoadError;
 pub use pnp::{PlatePose, PnpSolver};
 pub use rune::{RuneDetector, RunePnpMethod};

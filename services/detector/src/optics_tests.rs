@@ -1,7 +1,9 @@
 //! The detector on frames of the simulated arena's camera realism: Bayer RG8 mosaics, strong
 //! lens distortion, noise and distractor lights (hawkeye-sim renders them).
 
-use crate::detector::{debayer_rggb, Detector};
+use crate::debayer::debayer_rggb;
+use crate::detector::Detector;
+use crate::frame::FrameView;
 use hawkeye_shared::config::{CameraPixelFormat, Config};
 use hawkeye_shared::messages::{label, ArmorColor, ArmorList};
 use hawkeye_sim::camera::{Distortion, Pinhole};
@@ -20,16 +22,15 @@ fn render_and_detect(cfg: &Config, t: f64) -> (Arena, ArmorList, Detector) {
     arena.render(t, &mut frame, stride);
     let mut det = Detector::new(&cfg.detector, cam).unwrap();
     let mut out = ArmorList::default();
-    det.detect_frame(
+    let view = FrameView::new(
         &frame,
         cam.width,
         cam.height,
         stride as u32,
         cam.pixel_format.wire(),
-        cfg.sim.enemy_color,
-        &mut out,
-    )
-    .unwrap();
+    );
+    det.detect_frame(view, cfg.sim.enemy_color, &mut out)
+        .unwrap();
     (arena, out, det)
 }
 

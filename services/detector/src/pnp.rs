@@ -445,8 +445,8 @@ pub(crate) fn reprojection_sq(
 }
 
 /// Reads a 3×1 (or 1×3) f64 Mat.
-pub(crate) fn vec3(m: &Mat) -> opencv::Result<Vector3<f64>> {
-    let d = m.data_typed::<f64>()?;
+pub(crate) fn vec3(mat: &Mat) -> opencv::Result<Vector3<f64>> {
+    let d = mat.data_typed::<f64>()?;
     if d.len() < 3 {
         return Err(opencv::Error::new(
             core::StsBadSize,

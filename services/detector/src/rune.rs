@@ -38,7 +38,9 @@
 //! Coordinates: image pixels (OpenCV convention); camera frame x right, y down, z forward,
 //! metres.
 
-use crate::detector::{debayer_refined, wrap, DetectError, DetectorError};
+use crate::debayer::debayer_refined;
+use crate::error::{DetectError, DetectorError};
+use crate::frame::FrameView;
 use crate::light_bar::channel_of;
 use hawkeye_shared::config::{CameraConfig, DetectorConfig};
 use hawkeye_shared::messages::{ArmorColor, PixelFormat, RuneTarget};
@@ -495,74 +497,65 @@ impl RuneDetector {
         out: &mut RuneTarget,
     ) -> Result<(), DetectError> {
         *out = RuneTarget::default();
-        let frame = wrap(bgr, width, height, stride, PixelFormat::Bgr8)?;
-        self.detect_in(
-            &frame,
-            bgr,
-            width as usize,
-            height as usize,
-            stride as usize,
-            rune_color,
-            out,
-        )
+        let frame = FrameView::bgr8(bgr, width, height, stride);
+        let image = frame.mat()?;
+        self.detect_in(&image, frame, rune_color, out)
     }
 
     /// [`RuneDetector::detect`] on a frame of either layout: BGR8, or a Bayer RG8 mosaic
     /// (debayered first into a reused image, as [`crate::Detector::detect_frame`] does).
-    #[allow(clippy::too_many_arguments)]
     pub fn detect_frame(
         &mut self,
-        data: &[u8],
-        width: u32,
-        height: u32,
-        stride: u32,
-        format: PixelFormat,
+        frame: FrameView<'_>,
         rune_color: ArmorColor,
         out: &mut RuneTarget,
     ) -> Result<(), DetectError> {
-        match format {
-            PixelFormat::Bgr8 => self.detect(data, width, height, stride, rune_color, out),
+        match frame.format {
+            PixelFormat::Bgr8 => self.detect(
+                frame.data,
+                frame.width,
+                frame.height,
+                frame.stride,
+                rune_color,
+                out,
+            ),
             PixelFormat::BayerRg8 => {
                 *out = RuneTarget::default();
                 let mut bgr = std::mem::take(&mut self.debayered);
                 let floor = self.threshold;
-                let result = debayer_refined(data, width, height, stride, floor, &mut bgr)
-                    .and_then(|()| {
-                        let bytes = bgr.data_bytes()?;
-                        let (w, h) = (width as usize, height as usize);
-                        self.detect_in(&bgr, bytes, w, h, w * 3, rune_color, out)
-                    });
+                let result = debayer_refined(frame, floor, &mut bgr).and_then(|()| {
+                    let bytes = bgr.data_bytes()?;
+                    let (width, height) = (frame.width, frame.height);
+                    let debayered = FrameView::bgr8(bytes, width, height, width * 3);
+                    self.detect_in(&bgr, debayered, rune_color, out)
+                });
                 self.debayered = bgr;
                 result
             }
             PixelFormat::Mono8 => {
                 *out = RuneTarget::default();
-                Err(DetectError::UnsupportedFormat(format))
+                Err(DetectError::UnsupportedFormat(frame.format))
             }
         }
     }
 
     /// Searches the window around the last detection first, then (if nothing is found
-    /// there) the whole frame.
-    #[allow(clippy::too_many_arguments)]
+    /// there) the whole frame (`image`: the BGR8 frame as an OpenCV image, `frame`: its bytes).
     fn detect_in(
         &mut self,
-        frame: &impl MatTraitConst,
-        bgr: &[u8],
-        w: usize,
-        h: usize,
-        stride: usize,
+        image: &impl MatTraitConst,
+        frame: FrameView<'_>,
         color: ArmorColor,
         out: &mut RuneTarget,
     ) -> Result<(), DetectError> {
-        let full = core::Rect::new(0, 0, w as i32, h as i32);
+        let full = core::Rect::new(0, 0, frame.width as i32, frame.height as i32);
         let window = self.window.take().and_then(|r| intersect(r, full));
         for roi in window
             .into_iter()
             .chain((window != Some(full)).then_some(full))
         {
-            let sub = Mat::roi(frame, roi)?;
-            self.search(&sub, roi, bgr, w, h, stride, color, out)?;
+            let sub = Mat::roi(image, roi)?;
+            self.search(&sub, roi, frame, color, out)?;
             if out.valid == 1 {
                 break;
             }
@@ -571,16 +564,12 @@ impl RuneDetector {
     }
 
     /// The pipeline on the window `roi` (`sub`: those pixels of the frame, whose bytes are
-    /// `bgr`, `w` × `h` with rows every `stride`); on a find, `out` and the next window are set.
-    #[allow(clippy::too_many_arguments)]
+    /// `frame`); on a find, `out` and the next window are set.
     fn search(
         &mut self,
         sub: &impl core::ToInputArray,
         roi: core::Rect,
-        bgr: &[u8],
-        w: usize,
-        h: usize,
-        stride: usize,
+        frame: FrameView<'_>,
         color: ArmorColor,
         out: &mut RuneTarget,
     ) -> Result<(), DetectError> {
@@ -657,10 +646,10 @@ impl RuneDetector {
             Point::new(roi.x, roi.y),
         )?;
         let img = Img {
-            bgr,
-            stride,
-            w,
-            h,
+            bgr: frame.data,
+            stride: frame.stride as usize,
+            w: frame.width as usize,
+            h: frame.height as usize,
             ch,
             mask: self.mask.data_bytes()?,
             ox: roi.x as usize,

@@ -9,7 +9,9 @@
 //! [`counter::REJECTED`] frames with an unusable header, [`counter::ERRORS`] failed receives,
 //! loans, sends, notifications and detections.
 
-use crate::detector::{DetectError, Detector};
+use crate::detector::Detector;
+use crate::error::DetectError;
+use crate::frame::FrameView;
 use crate::rune::RuneDetector;
 use anyhow::{anyhow, Context};
 use hawkeye_shared::clock::monotonic_ns;
@@ -147,7 +149,7 @@ pub fn detect_into(
     let enemy = ArmorColor::from_u8(header.enemy_color);
     list.count = 0;
     list.rune = RuneTarget::default();
-    let (w, h, stride) = (header.width, header.height, header.stride);
+    let frame = FrameView::new(payload, header.width, header.height, header.stride, format);
     // Gravity lets both PnPs use what is known of the target's attitude (a plate pitched back
     // 15°, an upright rune face); none when the frame has no valid attitude.
     let gravity = if header.flags & frame_flags::ATTITUDE_VALID != 0 {
@@ -157,10 +159,10 @@ pub fn detect_into(
     };
     let result = if is_rune_mode(header.mode) {
         rune.set_gravity(gravity);
-        rune.detect_frame(payload, w, h, stride, format, enemy.other(), &mut list.rune)
+        rune.detect_frame(frame, enemy.other(), &mut list.rune)
     } else {
         detector.set_gravity(gravity.filter(|_| detector.gravity_yaw_search()));
-        detector.detect_frame(payload, w, h, stride, format, enemy, list)
+        detector.detect_frame(frame, enemy, list)
     };
     if result.is_err() {
         list.count = 0;

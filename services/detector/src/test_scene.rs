@@ -81,7 +81,6 @@ impl Plate {
 
     /// Fills the plate-frame rectangle `x` × `y` (metres) into the supersampled image `img`
     /// whose top-left full-resolution pixel is `origin`.
-    #[allow(clippy::too_many_arguments)]
     fn quad(
         &self,
         img: &mut Mat,
@@ -205,7 +204,8 @@ impl Plate {
 }
 
 /// Pinhole projection without distortion, pixels.
-pub fn project(cam: &CameraConfig, p: &Point3<f64>) -> [f64; 2] {
+pub fn project(cam: &CameraConfig, point: &Point3<f64>) -> [f64; 2] {
+    let p = point;
     [cam.fx * p.x / p.z + cam.cx, cam.fy * p.y / p.z + cam.cy]
 }
 

@@ -9,7 +9,7 @@ mod common;
 
 use common::{corners, plate, Scene};
 use hawkeye_detector::candidates::CandidateStage;
-use hawkeye_detector::onnx::OnnxClassifier;
+use hawkeye_detector::number::onnx::OnnxClassifier;
 use hawkeye_detector::{Detector, NumberClassifier};
 use hawkeye_shared::config::Config;
 use hawkeye_shared::messages::{label, plate_size, ArmorColor, ArmorList};

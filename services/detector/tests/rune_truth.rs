@@ -7,7 +7,7 @@
 //! = gravity "down" projected into the plane) against `truth.rune_angle_rad` plus the arm's
 //! offset.
 
-use hawkeye_detector::{DetectError, RuneDetector, RunePnpMethod};
+use hawkeye_detector::{DetectError, FrameView, RuneDetector, RunePnpMethod};
 use hawkeye_shared::config::{CameraPixelFormat, RobotKind, RuneMode, Scenario};
 use hawkeye_shared::messages::{ArmorColor, PixelFormat, RuneTarget, Truth};
 use hawkeye_shared::Config;
@@ -344,8 +344,8 @@ fn run(cfg: &Config, setup: Setup, edit: impl Fn(&mut Arena)) -> Stats {
         det.set_gravity(setup.gravity.then_some([down.x, down.y, down.z]));
         let mut out = RuneTarget::default();
         let own = cfg.sim.enemy_color.other();
-        det.detect_frame(&buf, w, h, stride as u32, format, own, &mut out)
-            .unwrap();
+        let frame = FrameView::new(&buf, w, h, stride as u32, format);
+        det.detect_frame(frame, own, &mut out).unwrap();
         if out.valid == 1 {
             let n = v3(out.normal_camera);
             assert!((n.norm() - 1.0).abs() < 1e-4 && n.dot(&v3(out.center_camera)) < 0.0);
@@ -565,11 +565,7 @@ fn bad_geometry_is_a_typed_error_and_clears_the_output() {
     assert!(matches!(err, DetectError::BadSize { .. }), "{err}");
     let err = det
         .detect_frame(
-            &buf,
-            10,
-            10,
-            10,
-            PixelFormat::Mono8,
+            FrameView::new(&buf, 10, 10, 10, PixelFormat::Mono8),
             ArmorColor::Blue,
             &mut out,
         )

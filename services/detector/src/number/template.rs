@@ -1,18 +1,15 @@
-//! Number classification: which robot a plate candidate belongs to, or none.
+//! The template number classifier (`detector.classifier = "template"`): the sticker between the
+//! light bars is warped into a small upright patch ([`warp_sticker`]), binarised (Otsu) and
+//! compared against the glyphs of [`hawkeye_shared::glyphs`] by normalised cross-correlation.
 //!
-//! The sticker between the light bars is warped into a small upright patch with the homography
-//! fixed by the four light-bar end points and compared against the glyphs of
-//! [`hawkeye_shared::glyphs`]. [`NumberClassifier`] is the seam where the learned model
-//! ([`crate::onnx::OnnxClassifier`], the default) replaces the [`TemplateClassifier`].
-//!
-//! Plate frame: x right, y down, metres, origin at the plate centre; the light-bar end points are
-//! at x = ±plate_width/2, y = ±LIGHT_BAR_LENGTH_M/2 and the sticker covers
+//! Plate frame: x right, y down, metres, origin at the plate centre; the sticker covers
 //! x ∈ [−0.025, 0.025], y ∈ [−0.035, 0.035] (5×7 cells of 1 cm).
 
-use hawkeye_shared::frames::{plate_width_m, LIGHT_BAR_LENGTH_M};
+use super::classifier::{Classification, NumberClassifier};
+use super::patch::warp_plate_region;
 use hawkeye_shared::glyphs::{self, GLYPH_H, GLYPH_W};
-use hawkeye_shared::messages::{label, plate_size};
-use opencv::core::{self, Mat, Point2f, Scalar, Size, Vector};
+use hawkeye_shared::messages::label;
+use opencv::core::Mat;
 use opencv::imgproc;
 use opencv::prelude::*;
 
@@ -28,94 +25,6 @@ pub const STICKER_HALF_W_M: f64 = 0.025;
 pub const STICKER_HALF_H_M: f64 = 0.035;
 /// Labels with a sticker glyph.
 pub const GLYPH_LABELS: std::ops::RangeInclusive<u8> = 1..=8;
-
-/// Result of classifying one plate candidate.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Classification {
-    /// Plate label (see [`label`]); [`label::NONE`] when rejected.
-    pub label: u8,
-    /// Score of the label in 0..=1 (for a rejection: the best score found).
-    pub confidence: f32,
-}
-
-/// Classifies the number of a plate candidate.
-pub trait NumberClassifier {
-    /// Classifies the plate whose light-bar end points are `corners` (pixels; left top, left
-    /// bottom, right bottom, right top) and whose size is `size` (see [`plate_size`]).
-    /// `image` is the 8-bit single-channel frame the sticker is read from (the enemy colour
-    /// channel: the white sticker is bright in every channel).
-    fn classify(
-        &mut self,
-        image: &Mat,
-        corners: &[[f32; 2]; 4],
-        size: u8,
-    ) -> opencv::Result<Classification>;
-
-    /// Classifies every candidate `(corners, size)` of one frame (see
-    /// [`NumberClassifier::classify`]) into `out` (cleared first; one entry per candidate, in
-    /// order). A learned model runs all of them in one batch; the default calls `classify`.
-    fn classify_batch(
-        &mut self,
-        image: &Mat,
-        candidates: &[([[f32; 2]; 4], u8)],
-        out: &mut Vec<Classification>,
-    ) -> opencv::Result<()> {
-        out.clear();
-        for (corners, size) in candidates {
-            out.push(self.classify(image, corners, *size)?);
-        }
-        Ok(())
-    }
-}
-
-/// Whether a label can appear on a plate of a size: large plates carry 1 (hero), 3–5
-/// (balance infantry) and 8 (base); small plates carry 2–7 (engineer, infantry, outpost,
-/// sentry). Label 0 fits every size.
-pub fn label_fits_size(lbl: u8, size: u8) -> bool {
-    match lbl {
-        label::NONE => true,
-        1 | label::BASE => size == plate_size::LARGE,
-        2 | label::OUTPOST | label::SENTRY => size == plate_size::SMALL,
-        3..=5 => true,
-        _ => false,
-    }
-}
-
-/// Warps the plate region `±half.0 × ±half.1` metres (plate frame, x right, y down, centred
-/// on the plate) of a candidate with light-bar end points `corners` (pixels; left top, left
-/// bottom, right bottom, right top) and size `size` into `patch` (`patch_w × patch_h`, type of
-/// `image`); pixel centres sit on integers, so the region's edge lands on the patch border.
-pub(crate) fn warp_plate_region(
-    image: &Mat,
-    corners: &[[f32; 2]; 4],
-    size: u8,
-    half: (f64, f64),
-    (patch_w, patch_h): (usize, usize),
-    patch: &mut Mat,
-) -> opencv::Result<()> {
-    let hw = plate_width_m(size) / 2.0;
-    let hl = LIGHT_BAR_LENGTH_M / 2.0;
-    let to_patch = |x: f64, y: f64| {
-        let u = (x + half.0) / (2.0 * half.0) * patch_w as f64 - 0.5;
-        let v = (y + half.1) / (2.0 * half.1) * patch_h as f64 - 0.5;
-        Point2f::new(u as f32, v as f32)
-    };
-    let src: Vector<Point2f> = corners.iter().map(|c| Point2f::new(c[0], c[1])).collect();
-    let dst: Vector<Point2f> = [(-hw, -hl), (-hw, hl), (hw, hl), (hw, -hl)]
-        .iter()
-        .map(|&(x, y)| to_patch(x, y))
-        .collect();
-    let m = imgproc::get_perspective_transform(&src, &dst, core::DECOMP_LU)?;
-    imgproc::warp_perspective(
-        image,
-        patch,
-        &m,
-        Size::new(patch_w as i32, patch_h as i32),
-        imgproc::INTER_LINEAR,
-        core::BORDER_CONSTANT,
-        Scalar::all(0.0),
-    )
-}
 
 /// Warps the sticker of a plate candidate into `patch` (PATCH_W × PATCH_H, type of `image`).
 pub fn warp_sticker(
@@ -243,6 +152,8 @@ fn normalised(x: &[f32; PATCH_W * PATCH_H]) -> [f32; PATCH_W * PATCH_H] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use hawkeye_shared::messages::plate_size;
+    use opencv::core::{self, Scalar};
 
     fn glyph_patch(l: u8) -> Vec<u8> {
         render_glyph(&glyphs::glyph(l).unwrap())
@@ -265,21 +176,6 @@ mod tests {
     fn a_blank_patch_scores_zero() {
         let c = TemplateClassifier::new(0.55);
         assert_eq!(c.score_patch(&[255; PATCH_W * PATCH_H]), (label::NONE, 0.0));
-    }
-
-    #[test]
-    fn sizes_and_labels_must_agree() {
-        assert!(label_fits_size(1, plate_size::LARGE));
-        assert!(!label_fits_size(1, plate_size::SMALL));
-        assert!(!label_fits_size(label::BASE, plate_size::SMALL));
-        for l in [2, label::OUTPOST, label::SENTRY] {
-            assert!(!label_fits_size(l, plate_size::LARGE));
-            assert!(label_fits_size(l, plate_size::SMALL));
-        }
-        for l in 3..=5 {
-            assert!(label_fits_size(l, plate_size::LARGE) && label_fits_size(l, plate_size::SMALL));
-        }
-        assert!(label_fits_size(label::NONE, plate_size::LARGE));
     }
 
     #[test]
