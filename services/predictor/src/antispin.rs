@@ -12,12 +12,16 @@
 //! third of the way round (30° on a 4-plate robot seen within ±60°: 12 cm to the side on a
 //! 0.25 m radius, more than half a small plate).
 
-use crate::tracker::CvFilter;
+use crate::plate_tracker::CvFilter;
 use nalgebra::Point3;
 use std::collections::VecDeque;
 
-/// Ring capacity.
+/// Ring capacity: 2 → 1 transitions kept.
 const RING: usize = 16;
+/// Single-plate intervals averaged for [`AntiSpin::face_offset`].
+const SINGLE_INTERVALS: usize = 8;
+/// Plate passes [`AntiSpin::fire_delay`] looks ahead for one it can still reach.
+const MAX_PLATE_PASSES: usize = 64;
 
 /// Anti-spin settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,7 +61,7 @@ impl AntiSpin {
         AntiSpin {
             params,
             transitions: VecDeque::with_capacity(RING),
-            single_durations: VecDeque::with_capacity(8),
+            single_durations: VecDeque::with_capacity(SINGLE_INTERVALS),
             single_since: None,
             prev_count: 0,
             single_track: Vec::new(),
@@ -65,34 +69,34 @@ impl AntiSpin {
         }
     }
 
-    /// One frame at time `t` with the robot's visible plates `visible`.
-    pub fn observe(&mut self, t: f64, visible: &[Point3<f64>]) {
+    /// One frame at time `t_s` (s) with the robot's visible plates `visible` (base frame, m).
+    pub fn observe(&mut self, t_s: f64, visible: &[Point3<f64>]) {
         let n = visible.len();
         if self.prev_count == 2 && n == 1 {
             let spaced = self
                 .transitions
                 .back()
-                .is_none_or(|(t0, _)| t - t0 >= self.params.min_spacing);
+                .is_none_or(|(t0, _)| t_s - t0 >= self.params.min_spacing);
             if spaced {
                 if self.transitions.len() == RING {
                     self.transitions.pop_front();
                 }
-                self.transitions.push_back((t, visible[0]));
-                self.single_since = Some(t);
+                self.transitions.push_back((t_s, visible[0]));
+                self.single_since = Some(t_s);
                 self.single_track.clear();
             }
         }
         if n == 1 && self.single_since.is_some() {
-            self.single_track.push((t, visible[0]));
+            self.single_track.push((t_s, visible[0]));
         }
         if self.prev_count == 1 && n == 2 {
             if let Some(t0) = self.single_since.take() {
-                if self.single_durations.len() == 8 {
+                if self.single_durations.len() == SINGLE_INTERVALS {
                     self.single_durations.pop_front();
                 }
-                self.single_durations.push_back(t - t0);
+                self.single_durations.push_back(t_s - t0);
                 // The lone plate faced the gun half-way through the interval.
-                let mid = 0.5 * (t0 + t);
+                let mid = 0.5 * (t0 + t_s);
                 if let Some(&(tm, pm)) = self
                     .single_track
                     .iter()
@@ -110,34 +114,40 @@ impl AntiSpin {
         self.prev_count = n;
     }
 
-    fn feed_translation(&mut self, t: f64, p: &Point3<f64>) {
+    fn feed_translation(&mut self, t_s: f64, position: &Point3<f64>) {
         let params = &self.params;
         match &mut self.translation {
             None => {
-                self.translation =
-                    Some(CvFilter::new(p, t, params.process_noise, params.meas_sigma))
+                self.translation = Some(CvFilter::new(
+                    position,
+                    t_s,
+                    params.process_noise,
+                    params.meas_sigma,
+                ))
             }
             Some(f) => {
-                f.predict(t);
-                f.update(p);
+                f.predict(t_s);
+                f.update(position);
             }
         }
     }
 
-    fn recent(&self, t: f64) -> impl Iterator<Item = &(f64, Point3<f64>)> {
-        let w = self.params.window;
-        self.transitions.iter().filter(move |(ti, _)| t - ti <= w)
+    fn recent(&self, t_s: f64) -> impl Iterator<Item = &(f64, Point3<f64>)> {
+        let window = self.params.window;
+        self.transitions
+            .iter()
+            .filter(move |(ti, _)| t_s - ti <= window)
     }
 
-    /// Spinning at time `t`: enough transitions in the window, or forced.
-    pub fn spinning(&self, t: f64) -> bool {
-        self.params.forced || self.recent(t).count() as u32 >= self.params.min_transitions
+    /// Spinning at time `t_s` (s): enough transitions in the window, or forced.
+    pub fn spinning(&self, t_s: f64) -> bool {
+        self.params.forced || self.recent(t_s).count() as u32 >= self.params.min_transitions
     }
 
-    /// Rotation period (s) of a robot with `plates` plates from the adjacent transitions in
-    /// the window: mean spacing × plates. `None` with fewer than two.
-    pub fn period(&self, t: f64, plates: usize) -> Option<f64> {
-        let ts: Vec<f64> = self.recent(t).map(|(ti, _)| *ti).collect();
+    /// Rotation period (s) at time `t_s` (s) of a robot with `plates` plates from the adjacent
+    /// transitions in the window: mean spacing × plates. `None` with fewer than two.
+    pub fn period(&self, t_s: f64, plates: usize) -> Option<f64> {
+        let ts: Vec<f64> = self.recent(t_s).map(|(ti, _)| *ti).collect();
         if ts.len() < 2 {
             return None;
         }
@@ -168,16 +178,18 @@ impl AntiSpin {
         let period = self.period(now, plates)?;
         let (t_last, _) = *self.transitions.back()?;
         let dt = t_last + self.face_offset() - now - latency;
-        (0..64).find_map(|i| {
+        (0..MAX_PLATE_PASSES).find_map(|i| {
             let t_face = t_last + self.face_offset() + period * i as f64 / plates as f64;
             let delay = dt + period * i as f64 / plates as f64 - flight(t_face);
             (delay > 0.0).then_some((delay, t_face))
         })
     }
 
-    /// The translation filter's position at time `t` (s).
-    pub fn aim_point(&self, t: f64) -> Option<Point3<f64>> {
-        self.translation.as_ref().map(|f| f.position_after(t - f.t))
+    /// The translation filter's position at time `t_s` (s).
+    pub fn aim_point(&self, t_s: f64) -> Option<Point3<f64>> {
+        self.translation
+            .as_ref()
+            .map(|f| f.position_after(t_s - f.t))
     }
 }
 

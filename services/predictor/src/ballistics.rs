@@ -2,8 +2,8 @@
 //! design document tunes it per speed range), the launch pitch that puts a projectile through a
 //! point, its flight time by fixed-point iteration, and the MCU bullet-speed filter.
 //!
-//! Horizontal distance `d` and height `h` in metres (base frame, measured from the gimbal
-//! centre), speeds m/s, g m/s², angles radians (pitch positive up), times seconds.
+//! Horizontal distance and height in metres (base frame, measured from the gimbal centre),
+//! speeds m/s, gravity m/s², angles radians (pitch positive up), times seconds.
 
 /// Integration step of the in-plane trajectory, seconds.
 const STEP_S: f64 = 0.001;
@@ -13,11 +13,22 @@ const MAX_FLIGHT_S: f64 = 1.5;
 pub const MAX_ITERATIONS: usize = 10;
 /// Height tolerance of [`Ballistics::solve`], metres.
 pub const TOLERANCE_M: f64 = 0.001;
+/// Steepest launch pitch [`Ballistics::solve`] considers, ± radians (80°).
+const MAX_PITCH_RAD: f64 = 1.4;
+/// Height error up to which an unconverged [`Ballistics::solve`] still returns its best shot,
+/// metres.
+const MAX_RESIDUAL_M: f64 = 0.05;
+/// Horizontal speed below which a projectile no longer counts as getting anywhere, m/s.
+const MIN_HORIZONTAL_SPEED_M_S: f64 = 1e-3;
+/// Bullet speeds the MCU may plausibly report, m/s (exclusive bounds); others are ignored.
+const SPEED_REPORT_RANGE_M_S: (f32, f32) = (5.0, 40.0);
 
-/// Pitch (radians, positive up) and flight time (s) to hit a point `d` metres away horizontally
-/// and `h` metres up in vacuum: the flatter of the two parabola solutions,
+/// Pitch (radians, positive up) and flight time (s) to hit a point `distance_m` metres away
+/// horizontally and `height_m` metres up in vacuum at muzzle speed `speed` (m/s) under
+/// `gravity` (m/s²): the flatter of the two parabola solutions,
 /// `tan θ = (v² − √(v⁴ − g(g d² + 2 h v²))) / (g d)`. `None` when the point is out of range.
-pub fn solve_pitch(d: f64, h: f64, speed: f64, g: f64) -> Option<(f64, f64)> {
+pub fn solve_pitch(distance_m: f64, height_m: f64, speed: f64, gravity: f64) -> Option<(f64, f64)> {
+    let (d, h, g) = (distance_m, height_m, gravity);
     if !(d > 1e-6 && speed > 0.0 && d.is_finite() && h.is_finite()) {
         return None;
     }
@@ -54,10 +65,11 @@ pub struct Ballistics {
 }
 
 impl Ballistics {
-    /// A model with gravity `g` and the drag table `drag` (see `predictor.drag_17mm`).
-    pub fn new(g: f64, drag: &[[f64; 2]]) -> Self {
+    /// A model with gravity `gravity` (m/s²) and the drag table `drag` (see
+    /// `predictor.drag_17mm`).
+    pub fn new(gravity: f64, drag: &[[f64; 2]]) -> Self {
         Ballistics {
-            g,
+            g: gravity,
             drag: drag.to_vec(),
         }
     }
@@ -80,9 +92,9 @@ impl Ballistics {
     }
 
     /// Flies a projectile launched at `pitch` with `speed` in its vertical plane (RK4, 1 ms
-    /// steps) until it has covered `d` metres horizontally: its height there (m) and the time
-    /// (s). `None` when it never gets there within 1.5 s.
-    pub fn fly_to(&self, d: f64, pitch: f64, speed: f64) -> Option<(f64, f64)> {
+    /// steps) until it has covered `distance_m` metres horizontally: its height there (m) and
+    /// the time (s). `None` when it never gets there within 1.5 s.
+    pub fn fly_to(&self, distance_m: f64, pitch: f64, speed: f64) -> Option<(f64, f64)> {
         let (mut x, mut z) = (0.0, 0.0);
         let (mut vx, mut vz) = (speed * pitch.cos(), speed * pitch.sin());
         let mut t = 0.0;
@@ -99,9 +111,9 @@ impl Ballistics {
             let nz = z + (vz + 2.0 * v2z + 2.0 * v3z + v4z) * dt / 6.0;
             let nvx = vx + (a1x + 2.0 * a2x + 2.0 * a3x + a4x) * dt / 6.0;
             let nvz = vz + (a1z + 2.0 * a2z + 2.0 * a3z + a4z) * dt / 6.0;
-            if nx >= d {
+            if nx >= distance_m {
                 // Cubic Hermite interpolation inside the step for the crossing.
-                let f = ((d - x) / (nx - x)).clamp(0.0, 1.0);
+                let f = ((distance_m - x) / (nx - x)).clamp(0.0, 1.0);
                 let (h00, h10, h01, h11) = (
                     2.0 * f * f * f - 3.0 * f * f + 1.0,
                     f * f * f - 2.0 * f * f + f,
@@ -116,30 +128,37 @@ impl Ballistics {
             }
             (x, z, vx, vz) = (nx, nz, nvx, nvz);
             t += dt;
-            if vx <= 1e-3 {
+            if vx <= MIN_HORIZONTAL_SPEED_M_S {
                 return None;
             }
         }
         None
     }
 
-    /// Launch pitch and flight time to pass through the point `d` metres away horizontally and
-    /// `h` metres up at muzzle speed `speed`: fixed-point iteration on the aim height (aim at
-    /// `h + Σ drop`, fly, correct by the height error), at most [`MAX_ITERATIONS`] iterations,
-    /// stopping within [`TOLERANCE_M`]. `None` when out of range or not converging.
-    pub fn solve(&self, d: f64, h: f64, speed: f64) -> Option<Shot> {
-        if !(d > 1e-3 && d.is_finite() && h.is_finite() && speed > 1.0 && speed.is_finite()) {
+    /// Launch pitch and flight time to pass through the point `distance_m` metres away
+    /// horizontally and `height_m` metres up at muzzle speed `speed` (m/s): fixed-point
+    /// iteration on the aim height (aim at `height_m + Σ drop`, fly, correct by the height
+    /// error), at most [`MAX_ITERATIONS`] iterations, stopping within [`TOLERANCE_M`]. `None`
+    /// when out of range or not converging.
+    pub fn solve(&self, distance_m: f64, height_m: f64, speed: f64) -> Option<Shot> {
+        if !(distance_m > 1e-3
+            && distance_m.is_finite()
+            && height_m.is_finite()
+            && speed > 1.0
+            && speed.is_finite())
+        {
             return None;
         }
-        let mut aim = solve_pitch(d, h, speed, self.g).map_or(h, |(p, _)| d * p.tan());
+        let mut aim = solve_pitch(distance_m, height_m, speed, self.g)
+            .map_or(height_m, |(p, _)| distance_m * p.tan());
         let mut best = None;
         for i in 1..=MAX_ITERATIONS {
-            let pitch = aim.atan2(d);
-            if pitch.abs() > 1.4 {
+            let pitch = aim.atan2(distance_m);
+            if pitch.abs() > MAX_PITCH_RAD {
                 return None;
             }
-            let (z, t) = self.fly_to(d, pitch, speed)?;
-            let err = h - z;
+            let (z, t) = self.fly_to(distance_m, pitch, speed)?;
+            let err = height_m - z;
             best = Some(Shot {
                 pitch,
                 flight_time: t,
@@ -151,7 +170,7 @@ impl Ballistics {
             }
             aim += err;
         }
-        best.filter(|s| s.residual_m < 0.05)
+        best.filter(|s| s.residual_m < MAX_RESIDUAL_M)
     }
 }
 
@@ -178,10 +197,14 @@ impl SpeedFilter {
     }
 
     /// Takes one MCU report (m/s); a repeat of the previous report (the same shot) or a value
-    /// outside 5..40 m/s is ignored. The first valid report replaces the initial value.
+    /// outside 5..40 m/s ([`SPEED_REPORT_RANGE_M_S`]) is ignored. The first valid report replaces the initial value.
     /// Returns the estimate.
     pub fn observe(&mut self, report: f32) -> f64 {
-        if report.is_finite() && report > 5.0 && report < 40.0 && report != self.last_report {
+        if report.is_finite()
+            && report > SPEED_REPORT_RANGE_M_S.0
+            && report < SPEED_REPORT_RANGE_M_S.1
+            && report != self.last_report
+        {
             self.last_report = report;
             let r = report as f64;
             self.speed = if self.seen {

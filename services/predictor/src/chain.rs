@@ -28,16 +28,6 @@ impl Chain {
         attitude * (self.camera_to_gimbal * p_camera)
     }
 
-    /// Camera-frame position of a base-frame point seen with gimbal attitude `attitude` (the
-    /// inverse of [`Chain::camera_to_base`]).
-    pub fn base_to_camera(
-        &self,
-        p_base: &Point3<f64>,
-        attitude: &UnitQuaternion<f64>,
-    ) -> Point3<f64> {
-        self.camera_to_gimbal.inverse() * (attitude.inverse() * p_base)
-    }
-
     /// Rotation of camera-frame directions into the gimbal frame.
     pub fn camera_rotation(&self) -> UnitQuaternion<f64> {
         self.camera_to_gimbal.rotation
@@ -72,15 +62,18 @@ mod tests {
     }
 
     #[test]
-    fn camera_to_base_and_back_is_the_identity_for_any_extrinsic_and_attitude() {
-        let chain = Chain::new(&ExtrinsicsConfig {
+    fn camera_to_base_inverts_the_camera_projection_for_any_extrinsic_and_attitude() {
+        let ext = ExtrinsicsConfig {
             rotation_rpy_deg: [1.0, -2.0, 0.5],
             translation_m: [0.1, -0.02, 0.05],
-        });
+        };
+        let chain = Chain::new(&ext);
+        // Base → camera as the simulated camera and the tests project.
+        let c2g = camera_to_gimbal(&ext);
         for (yaw, pitch) in [(0.0, 0.0), (0.7, -0.2), (-2.5, 0.4)] {
             let att = attitude_from_yaw_pitch(yaw, pitch);
             let p = Point3::new(0.3, -0.1, 4.0);
-            let back = chain.base_to_camera(&chain.camera_to_base(&p, &att), &att);
+            let back = c2g.inverse() * (att.inverse() * chain.camera_to_base(&p, &att));
             assert!((back - p).norm() < 1e-9);
         }
     }

@@ -1,11 +1,20 @@
 //! The predictor stage: from timestamped armor lists (camera frame) to aim commands (base frame).
 //!
-//! Camera → gimbal through the hand-eye extrinsic, gimbal → base through the attitude at capture
-//! ([`chain`]); greedy inter-frame matching and Moore-vote number correction with a weight cap
-//! ("Inertia") feeding one constant-velocity Kalman filter per plate ([`tracker`]); gravity
-//! ballistics with flight-time and latency compensation ([`ballistics`]); target choice and fire
-//! control ([`predictor`]). Power-rune (能量机关) angle prediction, small and big rune, with
-//! the LM fit of the big rune's law and its EKF ([`rune`]).
+//! - [`chain`]: camera → gimbal through the hand-eye extrinsic, gimbal → base through the
+//!   attitude at capture.
+//! - [`plate_tracker`]: per-plate tracks — greedy inter-frame matching of plates and the
+//!   Moore-vote number correction with a weight cap ("Inertia"); a small constant-velocity
+//!   filter per plate serves the matching only. Its corrected numbers group the plates by robot.
+//! - [`robot_ekf`]: the whole-robot EKF (centre, yaw and spin rate, two radii, plate height
+//!   offset, Singer acceleration) that every plate of one robot updates; what the aim predicts
+//!   from.
+//! - [`antispin`]: the design document's armor-count anti-spin (spin detection, period, fire
+//!   delay).
+//! - [`ballistics`]: gravity and drag, with flight-time and latency compensation.
+//! - [`predictor`]: one robot track per number, target choice and fire control.
+//! - [`rune`]: power-rune (能量机关) angle prediction, small and big rune, with the LM fit of
+//!   the big rune's law and its EKF; [`rune::aim`] turns the detections into aim points and
+//!   the one-shot-per-target fire rule.
 //!
 //! ```
 //! use hawkeye_predictor::ballistics::solve_pitch;
@@ -17,9 +26,23 @@
 pub mod antispin;
 pub mod ballistics;
 pub mod chain;
-pub mod ekf;
+pub mod plate_tracker;
 pub mod predictor;
+pub mod robot_ekf;
 pub mod rune;
-pub mod rune_aim;
 pub mod stage;
-pub mod tracker;
+
+/// The rune aim's former path (`hawkeye_predictor::rune_aim`), kept for callers outside this
+/// crate (`hawkeye bench rune` imports `rune_aim::RunePlane`); new code uses [`rune::aim`].
+pub use rune::aim as rune_aim;
+
+/// Wraps an angle (radians) to (−π, π].
+pub fn wrap(angle: f64) -> f64 {
+    let mut wrapped = angle % std::f64::consts::TAU;
+    if wrapped > std::f64::consts::PI {
+        wrapped -= std::f64::consts::TAU;
+    } else if wrapped <= -std::f64::consts::PI {
+        wrapped += std::f64::consts::TAU;
+    }
+    wrapped
+}

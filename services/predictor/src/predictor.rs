@@ -1,15 +1,19 @@
-//! From one armor list to one aim command: coordinate chain, number correction, whole-robot
-//! EKF per robot, anti-spin, target priority with hysteresis, drag ballistics with latency and
-//! flight-time lead, and the fire rule. Base frame (x forward, y left, z up), metres, radians,
-//! seconds.
+//! From one armor list to one aim command: coordinate chain, per-plate matching and number
+//! correction ([`crate::plate_tracker`]), one whole-robot EKF per corrected number
+//! ([`crate::robot_ekf`]), anti-spin, target priority with hysteresis, drag ballistics with
+//! latency and flight-time lead, and the fire rule. Base frame (x forward, y left, z up),
+//! metres, radians, seconds.
 
 use crate::antispin::{AntiSpin, AntiSpinParams};
 use crate::ballistics::{Ballistics, SpeedFilter};
 use crate::chain::Chain;
-use crate::ekf::{wrap, EkfParams, RobotEkf};
+use crate::plate_tracker::{
+    closest_pair, PlateMeasurement, PlateTrack, PlateTracker, PlateTrackerParams,
+};
+use crate::robot_ekf::{ix, EkfParams, RobotEkf};
+use crate::rune::aim::{RuneAimParams, RuneAimer};
 use crate::rune::{RuneConfig, RuneKind};
-use crate::rune_aim::{RuneAimParams, RuneAimer};
-use crate::tracker::{closest_pair, Measurement, Tracker, TrackerParams};
+use crate::wrap;
 use hawkeye_shared::config::{Ammo, PredictorConfig, PredictorMode, SpinAim};
 use hawkeye_shared::frames::{plate_width_m, quat_from_wire, yaw_pitch_of};
 use hawkeye_shared::messages::{
@@ -76,7 +80,7 @@ struct Sent {
 pub struct Predictor {
     cfg: PredictorConfig,
     chain: Chain,
-    tracker: Tracker,
+    plate_tracker: PlateTracker,
     robots: Vec<RobotTrack>,
     ballistics: Ballistics,
     speed: SpeedFilter,
@@ -100,6 +104,30 @@ fn rune_kind(mode: u8) -> Option<RuneKind> {
     }
 }
 
+/// Plate radius of the outpost, metres (the rules' 553 mm diameter; `hawkeye_sim::robot` uses
+/// the same): a new outpost track's radius.
+const OUTPOST_RADIUS_M: f64 = 0.2765;
+/// Radius a new track of any other robot starts with, metres (a standard robot's plates 0/2,
+/// `hawkeye_sim::robot`'s value); the EKF learns the true radii.
+const DEFAULT_RADIUS_M: f64 = 0.25;
+/// A robot whose estimated yaw rate exceeds this counts as spinning even before the anti-spin
+/// has counted enough plate transitions, rad/s.
+const SPIN_OMEGA_RAD_S: f64 = 2.0;
+/// Weight of the angle off the crosshair in the target score, score points per radian (the
+/// rank counts 1 per place, the distance 1 per metre; see `predictor.priority_hysteresis`).
+const SCORE_WEIGHT_PER_RAD: f64 = 4.0;
+/// Step of the finite difference that gives the feed-forward yaw and pitch rates, s.
+const FEED_FORWARD_STEP_S: f64 = 0.01;
+/// Commands remembered for the gimbal tracking error.
+const SENT_HISTORY: usize = 64;
+/// Dispersion sigmas of margin the fire rules keep inside the plate or target.
+const DISPERSION_MARGIN_SIGMAS: f64 = 2.0;
+/// The seed's anti-spin fires when the computed delay is within one frame interval, taken
+/// from the frame times within these bounds, s.
+const SEED_FRAME_INTERVAL_S: (f64, f64) = (0.01, 0.02);
+/// Flight time the seed's anti-spin assumes for a plate it cannot solve a shot to, s.
+const SEED_FALLBACK_FLIGHT_S: f64 = 0.2;
+
 /// Updates a robot needs before it can become the target.
 const MIN_UPDATES_TO_TARGET: u32 = 3;
 /// Consecutive NIS rejections that restart a robot's filter.
@@ -109,9 +137,10 @@ const LEAD_ITERATIONS: usize = 4;
 /// Assumed MCU command latency used to compare the gimbal with the commands, s.
 const GIMBAL_LATENCY_S: f64 = 0.002;
 
-/// Plates on a robot with label `l` and plate size `size`.
-pub fn plates_of(l: u8, size: u8) -> usize {
-    match l {
+/// Plates on a robot whose plates carry `plate_label` and are of `size` ([`plate_size`]): the
+/// outpost 3, a balance infantry (large plates numbered 3–5) 2, everything else 4.
+pub fn plates_of(plate_label: u8, size: u8) -> usize {
+    match plate_label {
         label::OUTPOST => 3,
         3..=5 if size == plate_size::LARGE => 2,
         _ => 4,
@@ -129,7 +158,7 @@ impl Predictor {
         Predictor {
             cfg: p.clone(),
             chain: Chain::new(&cfg.extrinsics),
-            tracker: Tracker::new(TrackerParams {
+            plate_tracker: PlateTracker::new(PlateTrackerParams {
                 process_noise: p.process_noise,
                 meas_sigma: p.measurement_noise_m,
                 gate: p.match_distance_m,
@@ -153,8 +182,19 @@ impl Predictor {
     }
 
     /// The live plate tracks of the number correction.
-    pub fn tracks(&self) -> &[crate::tracker::Track] {
-        &self.tracker.tracks
+    pub fn tracks(&self) -> &[PlateTrack] {
+        &self.plate_tracker.tracks
+    }
+
+    /// Drops every track: the plate tracks with their number votes, the robot filters, the
+    /// target and the rune aim; the next list starts afresh. What the MCU's reset-tracker flag
+    /// asks for. The last aim (held while there is no target) and the record of the commands
+    /// sent (the gimbal's tracking error) stay: they describe the gimbal, not a target.
+    pub fn reset_tracks(&mut self) {
+        self.plate_tracker.reset();
+        self.robots.clear();
+        self.target = None;
+        self.rune = None;
     }
 
     fn ekf_params(&self) -> EkfParams {
@@ -183,22 +223,33 @@ impl Predictor {
         }
     }
 
-    /// Fuses the plates of one robot (label `l`) seen at `t`.
-    fn fuse_robot(&mut self, l: u8, size: u8, t: f64, plates: &[(Point3<f64>, f64)]) {
+    /// Fuses `plates` (base position m, outward-normal yaw rad) of one robot (corrected label
+    /// `plate_label`, plate size `size`) captured at `t_capture` (s).
+    fn fuse_robot(
+        &mut self,
+        plate_label: u8,
+        size: u8,
+        t_capture: f64,
+        plates: &[(Point3<f64>, f64)],
+    ) {
         let ekf_params = self.ekf_params();
         let as_params = self.antispin_params();
-        let idx = match self.robots.iter().position(|r| r.label == l) {
+        let idx = match self.robots.iter().position(|r| r.label == plate_label) {
             Some(i) => i,
             None => {
-                let n = plates_of(l, size);
-                let r0 = if l == label::OUTPOST { 0.2765 } else { 0.25 };
+                let n = plates_of(plate_label, size);
+                let r0 = if plate_label == label::OUTPOST {
+                    OUTPOST_RADIUS_M
+                } else {
+                    DEFAULT_RADIUS_M
+                };
                 let (p, y) = plates[0];
                 self.robots.push(RobotTrack {
-                    label: l,
-                    ekf: RobotEkf::new(&p, y, r0, n, t, ekf_params),
+                    label: plate_label,
+                    ekf: RobotEkf::new(&p, y, r0, n, t_capture, ekf_params),
                     antispin: AntiSpin::new(as_params),
                     updates: 0,
-                    last_seen: t,
+                    last_seen: t_capture,
                     rejections: 0,
                     last_plates: Vec::new(),
                     phase: TrackPhase::Detecting,
@@ -207,7 +258,7 @@ impl Predictor {
             }
         };
         let r = &mut self.robots[idx];
-        r.ekf.predict(t);
+        r.ekf.predict(t_capture);
         let yaws: Vec<f64> = plates.iter().map(|(_, y)| *y).collect();
         let mut any = false;
         for ((p, y), i) in plates.iter().zip(r.ekf.assign_plates(&yaws)) {
@@ -221,17 +272,17 @@ impl Predictor {
             if r.rejections >= MAX_REJECTIONS {
                 let (p, y) = plates[0];
                 let n = r.ekf.plates;
-                let r0 = r.ekf.x[crate::ekf::ix::R1];
-                r.ekf = RobotEkf::new(&p, y, r0, n, t, ekf_params);
+                let r0 = r.ekf.x[ix::R1];
+                r.ekf = RobotEkf::new(&p, y, r0, n, t_capture, ekf_params);
                 r.rejections = 0;
                 r.updates = 0;
             }
         }
         r.updates += 1;
-        r.last_seen = t;
+        r.last_seen = t_capture;
         r.last_plates = plates.iter().map(|(p, _)| *p).collect();
         let positions: Vec<Point3<f64>> = r.last_plates.clone();
-        r.antispin.observe(t, &positions);
+        r.antispin.observe(t_capture, &positions);
         r.phase = if r.updates >= MIN_UPDATES_TO_TARGET {
             TrackPhase::Tracking
         } else {
@@ -239,39 +290,45 @@ impl Predictor {
         };
     }
 
-    fn priority_rank(&self, l: u8) -> f64 {
+    fn priority_rank(&self, label_number: u8) -> f64 {
         self.cfg
             .priority
             .iter()
-            .position(|x| *x == l)
+            .position(|x| *x == label_number)
             .unwrap_or(self.cfg.priority.len()) as f64
     }
 
-    fn score(&self, r: &RobotTrack, gy: f64, gp: f64) -> f64 {
-        let c = r.ekf.center();
+    fn score(&self, robot: &RobotTrack, gimbal_yaw: f64, gimbal_pitch: f64) -> f64 {
+        let c = robot.ekf.center();
         let (y, p) = direction(&c);
-        let off = wrap(y - gy).abs() + (p - gp).abs();
-        self.priority_rank(r.label) + c.coords.norm() + 4.0 * off
+        let off = wrap(y - gimbal_yaw).abs() + (p - gimbal_pitch).abs();
+        self.priority_rank(robot.label) + c.coords.norm() + SCORE_WEIGHT_PER_RAD * off
     }
 
-    /// Direction (yaw, pitch) and flight time to hit base point `p` now.
-    fn solve(&self, p: &Point3<f64>, speed: f64) -> Option<(f64, f64, f64)> {
-        let d = (p.x * p.x + p.y * p.y).sqrt();
-        let s = self.ballistics.solve(d, p.z, speed)?;
-        Some((p.y.atan2(p.x), s.pitch, s.flight_time))
+    /// Direction (yaw, pitch) and flight time to hit base point `point` now.
+    fn solve(&self, point: &Point3<f64>, speed: f64) -> Option<(f64, f64, f64)> {
+        let d = (point.x * point.x + point.y * point.y).sqrt();
+        let s = self.ballistics.solve(d, point.z, speed)?;
+        Some((point.y.atan2(point.x), s.pitch, s.flight_time))
     }
 
-    /// The gimbal's tracking error at capture time `tc` (yaw, pitch), from the commands sent.
-    fn tracking_error(&self, tc: f64, gy: f64, gp: f64) -> Option<(f64, f64)> {
+    /// The gimbal's tracking error at capture time `t_capture` (yaw, pitch), from the commands
+    /// sent and the gimbal's attitude then.
+    fn tracking_error(
+        &self,
+        t_capture: f64,
+        gimbal_yaw: f64,
+        gimbal_pitch: f64,
+    ) -> Option<(f64, f64)> {
         let c = self
             .sent
             .iter()
             .rev()
-            .find(|s| s.t + GIMBAL_LATENCY_S <= tc)?;
-        let age = tc - c.t - GIMBAL_LATENCY_S;
+            .find(|s| s.t + GIMBAL_LATENCY_S <= t_capture)?;
+        let age = t_capture - c.t - GIMBAL_LATENCY_S;
         Some((
-            wrap(gy - (c.yaw + c.yaw_rate * age)),
-            gp - (c.pitch + c.pitch_rate * age),
+            wrap(gimbal_yaw - (c.yaw + c.yaw_rate * age)),
+            gimbal_pitch - (c.pitch + c.pitch_rate * age),
         ))
     }
 
@@ -337,13 +394,13 @@ impl Predictor {
                     n.y.atan2(n.x)
                 })
                 .unwrap_or_else(|| (-pb.y).atan2(-pb.x));
-            measurements.push(Measurement {
+            measurements.push(PlateMeasurement {
                 position: pb,
                 label: a.label,
             });
             extra.push((yaw, a.size));
         }
-        let labels = self.tracker.step(t, &measurements);
+        let labels = self.plate_tracker.step(t, &measurements);
         let mut seen_labels: Vec<u8> = labels.iter().copied().filter(|l| *l != 0).collect();
         seen_labels.sort_unstable();
         seen_labels.dedup();
@@ -419,7 +476,7 @@ impl Predictor {
         )
     }
 
-    /// Fills `cmd` from `aim` at target `l` (a robot fused `updates` times; 0 for the rune,
+    /// Fills `cmd` from `aim` at target `target_label` (a robot fused `updates` times; 0 for the rune,
     /// whose fire rule is its own) and records it as sent; `cmd` unchanged when there is no
     /// aim or a value is not finite.
     fn command_from(
@@ -427,7 +484,7 @@ impl Predictor {
         now: f64,
         mut cmd: AimCommand,
         aim: Option<Aim>,
-        l: u8,
+        target_label: u8,
         updates: u32,
     ) -> AimCommand {
         let Some(aim) = aim else {
@@ -452,7 +509,7 @@ impl Predictor {
             yaw_rate: aim.yaw_rate,
             pitch_rate: aim.pitch_rate,
         });
-        if self.sent.len() > 64 {
+        if self.sent.len() > SENT_HISTORY {
             self.sent.remove(0);
         }
         cmd.yaw = aim.yaw as f32;
@@ -461,13 +518,13 @@ impl Predictor {
         cmd.pitch_velocity = aim.pitch_rate as f32;
         cmd.distance = aim.distance as f32;
         cmd.flight_time = aim.flight as f32;
-        cmd.target = l;
+        cmd.target = target_label;
         cmd.track_state = if aim.spinning {
             track_state::SPINNING
         } else {
             track_state::TRACKING
         };
-        let confirmed = l == label::RUNE || updates >= self.cfg.fire_min_updates;
+        let confirmed = target_label == label::RUNE || updates >= self.cfg.fire_min_updates;
         cmd.fire = (confirmed && aim.fire) as u8;
         cmd
     }
@@ -480,11 +537,11 @@ impl Predictor {
         kind: RuneKind,
         list: &ArmorList,
         attitude: &nalgebra::UnitQuaternion<f64>,
-        t: f64,
+        t_capture: f64,
         now: f64,
         speed: f64,
-        gy: f64,
-        gp: f64,
+        gimbal_yaw: f64,
+        gimbal_pitch: f64,
     ) -> Option<Aim> {
         if self.rune.as_ref().is_none_or(|r| r.kind() != kind) {
             self.target = None;
@@ -502,27 +559,35 @@ impl Predictor {
         let chain = &self.chain;
         let rot = *attitude * chain.camera_rotation();
         let mut aimer = self.rune.take()?;
-        aimer.observe(t, &list.rune, |p| chain.camera_to_base(p, attitude), &rot);
-        let aim = self.rune_aim(&mut aimer, t, now, speed, gy, gp);
+        aimer.observe(
+            t_capture,
+            &list.rune,
+            |p| chain.camera_to_base(p, attitude),
+            &rot,
+        );
+        let aim = self.rune_aim(&mut aimer, t_capture, now, speed, gimbal_yaw, gimbal_pitch);
         self.rune = Some(aimer);
-        self.last_t = t;
+        self.last_t = t_capture;
         aim
     }
 
     fn rune_aim(
         &self,
         aimer: &mut RuneAimer,
-        t: f64,
+        t_capture: f64,
         now: f64,
         speed: f64,
-        gy: f64,
-        gp: f64,
+        gimbal_yaw: f64,
+        gimbal_pitch: f64,
     ) -> Option<Aim> {
-        if aimer.last_seen().is_none_or(|s| t - s > RUNE_LOST_S) {
+        if aimer
+            .last_seen()
+            .is_none_or(|s| t_capture - s > RUNE_LOST_S)
+        {
             return None;
         }
         let latency = self.cfg.system_delay_ms * 1e-3;
-        let base = now.max(t) + latency;
+        let base = now.max(t_capture) + latency;
         let mut flight = 0.0;
         let mut sol = None;
         for _ in 0..LEAD_ITERATIONS {
@@ -532,17 +597,19 @@ impl Predictor {
             sol = Some((a, yaw, pitch, tf));
         }
         let (a, yaw, pitch, flight) = sol?;
-        let h = 0.01;
+        let h = FEED_FORWARD_STEP_S;
         let later = aimer.aim_at(base + flight + h)?;
         let (y2, p2, _) = self.solve(&later.point, speed)?;
         let distance = a.point.coords.norm();
-        let err = self.tracking_error(t, gy, gp).unwrap_or((0.0, 0.0));
+        let err = self
+            .tracking_error(t_capture, gimbal_yaw, gimbal_pitch)
+            .unwrap_or((0.0, 0.0));
         let jump = self.jump_to(now, yaw, pitch);
         let miss = ((err.0.abs() + jump.0.abs()) * distance)
             .hypot((err.1.abs() + jump.1.abs()) * distance);
         // Fire only on a target seen in this very frame: a lit target that just vanished (the
         // rune activated, all arms lit for its hold) must not be shot at from the prediction.
-        let fresh = aimer.last_seen() == Some(t);
+        let fresh = aimer.last_seen() == Some(t_capture);
         let fire = fresh && aimer.fire(now, &a, distance, miss, flight, latency);
         Some(Aim {
             yaw,
@@ -572,13 +639,19 @@ impl Predictor {
 
     /// Baseline: aim at where the plate nearest the crosshair is now (ballistics only), fire
     /// whenever there is a target.
-    fn aim_baseline(&self, ri: usize, speed: f64, gy: f64, gp: f64) -> Option<Aim> {
-        let r = &self.robots[ri];
+    fn aim_baseline(
+        &self,
+        robot_index: usize,
+        speed: f64,
+        gimbal_yaw: f64,
+        gimbal_pitch: f64,
+    ) -> Option<Aim> {
+        let r = &self.robots[robot_index];
         let p = r.last_plates.iter().min_by(|a, b| {
             let (ya, pa) = direction(a);
             let (yb, pb) = direction(b);
-            (wrap(ya - gy).abs() + (pa - gp).abs())
-                .total_cmp(&(wrap(yb - gy).abs() + (pb - gp).abs()))
+            (wrap(ya - gimbal_yaw).abs() + (pa - gimbal_pitch).abs())
+                .total_cmp(&(wrap(yb - gimbal_yaw).abs() + (pb - gimbal_pitch).abs()))
         })?;
         let (yaw, pitch, flight) = self.solve(p, speed)?;
         Some(Aim {
@@ -598,32 +671,34 @@ impl Predictor {
     #[allow(clippy::too_many_arguments)]
     fn aim_predict(
         &self,
-        ri: usize,
-        t: f64,
+        robot_index: usize,
+        t_capture: f64,
         now: f64,
         lead: f64,
         speed: f64,
-        gy: f64,
-        gp: f64,
+        gimbal_yaw: f64,
+        gimbal_pitch: f64,
     ) -> Option<Aim> {
-        let r = &self.robots[ri];
-        let spinning = r.antispin.spinning(t) || r.ekf.omega().abs() > 2.0;
+        let r = &self.robots[robot_index];
+        let spinning = r.antispin.spinning(t_capture) || r.ekf.omega().abs() > SPIN_OMEGA_RAD_S;
         let width = plate_width_m(if r.label == label::HERO || r.ekf.plates == 2 {
             plate_size::LARGE
         } else {
             plate_size::SMALL
         });
         let disp = self.cfg.dispersion_mrad * 1e-3;
-        let err = self.tracking_error(t, gy, gp).unwrap_or((0.0, 0.0));
-        if spinning && self.cfg.spin_aim == SpinAim::Seed && r.antispin.spinning(t) {
-            return self.aim_seed(r, t, now, lead, speed, width, disp, err);
+        let err = self
+            .tracking_error(t_capture, gimbal_yaw, gimbal_pitch)
+            .unwrap_or((0.0, 0.0));
+        if spinning && self.cfg.spin_aim == SpinAim::Seed && r.antispin.spinning(t_capture) {
+            return self.aim_seed(r, t_capture, now, lead, speed, width, disp, err);
         }
         // Fixed point: which plate, where, after lead + flight.
         let mut flight = 0.0;
         let mut best = None;
         for _ in 0..LEAD_ITERATIONS {
-            let dt = lead + flight + (now - t).min(0.0);
-            let plates = r.ekf.plates_after(dt + (t - r.ekf.t));
+            let dt = lead + flight + (now - t_capture).min(0.0);
+            let plates = r.ekf.plates_after(dt + (t_capture - r.ekf.t));
             let pick = plates
                 .iter()
                 .map(|pl| {
@@ -640,8 +715,10 @@ impl Predictor {
         }
         let ((facing, plate), yaw, pitch, flight) = best?;
         // Feed-forward: the same plate 10 ms later.
-        let h = 0.01;
-        let later = r.ekf.plates_after(lead + flight + (t - r.ekf.t) + h);
+        let h = FEED_FORWARD_STEP_S;
+        let later = r
+            .ekf
+            .plates_after(lead + flight + (t_capture - r.ekf.t) + h);
         let (y2, p2, _) = self.solve(&later[plate.index].position, speed)?;
         let (yaw_rate, pitch_rate) = (wrap(y2 - yaw) / h, (p2 - pitch) / h);
         let distance = plate.position.coords.norm();
@@ -652,7 +729,7 @@ impl Predictor {
         let miss_pitch = (err.1.abs() + jump.1.abs()) * distance;
         let half_w = width / 2.0 * facing.clamp(0.0, 1.0);
         let half_h = hawkeye_shared::frames::PLATE_HEIGHT_M / 2.0;
-        let margin = 2.0 * disp * distance;
+        let margin = DISPERSION_MARGIN_SIGMAS * disp * distance;
         let facing_ok = facing >= self.cfg.fire_facing_deg.to_radians().cos();
         let fire = facing_ok
             && miss_yaw + margin < half_w
@@ -674,30 +751,35 @@ impl Predictor {
     #[allow(clippy::too_many_arguments)]
     fn aim_seed(
         &self,
-        r: &RobotTrack,
-        t: f64,
+        robot: &RobotTrack,
+        t_capture: f64,
         now: f64,
         lead: f64,
         speed: f64,
-        width: f64,
-        disp: f64,
-        err: (f64, f64),
+        plate_width: f64,
+        dispersion: f64,
+        gimbal_error: (f64, f64),
     ) -> Option<Aim> {
-        let latency = lead - (now - t).max(0.0);
+        let latency = lead - (now - t_capture).max(0.0);
         let flight_at = |tf: f64| {
-            r.antispin
+            robot
+                .antispin
                 .aim_point(tf)
                 .and_then(|p| self.solve(&p, speed))
-                .map_or(0.2, |s| s.2)
+                .map_or(SEED_FALLBACK_FLIGHT_S, |s| s.2)
         };
-        let (delay, t_face) = r
-            .antispin
-            .fire_delay(now, latency, r.ekf.plates, flight_at)?;
-        let p = r.antispin.aim_point(t_face)?;
+        let (delay, t_face) =
+            robot
+                .antispin
+                .fire_delay(now, latency, robot.ekf.plates, flight_at)?;
+        let p = robot.antispin.aim_point(t_face)?;
         let (yaw, pitch, flight) = self.solve(&p, speed)?;
         let distance = p.coords.norm();
-        let frame = (t - self.last_t).clamp(0.005, 0.02).max(0.01);
-        let steady = (err.0.abs() * distance + 2.0 * disp * distance) < width / 2.0;
+        let frame =
+            (t_capture - self.last_t).clamp(SEED_FRAME_INTERVAL_S.0, SEED_FRAME_INTERVAL_S.1);
+        let steady = (gimbal_error.0.abs() * distance
+            + DISPERSION_MARGIN_SIGMAS * dispersion * distance)
+            < plate_width / 2.0;
         Some(Aim {
             yaw,
             pitch,
@@ -724,8 +806,13 @@ struct Aim {
     spinning: bool,
 }
 
-fn direction(p: &Point3<f64>) -> (f64, f64) {
-    (p.y.atan2(p.x), p.z.atan2((p.x * p.x + p.y * p.y).sqrt()))
+fn direction(point: &Point3<f64>) -> (f64, f64) {
+    (
+        point.y.atan2(point.x),
+        point
+            .z
+            .atan2((point.x * point.x + point.y * point.y).sqrt()),
+    )
 }
 
 #[cfg(test)]
@@ -841,6 +928,37 @@ mod tests {
         assert_eq!(why, Some(Rejection::BadArmor));
         assert!(pr.tracks().is_empty());
         assert!(cmd.yaw.is_finite());
+    }
+
+    #[test]
+    fn reset_tracks_drops_the_plate_robot_and_rune_tracks_and_the_next_list_starts_afresh() {
+        let cfg = Config::default();
+        let mut pr = Predictor::new(&cfg);
+        let target = Point3::new(3.0, 0.2, -0.1);
+        let at = |k: u64| 1_000_000_000 + k * 10_000_000;
+        for k in 0..20u64 {
+            pr.update(&list_with_plate(&cfg, target, k, at(k)), at(k));
+        }
+        assert_eq!(pr.tracks().len(), 1);
+        assert_eq!(pr.robots().len(), 1);
+        assert_eq!(pr.target, Some(3));
+        let first_id = pr.tracks()[0].id;
+        pr.rune = Some(RuneAimer::new(
+            RuneKind::Small,
+            RuneAimParams::default(),
+            RuneConfig::default(),
+        ));
+        pr.reset_tracks();
+        assert!(pr.tracks().is_empty() && pr.robots().is_empty());
+        assert!(pr.target.is_none() && pr.rune.is_none());
+        // The next list starts a new plate track and robot, not yet confirmed: no target, no
+        // fire, whatever the robot's history was.
+        let (cmd, _) = pr.update(&list_with_plate(&cfg, target, 20, at(20)), at(20));
+        assert_eq!(pr.tracks().len(), 1);
+        assert_ne!(pr.tracks()[0].id, first_id);
+        assert_eq!(pr.robots()[0].updates, 1);
+        assert_eq!(cmd.track_state, track_state::LOST);
+        assert_eq!((cmd.target, cmd.fire), (0, 0));
     }
 
     #[test]

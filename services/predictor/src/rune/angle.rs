@@ -174,9 +174,9 @@ impl LineFit {
         })
     }
 
-    /// Line value at `t`, rad.
-    pub fn at(&self, t: f64) -> f64 {
-        self.value + self.slope * (t - self.t_mean)
+    /// Line value at `t_s`, rad.
+    pub fn at(&self, t_s: f64) -> f64 {
+        self.value + self.slope * (t_s - self.t_mean)
     }
 }
 
@@ -211,11 +211,6 @@ impl AngleTracker {
         *self = Self::new(self.cfg);
     }
 
-    /// The thresholds.
-    pub fn config(&self) -> &AngleConfig {
-        &self.cfg
-    }
-
     /// Current offset, radians: unwrapped angle = raw angle + offset (a multiple of 72°).
     pub fn offset(&self) -> f64 {
         self.offset
@@ -236,13 +231,13 @@ impl AngleTracker {
         self.switches
     }
 
-    /// Angle the straight-line extrapolation expects at `t`, unwrapped frame, radians.
-    pub fn extrapolate(&self, t: f64) -> Option<f64> {
+    /// Angle the straight-line extrapolation expects at `t_s`, unwrapped frame, radians.
+    pub fn extrapolate(&self, t_s: f64) -> Option<f64> {
         let (t_last, th_last) = self.last?;
         let w = self.cfg.slope_window_s;
         let fit = LineFit::of(self.recent.iter().filter(|s| s.0 >= t_last - w));
         Some(match fit {
-            Some(f) if f.span > 0.02 => f.at(t),
+            Some(f) if f.span > 0.02 => f.at(t_s),
             _ => th_last,
         })
     }
@@ -367,7 +362,7 @@ impl AngleTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ekf::wrap;
+    use crate::wrap;
     use hawkeye_shared::rng::SplitMix64;
 
     fn feed(tr: &mut AngleTracker, truth: impl Fn(f64) -> f64, secs: f64, noise: f64, seed: u64) {

@@ -27,7 +27,7 @@
 
 use super::fit::{model, model_grad, BigFit};
 use super::{BigRuneParams, SMALL_SPEED_RAD_S};
-use crate::ekf::wrap;
+use crate::wrap;
 use nalgebra::{Matrix4, RowVector4, Vector4};
 
 /// Noise settings of the rune filters.
@@ -87,11 +87,11 @@ pub struct BigEkf {
 }
 
 impl BigEkf {
-    /// Starts from a fit, at absolute time `t` (usually the last fitted sample): the state is the
+    /// Starts from a fit, at absolute time `t_s` (usually the last fitted sample): the state is the
     /// fitted law evaluated there, the covariance the fit's, mapped through that evaluation.
-    pub fn from_fit(fit: &BigFit, t: f64, cfg: EkfConfig) -> Self {
+    pub fn from_fit(fit: &BigFit, t_s: f64, cfg: EkfConfig) -> Self {
         let (a, w) = (fit.params.a, fit.params.omega);
-        let tau = t - fit.t_ref;
+        let tau = t_s - fit.t_ref;
         let g = model_grad(fit.sign, a, w, fit.phi_ref, tau);
         // d(θ, ψ, a, ω) / d(θ0, a, ω, φ_ref)
         #[rustfmt::skip]
@@ -103,30 +103,30 @@ impl BigEkf {
         );
         let p = jac * fit.cov * jac.transpose();
         Self {
-            x: Vector4::new(fit.angle(t), wrap(w * tau + fit.phi_ref), a, w),
+            x: Vector4::new(fit.angle(t_s), wrap(w * tau + fit.phi_ref), a, w),
             p: 0.5 * (p + p.transpose()),
-            t,
+            t: t_s,
             sign: fit.sign,
             r_sigma: fit.rms_rad.max(cfg.meas_sigma_min_rad),
             cfg,
         }
     }
 
-    /// Angle the state predicts at absolute time `t`, rad (unwrapped frame).
-    pub fn angle_at(&self, t: f64) -> f64 {
+    /// Angle the state predicts at absolute time `t_s`, rad (unwrapped frame).
+    pub fn angle_at(&self, t_s: f64) -> f64 {
         model(
             self.x[0],
             self.sign,
             self.x[2],
             self.x[3],
             self.x[1],
-            t - self.t,
+            t_s - self.t,
         )
     }
 
     /// Standard deviation of [`BigEkf::angle_at`], rad (first order, from the covariance).
-    pub fn angle_sigma_at(&self, t: f64) -> f64 {
-        let g = model_grad(self.sign, self.x[2], self.x[3], self.x[1], t - self.t);
+    pub fn angle_sigma_at(&self, t_s: f64) -> f64 {
+        let g = model_grad(self.sign, self.x[2], self.x[3], self.x[1], t_s - self.t);
         // ∂θ(t)/∂(θ, ψ, a, ω): ψ plays φ's role in the law.
         let h = RowVector4::new(g[0], g[3], g[1], g[2]);
         (h * self.p * h.transpose())[(0, 0)].max(0.0).sqrt()
@@ -141,9 +141,9 @@ impl BigEkf {
         }
     }
 
-    /// Propagates the estimate to absolute time `t` (s); a `t` before the estimate is ignored.
-    pub fn predict_to(&mut self, t: f64) {
-        let dt = t - self.t;
+    /// Propagates the estimate to absolute time `t_s` (s); a `t_s` before the estimate is ignored.
+    pub fn predict_to(&mut self, t_s: f64) {
+        let dt = t_s - self.t;
         if dt <= 0.0 {
             return;
         }
@@ -155,7 +155,7 @@ impl BigEkf {
             0.0, 0.0,  1.0,  0.0,
             0.0, 0.0,  0.0,  1.0,
         );
-        let theta = self.angle_at(t);
+        let theta = self.angle_at(t_s);
         self.x[0] = theta;
         self.x[1] = wrap(self.x[1] + self.x[3] * dt);
         let q = Matrix4::from_diagonal(&Vector4::new(
@@ -165,15 +165,15 @@ impl BigEkf {
             self.cfg.q_omega,
         )) * dt;
         self.p = f * self.p * f.transpose() + q;
-        self.t = t;
+        self.t = t_s;
     }
 
     /// Fuses an unwrapped angle measurement (rad) taken at the estimate's time; returns the
     /// normalised innovation squared.
-    pub fn update(&mut self, z: f64) -> f64 {
+    pub fn update(&mut self, measured_rad: f64) -> f64 {
         let r = self.r_sigma * self.r_sigma;
         let s = self.p[(0, 0)] + r;
-        let innov = z - self.x[0];
+        let innov = measured_rad - self.x[0];
         let k = self.p.column(0) / s;
         self.x += k * innov;
         // Joseph form keeps the covariance symmetric positive.
@@ -226,9 +226,9 @@ impl SmallFilter {
         Some(f)
     }
 
-    /// Angle at absolute time `t`, rad (unwrapped frame).
-    pub fn angle_at(&self, t: f64) -> f64 {
-        self.offset + self.sign * SMALL_SPEED_RAD_S * (t - self.t_ref)
+    /// Angle at absolute time `t_s`, rad (unwrapped frame).
+    pub fn angle_at(&self, t_s: f64) -> f64 {
+        self.offset + self.sign * SMALL_SPEED_RAD_S * (t_s - self.t_ref)
     }
 
     /// Standard deviation of the angle, rad.
@@ -236,20 +236,20 @@ impl SmallFilter {
         self.var.sqrt()
     }
 
-    /// Fuses an unwrapped angle `z` (rad) observed at absolute time `t` (s).
-    pub fn update(&mut self, t: f64, z: f64) {
+    /// Fuses an unwrapped angle `measured_rad` (rad) observed at absolute time `t_s` (s).
+    pub fn update(&mut self, t_s: f64, measured_rad: f64) {
         let r = self.cfg.small_meas_sigma_rad.powi(2);
-        let innov = z - self.angle_at(t);
+        let innov = measured_rad - self.angle_at(t_s);
         if self.var.is_infinite() {
             self.offset += innov;
             self.var = r;
         } else {
-            self.var += self.cfg.small_q_offset * (t - self.t).max(0.0);
+            self.var += self.cfg.small_q_offset * (t_s - self.t).max(0.0);
             let k = self.var / (self.var + r);
             self.offset += k * innov;
             self.var *= 1.0 - k;
         }
-        self.t = self.t.max(t);
+        self.t = self.t.max(t_s);
         self.updates += 1;
     }
 }

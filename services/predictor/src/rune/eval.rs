@@ -13,7 +13,7 @@ use super::{
     percentile, RuneConfig, RuneKind, RunePredictor, BIG_A_RANGE, BIG_OMEGA_RANGE, BIG_SPEED_SUM,
     SMALL_SPEED_RAD_S,
 };
-use crate::ekf::wrap;
+use crate::wrap;
 use hawkeye_shared::rng::SplitMix64;
 use std::f64::consts::TAU;
 

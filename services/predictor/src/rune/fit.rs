@@ -17,7 +17,7 @@
 //! box without relying on one lucky start.
 
 use super::{BigRuneParams, BIG_A_RANGE, BIG_OMEGA_RANGE, BIG_SPEED_SUM};
-use crate::ekf::wrap;
+use crate::wrap;
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{storage::Owned, DVector, Dyn, Matrix4, OMatrix, Vector4, U4};
 use std::time::Instant;
@@ -113,8 +113,8 @@ pub struct BigFit {
 }
 
 impl BigFit {
-    /// Fitted unwrapped angle at absolute time `t` (s), rad.
-    pub fn angle(&self, t: f64) -> f64 {
+    /// Fitted unwrapped angle at absolute time `t_s` (s), rad.
+    pub fn angle(&self, t_s: f64) -> f64 {
         let p = &self.params;
         model(
             self.theta0,
@@ -122,7 +122,7 @@ impl BigFit {
             p.a,
             p.omega,
             self.phi_ref,
-            t - self.t_ref,
+            t_s - self.t_ref,
         )
     }
 }

@@ -17,6 +17,10 @@
 //! The raw angles are unwrapped first ([`angle`]): 2π wraps and the k·72° jumps of a target
 //! switch are removed, the direction is detected, gaps keep or restart the state.
 //!
+//! Aiming ([`aim`]): the detector's rune target (camera frame) becomes an angle in the rune
+//! plane (estimated in the base frame), the predicted angle at impact becomes the point to
+//! hit, and the fire rule allows one shot per lit target.
+//!
 //! ```
 //! use hawkeye_predictor::rune::{RuneConfig, RuneKind, RunePredictor};
 //! let mut p = RunePredictor::new(RuneKind::Small, RuneConfig::default());
@@ -29,6 +33,7 @@
 //! assert!((ahead - (-std::f64::consts::FRAC_PI_3 * 11.99 % std::f64::consts::TAU)).abs() < 1e-3);
 //! ```
 
+pub mod aim;
 pub mod angle;
 pub mod ekf;
 pub mod eval;
@@ -65,9 +70,9 @@ pub struct BigRuneParams {
 }
 
 impl BigRuneParams {
-    /// Unsigned speed at time `t` (s), rad/s.
-    pub fn speed(&self, t: f64) -> f64 {
-        self.a * (self.omega * t + self.phi).sin() + BIG_SPEED_SUM - self.a
+    /// Unsigned speed at time `t_s` (s), rad/s.
+    pub fn speed(&self, t_s: f64) -> f64 {
+        self.a * (self.omega * t_s + self.phi).sin() + BIG_SPEED_SUM - self.a
     }
 }
 
@@ -169,11 +174,6 @@ impl RunePredictor {
     /// The rune kind.
     pub fn kind(&self) -> RuneKind {
         self.kind
-    }
-
-    /// The thresholds.
-    pub fn config(&self) -> &RuneConfig {
-        &self.cfg
     }
 
     /// Forgets everything (a new rune, a new activation attempt).
@@ -395,7 +395,7 @@ pub(crate) fn percentile(v: &mut [f64], p: f64) -> f64 {
 mod tests {
     use super::angle::ARM_STEP_RAD;
     use super::*;
-    use crate::ekf::wrap;
+    use crate::wrap;
     use hawkeye_shared::rng::SplitMix64;
     use hawkeye_sim::rune::{RuneKind as SimKind, RuneMotion};
 

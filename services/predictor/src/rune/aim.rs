@@ -8,11 +8,18 @@
 //! down as the shooter sees the face (y = gravity projected into the plane), angles from +x
 //! towards +y.
 
-use crate::rune::{RuneConfig, RuneKind, RunePredictor};
+use super::angle::ARM_STEP_RAD;
+use super::{RuneConfig, RuneKind, RunePredictor};
 use hawkeye_shared::messages::RuneTarget;
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 pub use hawkeye_shared::rune::{TARGET_OUTER_M, TARGET_RADIUS_M};
+
+/// Dispersion sigmas of margin the fire rule keeps inside the target.
+const DISPERSION_MARGIN_SIGMAS: f64 = 2.0;
+/// A stored self-check prediction is compared with an observation this close to its time, s
+/// (a little over half a 100 Hz frame interval).
+const CHECK_SLACK_S: f64 = 0.006;
 
 /// Settings of the rune aim.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,9 +93,9 @@ impl RunePlane {
         })
     }
 
-    /// Angle of base point `p` around the centre, plane coordinates, radians.
-    pub fn angle_of(&self, p: &Point3<f64>) -> f64 {
-        let v = p - self.center;
+    /// Angle of base point `point` around the centre, plane coordinates, radians.
+    pub fn angle_of(&self, point: &Point3<f64>) -> f64 {
+        let v = point - self.center;
         v.dot(&self.y).atan2(v.dot(&self.x))
     }
 
@@ -119,7 +126,6 @@ pub struct RuneAimer {
     /// Last raw observation: time s, angle rad.
     last: Option<(f64, f64)>,
     hold_fire_until: f64,
-    shots: u32,
     observations: u32,
     /// Stored predictions: (time s, predicted angle rad).
     pending_checks: std::collections::VecDeque<(f64, f64)>,
@@ -136,7 +142,6 @@ impl RuneAimer {
             plane: None,
             last: None,
             hold_fire_until: f64::NEG_INFINITY,
-            shots: 0,
             observations: 0,
             pending_checks: std::collections::VecDeque::new(),
             check_errors: std::collections::VecDeque::new(),
@@ -148,27 +153,17 @@ impl RuneAimer {
         self.predictor.kind()
     }
 
-    /// The angle predictor.
-    pub fn predictor(&self) -> &RunePredictor {
-        &self.predictor
-    }
-
     /// The plane estimate.
     pub fn plane(&self) -> Option<&RunePlane> {
         self.plane.as_ref()
     }
 
-    /// Shots fired so far.
-    pub fn shots(&self) -> u32 {
-        self.shots
-    }
-
-    /// Fuses one detection captured at `t` (s), through `to_base` (camera → base for points,
+    /// Fuses one detection captured at `t_s` (s), through `to_base` (camera → base for points,
     /// with the attitude at capture) and `rotation_camera_to_base` (the same for directions).
     /// Returns false (and changes nothing) when the detection is not valid or not finite.
     pub fn observe(
         &mut self,
-        t: f64,
+        t_s: f64,
         rune: &RuneTarget,
         to_base: impl Fn(&Point3<f64>) -> Point3<f64>,
         rotation_camera_to_base: &UnitQuaternion<f64>,
@@ -206,23 +201,22 @@ impl RuneAimer {
         self.plane = Some(plane);
         self.observations += 1;
         let angle = plane.angle_of(&target);
-        self.predictor.observe(t, angle);
-        self.last = Some((t, angle));
-        self.self_check(t, angle);
+        self.predictor.observe(t_s, angle);
+        self.last = Some((t_s, angle));
+        self.self_check(t_s, angle);
         true
     }
 
-    /// Compares the predictions stored for about `t` with the angle observed at `t`, then
-    /// stores the prediction for `t` + horizon.
-    fn self_check(&mut self, t: f64, angle: f64) {
-        const SLACK_S: f64 = 0.006;
-        let step = std::f64::consts::TAU / 5.0;
+    /// Compares the predictions stored for about `t_s` with the angle observed at `t_s`, then
+    /// stores the prediction for `t_s` + horizon.
+    fn self_check(&mut self, t_s: f64, angle: f64) {
+        let step = ARM_STEP_RAD;
         while let Some(&(tc, pred)) = self.pending_checks.front() {
-            if tc > t + SLACK_S {
+            if tc > t_s + CHECK_SLACK_S {
                 break;
             }
             self.pending_checks.pop_front();
-            if (tc - t).abs() <= SLACK_S {
+            if (tc - t_s).abs() <= CHECK_SLACK_S {
                 let err = (pred - angle + step / 2.0).rem_euclid(step) - step / 2.0;
                 self.check_errors.push_back(err);
                 while self.check_errors.len() > self.params.checks.max(1) {
@@ -235,7 +229,7 @@ impl RuneAimer {
             self.pending_checks.clear();
             return;
         }
-        let th = t + self.params.check_horizon_s;
+        let th = t_s + self.params.check_horizon_s;
         if let Some(pred) = self.predictor.predict_angle(th) {
             self.pending_checks.push_back((th, pred));
         }
@@ -291,7 +285,7 @@ impl RuneAimer {
         flight: f64,
         latency: f64,
     ) -> bool {
-        let margin = 2.0 * self.params.dispersion_rad * distance;
+        let margin = DISPERSION_MARGIN_SIGMAS * self.params.dispersion_rad * distance;
         let ok = aim.predicted
             && self.observations >= self.params.min_observations
             && self.validated()
@@ -299,7 +293,6 @@ impl RuneAimer {
             && miss_m + margin < self.params.fire_tolerance * TARGET_OUTER_M;
         if ok {
             self.hold_fire_until = now + flight + latency + self.params.fire_settle_s;
-            self.shots += 1;
         }
         ok
     }

@@ -1,8 +1,13 @@
-//! Plate tracks in the base frame: greedy inter-frame matching, Moore-vote number correction with
-//! a weight cap ("Inertia"), and one constant-velocity Kalman filter per track.
-//! Positions in metres, velocities m/s, times in seconds.
+//! Per-plate tracks in the base frame: greedy inter-frame matching of plates and the Moore-vote
+//! number correction with a weight cap ("Inertia"). Each track predicts its plate with a small
+//! constant-velocity Kalman filter ([`CvFilter`], also the anti-spin's translation filter) for
+//! the matching; the corrected numbers group the plates by robot, and the whole-robot state is
+//! [`crate::robot_ekf`]'s. Positions in metres, velocities m/s, times in seconds.
 
 use nalgebra::{Matrix3, Matrix3x6, Matrix6, Point3, Vector3, Vector6};
+
+/// Variance of a new filter's velocity, (m/s)² (a 2 m/s sigma: the plate's motion is unknown).
+const INITIAL_VELOCITY_VARIANCE: f64 = 4.0;
 
 /// Constant-velocity Kalman filter on `[x, y, z, vx, vy, vz]` with position measurements.
 #[derive(Debug, Clone)]
@@ -18,25 +23,27 @@ pub struct CvFilter {
 }
 
 impl CvFilter {
-    /// Starts a filter at a measured position, velocity unknown.
-    pub fn new(pos: &Point3<f64>, t: f64, process_noise: f64, meas_sigma: f64) -> Self {
+    /// Starts a filter at `position` measured at `t_s` (seconds), velocity unknown;
+    /// `process_noise` is the white-acceleration density, (m/s²)², `meas_sigma` the position
+    /// sigma, metres.
+    pub fn new(position: &Point3<f64>, t_s: f64, process_noise: f64, meas_sigma: f64) -> Self {
         let mut p = Matrix6::zeros();
         for i in 0..3 {
             p[(i, i)] = meas_sigma * meas_sigma;
-            p[(i + 3, i + 3)] = 4.0;
+            p[(i + 3, i + 3)] = INITIAL_VELOCITY_VARIANCE;
         }
         CvFilter {
-            x: Vector6::new(pos.x, pos.y, pos.z, 0.0, 0.0, 0.0),
+            x: Vector6::new(position.x, position.y, position.z, 0.0, 0.0, 0.0),
             p,
-            t,
+            t: t_s,
             q: process_noise,
             r: meas_sigma * meas_sigma,
         }
     }
 
-    /// Propagates to time `t` (no-op for earlier times).
-    pub fn predict(&mut self, t: f64) {
-        let dt = t - self.t;
+    /// Propagates to time `t_s`, seconds (no-op for earlier times).
+    pub fn predict(&mut self, t_s: f64) {
+        let dt = t_s - self.t;
         if dt <= 0.0 {
             return;
         }
@@ -55,11 +62,11 @@ impl CvFilter {
         }
         self.x = f * self.x;
         self.p = f * self.p * f.transpose() + q;
-        self.t = t;
+        self.t = t_s;
     }
 
-    /// Fuses a position measurement (Joseph form keeps the covariance symmetric positive).
-    pub fn update(&mut self, z: &Point3<f64>) {
+    /// Fuses a measured position, metres (Joseph form keeps the covariance symmetric positive).
+    pub fn update(&mut self, measured: &Point3<f64>) {
         let mut h = Matrix3x6::zeros();
         for i in 0..3 {
             h[(i, i)] = 1.0;
@@ -70,7 +77,7 @@ impl CvFilter {
             return;
         };
         let k = self.p * h.transpose() * s_inv;
-        let innovation = z.coords - h * self.x;
+        let innovation = measured.coords - h * self.x;
         self.x += k * innovation;
         let i_kh = Matrix6::identity() - k * h;
         self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
@@ -130,7 +137,7 @@ impl LabelVote {
 
 /// A tracked plate.
 #[derive(Debug, Clone)]
-pub struct Track {
+pub struct PlateTrack {
     /// Track id, unique within a predictor.
     pub id: u32,
     /// The filter.
@@ -145,17 +152,17 @@ pub struct Track {
 
 /// One measurement: a plate position in the base frame and its classified number.
 #[derive(Debug, Clone, Copy)]
-pub struct Measurement {
+pub struct PlateMeasurement {
     /// Position, base frame, metres.
     pub position: Point3<f64>,
     /// Label (0 = unsure).
     pub label: u8,
 }
 
-/// Tracker settings.
+/// Plate tracker settings.
 #[derive(Debug, Clone, Copy)]
-pub struct TrackerParams {
-    /// Process noise of the filters.
+pub struct PlateTrackerParams {
+    /// Process noise of the filters (white-acceleration density), (m/s²)².
     pub process_noise: f64,
     /// Measurement sigma, metres.
     pub meas_sigma: f64,
@@ -167,19 +174,19 @@ pub struct TrackerParams {
     pub inertia: u32,
 }
 
-/// All tracks.
+/// All plate tracks.
 #[derive(Debug, Clone)]
-pub struct Tracker {
-    params: TrackerParams,
+pub struct PlateTracker {
+    params: PlateTrackerParams,
     /// Live tracks.
-    pub tracks: Vec<Track>,
+    pub tracks: Vec<PlateTrack>,
     next_id: u32,
 }
 
-impl Tracker {
+impl PlateTracker {
     /// An empty tracker.
-    pub fn new(params: TrackerParams) -> Self {
-        Tracker {
+    pub fn new(params: PlateTrackerParams) -> Self {
+        PlateTracker {
             params,
             tracks: Vec::new(),
             next_id: 1,
@@ -191,16 +198,16 @@ impl Tracker {
         self.tracks.clear();
     }
 
-    /// Fuses the measurements of one frame taken at time `t`: drops stale tracks, predicts the
-    /// rest to `t`, matches greedily by ascending distance within the gate, updates matched
-    /// tracks and starts new ones for the unmatched measurements. Returns the corrected
-    /// (voted) label of each measurement.
-    pub fn step(&mut self, t: f64, measurements: &[Measurement]) -> Vec<u8> {
+    /// Fuses the measurements of one frame taken at time `t_s` (seconds): drops stale tracks,
+    /// predicts the rest to `t_s`, matches greedily by ascending distance within the gate,
+    /// updates matched tracks and starts new ones for the unmatched measurements. Returns the
+    /// corrected (voted) label of each measurement.
+    pub fn step(&mut self, t_s: f64, measurements: &[PlateMeasurement]) -> Vec<u8> {
         let mut labels = vec![0u8; measurements.len()];
         let timeout = self.params.lost_timeout;
-        self.tracks.retain(|tr| t - tr.last_seen <= timeout);
+        self.tracks.retain(|tr| t_s - tr.last_seen <= timeout);
         for tr in &mut self.tracks {
-            tr.filter.predict(t);
+            tr.filter.predict(t_s);
         }
         let mut edges: Vec<(f64, usize, usize)> = Vec::new();
         for (mi, m) in measurements.iter().enumerate() {
@@ -225,24 +232,24 @@ impl Tracker {
             tr.vote.observe(measurements[mi].label);
             labels[mi] = tr.vote.label;
             tr.updates += 1;
-            tr.last_seen = t;
+            tr.last_seen = t_s;
         }
         for (mi, m) in measurements.iter().enumerate() {
             if m_used[mi] {
                 continue;
             }
             labels[mi] = m.label;
-            self.tracks.push(Track {
+            self.tracks.push(PlateTrack {
                 id: self.next_id,
                 filter: CvFilter::new(
                     &m.position,
-                    t,
+                    t_s,
                     self.params.process_noise,
                     self.params.meas_sigma,
                 ),
                 vote: LabelVote::new(m.label, self.params.inertia),
                 updates: 1,
-                last_seen: t,
+                last_seen: t_s,
             });
             self.next_id += 1;
         }
@@ -273,8 +280,8 @@ pub fn closest_pair(positions: &[Point3<f64>]) -> Vec<usize> {
 mod tests {
     use super::*;
 
-    fn params() -> TrackerParams {
-        TrackerParams {
+    fn params() -> PlateTrackerParams {
+        PlateTrackerParams {
             process_noise: 4.0,
             meas_sigma: 0.02,
             gate: 0.35,
@@ -318,8 +325,8 @@ mod tests {
 
     #[test]
     fn greedy_matching_keeps_two_plates_apart() {
-        let mut tr = Tracker::new(params());
-        let a = |y: f64| Measurement {
+        let mut tr = PlateTracker::new(params());
+        let a = |y: f64| PlateMeasurement {
             position: Point3::new(3.0, y, 0.0),
             label: 3,
         };
@@ -337,8 +344,8 @@ mod tests {
 
     #[test]
     fn a_flickering_misread_is_corrected_by_the_track_vote() {
-        let mut tr = Tracker::new(params());
-        let m = |y: f64, label: u8| Measurement {
+        let mut tr = PlateTracker::new(params());
+        let m = |y: f64, label: u8| PlateMeasurement {
             position: Point3::new(3.0, y, 0.0),
             label,
         };
@@ -356,8 +363,8 @@ mod tests {
 
     #[test]
     fn a_genuine_label_change_is_recovered_within_the_inertia_bound() {
-        let mut tr = Tracker::new(params());
-        let m = |label: u8| Measurement {
+        let mut tr = PlateTracker::new(params());
+        let m = |label: u8| PlateMeasurement {
             position: Point3::new(3.0, 0.0, 0.0),
             label,
         };
@@ -388,10 +395,10 @@ mod tests {
 
     #[test]
     fn unseen_tracks_expire() {
-        let mut tr = Tracker::new(params());
+        let mut tr = PlateTracker::new(params());
         tr.step(
             0.0,
-            &[Measurement {
+            &[PlateMeasurement {
                 position: Point3::new(3.0, 0.0, 0.0),
                 label: 1,
             }],

@@ -1,5 +1,7 @@
-//! Whole-robot extended Kalman filter, base frame (x forward, y left, z up; metres, radians,
-//! seconds).
+//! The whole-robot extended Kalman filter (one per robot, updated by every plate of it that is
+//! seen; rm_vision's armor tracker EKF), base frame (x forward, y left, z up; metres, radians,
+//! seconds). Which plates belong to which robot is decided upstream, by the plate tracks'
+//! number vote ([`crate::plate_tracker`]).
 //!
 //! State (13): centre `x, vx, y, vy, z, vz` (z at the height of plates 0/2), yaw of plate 0's
 //! outward normal and its rate ω, radius `r1` of plates 0/2, radius `r2` of plates 1/3, the
@@ -17,6 +19,7 @@
 //! Measurement: one plate's centre (x, y, z) and its yaw; the plate index is the one whose
 //! predicted yaw is nearest the measured yaw (so plate switches are explicit).
 
+use crate::wrap;
 use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
 use std::f64::consts::TAU;
 
@@ -56,6 +59,26 @@ pub mod ix {
     /// Centre y acceleration, m/s².
     pub const AY: usize = 12;
 }
+
+/// Initial standard deviations of the state in [`ix`] order and units, up to [`ix::DZ`]:
+/// centre x, vx, y, vy, z, vz, yaw, ω, r1, r2, dz (the centre acceleration's is
+/// [`INITIAL_ACCEL_SIGMA_M_S2`]).
+const INITIAL_SIGMA: [f64; 11] = [0.1, 1.5, 0.1, 1.5, 0.05, 0.3, 0.3, 12.0, 0.06, 0.06, 0.04];
+/// Initial standard deviation of the centre acceleration, m/s² (0 when the acceleration states
+/// are off, `jerk_noise = 0`).
+const INITIAL_ACCEL_SIGMA_M_S2: f64 = 2.0;
+/// The centre's vertical white-acceleration density as a fraction of the horizontal one
+/// ([`EkfParams::accel_noise`]): robots drive, they hardly move up and down.
+const VERTICAL_ACCEL_NOISE_RATIO: f64 = 0.05;
+/// Random-walk density of the geometry states (r1, r2, dz), m²/s: constant for a robot, slowly
+/// learnt.
+const GEOMETRY_RANDOM_WALK_M2_S: f64 = 1e-6;
+/// Shortest correlation time of the Singer acceleration, s (keeps the decay finite).
+const MIN_ACCEL_TAU_S: f64 = 1e-3;
+/// Plate radii the filter may estimate, metres (every robot in the rules lies within).
+const RADIUS_RANGE_M: (f64, f64) = (0.12, 0.4);
+/// Largest height offset of plates 1/3 from plates 0/2 the filter may estimate, ± metres.
+const MAX_HEIGHT_OFFSET_M: f64 = 0.15;
 
 /// Noise settings of the filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,49 +137,38 @@ pub struct RobotEkf {
     params: EkfParams,
 }
 
-/// Wraps an angle to (−π, π].
-pub fn wrap(a: f64) -> f64 {
-    let mut d = a % TAU;
-    if d > std::f64::consts::PI {
-        d -= TAU;
-    } else if d <= -std::f64::consts::PI {
-        d += TAU;
-    }
-    d
-}
-
 impl RobotEkf {
-    /// Starts a filter from one plate at `pos` with outward-normal yaw `yaw` (the plate becomes
-    /// plate 0), radius guess `radius`, `plates` plates, at time `t`.
+    /// Starts a filter from one plate at `plate_position` (m) with outward-normal yaw
+    /// `plate_yaw` (rad; the plate becomes plate 0), radius guess `radius` (m), `plates` plates,
+    /// at time `t_s` (s).
     pub fn new(
-        pos: &Point3<f64>,
-        yaw: f64,
+        plate_position: &Point3<f64>,
+        plate_yaw: f64,
         radius: f64,
         plates: usize,
-        t: f64,
+        t_s: f64,
         params: EkfParams,
     ) -> Self {
         let mut x = State::zeros();
-        x[ix::X] = pos.x - radius * yaw.cos();
-        x[ix::Y] = pos.y - radius * yaw.sin();
-        x[ix::Z] = pos.z;
-        x[ix::YAW] = yaw;
+        x[ix::X] = plate_position.x - radius * plate_yaw.cos();
+        x[ix::Y] = plate_position.y - radius * plate_yaw.sin();
+        x[ix::Z] = plate_position.z;
+        x[ix::YAW] = plate_yaw;
         x[ix::R1] = radius;
         x[ix::R2] = radius;
         let mut p = Cov::zeros();
-        let accel0 = if params.jerk_noise > 0.0 { 2.0 } else { 0.0 };
-        for (i, v) in [
-            0.1f64, 1.5, 0.1, 1.5, 0.05, 0.3, 0.3, 12.0, 0.06, 0.06, 0.04, accel0, accel0,
-        ]
-        .iter()
-        .enumerate()
-        {
+        let accel0 = if params.jerk_noise > 0.0 {
+            INITIAL_ACCEL_SIGMA_M_S2
+        } else {
+            0.0
+        };
+        for (i, v) in INITIAL_SIGMA.iter().chain(&[accel0, accel0]).enumerate() {
             p[(i, i)] = v * v;
         }
         RobotEkf {
             x,
             p,
-            t,
+            t: t_s,
             plates: plates.clamp(2, 4),
             params,
         }
@@ -170,31 +182,24 @@ impl RobotEkf {
         }
     }
 
-    /// Plate `i` of state `x`.
-    fn plate_of(&self, x: &State, i: usize) -> PlatePrediction {
-        let yaw = x[ix::YAW] + TAU * i as f64 / self.plates as f64;
-        let r = x[self.radius_index(i)];
-        let dz = if self.plates == 4 && i % 2 == 1 {
-            x[ix::DZ]
+    /// Plate `index` of state `state`.
+    fn plate_of(&self, state: &State, index: usize) -> PlatePrediction {
+        let yaw = state[ix::YAW] + TAU * index as f64 / self.plates as f64;
+        let r = state[self.radius_index(index)];
+        let dz = if self.plates == 4 && index % 2 == 1 {
+            state[ix::DZ]
         } else {
             0.0
         };
         PlatePrediction {
-            index: i,
+            index,
             position: Point3::new(
-                x[ix::X] + r * yaw.cos(),
-                x[ix::Y] + r * yaw.sin(),
-                x[ix::Z] + dz,
+                state[ix::X] + r * yaw.cos(),
+                state[ix::Y] + r * yaw.sin(),
+                state[ix::Z] + dz,
             ),
             yaw,
         }
-    }
-
-    /// The plates as the estimate stands.
-    pub fn plates_now(&self) -> Vec<PlatePrediction> {
-        (0..self.plates)
-            .map(|i| self.plate_of(&self.x, i))
-            .collect()
     }
 
     /// Singer-model coefficients over `dt`: (position gain, velocity gain, decay) of the
@@ -203,7 +208,7 @@ impl RobotEkf {
         if self.params.jerk_noise <= 0.0 {
             return (0.0, 0.0, 0.0);
         }
-        let tau = self.params.accel_tau.max(1e-3);
+        let tau = self.params.accel_tau.max(MIN_ACCEL_TAU_S);
         let e = (-dt / tau).exp();
         (tau * tau * (e - 1.0 + dt / tau), tau * (1.0 - e), e)
     }
@@ -222,11 +227,6 @@ impl RobotEkf {
         x[ix::Z] += x[ix::VZ] * dt;
         x[ix::YAW] += x[ix::W] * dt;
         x
-    }
-
-    /// Centre acceleration (horizontal), m/s².
-    pub fn acceleration(&self) -> Vector3<f64> {
-        Vector3::new(self.x[ix::AX], self.x[ix::AY], 0.0)
     }
 
     /// The plates `dt` seconds after the estimate.
@@ -250,9 +250,9 @@ impl RobotEkf {
         self.x[ix::W]
     }
 
-    /// Propagates to time `t` (earlier times are ignored).
-    pub fn predict(&mut self, t: f64) {
-        let dt = t - self.t;
+    /// Propagates to time `t_s`, seconds (earlier times are ignored).
+    pub fn predict(&mut self, t_s: f64) {
+        let dt = t_s - self.t;
         if dt <= 0.0 {
             return;
         }
@@ -276,7 +276,11 @@ impl RobotEkf {
         for (a, b, s) in [
             (ix::X, ix::VX, self.params.accel_noise),
             (ix::Y, ix::VY, self.params.accel_noise),
-            (ix::Z, ix::VZ, self.params.accel_noise * 0.05),
+            (
+                ix::Z,
+                ix::VZ,
+                self.params.accel_noise * VERTICAL_ACCEL_NOISE_RATIO,
+            ),
             (ix::YAW, ix::W, self.params.yaw_accel_noise),
         ] {
             q[(a, a)] = q11 * s;
@@ -285,7 +289,7 @@ impl RobotEkf {
             q[(b, b)] = q22 * s;
         }
         for i in [ix::R1, ix::R2, ix::DZ] {
-            q[(i, i)] = 1e-6 * dt;
+            q[(i, i)] = GEOMETRY_RANDOM_WALK_M2_S * dt;
         }
         // White jerk into the (position, velocity, acceleration) triples.
         let sj = self.params.jerk_noise;
@@ -305,7 +309,7 @@ impl RobotEkf {
         }
         self.x = self.state_after(dt);
         self.p = f * self.p * f.transpose() + q;
-        self.t = t;
+        self.t = t_s;
     }
 
     /// The plate index whose predicted yaw is nearest `yaw`, skipping `taken`.
@@ -416,9 +420,9 @@ impl RobotEkf {
         self.p = i_kh * self.p * i_kh.transpose() + k * rm * k.transpose();
         self.x[ix::YAW] = wrap(self.x[ix::YAW]);
         for i in [ix::R1, ix::R2] {
-            self.x[i] = self.x[i].clamp(0.12, 0.4);
+            self.x[i] = self.x[i].clamp(RADIUS_RANGE_M.0, RADIUS_RANGE_M.1);
         }
-        self.x[ix::DZ] = self.x[ix::DZ].clamp(-0.15, 0.15);
+        self.x[ix::DZ] = self.x[ix::DZ].clamp(-MAX_HEIGHT_OFFSET_M, MAX_HEIGHT_OFFSET_M);
         UpdateOutcome {
             plate,
             nis,
@@ -664,7 +668,7 @@ mod tests {
         );
         f.x[ix::R2] = 0.2;
         f.x[ix::DZ] = 0.05;
-        let p = f.plates_now();
+        let p = f.plates_after(0.0);
         assert!((p[0].position - Point3::new(3.0, 0.0, 0.0)).norm() < 1e-9);
         assert!((p[2].position - Point3::new(3.5, 0.0, 0.0)).norm() < 1e-9);
         assert!(
