@@ -20,5 +20,6 @@ pub mod rng;
 pub mod rune;
 pub mod services;
 pub mod stage;
+pub mod wire;
 
 pub use config::Config;

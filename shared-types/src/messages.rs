@@ -169,6 +169,10 @@ pub mod frame_flags {
     /// `attitude` is the IMU attitude interpolated to the capture instant. When clear (no IMU
     /// data: MCU unplugged, clock not yet locked) the attitude must not be used.
     pub const ATTITUDE_VALID: u8 = 1;
+    /// The MCU asked the host to drop its tracks (GimbalState flag bit 0,
+    /// [`crate::protocol::FLAG_RESET_TRACKER`]) since the previous frame: the predictor forgets
+    /// every armor and rune track before it uses this frame.
+    pub const RESET_TRACKER: u8 = 2;
 }
 
 /// Gimbal state as the MCU reports it (`mcu/state`).
@@ -501,6 +505,13 @@ pub mod counter {
     pub const MISSED_DEADLINES: usize = 4;
     /// Sensor: frames published without a valid attitude (no IMU data for the capture instant).
     pub const NO_ATTITUDE: usize = 5;
+    /// Sensor: the longest stretch without a valid attitude so far, milliseconds of capture time
+    /// from the first attitude-less frame to the next frame with one (or to the latest frame while
+    /// the stretch lasts).
+    pub const NO_ATTITUDE_LONGEST_MS: usize = 6;
+    /// Sensor: frames held back until the IMU stream covered their capture instant (the MCU's
+    /// samples arrived late), then published with an interpolated attitude.
+    pub const ATTITUDE_WAITED: usize = 7;
     /// Sensor: 1 while the MCU serial device is open.
     pub const SERIAL_CONNECTED: usize = 8;
     /// Sensor: frames received from the MCU.

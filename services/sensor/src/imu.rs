@@ -45,7 +45,7 @@
 use std::collections::VecDeque;
 
 use hawkeye_shared::frames::quat_from_wire;
-use hawkeye_shared::messages::GimbalState;
+use hawkeye_shared::wire::GimbalReading;
 use nalgebra::{UnitQuaternion, Vector3};
 use tracing::{debug, info, warn};
 
@@ -606,8 +606,10 @@ impl Default for ImuHistoryConfig {
     }
 }
 
-/// Checks a wire sample (attitude `[w, x, y, z]`, gimbal → base; rates in rad/s) and converts it.
-pub fn validate_wire(
+/// Checks a wire sample (attitude `[w, x, y, z]`, gimbal → base; rates in rad/s) and converts it
+/// (for [`ImuHistory::push`]; the sensor's samples come checked from
+/// [`GimbalReading::from_packet`]).
+fn validate_wire(
     attitude: [f32; 4],
     yaw_rate: f32,
     pitch_rate: f32,
@@ -706,6 +708,15 @@ impl ImuHistory {
         if (norm - 1.0).abs() > 0.01 {
             return Err(ImuReject::NotUnit { norm });
         }
+        self.append(ImuSample {
+            attitude: UnitQuaternion::new_normalize(q),
+            ..sample
+        })
+    }
+
+    /// Appends a sample whose values are known good (finite, unit attitude); only its time is
+    /// checked (strictly after the newest). On error the history is unchanged.
+    fn append(&mut self, sample: ImuSample) -> Result<(), ImuReject> {
         if let Some(newest) = self.buf.back() {
             if sample.time_ns <= newest.time_ns {
                 return Err(ImuReject::OutOfOrder {
@@ -717,10 +728,7 @@ impl ImuHistory {
         if self.buf.len() >= self.cfg.capacity {
             self.buf.pop_front();
         }
-        self.buf.push_back(ImuSample {
-            attitude: UnitQuaternion::new_normalize(q),
-            ..sample
-        });
+        self.buf.push_back(sample);
         Ok(())
     }
 
@@ -873,55 +881,55 @@ impl AttitudeEstimator {
         }
     }
 
-    /// Feeds one packet, in receipt order: raw MCU time (µs, wrapping), attitude `[w, x, y, z]`
-    /// (gimbal → base), yaw rate about base +z and pitch rate (barrel rising) in rad/s, and the
-    /// host receipt stamp (CLOCK_MONOTONIC ns).
+    /// Feeds one GimbalState, in receipt order, with its host receipt stamp (CLOCK_MONOTONIC
+    /// ns). Its values were checked once, where the packet was read
+    /// ([`GimbalReading::from_packet`]); here only its time is judged.
     ///
-    /// The payload is validated first; a rejected payload leaves the clock and the history
-    /// unchanged (a corrupt packet's timestamp is not trusted either). A detected MCU reset, long
-    /// gap or clock step ([`ClockEvent::Reset`], [`ClockEvent::Gap`], [`ClockEvent::Resync`])
-    /// clears the history, since older samples can no longer be placed on the host timeline
-    /// reliably. Returns the clock's verdict on the packet's time, or why the sample was
-    /// rejected (a duplicated/reordered packet is [`ImuReject::OutOfOrder`]).
-    pub fn on_packet(
+    /// A detected MCU reset, long gap or clock step ([`ClockEvent::Reset`], [`ClockEvent::Gap`],
+    /// [`ClockEvent::Resync`]) clears the history, since older samples can no longer be placed on
+    /// the host timeline reliably. Returns the clock's verdict on the packet's time; a duplicated
+    /// or reordered packet is refused as [`ImuReject::OutOfOrder`].
+    pub fn on_reading(
         &mut self,
-        raw_mcu_time_us: u32,
-        attitude: [f32; 4],
-        yaw_rate: f32,
-        pitch_rate: f32,
+        reading: &GimbalReading,
         host_receipt_ns: u64,
     ) -> Result<ClockEvent, ImuReject> {
-        let (attitude, rates) = validate_wire(attitude, yaw_rate, pitch_rate)?;
-        let obs = self.clock.observe(raw_mcu_time_us, host_receipt_ns);
+        let obs = self.clock.observe(reading.mcu_time_us, host_receipt_ns);
         if matches!(
             obs.event,
             ClockEvent::Reset | ClockEvent::Gap | ClockEvent::Resync
         ) {
             self.history.clear();
         }
-        self.history.push_sample(ImuSample {
+        self.history.append(ImuSample {
             time_ns: obs.mcu_us.saturating_mul(1000),
-            attitude,
-            rates,
+            attitude: reading.attitude,
+            rates: GimbalRates {
+                yaw_rad_s: reading.yaw_rate,
+                pitch_rad_s: reading.pitch_rate,
+            },
         })?;
         Ok(obs.event)
     }
 
-    /// [`on_packet`](Self::on_packet) for a decoded [`GimbalState`] (its `mcu_time_us`,
-    /// `attitude`, `yaw_rate`, `pitch_rate`; `host_time_ns` is ignored in favour of the receipt
-    /// stamp).
-    pub fn on_gimbal_state(
-        &mut self,
-        state: &GimbalState,
-        host_receipt_ns: u64,
-    ) -> Result<ClockEvent, ImuReject> {
-        self.on_packet(
-            state.mcu_time_us,
-            state.attitude,
-            state.yaw_rate,
-            state.pitch_rate,
-            host_receipt_ns,
-        )
+    /// Host time (CLOCK_MONOTONIC ns) of the newest sample on the current clock estimate;
+    /// `None` before the first packet.
+    pub fn newest_host_ns(&self) -> Option<u64> {
+        self.clock.mcu_ns_to_host_ns(self.history.newest()?.time_ns)
+    }
+
+    /// Whether the samples received so far reach the instant a frame stamped `capture_ns` is
+    /// looked up at (see [`attitude_at_capture`](Self::attitude_at_capture)), so that its
+    /// attitude is interpolated between two samples rather than extrapolated past the newest.
+    /// False before the first packet.
+    pub fn covers_capture(&self, capture_ns: u64, camera_to_imu_delay_ns: i64) -> bool {
+        match (
+            shifted(capture_ns, camera_to_imu_delay_ns),
+            self.newest_host_ns(),
+        ) {
+            (Some(query), Some(newest)) => newest >= query,
+            _ => false,
+        }
     }
 
     /// Attitude (gimbal → base) at host instant `host_ns` (CLOCK_MONOTONIC ns); `None` where the
@@ -997,6 +1005,36 @@ mod tests {
         /// Uniform in [0, 1).
         fn uniform(&mut self) -> f64 {
             (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    impl AttitudeEstimator {
+        /// Test shorthand: a packet's values through the link's one check, then `on_reading`.
+        fn on_packet(
+            &mut self,
+            raw_mcu_time_us: u32,
+            attitude: [f32; 4],
+            yaw_rate: f32,
+            pitch_rate: f32,
+            host_receipt_ns: u64,
+        ) -> Result<ClockEvent, ImuReject> {
+            let [q_w, q_x, q_y, q_z] = attitude;
+            let packet = hawkeye_shared::protocol::GimbalStatePacket {
+                mcu_time_us: raw_mcu_time_us,
+                q_w,
+                q_x,
+                q_y,
+                q_z,
+                yaw_rate,
+                pitch_rate,
+                bullet_speed: 0.0,
+                mode: 0,
+                enemy_color: 0,
+                flags: 0,
+                reserved: 0,
+            };
+            let reading = GimbalReading::from_packet(&packet, 100.0).expect("a valid test packet");
+            self.on_reading(&reading, host_receipt_ns)
         }
     }
 
@@ -1381,7 +1419,7 @@ mod tests {
     }
 
     #[test]
-    fn estimator_rejects_bad_packets_without_touching_clock_or_history() {
+    fn estimator_refuses_duplicated_and_reordered_packets_without_touching_the_history() {
         let mut est = AttitudeEstimator::default();
         let ok = [1.0, 0.0, 0.0, 0.0];
         assert_eq!(
@@ -1392,21 +1430,8 @@ mod tests {
             est.on_packet(2000, ok, 0.0, 0.0, 6_000_000),
             Ok(ClockEvent::Continuous)
         );
-        let newest = est.clock().newest_mcu_us();
-        assert_eq!(
-            est.on_packet(3000, [f32::NAN, 0.0, 0.0, 0.0], 0.0, 0.0, 7_000_000),
-            Err(ImuReject::NonFinite)
-        );
-        assert_eq!(
-            est.on_packet(3000, ok, f32::NAN, 0.0, 7_000_000),
-            Err(ImuReject::NonFinite)
-        );
-        assert!(matches!(
-            est.on_packet(3000, [2.0, 0.0, 0.0, 0.0], 0.0, 0.0, 7_000_000),
-            Err(ImuReject::NotUnit { .. })
-        ));
-        assert_eq!(est.clock().newest_mcu_us(), newest);
-        // Duplicate and reordered packets.
+        // Duplicate and reordered packets (bad values never get here: the link refuses them,
+        // see `hawkeye_shared::wire`).
         assert_eq!(
             est.on_packet(2000, ok, 0.0, 0.0, 7_000_000),
             Err(ImuReject::OutOfOrder {

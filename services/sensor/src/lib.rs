@@ -1,16 +1,20 @@
-//! The sensor stage: owns the camera source and the gimbal link.
+//! The sensor stage: owns the camera source and the serial link to the gimbal MCU.
 //!
-//! The camera is a [`source::FrameSource`]: the simulated arena (`camera.source = "sim"`), a
-//! V4L2 camera (`"v4l2"`) or a video file (`"video"`). Each frame is delivered straight into the
-//! loaned shared-memory sample (the arena renders into it on an absolute CLOCK_MONOTONIC
-//! deadline; the OpenCV sources copy their decoded frame in), stamped at capture, and published
-//! on `camera/frame` (header copy on `camera/meta`), the gimbal state on `mcu/state`. With
-//! `serial.device = "sim"` the arena's MCU answers; aim commands from `predictor/aim` move the
-//! simulated gimbal and are scored on `sim/score`.
+//! - [`source`]: the camera, a [`source::FrameSource`]: the simulated arena (`camera.source =
+//!   "sim"`), a V4L2 camera (`"v4l2"`) or a video file (`"video"`), delivering each frame straight
+//!   into the loaned shared-memory sample;
+//! - [`serial`]: the serial driver for the MCU (GimbalState in, AimCommand out, reconnects);
+//! - [`imu`]: the MCU clock mapping and the gimbal attitude at each frame's capture instant;
+//! - [`stage`]: the [`stage::Sensor`] that ties them together and publishes `camera/frame`,
+//!   `camera/meta`, `mcu/state` and `mcu/sent`;
+//! - [`simulated`]: the arena's MCU (`serial.device = "sim"`) and camera, hosted by the sensor
+//!   only when configured, scoring commands on `sim/score` and publishing `sim/truth`.
 #![warn(missing_docs)]
 
+pub mod attitude_loss;
 pub mod imu;
-pub mod link;
 pub mod pacing;
+pub mod serial;
+pub mod simulated;
 pub mod source;
 pub mod stage;

@@ -26,7 +26,6 @@ pub use video::{pace, Pace, VideoSource};
 
 use hawkeye_shared::messages::PixelFormat;
 use hawkeye_shared::Config;
-use hawkeye_sim::Arena;
 use std::mem::MaybeUninit;
 use std::path::PathBuf;
 
@@ -316,6 +315,9 @@ pub enum SourceError {
     /// `camera.source` names no source this build has.
     #[error("camera.source {0:?} is not a known source; use \"sim\", \"v4l2\" or \"video\"")]
     UnknownSource(String),
+    /// `camera.source = "sim"` but no arena camera was built (a bug in the sensor's set-up).
+    #[error("camera.source = \"sim\" needs the simulated arena, which was not built")]
+    ArenaMissing,
     /// A delivered frame does not have the source's format (size changed, not 8-bit BGR).
     #[error("{what} delivered a {got} frame, expected {expected}")]
     FrameLayout {
@@ -362,25 +364,16 @@ impl SourceError {
     }
 }
 
-/// Opens the source `cfg.camera.source` names. The simulated arena takes `arena` (its time 0 at
-/// CLOCK_MONOTONIC `arena_origin_ns`, first frame due at `first_frame_ns`); the other sources
-/// drop it.
+/// Opens the source `cfg.camera.source` names. The simulated arena's camera is built with the
+/// rest of the simulation ([`crate::simulated::Simulated`]) and handed in as `arena`; the other
+/// sources ignore it.
 ///
 /// # Errors
-/// What [`V4l2Source::open`] or [`VideoSource::open`] return; [`SourceError::UnknownSource`].
-pub fn open(
-    cfg: &Config,
-    arena: Arena,
-    arena_origin_ns: u64,
-    first_frame_ns: u64,
-) -> Result<Box<dyn FrameSource>, SourceError> {
+/// What [`V4l2Source::open`] or [`VideoSource::open`] return; [`SourceError::UnknownSource`];
+/// [`SourceError::ArenaMissing`] for `"sim"` without the arena's camera.
+pub fn open(cfg: &Config, arena: Option<SimSource>) -> Result<Box<dyn FrameSource>, SourceError> {
     match cfg.camera.source.as_str() {
-        "sim" => Ok(Box::new(SimSource::new(
-            cfg,
-            arena,
-            arena_origin_ns,
-            first_frame_ns,
-        ))),
+        "sim" => Ok(Box::new(arena.ok_or(SourceError::ArenaMissing)?)),
         "v4l2" => Ok(Box::new(V4l2Source::open(&cfg.camera)?)),
         "video" => Ok(Box::new(VideoSource::open(&cfg.camera)?)),
         other => Err(SourceError::UnknownSource(other.to_string())),

@@ -1,45 +1,15 @@
-//! The serial link to the gimbal MCU: opens the device, reads and parses GimbalState frames,
-//! checks their values, writes AimCommand frames, and survives the device disappearing (unplug,
+//! The serial driver for the gimbal MCU: opens the device, reads and parses GimbalState frames,
+//! checks their values once ([`GimbalReading::from_packet`]), writes AimCommand frames, and survives the device disappearing (unplug,
 //! EIO, missing at start): it logs once, retries with exponential backoff, and reports
 //! `connected = false` meanwhile. The same code talks to a robot's MCU and to the simulated one
 //! behind a pseudo-terminal.
 
 use hawkeye_shared::config::SerialConfig;
-use hawkeye_shared::frames::quat_from_wire;
-use hawkeye_shared::protocol::{AimCommandPacket, Frame, FrameParser, GimbalStatePacket};
+use hawkeye_shared::protocol::{AimCommandPacket, Frame, FrameParser};
+use hawkeye_shared::wire::GimbalReading;
 use serialport::TTYPort;
 use std::io::{ErrorKind, Read, Write};
 use std::time::Duration;
-
-/// Why a GimbalState packet's values were refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-pub enum ValueReject {
-    /// The quaternion is not finite or not of unit norm (±1 %).
-    #[error("attitude quaternion is NaN or not unit")]
-    Attitude,
-    /// A rate is not finite.
-    #[error("yaw or pitch rate is not finite")]
-    Rates,
-    /// The bullet speed is NaN, negative or beyond the configured maximum (0 = no shot yet is
-    /// accepted).
-    #[error("bullet speed out of range")]
-    BulletSpeed,
-}
-
-/// Checks the values of a GimbalState packet.
-pub fn check_values(p: &GimbalStatePacket, max_bullet_speed: f64) -> Result<(), ValueReject> {
-    if quat_from_wire([p.q_w, p.q_x, p.q_y, p.q_z]).is_none() {
-        return Err(ValueReject::Attitude);
-    }
-    if !(p.yaw_rate.is_finite() && p.pitch_rate.is_finite()) {
-        return Err(ValueReject::Rates);
-    }
-    let v = p.bullet_speed as f64;
-    if !(v == 0.0 || (v > 5.0 && v <= max_bullet_speed)) {
-        return Err(ValueReject::BulletSpeed);
-    }
-    Ok(())
-}
 
 /// Link counters, as `hawkeye status` shows them.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -166,8 +136,9 @@ impl McuLink {
     }
 
     /// Reads what arrived (opening or reopening the device when due) and calls `on_state` for
-    /// every GimbalState whose CRCs and values check, with the receipt time `now_ns`.
-    pub fn poll(&mut self, now_ns: u64, mut on_state: impl FnMut(&GimbalStatePacket)) {
+    /// every GimbalState whose CRCs and values check. `now_ns` (CLOCK_MONOTONIC) is the receipt
+    /// stamp of everything read in this call, so it must be taken just before the call.
+    pub fn poll(&mut self, now_ns: u64, mut on_state: impl FnMut(&GimbalReading)) {
         if self.port.is_none() {
             if now_ns < self.retry_at_ns {
                 return;
@@ -184,10 +155,13 @@ impl McuLink {
                     self.parser.push(&self.buf[..n]);
                     while let Some(frame) = self.parser.next_frame() {
                         if let Frame::GimbalState { packet, .. } = frame {
-                            match check_values(&packet, self.cfg.max_bullet_speed_m_s) {
-                                Ok(()) => {
+                            match GimbalReading::from_packet(
+                                &packet,
+                                self.cfg.max_bullet_speed_m_s,
+                            ) {
+                                Ok(reading) => {
                                     self.frames_rx += 1;
-                                    on_state(&packet);
+                                    on_state(&reading);
                                 }
                                 Err(why) => {
                                     if self.rejected == 0 {
@@ -248,6 +222,7 @@ impl McuLink {
 mod tests {
     use super::*;
     use hawkeye_shared::clock::monotonic_ns;
+    use hawkeye_shared::protocol::GimbalStatePacket;
     use hawkeye_sim::mcu::sim_pty;
 
     fn state(q_w: f32, speed: f32) -> GimbalStatePacket {
@@ -265,31 +240,6 @@ mod tests {
             flags: 0,
             reserved: 0,
         }
-    }
-
-    #[test]
-    fn values_are_checked() {
-        assert_eq!(check_values(&state(1.0, 25.0), 40.0), Ok(()));
-        assert_eq!(check_values(&state(1.0, 0.0), 40.0), Ok(()));
-        assert_eq!(
-            check_values(&state(f32::NAN, 25.0), 40.0),
-            Err(ValueReject::Attitude)
-        );
-        assert_eq!(
-            check_values(&state(0.7, 25.0), 40.0),
-            Err(ValueReject::Attitude)
-        );
-        assert_eq!(
-            check_values(&state(1.0, 90.0), 40.0),
-            Err(ValueReject::BulletSpeed)
-        );
-        assert_eq!(
-            check_values(&state(1.0, f32::NAN), 40.0),
-            Err(ValueReject::BulletSpeed)
-        );
-        let mut p = state(1.0, 25.0);
-        p.yaw_rate = f32::INFINITY;
-        assert_eq!(check_values(&p, 40.0), Err(ValueReject::Rates));
     }
 
     #[test]
