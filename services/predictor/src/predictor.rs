@@ -188,8 +188,9 @@ impl Predictor {
 
     /// Drops every track: the plate tracks with their number votes, the robot filters, the
     /// target and the rune aim; the next list starts afresh. What the MCU's reset-tracker flag
-    /// asks for. The last aim (held while there is no target) and the record of the commands
-    /// sent (the gimbal's tracking error) stay: they describe the gimbal, not a target.
+    /// ([`frame_flags::RESET_TRACKER`]) asks for. The last aim (held while there is no target)
+    /// and the record of the commands sent (the gimbal's tracking error) stay: they describe
+    /// the gimbal, not a target.
     pub fn reset_tracks(&mut self) {
         self.plate_tracker.reset();
         self.robots.clear();
@@ -333,8 +334,10 @@ impl Predictor {
     }
 
     /// Processes one list at time `now_ns` (CLOCK_MONOTONIC) and returns the command; never
-    /// returns non-finite values. A rejection means the list was unusable: the command then
-    /// holds the last aim with `track_state` lost.
+    /// returns non-finite values. A list whose frame flags carry
+    /// [`frame_flags::RESET_TRACKER`] (the MCU asked) first drops every track
+    /// ([`Predictor::reset_tracks`]), usable list or not. A rejection means the list was
+    /// unusable: the command then holds the last aim with `track_state` lost.
     pub fn update(&mut self, list: &ArmorList, now_ns: u64) -> (AimCommand, Option<Rejection>) {
         let mut cmd = AimCommand {
             frame_seq: list.frame_seq,
@@ -344,6 +347,9 @@ impl Predictor {
             track_state: track_state::LOST,
             ..Default::default()
         };
+        if list.frame_flags & frame_flags::RESET_TRACKER != 0 {
+            self.reset_tracks();
+        }
         if list.frame_flags & frame_flags::ATTITUDE_VALID == 0 {
             return (cmd, Some(Rejection::NoAttitude));
         }
@@ -931,34 +937,45 @@ mod tests {
     }
 
     #[test]
-    fn reset_tracks_drops_the_plate_robot_and_rune_tracks_and_the_next_list_starts_afresh() {
+    fn the_mcu_reset_flag_drops_the_armor_tracks_and_the_next_list_starts_afresh() {
         let cfg = Config::default();
         let mut pr = Predictor::new(&cfg);
         let target = Point3::new(3.0, 0.2, -0.1);
         let at = |k: u64| 1_000_000_000 + k * 10_000_000;
+        let mut cmd = AimCommand::default();
         for k in 0..20u64 {
+            cmd = pr.update(&list_with_plate(&cfg, target, k, at(k)), at(k)).0;
+        }
+        assert_eq!(cmd.track_state, track_state::TRACKING);
+        assert_eq!((pr.tracks().len(), pr.robots().len()), (1, 1));
+        let first_id = pr.tracks()[0].id;
+        // The flag drops the tracks even on a list that is otherwise unusable (no attitude):
+        // the sensor reports it once.
+        let mut reset = list_with_plate(&cfg, target, 20, at(20));
+        reset.frame_flags = frame_flags::RESET_TRACKER;
+        let (cmd, why) = pr.update(&reset, at(20));
+        assert_eq!(why, Some(Rejection::NoAttitude));
+        assert!(pr.tracks().is_empty() && pr.robots().is_empty());
+        assert!(pr.target.is_none());
+        assert_eq!((cmd.track_state, cmd.fire), (track_state::LOST, 0));
+        // With attitude: dropped, then this list starts a new plate track and robot, not yet
+        // confirmed (no target, no fire) whatever the robot's history was.
+        for k in 21..41u64 {
             pr.update(&list_with_plate(&cfg, target, k, at(k)), at(k));
         }
-        assert_eq!(pr.tracks().len(), 1);
-        assert_eq!(pr.robots().len(), 1);
         assert_eq!(pr.target, Some(3));
-        let first_id = pr.tracks()[0].id;
-        pr.rune = Some(RuneAimer::new(
-            RuneKind::Small,
-            RuneAimParams::default(),
-            RuneConfig::default(),
-        ));
-        pr.reset_tracks();
-        assert!(pr.tracks().is_empty() && pr.robots().is_empty());
-        assert!(pr.target.is_none() && pr.rune.is_none());
-        // The next list starts a new plate track and robot, not yet confirmed: no target, no
-        // fire, whatever the robot's history was.
-        let (cmd, _) = pr.update(&list_with_plate(&cfg, target, 20, at(20)), at(20));
+        let mut reset = list_with_plate(&cfg, target, 41, at(41));
+        reset.frame_flags |= frame_flags::RESET_TRACKER;
+        let (cmd, why) = pr.update(&reset, at(41));
+        assert_eq!(why, None);
         assert_eq!(pr.tracks().len(), 1);
         assert_ne!(pr.tracks()[0].id, first_id);
         assert_eq!(pr.robots()[0].updates, 1);
         assert_eq!(cmd.track_state, track_state::LOST);
         assert_eq!((cmd.target, cmd.fire), (0, 0));
+        // Without the flag the tracks carry on.
+        pr.update(&list_with_plate(&cfg, target, 42, at(42)), at(42));
+        assert_eq!(pr.robots()[0].updates, 2);
     }
 
     #[test]
@@ -974,6 +991,7 @@ mod tests {
         let w = std::f64::consts::FRAC_PI_3;
         let mut fires = 0;
         let mut cmd = AimCommand::default();
+        let mut last = ArmorList::default();
         for k in 0..400u64 {
             let att = attitude_from_yaw_pitch(cmd.yaw as f64, cmd.pitch as f64);
             let to_cam = |p: Point3<f64>| c2g.inverse() * (att.inverse() * p);
@@ -1007,6 +1025,7 @@ mod tests {
             cmd = pr.update(&list, t_ns + 2_000_000).0;
             assert_eq!(cmd.target, label::RUNE);
             fires += cmd.fire as u32;
+            last = list;
         }
         // The last command leads the target by latency + flight (~0.3 s at 7 m, 25 m/s).
         let lead = cmd.flight_time as f64 + 0.002 + cfg.predictor.system_delay_ms * 1e-3;
@@ -1025,6 +1044,19 @@ mod tests {
             fires >= 2 && (fires as f64) <= 4.0 / cooldown + 1.0,
             "{fires} shots in 4 s"
         );
+        // The MCU's reset flag drops the rune track too: the next list starts a new aimer, whose
+        // prediction is not ready.
+        let t_next = t_end + 0.01;
+        assert!(pr.rune.as_ref().unwrap().aim_at(t_next).unwrap().predicted);
+        let mut reset = last;
+        reset.frame_seq += 1;
+        reset.stamps.captured_ns += 10_000_000;
+        reset.frame_flags |= frame_flags::RESET_TRACKER;
+        let cmd = pr.update(&reset, reset.stamps.captured_ns + 2_000_000).0;
+        let aimer = pr.rune.as_ref().unwrap();
+        assert_eq!(aimer.last_seen(), Some(t_next));
+        assert!(!aimer.aim_at(t_next).unwrap().predicted);
+        assert_eq!(cmd.fire, 0);
         // Back in armor mode the rune state is dropped.
         let l = list_with_plate(&cfg, Point3::new(3.0, 0.0, 0.0), 1000, 10_000_000_000);
         assert_eq!(pr.update(&l, 10_000_000_000).0.target, 0);
