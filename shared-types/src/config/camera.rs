@@ -1,0 +1,211 @@
+//! `[camera]`: the camera model and where frames come from; `[extrinsics]`: its pose on the
+//! gimbal.
+
+use super::{invalid, Invalid};
+use crate::messages::PixelFormat;
+use serde::{Deserialize, Serialize};
+
+/// The accepted values of `camera.source`.
+pub const CAMERA_SOURCES: [&str; 3] = ["sim", "v4l2", "video"];
+
+/// Camera intrinsics, resolution and frame rate, and where the frames come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Frame source: "sim" (the simulated arena), "v4l2" (a UVC or other V4L2 camera at
+    /// `device`, through OpenCV) or "video" (the file `video_path`). Default: "sim".
+    pub source: String,
+    /// Width in pixels. Default: 1440.
+    pub width: u32,
+    /// Height in pixels. Default: 1080.
+    pub height: u32,
+    /// Frames per second: the simulated arena's pace on absolute deadlines, the rate asked of a
+    /// V4L2 camera, a video's rate when the file declares none. Default: 100.
+    pub fps: f64,
+    /// Focal length x, pixels. Default: 1800.
+    pub fx: f64,
+    /// Focal length y, pixels. Default: 1800.
+    pub fy: f64,
+    /// Principal point x, pixels. Default: 720.
+    pub cx: f64,
+    /// Principal point y, pixels. Default: 540.
+    pub cy: f64,
+    /// Distortion k1, k2, p1, p2, k3 (OpenCV order). Default: all 0.
+    pub distortion: [f64; 5],
+    /// Exposure time, microseconds; the simulated image brightness scales with it relative to
+    /// 2500 µs. Default: 2500.
+    pub exposure_us: f64,
+    /// V4L2 camera of `source = "v4l2"`: a device path ("/dev/video0") or an index ("0").
+    /// Default: "/dev/video0".
+    pub device: String,
+    /// Pixel format asked of the V4L2 driver as a FOURCC ("MJPG", "YUYV"), or "" for the
+    /// driver's default; OpenCV converts it to BGR8. Default: "".
+    pub fourcc: String,
+    /// Video file of `source = "video"` (any container and codec OpenCV's FFmpeg backend
+    /// reads). Default: "".
+    pub video_path: String,
+    /// Play the video at its own frame rate (the file's, or `fps` when the file declares none)
+    /// on absolute deadlines; false: as fast as the sensor takes frames. Default: true.
+    pub video_realtime: bool,
+    /// Start the video again at its end; false: the sensor publishes no more frames after the
+    /// last one (it says so once) and keeps serving the MCU link. Default: false.
+    pub video_loop: bool,
+    /// Pixel layout of the frames: "bgr8" (3 bytes per pixel) or "bayer_rg8" (1 byte per pixel,
+    /// RGGB mosaic; the detector debayers). Default: "bgr8".
+    pub pixel_format: CameraPixelFormat,
+}
+
+/// Pixel layout a camera delivers (the config spelling of [`PixelFormat`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraPixelFormat {
+    /// 3 bytes per pixel, blue green red.
+    Bgr8,
+    /// 1 byte per pixel, Bayer mosaic with R G on even rows and G B on odd rows.
+    BayerRg8,
+}
+
+impl CameraPixelFormat {
+    /// The wire value of the frame header's `pixel_format`.
+    pub fn wire(self) -> PixelFormat {
+        match self {
+            CameraPixelFormat::Bgr8 => PixelFormat::Bgr8,
+            CameraPixelFormat::BayerRg8 => PixelFormat::BayerRg8,
+        }
+    }
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            source: "sim".into(),
+            width: 1440,
+            height: 1080,
+            fps: 100.0,
+            fx: 1800.0,
+            fy: 1800.0,
+            cx: 720.0,
+            cy: 540.0,
+            distortion: [0.0; 5],
+            exposure_us: 2500.0,
+            device: "/dev/video0".into(),
+            fourcc: String::new(),
+            video_path: String::new(),
+            video_realtime: true,
+            video_loop: false,
+            pixel_format: CameraPixelFormat::Bgr8,
+        }
+    }
+}
+
+impl CameraConfig {
+    /// Bytes of one frame without row padding (3 or 1 per pixel, see `pixel_format`).
+    pub fn frame_bytes(&self) -> usize {
+        self.row_bytes() * self.height as usize
+    }
+
+    /// Bytes of one frame row without padding.
+    pub fn row_bytes(&self) -> usize {
+        self.width as usize * self.pixel_format.wire().bytes_per_pixel() as usize
+    }
+}
+
+impl CameraConfig {
+    /// Checks the `[camera]` values.
+    pub(super) fn validate(&self) -> Result<(), Invalid> {
+        if !CAMERA_SOURCES.contains(&self.source.as_str()) {
+            return invalid(
+                "camera.source",
+                format!(
+                    "{:?} is not a known source; use \"sim\", \"v4l2\" or \"video\"",
+                    self.source
+                ),
+            );
+        }
+        if self.source == "v4l2" && self.device.is_empty() {
+            return invalid(
+                "camera.device",
+                "must name the camera, e.g. \"/dev/video0\" or \"0\"",
+            );
+        }
+        if !(self.fourcc.is_empty() || (self.fourcc.len() == 4 && self.fourcc.is_ascii())) {
+            return invalid(
+                "camera.fourcc",
+                format!(
+                    "{:?} must be 4 ASCII characters (\"MJPG\", \"YUYV\") or \"\"",
+                    self.fourcc
+                ),
+            );
+        }
+        if self.source != "sim" && self.pixel_format != CameraPixelFormat::Bgr8 {
+            return invalid(
+                "camera.pixel_format",
+                format!(
+                    "{:?} is only produced by the simulated camera; the {} source delivers \"bgr8\"",
+                    self.pixel_format, self.source
+                ),
+            );
+        }
+        if self.source == "video" && self.video_path.is_empty() {
+            return invalid(
+                "camera.video_path",
+                "must name a video file when camera.source = \"video\"",
+            );
+        }
+        if !(self.exposure_us.is_finite() && self.exposure_us > 0.0) {
+            return invalid(
+                "camera.exposure_us",
+                format!("{} must be positive", self.exposure_us),
+            );
+        }
+        if !(16..=8192).contains(&self.width) || !(16..=8192).contains(&self.height) {
+            return invalid(
+                "camera.width",
+                format!("{}x{} is outside 16..=8192 pixels", self.width, self.height),
+            );
+        }
+        if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1000.0) {
+            return invalid("camera.fps", format!("{} must be in (0, 1000]", self.fps));
+        }
+        if !(self.fx > 0.0 && self.fy > 0.0 && self.fx.is_finite() && self.fy.is_finite()) {
+            return invalid("camera.fx", "focal lengths must be positive");
+        }
+        if self.exposure_us > 1e6 {
+            return invalid(
+                "camera.exposure_us",
+                format!("{} must be in (0, 1000000]", self.exposure_us),
+            );
+        }
+        if !self
+            .distortion
+            .iter()
+            .all(|k| k.is_finite() && k.abs() < 10.0)
+        {
+            return invalid(
+                "camera.distortion",
+                format!("{:?} must be finite and within ±10", self.distortion),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Camera pose in the gimbal frame (the hand-eye result).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExtrinsicsConfig {
+    /// Mounting error of the camera as roll, pitch, yaw about the gimbal axes, degrees, applied
+    /// after the nominal camera-looks-along-the-barrel axes. Default: [0, 0, 0].
+    pub rotation_rpy_deg: [f64; 3],
+    /// Camera optical centre in the gimbal frame, metres. Default: [0.08, 0.0, 0.05].
+    pub translation_m: [f64; 3],
+}
+
+impl Default for ExtrinsicsConfig {
+    fn default() -> Self {
+        ExtrinsicsConfig {
+            rotation_rpy_deg: [0.0; 3],
+            translation_m: [0.08, 0.0, 0.05],
+        }
+    }
+}

@@ -1,0 +1,101 @@
+//! `[detector]`: the armor detector.
+
+use serde::{Deserialize, Serialize};
+
+/// The armor detector: light-bar finding, the classical or keypoint backend, the number
+/// classifier.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// Threshold on the enemy-colour channel that seeds light-bar blobs, 0–255 (each bar's
+    /// shape is then measured on its own core, relative to its peak). Default: 100.
+    pub binary_threshold: u8,
+    /// Minimum mean (enemy − other) colour difference over a bar, 0–255. Default: 40.
+    pub color_margin: f64,
+    /// Minimum light-bar contour area, pixels. Default: 12.
+    pub min_light_area_px: f64,
+    /// Light-bar length/width ratio range. Default: [1.5, 20.0].
+    pub light_ratio: [f64; 2],
+    /// Maximum tilt of a light bar from vertical, degrees. Default: 40.
+    pub max_light_tilt_deg: f64,
+    /// Minimum ratio of the shorter to the longer bar of a pair. Default: 0.6 (labelled real
+    /// pairs of steep plates reach 0.67; 0.7 lost them, and 0.6 admits no false pair in the
+    /// arena bench or on the real frames).
+    pub min_bar_length_ratio: f64,
+    /// Bar-centre distance over mean bar length for small plates (2.4 head-on, 1.2 at 60° yaw).
+    /// Where it overlaps the large range, a pair is tried as both sizes and the number decides.
+    /// Default: [1.0, 2.7].
+    pub small_center_ratio: [f64; 2],
+    /// Bar-centre distance over mean bar length for large plates (4.1 head-on, 2.1 at 60° yaw,
+    /// 1.4 at 70°). Default: [1.2, 5.6].
+    pub large_center_ratio: [f64; 2],
+    /// Maximum angle of the line joining the bar centres from horizontal, degrees. Default: 35.
+    pub max_pair_angle_deg: f64,
+    /// Minimum number-classifier score to accept a label, 0–1. Default: 0.55.
+    pub min_label_confidence: f64,
+    /// Reject labels that cannot appear on the plate's size (large: 1, 3–5, base; small: 2–7).
+    /// Default: true.
+    pub label_size_check: bool,
+    /// Armor PnP: with the frame's gravity (from the IMU attitude), search the plate yaw with
+    /// the plate's known 15° pitch instead of taking IPPE's pose (IPPE alone when false or when
+    /// the frame has no attitude). Default: true.
+    pub gravity_yaw_search: bool,
+    /// Number classifier: "onnx" (the trained model `number_model`, run by ONNX Runtime) or
+    /// "template" (correlation with the arena's glyphs). Default: "onnx".
+    pub classifier: String,
+    /// The ONNX number model; a relative path is looked up in the working directory, then in
+    /// the hawkeye checkout the executable was built in. Default: "models/number.onnx".
+    pub number_model: String,
+    /// The ONNX Runtime shared library (`libonnxruntime.so.*`); empty: `ORT_DYLIB_PATH`, else
+    /// the project's `.venv` (installed by `scripts/setup.sh`). `ORT_DYLIB_PATH` wins over
+    /// this key. Default: "".
+    pub onnxruntime_path: String,
+    /// How plates are found: "classical" (light bars paired by geometry) or "keypoint" (the
+    /// keypoint network `keypoint_model` finds plates and their corners, then light bars refine
+    /// them). Default: "classical".
+    pub backend: String,
+    /// The keypoint backend's ONNX model (layout in the README), looked up as `number_model`.
+    /// Default: "models/keypoint.onnx".
+    pub keypoint_model: String,
+    /// Keypoint backend: minimum objectness of a network detection, 0–1. Default: 0.5.
+    pub keypoint_min_objectness: f64,
+    /// Keypoint backend: detections whose corner boxes overlap a better one by more than this
+    /// intersection-over-union are suppressed, 0–1. Default: 0.45.
+    pub keypoint_nms_iou: f64,
+    /// Keypoint backend: move each network corner pair onto the light bar found under it (the
+    /// classical bar finder, sub-pixel ends); a plate without both bars keeps the network's
+    /// corners. Default: true.
+    pub keypoint_refine: bool,
+    /// Keypoint backend: where the number comes from: "classifier" (the number classifier on
+    /// the refined corners, as the classical backend) or "network" (the network's own class).
+    /// Default: "classifier".
+    pub keypoint_number: String,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig {
+            binary_threshold: 100,
+            color_margin: 40.0,
+            min_light_area_px: 12.0,
+            light_ratio: [1.5, 20.0],
+            max_light_tilt_deg: 40.0,
+            min_bar_length_ratio: 0.6,
+            small_center_ratio: [1.0, 2.7],
+            large_center_ratio: [1.2, 5.6],
+            max_pair_angle_deg: 35.0,
+            min_label_confidence: 0.55,
+            label_size_check: true,
+            gravity_yaw_search: true,
+            classifier: "onnx".into(),
+            number_model: "models/number.onnx".into(),
+            onnxruntime_path: String::new(),
+            backend: "classical".into(),
+            keypoint_model: "models/keypoint.onnx".into(),
+            keypoint_min_objectness: 0.5,
+            keypoint_nms_iou: 0.45,
+            keypoint_refine: true,
+            keypoint_number: "classifier".into(),
+        }
+    }
+}
