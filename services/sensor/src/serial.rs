@@ -4,6 +4,7 @@
 //! `connected = false` meanwhile. The same code talks to a robot's MCU and to the simulated one
 //! behind a pseudo-terminal.
 
+use hawkeye_shared::clock::monotonic_ns;
 use hawkeye_shared::config::SerialConfig;
 use hawkeye_shared::protocol::{AimCommandPacket, Frame, FrameParser};
 use hawkeye_shared::wire::GimbalReading;
@@ -135,10 +136,17 @@ impl McuLink {
         self.schedule_retry(now_ns);
     }
 
-    /// Reads what arrived (opening or reopening the device when due) and calls `on_state` for
-    /// every GimbalState whose CRCs and values check. `now_ns` (CLOCK_MONOTONIC) is the receipt
-    /// stamp of everything read in this call, so it must be taken just before the call.
-    pub fn poll(&mut self, now_ns: u64, mut on_state: impl FnMut(&GimbalReading)) {
+    /// Reads what arrived (opening or reopening the device when due, `now_ns` being the host
+    /// CLOCK_MONOTONIC time of the call) and calls `on_state` for every GimbalState whose CRCs and
+    /// values check, with its receipt stamp (CLOCK_MONOTONIC ns).
+    ///
+    /// The receipt stamp is read *after* the `read` that completed the packet returned, never
+    /// before: the MCU clock mapping ([`crate::imu::McuClock`]) assumes a stamp is never earlier
+    /// than the packet's arrival (delays ≥ 0) and follows the lowest `stamp − mcu time`, so a
+    /// stamp taken before a read that was held up (the process preempted on a busy host) would
+    /// pull the whole mapping early by that hold-up for seconds, and every frame would get the
+    /// attitude of an instant after its capture.
+    pub fn poll(&mut self, now_ns: u64, mut on_state: impl FnMut(&GimbalReading, u64)) {
         if self.port.is_none() {
             if now_ns < self.retry_at_ns {
                 return;
@@ -152,16 +160,15 @@ impl McuLink {
             match port.read(&mut self.buf) {
                 Ok(0) => return,
                 Ok(n) => {
+                    let receipt_ns = monotonic_ns();
                     self.parser.push(&self.buf[..n]);
                     while let Some(frame) = self.parser.next_frame() {
                         if let Frame::GimbalState { packet, .. } = frame {
-                            match GimbalReading::from_packet(
-                                &packet,
-                                self.cfg.max_bullet_speed_m_s,
-                            ) {
+                            match GimbalReading::from_packet(&packet, self.cfg.max_bullet_speed_m_s)
+                            {
                                 Ok(reading) => {
                                     self.frames_rx += 1;
-                                    on_state(&reading);
+                                    on_state(&reading, receipt_ns);
                                 }
                                 Err(why) => {
                                     if self.rejected == 0 {
@@ -221,7 +228,6 @@ impl McuLink {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hawkeye_shared::clock::monotonic_ns;
     use hawkeye_shared::protocol::GimbalStatePacket;
     use hawkeye_sim::mcu::sim_pty;
 
@@ -247,14 +253,35 @@ mod tests {
         let cfg = SerialConfig::default();
         let mut link = McuLink::new("/dev/hawkeye-no-such-tty", &cfg);
         let t0 = monotonic_ns();
-        link.poll(t0, |_| panic!("no data"));
+        link.poll(t0, |_, _| panic!("no data"));
         assert!(!link.stats().connected);
         // Not retried before the backoff has passed.
-        link.poll(t0 + 50_000_000, |_| panic!("no data"));
+        link.poll(t0 + 50_000_000, |_, _| panic!("no data"));
         assert_eq!(link.retry_at_ns, t0 + 100_000_000);
-        link.poll(t0 + 100_000_000, |_| panic!("no data"));
+        link.poll(t0 + 100_000_000, |_, _| panic!("no data"));
         assert_eq!(link.retry_at_ns, t0 + 300_000_000, "backoff doubled");
         assert!(!link.send(&AimCommandPacket::default(), t0));
+    }
+
+    #[test]
+    fn a_packet_is_stamped_when_it_is_read_not_when_the_poll_began() {
+        let (mut master, name) = sim_pty().unwrap();
+        let mut link = McuLink::new(&name, &SerialConfig::default());
+        // The cycle began here, then the thread was held up (preempted) before its read.
+        let cycle_start = monotonic_ns();
+        link.poll(cycle_start, |_, _| {});
+        std::thread::sleep(Duration::from_millis(5));
+        let written = monotonic_ns();
+        master.write_all(&state(1.0, 25.0).encode(0)).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        let mut stamps = Vec::new();
+        link.poll(cycle_start, |_, receipt| stamps.push(receipt));
+        assert_eq!(stamps.len(), 1);
+        assert!(
+            stamps[0] >= written,
+            "stamped {} ns before the packet was written",
+            written - stamps[0]
+        );
     }
 
     #[test]
@@ -262,7 +289,7 @@ mod tests {
         let (mut master, name) = sim_pty().unwrap();
         let mut link = McuLink::new(&name, &SerialConfig::default());
         let t = monotonic_ns();
-        link.poll(t, |_| {});
+        link.poll(t, |_, _| {});
         assert!(link.stats().connected);
         let mut bytes = state(1.0, 25.0).encode(0);
         let mut bad = state(1.0, 25.0).encode(1);
@@ -273,7 +300,7 @@ mod tests {
         master.write_all(&bytes).unwrap();
         std::thread::sleep(Duration::from_millis(20));
         let mut got = Vec::new();
-        link.poll(t, |p| got.push(p.bullet_speed));
+        link.poll(t, |p, _| got.push(p.bullet_speed));
         assert_eq!(got, vec![25.0, 24.0]);
         let s = link.stats();
         assert_eq!((s.frames_rx, s.rejected_values), (2, 1));

@@ -10,6 +10,7 @@
 use crate::source::{FrameSource, SimSource};
 use anyhow::{Context, Result};
 use hawkeye_shared::clock::monotonic_ns;
+use hawkeye_shared::config::CameraSource;
 use hawkeye_shared::messages::{rune_event, AimScore, Truth};
 use hawkeye_shared::services::{self, Ipc};
 use hawkeye_shared::Config;
@@ -33,7 +34,7 @@ const MAX_UNSCORED: usize = 128;
 
 /// Whether `cfg` asks for the arena's camera.
 pub fn camera_is_arena(cfg: &Config) -> bool {
-    cfg.camera.source == "sim"
+    cfg.camera.source == CameraSource::Sim
 }
 
 /// Whether `cfg` asks for the arena's MCU.
@@ -106,9 +107,13 @@ impl Simulated {
         if mcu_is_arena(cfg) {
             let (master, slave_path) =
                 sim_pty().context("creating the simulated MCU's pseudo-terminal")?;
-            let mcu = SimMcu::new(cfg, arena.gimbal.clone(), 0x5EED ^ u64::from(std::process::id()))
-                // Shared with the arena, so its rune hits show in the rendered frames.
-                .with_world(arena.world.clone());
+            let mcu = SimMcu::new(
+                cfg,
+                arena.gimbal.clone(),
+                0x5EED ^ u64::from(std::process::id()),
+            )
+            // Shared with the arena, so its rune hits show in the rendered frames.
+            .with_world(arena.world.clone());
             let stop = Arc::new(AtomicBool::new(false));
             let (tx, rx) = mpsc::channel();
             let rate = cfg.sim.imu_rate_hz;
@@ -182,7 +187,9 @@ impl Simulated {
             let frame_seq = m.unscored.pop_front().unwrap_or(0);
             let fired = outcome.shot.map(|s| (s, 1u8));
             for (score, fired) in std::iter::once((outcome.score, 0u8)).chain(fired) {
-                let _ = m.scores.send_copy(aim_score(frame_seq, &score, outcome.had_target, fired));
+                let _ = m
+                    .scores
+                    .send_copy(aim_score(frame_seq, &score, outcome.had_target, fired));
             }
         }
     }

@@ -242,7 +242,7 @@ impl Sensor {
         rt.beat_if_due();
     }
 
-    /// Reads what the MCU sent, stamped as received at `now_ns` (taken just before).
+    /// Reads what the MCU sent (each packet stamped when its bytes were read).
     fn read_mcu(&mut self, now_ns: u64) {
         let Sensor {
             link,
@@ -251,12 +251,14 @@ impl Sensor {
             ports,
             ..
         } = self;
-        link.poll(now_ns, |reading| match estimator.on_reading(reading, now_ns) {
-            Ok(_) => {
-                mcu.take(reading);
-                let _ = ports.state.send_copy(reading.to_message(now_ns));
+        link.poll(now_ns, |reading, receipt_ns| {
+            match estimator.on_reading(reading, receipt_ns) {
+                Ok(_) => {
+                    mcu.take(reading);
+                    let _ = ports.state.send_copy(reading.to_message(receipt_ns));
+                }
+                Err(e) => tracing::debug!("IMU sample refused: {e}"),
             }
-            Err(e) => tracing::debug!("IMU sample refused: {e}"),
         });
     }
 

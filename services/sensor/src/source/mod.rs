@@ -24,6 +24,7 @@ pub use sim::SimSource;
 pub use v4l2::{capture_delay_ns, V4l2Source};
 pub use video::{pace, Pace, VideoSource};
 
+use hawkeye_shared::config::CameraSource;
 use hawkeye_shared::messages::PixelFormat;
 use hawkeye_shared::Config;
 use std::mem::MaybeUninit;
@@ -369,14 +370,13 @@ impl SourceError {
 /// sources ignore it.
 ///
 /// # Errors
-/// What [`V4l2Source::open`] or [`VideoSource::open`] return; [`SourceError::UnknownSource`];
+/// What [`V4l2Source::open`] or [`VideoSource::open`] return;
 /// [`SourceError::ArenaMissing`] for `"sim"` without the arena's camera.
 pub fn open(cfg: &Config, arena: Option<SimSource>) -> Result<Box<dyn FrameSource>, SourceError> {
-    match cfg.camera.source.as_str() {
-        "sim" => Ok(Box::new(arena.ok_or(SourceError::ArenaMissing)?)),
-        "v4l2" => Ok(Box::new(V4l2Source::open(&cfg.camera)?)),
-        "video" => Ok(Box::new(VideoSource::open(&cfg.camera)?)),
-        other => Err(SourceError::UnknownSource(other.to_string())),
+    match cfg.camera.source {
+        CameraSource::Sim => Ok(Box::new(arena.ok_or(SourceError::ArenaMissing)?)),
+        CameraSource::V4l2 => Ok(Box::new(V4l2Source::open(&cfg.camera)?)),
+        CameraSource::Video => Ok(Box::new(VideoSource::open(&cfg.camera)?)),
     }
 }
 

@@ -273,7 +273,7 @@ mod tests {
     fn a_missing_device_is_a_configuration_error_naming_it() {
         for device in ["/dev/video-hawkeye-missing", "97"] {
             let cam = CameraConfig {
-                source: "v4l2".into(),
+                source: hawkeye_shared::config::CameraSource::V4l2,
                 device: device.into(),
                 ..CameraConfig::default()
             };

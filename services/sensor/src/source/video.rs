@@ -306,7 +306,7 @@ mod tests {
 
     fn camera(path: &Path, realtime: bool, looped: bool) -> CameraConfig {
         CameraConfig {
-            source: "video".into(),
+            source: hawkeye_shared::config::CameraSource::Video,
             width: W,
             height: H,
             video_path: path.display().to_string(),
