@@ -47,9 +47,6 @@
 //!   detection per direction is the caller's job.
 //! - **Timestamps.** The host receive time of a frame is the caller's to record.
 
-use std::fmt::Write as _;
-use std::time::Instant;
-
 use crc::{Algorithm, Crc, Table};
 
 /// Start-of-frame byte.
@@ -632,8 +629,9 @@ pub fn decode_frame(bytes: &[u8]) -> Result<(Frame, usize), ProtocolError> {
 /// Counters of a [`FrameParser`] since creation (or [`FrameParser::reset_stats`]).
 ///
 /// Accounting identity: `bytes_received` = bytes of returned frames + `bytes_discarded` +
-/// [`FrameParser::buffered`].
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// [`FrameParser::buffered`]. Serialises as an object keyed by the field names, in this order
+/// (`hawkeye bench serial --json` prints it as its `parser`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct ParserStats {
     /// Bytes pushed into the parser.
     pub bytes_received: u64,
@@ -653,24 +651,6 @@ pub struct ParserStats {
     /// Bytes evicted because the buffer cap was reached (a subset of `bytes_discarded`); non-zero
     /// means the caller pushed faster than it drained.
     pub bytes_overflowed: u64,
-}
-
-impl ParserStats {
-    /// The counters as a JSON object (keys are the field names).
-    pub fn to_json(&self) -> String {
-        format!(
-            "{{\"bytes_received\":{},\"frames_ok\":{},\"crc8_errors\":{},\"crc16_errors\":{},\
-             \"bad_length\":{},\"unknown_cmd\":{},\"bytes_discarded\":{},\"bytes_overflowed\":{}}}",
-            self.bytes_received,
-            self.frames_ok,
-            self.crc8_errors,
-            self.crc16_errors,
-            self.bad_length,
-            self.unknown_cmd,
-            self.bytes_discarded,
-            self.bytes_overflowed
-        )
-    }
 }
 
 /// Streaming frame parser with a bounded buffer.
@@ -744,11 +724,6 @@ impl FrameParser {
         self.discard(n);
         self.buf.clear();
         self.start = 0;
-    }
-
-    /// Stream offset, in bytes since creation, of the next unparsed byte.
-    pub fn stream_offset(&self) -> u64 {
-        self.offset
     }
 
     fn discard(&mut self, n: usize) {
@@ -868,288 +843,6 @@ impl FrameParser {
                 break;
             }
         }
-    }
-}
-
-use crate::rng::SplitMix64;
-
-/// Result of [`bench_parser`]. Counts are frames or bytes; the JSON keys `mb_per_s`,
-/// `frames_sent`, `frames_recovered` and `false_accepts` are a contract of
-/// `hawkeye bench serial --json`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SerialBenchReport {
-    /// Length of the generated stream, bytes (≥ the requested total).
-    pub bytes: u64,
-    /// Probability per byte that a byte was corrupted (clamped to [0, 1]).
-    pub corruption_rate: f64,
-    /// PRNG seed.
-    pub seed: u64,
-    /// Frames written into the stream (GimbalState, AimCommand and a few unknown-`cmd_id`).
-    pub frames_sent: u64,
-    /// Sent frames none of whose bytes was corrupted.
-    pub frames_uncorrupted: u64,
-    /// Accepted frames equal (bit for bit, at the same stream offset) to an uncorrupted sent frame.
-    pub frames_recovered: u64,
-    /// Accepted frames that were never sent, or sent but corrupted (altered content).
-    pub false_accepts: u64,
-    /// Bytes of random garbage inserted between frames.
-    pub garbage_bytes: u64,
-    /// Bytes altered by the corruption pass.
-    pub corrupted_bytes: u64,
-    /// Wall time of the parse (push + drain of the whole stream), seconds.
-    pub elapsed_s: f64,
-    /// Parser throughput over the whole stream, megabytes (10⁶ bytes) per second.
-    pub mb_per_s: f64,
-    /// The parser's counters at the end of the run.
-    pub parser: ParserStats,
-}
-
-fn json_f64(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v}")
-    } else {
-        "null".to_owned()
-    }
-}
-
-impl SerialBenchReport {
-    /// The report as one JSON object (hand-built; numbers are plain JSON numbers).
-    pub fn to_json(&self) -> String {
-        format!(
-            "{{\"bytes\":{},\"corruption_rate\":{},\"seed\":{},\"frames_sent\":{},\
-             \"frames_uncorrupted\":{},\"frames_recovered\":{},\"false_accepts\":{},\
-             \"garbage_bytes\":{},\"corrupted_bytes\":{},\"elapsed_s\":{},\"mb_per_s\":{},\
-             \"parser\":{}}}",
-            self.bytes,
-            json_f64(self.corruption_rate),
-            self.seed,
-            self.frames_sent,
-            self.frames_uncorrupted,
-            self.frames_recovered,
-            self.false_accepts,
-            self.garbage_bytes,
-            self.corrupted_bytes,
-            json_f64(self.elapsed_s),
-            json_f64(self.mb_per_s),
-            self.parser.to_json()
-        )
-    }
-
-    /// The report as a human-readable table.
-    pub fn to_table(&self) -> String {
-        let pct = |n: u64, d: u64| {
-            if d == 0 {
-                100.0
-            } else {
-                100.0 * n as f64 / d as f64
-            }
-        };
-        let p = &self.parser;
-        let mut s = String::new();
-        let _ = writeln!(s, "serial parser benchmark (seed {})", self.seed);
-        let _ = writeln!(s, "  stream             {:>12} bytes", self.bytes);
-        let _ = writeln!(s, "  garbage            {:>12} bytes", self.garbage_bytes);
-        let _ = writeln!(
-            s,
-            "  corrupted          {:>12} bytes (rate {} per byte)",
-            self.corrupted_bytes,
-            if self.corruption_rate == 0.0 {
-                "0".to_owned()
-            } else {
-                format!("{:e}", self.corruption_rate)
-            }
-        );
-        let _ = writeln!(s, "  frames sent        {:>12}", self.frames_sent);
-        let _ = writeln!(s, "  frames uncorrupted {:>12}", self.frames_uncorrupted);
-        let _ = writeln!(
-            s,
-            "  frames recovered   {:>12} ({:.3} % of uncorrupted)",
-            self.frames_recovered,
-            pct(self.frames_recovered, self.frames_uncorrupted)
-        );
-        let _ = writeln!(s, "  false accepts      {:>12}", self.false_accepts);
-        let _ = writeln!(
-            s,
-            "  throughput         {:>12.1} MB/s ({:.4} s)",
-            self.mb_per_s, self.elapsed_s
-        );
-        let _ = write!(
-            s,
-            "  parser             crc8 {} | crc16 {} | bad length {} | unknown {} | discarded {} B | overflowed {} B",
-            p.crc8_errors, p.crc16_errors, p.bad_length, p.unknown_cmd, p.bytes_discarded, p.bytes_overflowed
-        );
-        s
-    }
-}
-
-/// Parser benchmark and robustness check for `hawkeye bench serial`.
-///
-/// Builds a reproducible stream (seeded SplitMix64) of at least `total_bytes` bytes: about 89 %
-/// GimbalState, 10 % AimCommand and 1 % unknown-`cmd_id` frames, 1–48 random garbage bytes
-/// before about one frame in eight, then each byte corrupted (xor with a random non-zero value)
-/// with probability `corruption_rate` (clamped to [0, 1]; NaN counts as 0). The stream is fed to
-/// a [`FrameParser`] in random chunks of 1–1024 bytes, draining after each, and only that is
-/// timed with [`Instant`]. Accepted frames are then matched by stream offset and bit pattern
-/// against what was sent. Use `total_bytes` ≥ 10⁷ for a throughput figure.
-pub fn bench_parser(total_bytes: usize, corruption_rate: f64, seed: u64) -> SerialBenchReport {
-    let rate = if corruption_rate.is_nan() {
-        0.0
-    } else {
-        corruption_rate.clamp(0.0, 1.0)
-    };
-    let mut rng = SplitMix64(seed);
-
-    // Generate.
-    let mut stream: Vec<u8> = Vec::with_capacity(total_bytes + MAX_FRAME_LEN + 64);
-    let mut sent: Vec<(usize, Frame)> = Vec::with_capacity(total_bytes / 40 + 1);
-    let mut garbage_bytes = 0u64;
-    let (mut seq_up, mut seq_down, mut seq_other) = (0u8, 0u8, 0u8);
-    let mut scratch = [0u8; 64];
-    while stream.len() < total_bytes {
-        if rng.below(8) == 0 {
-            let n = 1 + rng.below(48) as usize;
-            for _ in 0..n {
-                stream.push(rng.byte());
-            }
-            garbage_bytes += n as u64;
-        }
-        let at = stream.len();
-        let kind = rng.below(100);
-        let frame = if kind < 10 {
-            let packet = AimCommandPacket {
-                latency_us: 3_000 + rng.below(10_000) as u32,
-                yaw: rng.range_f32(-3.2, 3.2),
-                pitch: rng.range_f32(-0.5, 0.5),
-                yaw_velocity: rng.range_f32(-10.0, 10.0),
-                pitch_velocity: rng.range_f32(-2.0, 2.0),
-                fire: rng.below(2) as u8,
-                target: rng.below(10) as u8,
-                track_state: rng.below(3) as u8,
-                reserved: 0,
-                distance: rng.range_f32(0.5, 10.0),
-            };
-            packet.encode_into(seq_down, &mut stream);
-            let f = Frame::AimCommand {
-                seq: seq_down,
-                packet,
-            };
-            seq_down = seq_down.wrapping_add(1);
-            f
-        } else if kind < 11 {
-            let len = rng.below(scratch.len() as u64 + 1) as usize;
-            for b in &mut scratch[..len] {
-                *b = rng.byte();
-            }
-            let cmd_id = 0x0100 + rng.below(0x0300) as u16;
-            write_frame(&mut stream, cmd_id, seq_other, &scratch[..len]);
-            let f = Frame::Unknown {
-                seq: seq_other,
-                cmd_id,
-                len: len as u16,
-            };
-            seq_other = seq_other.wrapping_add(1);
-            f
-        } else {
-            let packet = GimbalStatePacket {
-                mcu_time_us: rng.next_u64() as u32,
-                q_w: rng.range_f32(-1.0, 1.0),
-                q_x: rng.range_f32(-1.0, 1.0),
-                q_y: rng.range_f32(-1.0, 1.0),
-                q_z: rng.range_f32(-1.0, 1.0),
-                yaw_rate: rng.range_f32(-10.0, 10.0),
-                pitch_rate: rng.range_f32(-3.0, 3.0),
-                bullet_speed: rng.range_f32(10.0, 30.0),
-                mode: rng.below(4) as u8,
-                enemy_color: rng.below(2) as u8,
-                flags: u8::from(rng.below(64) == 0),
-                reserved: 0,
-            };
-            packet.encode_into(seq_up, &mut stream);
-            let f = Frame::GimbalState {
-                seq: seq_up,
-                packet,
-            };
-            seq_up = seq_up.wrapping_add(1);
-            f
-        };
-        sent.push((at, frame));
-    }
-
-    // Corrupt.
-    let mut corrupted = vec![false; sent.len()];
-    let mut corrupted_bytes = 0u64;
-    if rate > 0.0 {
-        for (p, byte) in stream.iter_mut().enumerate() {
-            if rng.next_f64() < rate {
-                *byte ^= 1 + rng.below(255) as u8;
-                corrupted_bytes += 1;
-                // The frame containing p, if any: the last one starting at or before p.
-                let idx = sent.partition_point(|&(at, _)| at <= p);
-                if idx > 0 {
-                    let (at, f) = sent[idx - 1];
-                    if p < at + f.frame_len() {
-                        corrupted[idx - 1] = true;
-                    }
-                }
-            }
-        }
-    }
-    let mut chunks = Vec::with_capacity(stream.len() / 256 + 1);
-    let mut left = stream.len();
-    while left > 0 {
-        let c = (1 + rng.below(1024) as usize).min(left);
-        chunks.push(c);
-        left -= c;
-    }
-
-    // Parse (timed).
-    let mut parser = FrameParser::new();
-    let mut accepted: Vec<(u64, Frame)> = Vec::with_capacity(sent.len() + 16);
-    let t0 = Instant::now();
-    let mut pos = 0;
-    for &c in &chunks {
-        parser.push(&stream[pos..pos + c]);
-        pos += c;
-        while let Some(x) = parser.next_frame_with_offset() {
-            accepted.push(x);
-        }
-    }
-    let elapsed_s = t0.elapsed().as_secs_f64();
-
-    // Score.
-    let mut frames_recovered = 0u64;
-    let mut false_accepts = 0u64;
-    let mut j = 0;
-    for (at, frame) in &accepted {
-        let at = *at as usize;
-        while j < sent.len() && sent[j].0 < at {
-            j += 1;
-        }
-        if j < sent.len() && sent[j].0 == at && !corrupted[j] && sent[j].1.bitwise_eq(frame) {
-            frames_recovered += 1;
-        } else {
-            false_accepts += 1;
-        }
-    }
-    let bytes = stream.len() as u64;
-    let mb_per_s = if elapsed_s > 0.0 {
-        bytes as f64 / elapsed_s / 1e6
-    } else {
-        0.0
-    };
-    SerialBenchReport {
-        bytes,
-        corruption_rate: rate,
-        seed,
-        frames_sent: sent.len() as u64,
-        frames_uncorrupted: corrupted.iter().filter(|&&c| !c).count() as u64,
-        frames_recovered,
-        false_accepts,
-        garbage_bytes,
-        corrupted_bytes,
-        elapsed_s,
-        mb_per_s,
-        parser: *parser.stats(),
     }
 }
 
@@ -1782,61 +1475,6 @@ mod tests {
         let mut m = 0;
         p.feed(&gimbal_sample().encode(1), |_| m += 1);
         assert_eq!(m, 1);
-    }
-
-    // ---------- benchmark helper ----------
-
-    #[test]
-    fn bench_clean_stream_recovers_everything() {
-        let r = bench_parser(1_000_000, 0.0, 7);
-        assert!(r.bytes >= 1_000_000);
-        assert!(r.frames_sent > 20_000);
-        assert_eq!(r.frames_uncorrupted, r.frames_sent);
-        assert_eq!(r.frames_recovered, r.frames_sent);
-        assert_eq!(r.false_accepts, 0);
-        assert_eq!(r.corrupted_bytes, 0);
-        assert_eq!(r.parser.bytes_overflowed, 0);
-        assert!(r.parser.unknown_cmd > 0);
-    }
-
-    #[test]
-    fn bench_corrupted_stream_has_no_false_accepts() {
-        let r = bench_parser(2_000_000, 1e-4, 3);
-        assert!(r.corrupted_bytes > 100);
-        assert!(r.frames_uncorrupted < r.frames_sent);
-        assert_eq!(r.false_accepts, 0);
-        assert!(
-            r.frames_recovered as f64 >= 0.99 * r.frames_uncorrupted as f64,
-            "{}",
-            r.to_table()
-        );
-        assert!(r.frames_recovered <= r.frames_uncorrupted);
-    }
-
-    #[test]
-    fn bench_is_reproducible_and_reports_json() {
-        let a = bench_parser(100_000, 1e-3, 42);
-        let b = bench_parser(100_000, 1e-3, 42);
-        assert_eq!(
-            (a.bytes, a.frames_sent, a.frames_recovered, a.parser),
-            (b.bytes, b.frames_sent, b.frames_recovered, b.parser)
-        );
-        let j = a.to_json();
-        for key in [
-            "\"mb_per_s\":",
-            "\"frames_sent\":",
-            "\"frames_recovered\":",
-            "\"false_accepts\":",
-            "\"bytes\":",
-            "\"corruption_rate\":0.001",
-        ] {
-            assert!(j.contains(key), "{key} missing in {j}");
-        }
-        assert!(j.starts_with('{') && j.ends_with('}'));
-        assert!(a.to_table().contains("false accepts"));
-        let n = bench_parser(0, f64::NAN, 1);
-        assert_eq!((n.bytes, n.frames_sent, n.corruption_rate), (0, 0, 0.0));
-        assert!(!n.to_json().contains("NaN"));
     }
 
     // ---------- properties ----------

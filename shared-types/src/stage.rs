@@ -53,6 +53,8 @@ pub fn init_logging() {
 }
 
 /// Exit code of a stage whose configuration is unusable; the supervisor does not restart it.
+/// The one definition of exit code 2: `hawkeye` itself ends with it on a usage or configuration
+/// error too.
 pub const EXIT_CONFIG: u8 = 2;
 
 /// A run-time error that is the configuration's fault: a camera device or video file that does

@@ -1,6 +1,9 @@
-//! The `hawkeye` command line.
+//! The `hawkeye` command line: every subcommand and flag, as clap structs. Nothing here runs a
+//! command; `main` hands each one to the module that does.
 
+use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use hawkeye_shared::{services, Config};
 use std::path::PathBuf;
 
 /// hawkeye: RoboMaster auto-aim vision. Runs the sensor, detector and predictor stages as
@@ -22,6 +25,19 @@ pub struct InstanceArgs {
     /// Instance name (iceoryx2 prefix); overrides the file's `instance`.
     #[arg(long, value_name = "NAME", global = true)]
     pub instance: Option<String>,
+}
+
+impl InstanceArgs {
+    /// The configuration these options name: the file (or the embedded default), with the
+    /// instance name overridden when one is given.
+    pub fn load_config(&self) -> Result<Config> {
+        let mut cfg = Config::load(self.config.as_deref())?;
+        if let Some(i) = &self.instance {
+            services::validate_instance(i)?;
+            cfg.instance = i.clone();
+        }
+        Ok(cfg)
+    }
 }
 
 /// Subcommands.
@@ -48,7 +64,28 @@ pub enum Command {
     Dataset(DatasetCommand),
     /// Internal: the receiving side of `bench transport`.
     #[command(hide = true)]
-    BenchPeer(crate::bench::transport::PeerArgs),
+    BenchPeer(BenchPeerArgs),
+}
+
+/// `hawkeye bench-peer`, the receiving side of `hawkeye bench transport`: the bench starts it
+/// with these flags (`hawkeye_bench::transport::PeerArgs::command_line`).
+#[derive(Debug, Clone, Args)]
+pub struct BenchPeerArgs {
+    /// Transport to receive on: `iceoryx2` or `unix-socket`.
+    #[arg(long)]
+    pub transport: String,
+    /// Payload size in bytes.
+    #[arg(long)]
+    pub bytes: usize,
+    /// Samples to measure (after the warm-up ones).
+    #[arg(long)]
+    pub samples: usize,
+    /// iceoryx2 instance of the bench run.
+    #[arg(long)]
+    pub instance: String,
+    /// Socket to connect to (unix-socket only).
+    #[arg(long)]
+    pub socket: Option<std::path::PathBuf>,
 }
 
 /// `hawkeye run`.
@@ -338,6 +375,28 @@ mod tests {
                 assert_eq!(a.duration, Some(3.0));
                 assert!(a.json);
                 assert_eq!(a.instance.instance.as_deref(), Some("t1"));
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn bench_peer_parses_the_command_line_the_bench_starts_it_with() {
+        let sent = hawkeye_bench::transport::PeerArgs {
+            transport: "unix-socket".into(),
+            bytes: 1024,
+            samples: 5,
+            instance: "b1".into(),
+            socket: Some("/tmp/s".into()),
+        };
+        let mut line = vec![std::ffi::OsString::from("hawkeye")];
+        line.extend(sent.command_line());
+        match Cli::try_parse_from(line).unwrap().command {
+            Command::BenchPeer(a) => {
+                assert_eq!(a.transport, "unix-socket");
+                assert_eq!((a.bytes, a.samples), (1024, 5));
+                assert_eq!(a.instance, "b1");
+                assert_eq!(a.socket.as_deref(), Some(std::path::Path::new("/tmp/s")));
             }
             other => panic!("{other:?}"),
         }

@@ -1,6 +1,12 @@
-//! `hawkeye`: the one entry point users type. `main` only parses, sets up logging and reports the
-//! error once; exit codes: 0 success, 1 runtime error, 2 usage or configuration error,
-//! 3 the restart-intensity limit stopped the pipeline.
+//! `hawkeye`: the one entry point users type. `main` only parses, sets up logging, hands the
+//! command to the module that runs it and reports the error once; exit codes: 0 success,
+//! 1 runtime error, 2 ([`EXIT_CONFIG`]) usage or configuration error, 3 the restart-intensity
+//! limit stopped the pipeline.
+//!
+//! Modules, each depending only on those after it: `cli` (the clap structs), then the commands:
+//! `run` (supervise the pipeline: `supervise`, `control`, `monitor`, `paths`), `verbs`
+//! (`status`, `restart`, `stop`, `config`), `sim_mcu`, and `bench` / `dataset`, which call the
+//! `hawkeye-bench` crate (giving it `run` as the way to run the pipeline).
 
 mod bench;
 mod cli;
@@ -11,10 +17,12 @@ mod paths;
 mod run;
 mod sim_mcu;
 mod supervise;
+mod verbs;
 
 use clap::Parser;
 use cli::{Cli, Command};
 use hawkeye_shared::config::ConfigError;
+use hawkeye_shared::stage::EXIT_CONFIG;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -22,30 +30,21 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => run::execute_run(a),
-        Command::Status(a) => run::execute_status(a),
-        Command::Restart(a) => run::execute_restart(a),
-        Command::Stop(a) => run::execute_stop(a),
-        Command::Config(a) => run::load_config(&a.instance).map(|c| {
-            print!("{}", c.to_toml());
-            ExitCode::SUCCESS
-        }),
+        Command::Status(a) => verbs::execute_status(a),
+        Command::Restart(a) => verbs::execute_restart(a),
+        Command::Stop(a) => verbs::execute_stop(a),
+        Command::Config(a) => verbs::execute_config(a),
         Command::SimMcu(a) => sim_mcu::execute(a),
-        Command::Bench(cli::BenchCommand::Transport(a)) => bench::execute_transport(a),
-        Command::Bench(cli::BenchCommand::Pipeline(a)) => bench::execute_pipeline(a),
-        Command::Bench(cli::BenchCommand::Serial(a)) => bench::execute_serial(a),
-        Command::Bench(cli::BenchCommand::Detect(a)) => bench::detect::execute(a),
-        Command::Dataset(cli::DatasetCommand::Patches(a)) => dataset::execute_patches(a),
-        Command::Dataset(cli::DatasetCommand::Keypoints(a)) => dataset::execute_keypoints(a),
-        Command::Bench(cli::BenchCommand::Aim(a)) => bench::execute_aim(a),
-        Command::Bench(cli::BenchCommand::Rune(a)) => bench::rune::execute(a),
-        Command::BenchPeer(a) => bench::transport::run_peer(&a).map(|_| ExitCode::SUCCESS),
+        Command::Bench(c) => bench::execute(c),
+        Command::Dataset(c) => dataset::execute(c),
+        Command::BenchPeer(a) => bench::execute_peer(a),
     };
     match result {
         Ok(code) => code,
         Err(e) => {
             eprintln!("hawkeye: {e:#}");
             if e.downcast_ref::<ConfigError>().is_some() {
-                ExitCode::from(2)
+                ExitCode::from(EXIT_CONFIG)
             } else {
                 ExitCode::FAILURE
             }

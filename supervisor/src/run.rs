@@ -1,6 +1,8 @@
-//! `hawkeye run` and the control verbs (`status`, `restart`, `stop`, `config`).
+//! `hawkeye run`: starts the stages, supervises them, serves the control socket and the
+//! monitor until a signal, `hawkeye stop`, the duration or the restart-intensity limit, then
+//! prints the summary of `run --json`. The benches run the pipeline through [`run_pipeline`].
 
-use crate::cli::{InstanceArgs, RestartArgs, RunArgs, StatusArgs, StopArgs};
+use crate::cli::RunArgs;
 use crate::control::{self, ControlServer, Request};
 use crate::monitor::{self, Monitor};
 use crate::paths;
@@ -8,6 +10,7 @@ use crate::supervise::{Outcome, Supervisor};
 use anyhow::{bail, Context, Result};
 use hawkeye_shared::messages::StageId;
 use hawkeye_shared::services;
+use hawkeye_shared::stage::EXIT_CONFIG;
 use hawkeye_shared::Config;
 use std::io::{IsTerminal, Write};
 use std::os::unix::fs::OpenOptionsExt;
@@ -16,16 +19,6 @@ use std::time::{Duration, Instant};
 
 /// Exit code when the restart-intensity limit stopped the pipeline.
 pub const EXIT_INTENSITY: u8 = 3;
-
-/// Loads the configuration an instance selection names.
-pub fn load_config(args: &InstanceArgs) -> Result<Config> {
-    let mut cfg = Config::load(args.config.as_deref())?;
-    if let Some(i) = &args.instance {
-        services::validate_instance(i)?;
-        cfg.instance = i.clone();
-    }
-    Ok(cfg)
-}
 
 /// Options of one supervised run.
 pub struct RunOptions {
@@ -40,7 +33,7 @@ pub struct RunOptions {
 
 /// `hawkeye run`.
 pub fn execute_run(args: RunArgs) -> Result<ExitCode> {
-    let mut cfg = load_config(&args.instance)?;
+    let mut cfg = args.instance.load_config()?;
     if let Some(fps) = args.fps {
         cfg.camera.fps = fps;
         cfg = Config::from_toml_str(&cfg.to_toml(), "--fps")?;
@@ -89,7 +82,7 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
     }
     let node = services::create_node(&instance, "hawkeye-supervisor")?;
     let mut monitor = Monitor::new(&node)?;
-    monitor.shot_limit = opts.max_shots;
+    monitor.score.shot_limit = opts.max_shots;
     let control = ControlServer::bind(&paths::control_socket(&instance))?;
     let mut sup = Supervisor::new(&cfg, &config_path, &node)?;
     let started = Instant::now();
@@ -166,8 +159,8 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
         if opts.duration.is_some_and(|d| started.elapsed() >= d) {
             break;
         }
-        if opts.max_shots.is_some_and(|n| monitor.shots >= n) {
-            tracing::info!("{} shots fired; stopping", monitor.shots);
+        if opts.max_shots.is_some_and(|n| monitor.score.shots >= n) {
+            tracing::info!("{} shots fired; stopping", monitor.score.shots);
             break;
         }
     }
@@ -196,7 +189,7 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
         Some(Outcome::ConfigError(why)) => {
             tracing::error!("{why}");
             eprintln!("hawkeye: {why}");
-            Ok((ExitCode::from(2), summary))
+            Ok((ExitCode::from(EXIT_CONFIG), summary))
         }
         None => Ok((ExitCode::SUCCESS, summary)),
     }
@@ -217,8 +210,8 @@ fn status_line(sup: &Supervisor, m: &Monitor) -> String {
         e2e.p99 / 1e3,
         m.detector_seq.gaps,
         m.sensor_seq.gaps,
-        m.hits,
-        m.shots
+        m.score.hits,
+        m.score.shots
     )
 }
 
@@ -257,113 +250,17 @@ fn summary_json(
             "name": s.id.name(), "restarts": s.restarts,
             "last_downtime_ms": s.last_downtime_ms})).collect::<Vec<_>>(),
         "shm_bytes": shm,
-        "shots": m.shots,
-        "hits": m.hits,
-        "shot_miss_sum_m": m.shot_miss_sum_m,
-        "first_hit_s": m.first_hit_s,
-        "first_target_s": m.first_target_s,
-        "time_to_first_hit_s": m.time_to_first_hit_s(),
-        "rune_activations": m.rune_activations,
-        "rune_resets": m.rune_resets,
-        "aim": m.aim_json(),
-        "detection": m.detection.json(),
+        "shots": m.score.shots,
+        "hits": m.score.hits,
+        "shot_miss_sum_m": m.score.shot_miss_sum_m,
+        "first_hit_s": m.score.first_hit_s,
+        "first_target_s": m.score.first_target_s,
+        "time_to_first_hit_s": m.score.time_to_first_hit_s(),
+        "rune_activations": m.score.rune_activations,
+        "rune_resets": m.score.rune_resets,
+        "aim": m.score.aim_json(),
+        "detection": m.score.detection.json(),
         // The MCU link's counters at the end (frames each way, CRC errors, reconnects).
         "serial": sup.status_rows().into_iter().find_map(|r| r.get("serial").cloned()),
     })
-}
-
-/// `hawkeye status`.
-pub fn execute_status(args: StatusArgs) -> Result<ExitCode> {
-    let cfg = load_config(&args.instance)?;
-    let v = control::request(&cfg.instance, &Request::Status)?;
-    if args.json {
-        println!("{v}");
-    } else {
-        println!(
-            "instance {}  supervisor pid {}",
-            v["instance"].as_str().unwrap_or("?"),
-            v["supervisor_pid"]
-        );
-        println!(
-            "{:<10} {:>8} {:<9} {:>8} {:>12} {:>10}",
-            "STAGE", "PID", "STATE", "RESTARTS", "DOWNTIME_MS", "BEAT_MS"
-        );
-        for s in v["stages"].as_array().into_iter().flatten() {
-            let f = |k: &str| match &s[k] {
-                serde_json::Value::Null => "-".to_string(),
-                serde_json::Value::Number(n) => format!("{:.1}", n.as_f64().unwrap_or(0.0)),
-                other => other.to_string().trim_matches('"').to_string(),
-            };
-            println!(
-                "{:<10} {:>8} {:<9} {:>8} {:>12} {:>10}",
-                f("name"),
-                s["pid"]
-                    .as_u64()
-                    .map(|p| p.to_string())
-                    .unwrap_or("-".into()),
-                f("state"),
-                s["restarts"],
-                f("last_downtime_ms"),
-                f("heartbeat_age_ms")
-            );
-        }
-        println!(
-            "fps {}  capture→aim p50 {} µs p99 {} µs",
-            v["fps"], v["e2e_us"]["p50"], v["e2e_us"]["p99"]
-        );
-        if let Some(serial) = v["stages"]
-            .as_array()
-            .and_then(|a| a.iter().find(|s| s["name"] == "sensor"))
-            .map(|s| &s["serial"])
-        {
-            println!(
-                "MCU link {}: {}, {} frames in, {} out, {} CRC errors, {} bad values",
-                serial["device"].as_str().unwrap_or("?"),
-                if serial["connected"] == true {
-                    "connected"
-                } else {
-                    "DOWN"
-                },
-                serial["frames_rx"],
-                serial["frames_tx"],
-                serial["crc_errors"],
-                serial["rejected_values"]
-            );
-        }
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-/// `hawkeye restart STAGE`.
-pub fn execute_restart(args: RestartArgs) -> Result<ExitCode> {
-    if StageId::from_name(&args.stage).is_none() {
-        bail!(
-            "unknown stage {:?}; use sensor, detector or predictor",
-            args.stage
-        );
-    }
-    let cfg = load_config(&args.instance)?;
-    control::request(
-        &cfg.instance,
-        &Request::Restart {
-            stage: args.stage.clone(),
-        },
-    )?;
-    tracing::info!("restarting {} of instance {}", args.stage, cfg.instance);
-    Ok(ExitCode::SUCCESS)
-}
-
-/// `hawkeye stop`: asks the supervisor to stop and waits until its control socket is gone.
-pub fn execute_stop(args: StopArgs) -> Result<ExitCode> {
-    let cfg = load_config(&args.instance)?;
-    control::request(&cfg.instance, &Request::Stop)?;
-    let sock = paths::control_socket(&cfg.instance);
-    let start = Instant::now();
-    while sock.exists() && start.elapsed() < Duration::from_secs(15) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    if sock.exists() {
-        bail!("instance {:?} did not stop within 15 s", cfg.instance);
-    }
-    Ok(ExitCode::SUCCESS)
 }

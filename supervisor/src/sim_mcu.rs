@@ -3,7 +3,6 @@
 //! gimbal by the AimCommands it receives, until SIGINT/SIGTERM.
 
 use crate::cli::SimMcuArgs;
-use crate::run::load_config;
 use anyhow::{Context, Result};
 use hawkeye_shared::clock::monotonic_ns;
 use hawkeye_sim::gimbal::SimGimbal;
@@ -14,7 +13,7 @@ use std::sync::{Arc, Mutex};
 
 /// Runs the simulated MCU until a signal.
 pub fn execute(args: SimMcuArgs) -> Result<ExitCode> {
-    let cfg = load_config(&args.instance)?;
+    let cfg = args.instance.load_config()?;
     let (master, slave) = sim_pty().context("creating a pseudo-terminal")?;
     if args.link.symlink_metadata().is_ok() {
         std::fs::remove_file(&args.link)

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use hawkeye_shared::config::{RestartPolicy, SupervisorConfig};
 use hawkeye_shared::messages::{counter, Heartbeat, StageId, HEARTBEAT_COUNTERS};
 use hawkeye_shared::services::{self, Ipc};
-use hawkeye_shared::stage::SUPERVISED_ENV;
+use hawkeye_shared::stage::{EXIT_CONFIG, SUPERVISED_ENV};
 use hawkeye_shared::Config;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -80,12 +80,9 @@ impl StageProc {
 pub enum Outcome {
     /// A stage restarted more than `max_restarts` times within `restart_window_s`.
     IntensityExceeded(String),
-    /// A stage refused its configuration (exit code 2): restarting cannot help.
+    /// A stage refused its configuration (exit code [`EXIT_CONFIG`]): restarting cannot help.
     ConfigError(String),
 }
-
-/// Exit code with which a stage says its configuration is unusable.
-pub const STAGE_EXIT_CONFIG: i32 = 2;
 
 /// The supervisor.
 pub struct Supervisor {
@@ -236,7 +233,7 @@ impl Supervisor {
                 s.child = None;
                 s.died_at = Some(now);
                 tracing::warn!("{} exited: {}", s.id.name(), describe(status));
-                if status.code() == Some(STAGE_EXIT_CONFIG) {
+                if status.code() == Some(i32::from(EXIT_CONFIG)) {
                     s.state = StageState::Stopped;
                     return Some(Outcome::ConfigError(format!(
                         "{} refused its configuration (see its message above); fix the config and run again",

@@ -1,27 +1,27 @@
 //! `hawkeye bench detect`: the detector library against rendered arena frames with ground truth
-//! over a spread of conditions ([`super::scene`]: distance 1–8 m, plate yaw ±60°, both colours,
+//! over a spread of conditions ([`crate::scene`]: distance 1–8 m, plate yaw ±60°, both colours,
 //! every label, low/high exposure, motion blur, noise, distractor lights), and against the real
-//! frames of `../shared/data/armor_real` ([`super::real`]).
+//! frames of `../shared/data/armor_real` ([`crate::real`]).
 //!
 //! Sim figures: `recall` over plates within 60° of head-on and up to 6 m; `precision` counts as
 //! false a detection that lies on no plate of the target colour; `label_accuracy` over matched
 //! plates within 60°; corner RMS, distance and yaw errors over matched plates; time of `Detector::detect`
 //! per frame on one OpenCV thread.
 
-use super::real::{self, RealImage};
-use super::scene::{sample_scene, SceneRenderer, Spread};
-use crate::cli::BenchDetectArgs;
-use crate::run::load_config;
+use crate::real::{self, RealImage};
+use crate::scene::{sample_scene, Scene, SceneRenderer, Spread};
+use crate::score::{view_angle_bin, ANGLE_BIN_DEG};
 use anyhow::{Context, Result};
 use hawkeye_detector::Detector;
 use hawkeye_shared::frames::quat_from_wire;
-use hawkeye_shared::messages::{Armor, ArmorColor, ArmorList, TruthPlate};
+use hawkeye_shared::messages::{Armor, ArmorColor, ArmorList, Truth, TruthPlate};
 use hawkeye_shared::rng::SplitMix64;
+use hawkeye_shared::Config;
 use hawkeye_sim::truth::match_detections;
 use nalgebra::Vector3;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::ExitCode;
 use std::time::Instant;
 
 /// Plates within this view angle count for recall, degrees.
@@ -84,11 +84,13 @@ pub struct ViewAngleBucket {
 }
 
 /// The 15° view-angle band (lower edge, degrees) of a plate seen at `deg`: the monitor's bins
-/// ([`crate::monitor::view_angle_bin`]), so `run --json` and this bench band alike.
+/// ([`view_angle_bin`]), so `run --json` and this bench band alike.
 fn view_band(deg: f32) -> u32 {
-    crate::monitor::view_angle_bin(deg) as u32 * crate::monitor::ANGLE_BIN_DEG as u32
+    view_angle_bin(deg) as u32 * ANGLE_BIN_DEG as u32
 }
 
+/// Counts and errors of one group of plates (all of them, one condition, one view-angle band,
+/// one distance bucket).
 #[derive(Debug, Default)]
 struct Tally {
     plates: u32,
@@ -258,166 +260,295 @@ fn yaw_deg(n: &Vector3<f64>) -> f64 {
     n.x.atan2(n.z).to_degrees()
 }
 
-/// `hawkeye bench detect`.
-pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
-    if !matches!(args.backend.as_str(), "classical" | "keypoint") {
-        eprintln!(
-            "hawkeye: --backend {:?} is not a detector backend; use classical or keypoint",
-            args.backend
-        );
-        return Ok(ExitCode::from(2));
+/// The backends `bench detect --backend` takes.
+pub const BACKENDS: [&str; 2] = ["classical", "keypoint"];
+
+/// What `bench detect` measures.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DetectOptions {
+    /// Detector backend, one of [`BACKENDS`] (overrides `detector.backend`).
+    pub backend: String,
+    /// Arena frames to render.
+    pub frames: usize,
+    /// Seed of the scene generator.
+    pub seed: u64,
+}
+
+impl Tally {
+    /// Found / visible plates.
+    fn recall(&self) -> f64 {
+        ratio(self.found, self.plates)
     }
+
+    /// Matched plates with the right label / matched plates.
+    fn label_accuracy(&self) -> f64 {
+        ratio(self.label_ok, self.matched)
+    }
+
+    /// RMS of the light-bar end points, pixels.
+    fn corner_rms_px(&self) -> f64 {
+        (self.sq_corner / f64::from(self.n_corner.max(1))).sqrt()
+    }
+}
+
+/// Everything `bench detect` counts over the rendered frames.
+#[derive(Debug, Default)]
+struct SimTally {
+    /// `Detector::detect` time per frame, ms.
+    times_ms: Vec<f64>,
+    /// Every plate: recall and label accuracy within 60° (recall up to 6 m), geometry of all.
+    all: Tally,
+    /// The same per image condition.
+    conditions: BTreeMap<String, Tally>,
+    /// Recall and geometry per 15° band of view angle.
+    views: BTreeMap<u32, Tally>,
+    /// Per distance bucket 1–8 m (index = metres): recall within 60°, distance errors of all.
+    by_distance: [Tally; 9],
+    /// Distance errors of plates at 4.5–5.5 m within 60°.
+    dist_5m_within: Vec<f64>,
+    /// Visible plates within 60° at any distance, and those found.
+    all60: u32,
+    found60: u32,
+    /// Matched visible plates at any angle, and those with the right label.
+    matched_all: u32,
+    label_ok_all: u32,
+    /// Detections, those on no target plate, and those of them with a label.
+    dets_total: u32,
+    fp: u32,
+    fp_labelled: u32,
+}
+
+impl SimTally {
+    /// `f` applied to the overall tally and to that of each of the frame's conditions `keys`.
+    fn each(&mut self, keys: &[String], f: impl Fn(&mut Tally)) {
+        f(&mut self.all);
+        for k in keys {
+            f(self.conditions.entry(k.clone()).or_default());
+        }
+    }
+
+    /// Scores one frame's detections `list` against its truth.
+    fn add_frame(&mut self, keys: &[String], truth: &Truth, list: &ArmorList, color: ArmorColor) {
+        let m = match_detections(truth, list, color);
+        let targets: Vec<&TruthPlate> = truth
+            .plates()
+            .iter()
+            .filter(|p| p.color == color as u8)
+            .collect();
+        let visible: Vec<&TruthPlate> =
+            targets.iter().copied().filter(|p| p.visible == 1).collect();
+        self.add_recall(keys, &visible, &m.by_angle);
+        self.matched_all += m.matched.len() as u32;
+        self.label_ok_all += m.matched.iter().filter(|x| x.label_ok).count() as u32;
+        // Geometry of each visible plate's nearest detection.
+        for p in &visible {
+            if let Some(d) = nearest(&p.corners_px, list.armors()) {
+                self.add_geometry(keys, p, d);
+            }
+        }
+        // False positives: detections on no plate of the target colour (any view angle).
+        for d in list.armors() {
+            self.dets_total += 1;
+            if targets
+                .iter()
+                .all(|p| nearest(&p.corners_px, std::slice::from_ref(d)).is_none())
+            {
+                self.fp += 1;
+                self.fp_labelled += (d.label != 0) as u32;
+            }
+        }
+    }
+
+    /// Recall of the visible target plates (`by_angle`: their view angles and whether each was
+    /// matched, in the same order).
+    fn add_recall(&mut self, keys: &[String], visible: &[&TruthPlate], by_angle: &[(f32, bool)]) {
+        for (p, &(angle, hit)) in visible.iter().zip(by_angle) {
+            let c = p.center_camera;
+            let d = f64::from(c[0].hypot(c[1]).hypot(c[2]));
+            let v = self.views.entry(view_band(angle)).or_default();
+            v.plates += 1;
+            v.found += hit as u32;
+            if angle > RECALL_MAX_VIEW_DEG {
+                continue;
+            }
+            self.all60 += 1;
+            self.found60 += hit as u32;
+            let b = &mut self.by_distance[(d.round() as usize).clamp(1, 8)];
+            b.plates += 1;
+            b.found += hit as u32;
+            if d <= RECALL_MAX_DISTANCE_M {
+                self.each(keys, |t| {
+                    t.plates += 1;
+                    t.found += hit as u32;
+                });
+            }
+        }
+    }
+
+    /// Label, corners, distance and yaw of the detection `d` nearest to the visible plate `p`.
+    fn add_geometry(&mut self, keys: &[String], p: &TruthPlate, d: &Armor) {
+        let within = p.view_angle_deg <= RECALL_MAX_VIEW_DEG;
+        let label_ok = (d.label == p.label) as u32;
+        let mut sq = 0.0;
+        for (a, b) in d.corners.iter().zip(&p.corners_px) {
+            sq += f64::from(a[0] - b[0]).powi(2) + f64::from(a[1] - b[1]).powi(2);
+        }
+        let band = view_band(p.view_angle_deg);
+        let view = self.views.entry(band).or_default();
+        view.sq_corner += sq;
+        view.n_corner += 4;
+        self.each(keys, |t| {
+            t.sq_corner += sq;
+            t.n_corner += 4;
+            if within {
+                t.matched += 1;
+                t.label_ok += label_ok;
+            }
+        });
+        let c = p.center_camera;
+        let true_d = f64::from(c[0].hypot(c[1]).hypot(c[2]));
+        let est_d = f64::from(d.position[0].hypot(d.position[1]).hypot(d.position[2]));
+        let signed = (est_d - true_d) / true_d * 100.0;
+        let e = signed.abs();
+        self.each(keys, |t| {
+            t.dist_err.push(e);
+            t.dist_signed.push(signed);
+        });
+        let m = (true_d.round() as usize).clamp(1, 8);
+        self.by_distance[m].dist_err.push(e);
+        self.by_distance[m].dist_signed.push(signed);
+        if m == 5 && within {
+            self.dist_5m_within.push(e);
+        }
+        let view = self.views.entry(band).or_default();
+        view.dist_err.push(e);
+        if let Some(q) = quat_from_wire(d.orientation) {
+            let n_est = q * Vector3::z();
+            let tn = p.normal_base;
+            // Truth normal is outward; the detector's plate +z points into the plate.
+            let n_true = -Vector3::new(f64::from(tn[0]), f64::from(tn[1]), f64::from(tn[2]));
+            let mut e = (yaw_deg(&n_est) - yaw_deg(&n_true)).abs();
+            if e > 180.0 {
+                e = 360.0 - e;
+            }
+            view.yaw_err.push(e);
+            self.each(keys, |t| t.yaw_err.push(e));
+        }
+    }
+
+    /// The report of the rendered frames (with `real` and the run's description).
+    fn report(
+        mut self,
+        opts: &DetectOptions,
+        classifier: &str,
+        real: Option<RealReport>,
+    ) -> DetectReport {
+        let all = &mut self.all;
+        DetectReport {
+            backend: opts.backend.clone(),
+            frames: opts.frames,
+            recall: all.recall(),
+            precision: ratio(self.dets_total - self.fp, self.dets_total),
+            label_accuracy: all.label_accuracy(),
+            corner_rms_px: all.corner_rms_px(),
+            distance_err_pct_p95: percentile(&mut all.dist_err, 0.95),
+            yaw_err_deg_p95: percentile(&mut all.yaw_err, 0.95),
+            ms_per_frame_p50: percentile(&mut self.times_ms, 0.5),
+            ms_per_frame_p99: percentile(&mut self.times_ms, 0.99),
+            by_distance: (1..=8)
+                .map(|m| {
+                    let b = &mut self.by_distance[m];
+                    DistanceBucket {
+                        m: m as u32,
+                        recall: b.recall(),
+                        plates: b.plates,
+                        distance_err_pct_p95: percentile(&mut b.dist_err, 0.95),
+                        distance_bias_pct_p50: percentile(&mut b.dist_signed, 0.5),
+                    }
+                })
+                .collect(),
+            real,
+            classifier: classifier.to_string(),
+            plates: all.plates,
+            matched: all.matched,
+            label_accuracy_all_angles: ratio(self.label_ok_all, self.matched_all),
+            false_positives: self.fp,
+            false_positives_labelled: self.fp_labelled,
+            recall_all_distances: ratio(self.found60, self.all60),
+            distance_err_pct_p95_at_5m: percentile(&mut self.by_distance[5].dist_err, 0.95),
+            distance_bias_pct_p50: percentile(&mut all.dist_signed, 0.5),
+            by_condition: self
+                .conditions
+                .into_iter()
+                .map(|(condition, mut t)| ConditionReport {
+                    condition,
+                    recall: t.recall(),
+                    plates: t.plates,
+                    label_accuracy: t.label_accuracy(),
+                    distance_err_pct_p95: percentile(&mut t.dist_err, 0.95),
+                    distance_bias_pct_p50: percentile(&mut t.dist_signed, 0.5),
+                    corner_rms_px: t.corner_rms_px(),
+                    yaw_err_deg_p95: percentile(&mut t.yaw_err, 0.95),
+                })
+                .collect(),
+            distance_err_pct_p95_at_5m_within_60deg: percentile(&mut self.dist_5m_within, 0.95),
+            by_view_angle: self
+                .views
+                .into_iter()
+                .map(|(deg, mut t)| ViewAngleBucket {
+                    deg,
+                    plates: t.plates,
+                    recall: t.recall(),
+                    distance_err_pct_p95: percentile(&mut t.dist_err, 0.95),
+                    yaw_err_deg_p95: percentile(&mut t.yaw_err, 0.95),
+                    corner_rms_px: t.corner_rms_px(),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// The image conditions of a scene, as `by_condition` names them.
+fn condition_keys(scene: &Scene) -> [String; 6] {
+    [
+        format!("exposure={:?}", scene.exposure).to_lowercase(),
+        format!("blur_px={}", scene.blur_px),
+        format!("noise={}", scene.noise),
+        format!("distractors={}", scene.distractors.min(1)),
+        format!("other_color_plate={}", scene.other_color_plate),
+        format!("real_look={}", scene.real_look),
+    ]
+}
+
+/// `hawkeye bench detect`: the detector of `cfg` with `opts.backend` on `opts.frames` rendered
+/// scenes and on the real frames (when the data set is found).
+pub fn run(mut cfg: Config, opts: &DetectOptions) -> Result<DetectReport> {
     opencv::core::set_num_threads(1)?;
-    let mut cfg = load_config(&args.instance)?;
-    cfg.detector.backend = args.backend.clone();
+    cfg.detector.backend = opts.backend.clone();
     let mut det =
         Detector::new(&cfg.detector, &cfg.camera).context("cannot set up the detector")?;
     // The scenes are built in the frame of a level camera: gravity is camera +y.
-    det.set_gravity(Some(super::scene::GRAVITY_CAMERA));
+    det.set_gravity(Some(crate::scene::GRAVITY_CAMERA));
     let mut scenes = SceneRenderer::new(&cfg);
-    let mut rng = SplitMix64(args.seed);
+    let mut rng = SplitMix64(opts.seed);
     let spread = Spread {
         distance_m: [1.0, 8.0],
         max_yaw_deg: 60.0,
     };
     let (w, h, stride) = (scenes.width, scenes.height, scenes.stride() as u32);
-    let mut times = Vec::with_capacity(args.frames);
-    let (mut plates, mut found, mut matched, mut label_ok) = (0u32, 0u32, 0u32, 0u32);
-    let (mut matched_all, mut label_ok_all) = (0u32, 0u32);
-    let (mut all60, mut found60) = (0u32, 0u32);
-    let (mut dets_total, mut fp, mut fp_labelled) = (0u32, 0u32, 0u32);
-    let mut bucket = [(0u32, 0u32); 9];
-    let mut bucket_dist: Vec<Vec<f64>> = vec![Vec::new(); 9];
-    let mut bucket_signed: Vec<Vec<f64>> = vec![Vec::new(); 9];
-    let mut dist_signed = Vec::new();
-    let (mut sq_corner, mut n_corner) = (0.0f64, 0u32);
-    let mut dist_err = Vec::new();
-    let mut yaw_err = Vec::new();
+    let mut tally = SimTally {
+        times_ms: Vec::with_capacity(opts.frames),
+        ..SimTally::default()
+    };
     let mut list = ArmorList::default();
-    let mut conditions: std::collections::BTreeMap<String, Tally> = Default::default();
-    let mut views: std::collections::BTreeMap<u32, Tally> = Default::default();
-    let mut dist_5m_within = Vec::new();
-    for i in 0..args.frames {
+    for i in 0..opts.frames {
         let scene = sample_scene(i, &spread, scenes.camera(), &mut rng);
         let truth = scenes.render(&scene, &mut rng);
-        let keys = [
-            format!("exposure={:?}", scene.exposure).to_lowercase(),
-            format!("blur_px={}", scene.blur_px),
-            format!("noise={}", scene.noise),
-            format!("distractors={}", scene.distractors.min(1)),
-            format!("other_color_plate={}", scene.other_color_plate),
-            format!("real_look={}", scene.real_look),
-        ];
+        let keys = condition_keys(&scene);
         let t0 = Instant::now();
         det.detect(&scenes.frame, w, h, stride, scene.color, &mut list)?;
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
-        let m = match_detections(&truth, &list, scene.color);
-        let targets: Vec<&TruthPlate> = truth
-            .plates()
-            .iter()
-            .filter(|p| p.color == scene.color as u8)
-            .collect();
-        let visible: Vec<&&TruthPlate> = targets.iter().filter(|p| p.visible == 1).collect();
-        for (p, (angle, hit)) in visible.iter().zip(&m.by_angle) {
-            let c = p.center_camera;
-            let d = f64::from(c[0].hypot(c[1]).hypot(c[2]));
-            let v = views.entry(view_band(*angle)).or_default();
-            v.plates += 1;
-            v.found += *hit as u32;
-            if *angle > RECALL_MAX_VIEW_DEG {
-                continue;
-            }
-            all60 += 1;
-            found60 += *hit as u32;
-            let b = (d.round() as usize).clamp(1, 8);
-            bucket[b].0 += 1;
-            bucket[b].1 += *hit as u32;
-            if d <= RECALL_MAX_DISTANCE_M {
-                plates += 1;
-                found += *hit as u32;
-                for k in &keys {
-                    let t = conditions.entry(k.clone()).or_default();
-                    t.plates += 1;
-                    t.found += *hit as u32;
-                }
-            }
-        }
-        matched_all += m.matched.len() as u32;
-        label_ok_all += m.matched.iter().filter(|x| x.label_ok).count() as u32;
-        // Geometry of each visible plate's nearest detection.
-        for p in &visible {
-            let Some(d) = nearest(&p.corners_px, list.armors()) else {
-                continue;
-            };
-            let within = p.view_angle_deg <= RECALL_MAX_VIEW_DEG;
-            if within {
-                matched += 1;
-                label_ok += (d.label == p.label) as u32;
-            }
-            let mut sq = 0.0;
-            for (a, b) in d.corners.iter().zip(&p.corners_px) {
-                sq += f64::from(a[0] - b[0]).powi(2) + f64::from(a[1] - b[1]).powi(2);
-            }
-            sq_corner += sq;
-            n_corner += 4;
-            let view = views.entry(view_band(p.view_angle_deg)).or_default();
-            view.sq_corner += sq;
-            view.n_corner += 4;
-            for k in &keys {
-                let t = conditions.entry(k.clone()).or_default();
-                t.sq_corner += sq;
-                t.n_corner += 4;
-                if within {
-                    t.matched += 1;
-                    t.label_ok += (d.label == p.label) as u32;
-                }
-            }
-            let c = p.center_camera;
-            let true_d = f64::from(c[0].hypot(c[1]).hypot(c[2]));
-            let est_d = f64::from(d.position[0].hypot(d.position[1]).hypot(d.position[2]));
-            let signed = (est_d - true_d) / true_d * 100.0;
-            let e = signed.abs();
-            dist_err.push(e);
-            dist_signed.push(signed);
-            for k in &keys {
-                let t = conditions.entry(k.clone()).or_default();
-                t.dist_err.push(e);
-                t.dist_signed.push(signed);
-            }
-            let m = (true_d.round() as usize).clamp(1, 8);
-            bucket_dist[m].push(e);
-            bucket_signed[m].push(signed);
-            if m == 5 && within {
-                dist_5m_within.push(e);
-            }
-            view.dist_err.push(e);
-            if let Some(q) = quat_from_wire(d.orientation) {
-                let n_est = q * Vector3::z();
-                let tn = p.normal_base;
-                // Truth normal is outward; the detector's plate +z points into the plate.
-                let n_true = -Vector3::new(f64::from(tn[0]), f64::from(tn[1]), f64::from(tn[2]));
-                let mut e = (yaw_deg(&n_est) - yaw_deg(&n_true)).abs();
-                if e > 180.0 {
-                    e = 360.0 - e;
-                }
-                yaw_err.push(e);
-                view.yaw_err.push(e);
-                for k in &keys {
-                    conditions.entry(k.clone()).or_default().yaw_err.push(e);
-                }
-            }
-        }
-        // False positives: detections on no plate of the target colour (any view angle).
-        for d in list.armors() {
-            dets_total += 1;
-            if targets
-                .iter()
-                .all(|p| nearest(&p.corners_px, std::slice::from_ref(d)).is_none())
-            {
-                fp += 1;
-                fp_labelled += (d.label != 0) as u32;
-            }
-        }
+        tally.times_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        tally.add_frame(&keys, &truth, &list, scene.color);
     }
     let real = match real::data_dir() {
         Some(dir) => Some(score_real(&dir, &mut det)?),
@@ -429,69 +560,37 @@ pub fn execute(args: BenchDetectArgs) -> Result<ExitCode> {
             None
         }
     };
-    let mut t = times.clone();
-    let report = DetectReport {
-        backend: args.backend.clone(),
-        frames: args.frames,
-        recall: ratio(found, plates),
-        precision: ratio(dets_total - fp, dets_total),
-        label_accuracy: ratio(label_ok, matched),
-        corner_rms_px: (sq_corner / f64::from(n_corner.max(1))).sqrt(),
-        distance_err_pct_p95: percentile(&mut dist_err, 0.95),
-        yaw_err_deg_p95: percentile(&mut yaw_err, 0.95),
-        ms_per_frame_p50: percentile(&mut t, 0.5),
-        ms_per_frame_p99: percentile(&mut t, 0.99),
-        by_distance: (1..=8)
-            .map(|m| DistanceBucket {
-                m: m as u32,
-                recall: ratio(bucket[m].1, bucket[m].0),
-                plates: bucket[m].0,
-                distance_err_pct_p95: percentile(&mut bucket_dist[m], 0.95),
-                distance_bias_pct_p50: percentile(&mut bucket_signed[m], 0.5),
-            })
-            .collect(),
-        real,
-        classifier: cfg.detector.classifier.clone(),
-        plates,
-        matched,
-        label_accuracy_all_angles: ratio(label_ok_all, matched_all),
-        false_positives: fp,
-        false_positives_labelled: fp_labelled,
-        recall_all_distances: ratio(found60, all60),
-        distance_err_pct_p95_at_5m: percentile(&mut bucket_dist[5], 0.95),
-        distance_bias_pct_p50: percentile(&mut dist_signed, 0.5),
-        by_condition: conditions
-            .into_iter()
-            .map(|(condition, mut t)| ConditionReport {
-                condition,
-                recall: ratio(t.found, t.plates),
-                plates: t.plates,
-                label_accuracy: ratio(t.label_ok, t.matched),
-                distance_err_pct_p95: percentile(&mut t.dist_err, 0.95),
-                distance_bias_pct_p50: percentile(&mut t.dist_signed, 0.5),
-                corner_rms_px: (t.sq_corner / f64::from(t.n_corner.max(1))).sqrt(),
-                yaw_err_deg_p95: percentile(&mut t.yaw_err, 0.95),
-            })
-            .collect(),
-        distance_err_pct_p95_at_5m_within_60deg: percentile(&mut dist_5m_within, 0.95),
-        by_view_angle: views
-            .into_iter()
-            .map(|(deg, mut t)| ViewAngleBucket {
-                deg,
-                plates: t.plates,
-                recall: ratio(t.found, t.plates),
-                distance_err_pct_p95: percentile(&mut t.dist_err, 0.95),
-                yaw_err_deg_p95: percentile(&mut t.yaw_err, 0.95),
-                corner_rms_px: (t.sq_corner / f64::from(t.n_corner.max(1))).sqrt(),
-            })
-            .collect(),
-    };
-    if args.json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(tally.report(opts, &cfg.detector.classifier, real))
+}
+
+/// The detections of both colours in one BGR8 image; where both find the same plate, the
+/// better-read detection (a label, then the higher confidence) stays.
+fn detect_both_colors(
+    det: &mut Detector,
+    bgr: &[u8],
+    (w, h): (u32, u32),
+    list: &mut ArmorList,
+) -> Result<Vec<Armor>> {
+    let mut dets: Vec<Armor> = Vec::new();
+    for color in [ArmorColor::Red, ArmorColor::Blue] {
+        det.detect(bgr, w, h, w * 3, color, list)?;
+        for a in list.armors() {
+            let dup = dets.iter().position(|d| {
+                let (p, q) = (centroid(&d.corners), centroid(&a.corners));
+                (p[0] - q[0]).hypot(p[1] - q[1]) < width_px(&d.corners).max(8.0) / 2.0
+            });
+            match dup {
+                Some(k)
+                    if (a.label != 0, a.confidence) > (dets[k].label != 0, dets[k].confidence) =>
+                {
+                    dets[k] = *a
+                }
+                Some(_) => {}
+                None => dets.push(*a),
+            }
+        }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(dets)
 }
 
 /// Scores the detector on the real frames (both colours searched in every image; where both
@@ -527,26 +626,7 @@ fn score_real(dir: &Path, det: &mut Detector) -> Result<RealReport> {
     let mut list = ArmorList::default();
     for img in &images {
         let (bgr, w, h) = real::decode_bgr(&dir.join(&img.file))?;
-        let mut dets: Vec<Armor> = Vec::new();
-        for color in [ArmorColor::Red, ArmorColor::Blue] {
-            det.detect(&bgr, w, h, w * 3, color, &mut list)?;
-            for a in list.armors() {
-                let dup = dets.iter().position(|d| {
-                    let (p, q) = (centroid(&d.corners), centroid(&a.corners));
-                    (p[0] - q[0]).hypot(p[1] - q[1]) < width_px(&d.corners).max(8.0) / 2.0
-                });
-                match dup {
-                    Some(k)
-                        if (a.label != 0, a.confidence)
-                            > (dets[k].label != 0, dets[k].confidence) =>
-                    {
-                        dets[k] = *a
-                    }
-                    Some(_) => {}
-                    None => dets.push(*a),
-                }
-            }
-        }
+        let dets = detect_both_colors(det, &bgr, (w, h), &mut list)?;
         let in_box = |b: &[f32; 4], d: &Armor| {
             let c = centroid(&d.corners);
             let g = 0.15 * f64::from(b[2] - b[0]);

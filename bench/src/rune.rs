@@ -9,11 +9,11 @@
 //! 3. Closed loop: the real pipeline on the arena's rune (each trial a new seed: new `a`, `ω`,
 //!    `φ`, direction), projectiles fired by the simulated shooter: hit rate, activations.
 
-use crate::cli::{BenchRuneArgs, RuneBenchMode};
-use crate::run::{run_pipeline, RunOptions};
+use crate::scenario::scenario_path;
+use crate::{PipelineRunner, RunRequest};
 use anyhow::{Context, Result};
 use hawkeye_detector::rune::RuneDetector;
-use hawkeye_predictor::rune::{eval, EvalConfig, RuneKind};
+use hawkeye_predictor::rune::{eval, EvalConfig};
 use hawkeye_predictor::rune_aim::RunePlane;
 use hawkeye_shared::config::RuneMode;
 use hawkeye_shared::rng::SplitMix64;
@@ -21,8 +21,29 @@ use hawkeye_shared::Config;
 use hawkeye_sim::Arena;
 use nalgebra::{Point3, Vector3};
 use std::f64::consts::TAU;
-use std::process::ExitCode;
 use std::time::Duration;
+
+/// Small or big rune (the predictor's own name for it).
+pub use hawkeye_predictor::rune::RuneKind;
+
+/// What `bench rune` measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RuneOptions {
+    /// Small rune (scenario `small-rune`) or big rune (scenario `big-rune`).
+    pub kind: RuneKind,
+    /// Synthetic prediction trials (10 s each at 100 Hz, random a, ω, φ, direction).
+    pub trials: usize,
+    /// Closed-loop trials on the arena (each a new rune seed).
+    pub closed_loop_trials: usize,
+    /// Seconds of each closed-loop trial.
+    pub closed_loop_s: f64,
+    /// Arena frames rendered to measure the detector's angle noise.
+    pub noise_frames: usize,
+    /// Angle noise of the synthetic trials, degrees (`None`: the measured detector noise).
+    pub noise_deg: Option<f64>,
+    /// Seed of the trials.
+    pub seed: u64,
+}
 
 /// Detector angle noise measured on arena frames.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,14 +135,20 @@ struct Trial {
     first_hit_s: Option<f64>,
 }
 
-fn closed_loop(cfg: &Config, seed: u64, secs: f64, k: usize) -> Result<Trial> {
+fn closed_loop(
+    cfg: &Config,
+    seed: u64,
+    secs: f64,
+    k: usize,
+    runner: &mut dyn PipelineRunner,
+) -> Result<Trial> {
     let mut cfg = cfg.clone();
     cfg.sim.seed = seed;
     cfg.instance = format!("rune{}t{k}", std::process::id());
-    let (_, s) = run_pipeline(
+    let (_, s) = runner.run_pipeline(
         cfg,
-        RunOptions {
-            duration: Some(Duration::from_secs_f64(secs)),
+        RunRequest {
+            duration: Duration::from_secs_f64(secs),
             json: true,
             max_shots: None,
         },
@@ -140,13 +167,17 @@ fn round(v: f64, digits: i32) -> f64 {
     (v * f).round() / f
 }
 
-/// `hawkeye bench rune`.
-pub fn execute(args: BenchRuneArgs) -> Result<ExitCode> {
-    let (name, kind) = match args.mode {
-        RuneBenchMode::Small => ("small-rune", RuneKind::Small),
-        RuneBenchMode::Big => ("big-rune", RuneKind::Big),
+/// `hawkeye bench rune`: the three measurements on the rune scenario of `args.kind`; returns
+/// the report: {"mode","trials","fit_ms_p50","a_err_p95","w_err_p95","converge_s_p95",
+/// "ahead_1s_err_deg_p95","hit_rate","noise_deg","detector":{...},"prediction":{...},
+/// "closed_loop":{...}}.
+pub fn run(args: &RuneOptions, runner: &mut dyn PipelineRunner) -> Result<serde_json::Value> {
+    let kind = args.kind;
+    let name = match kind {
+        RuneKind::Small => "small-rune",
+        RuneKind::Big => "big-rune",
     };
-    let path = super::scenario_path(name)?;
+    let path = scenario_path(name)?;
     let cfg = Config::load(Some(&path))
         .with_context(|| format!("loading scenario {}", path.display()))?;
     anyhow::ensure!(
@@ -178,6 +209,7 @@ pub fn execute(args: BenchRuneArgs) -> Result<ExitCode> {
             args.seed.wrapping_mul(1000) + k as u64,
             args.closed_loop_s,
             k,
+            runner,
         )?);
     }
     let shots: u64 = trials.iter().map(|t| t.shots).sum();
@@ -185,7 +217,7 @@ pub fn execute(args: BenchRuneArgs) -> Result<ExitCode> {
     let mut first: Vec<f64> = trials.iter().filter_map(|t| t.first_hit_s).collect();
     first.sort_by(f64::total_cmp);
     let detection_rate = noise.detected as f64 / noise.frames.max(1) as f64;
-    let v = serde_json::json!({
+    Ok(serde_json::json!({
         "mode": match kind { RuneKind::Small => "small", RuneKind::Big => "big" },
         "trials": stats.trials,
         "fit_ms_p50": round(stats.fit_ms_p50, 4),
@@ -222,11 +254,5 @@ pub fn execute(args: BenchRuneArgs) -> Result<ExitCode> {
             "resets_by_wrong_hit": trials.iter().map(|t| t.resets).sum::<u64>(),
             "time_to_first_hit_s_p50": first.get(first.len() / 2).map(|v| round(*v, 3)),
         },
-    });
-    if args.json {
-        println!("{v}");
-    } else {
-        println!("{}", serde_json::to_string_pretty(&v)?);
-    }
-    Ok(ExitCode::SUCCESS)
+    }))
 }

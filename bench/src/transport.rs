@@ -56,24 +56,49 @@ const PEER_TAG: &str = "hawkeye-bench-peer";
 /// Unix-socket frame header: seq and sent_ns, little endian.
 const UNIX_HEADER: usize = 16;
 
-/// Arguments of `hawkeye bench-peer`, the receiving side of `hawkeye bench transport`.
-#[derive(Debug, Clone, clap::Args)]
+/// The hidden subcommand of the `hawkeye` binary that runs [`run_peer`].
+pub const PEER_COMMAND: &str = "bench-peer";
+
+/// Arguments of `hawkeye bench-peer`, the receiving side of `hawkeye bench transport` (the
+/// binary parses its flags of the same names into this).
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct PeerArgs {
     /// Transport to receive on: `iceoryx2` or `unix-socket`.
-    #[arg(long)]
     pub transport: String,
     /// Payload size in bytes.
-    #[arg(long)]
     pub bytes: usize,
     /// Samples to measure (after the warm-up ones).
-    #[arg(long)]
     pub samples: usize,
     /// iceoryx2 instance of the bench run.
-    #[arg(long)]
     pub instance: String,
     /// Socket to connect to (unix-socket only).
-    #[arg(long)]
     pub socket: Option<std::path::PathBuf>,
+}
+
+impl PeerArgs {
+    /// The command line the bench starts its peer with (after the executable):
+    /// `bench-peer --transport T --bytes N --samples S --instance I [--socket P]`.
+    pub fn command_line(&self) -> Vec<std::ffi::OsString> {
+        let mut v: Vec<std::ffi::OsString> = [
+            PEER_COMMAND,
+            "--transport",
+            &self.transport,
+            "--bytes",
+            &self.bytes.to_string(),
+            "--samples",
+            &self.samples.to_string(),
+            "--instance",
+            &self.instance,
+        ]
+        .into_iter()
+        .map(Into::into)
+        .collect();
+        if let Some(socket) = &self.socket {
+            v.push("--socket".into());
+            v.push(socket.into());
+        }
+        v
+    }
 }
 
 /// Latency of one transport at one payload size.
@@ -520,16 +545,8 @@ struct Peer {
 
 impl Peer {
     fn spawn(exe: &Path, args: &PeerArgs) -> Result<Self> {
-        let mut cmd = Command::new(exe);
-        cmd.arg("bench-peer")
-            .args(["--transport", &args.transport])
-            .args(["--bytes", &args.bytes.to_string()])
-            .args(["--samples", &args.samples.to_string()])
-            .args(["--instance", &args.instance]);
-        if let Some(socket) = &args.socket {
-            cmd.arg("--socket").arg(socket);
-        }
-        let mut child = cmd
+        let mut child = Command::new(exe)
+            .args(args.command_line())
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -1031,29 +1048,40 @@ mod tests {
     }
 
     #[test]
-    fn peer_arguments_parse_as_the_bench_passes_them() {
-        #[derive(clap::Parser)]
-        struct Wrap {
-            #[command(flatten)]
-            peer: PeerArgs,
-        }
-        let w = <Wrap as clap::Parser>::try_parse_from([
-            "x",
-            "--transport",
-            UNIX,
-            "--bytes",
-            "1024",
-            "--samples",
-            "5",
-            "--instance",
-            "b1",
-            "--socket",
-            "/tmp/s",
-        ])
-        .unwrap();
-        assert_eq!(w.peer.transport, UNIX);
-        assert_eq!((w.peer.bytes, w.peer.samples), (1024, 5));
-        assert_eq!(w.peer.socket.as_deref(), Some(Path::new("/tmp/s")));
+    fn the_peer_command_line_names_every_argument() {
+        let args = PeerArgs {
+            transport: UNIX.to_string(),
+            bytes: 1024,
+            samples: 5,
+            instance: "b1".to_string(),
+            socket: Some("/tmp/s".into()),
+        };
+        let line: Vec<String> = args
+            .command_line()
+            .iter()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            line,
+            [
+                PEER_COMMAND,
+                "--transport",
+                UNIX,
+                "--bytes",
+                "1024",
+                "--samples",
+                "5",
+                "--instance",
+                "b1",
+                "--socket",
+                "/tmp/s"
+            ]
+        );
+        let no_socket = PeerArgs {
+            socket: None,
+            ..args
+        };
+        assert_eq!(no_socket.command_line().len(), 9);
     }
 
     #[test]

@@ -1,0 +1,106 @@
+//! `hawkeye bench aim`: closed-loop hit rate on one arena scenario, the pipeline as configured
+//! (predict mode) against the aim-where-it-is-now baseline (`predictor.mode = "baseline"`).
+
+use crate::scenario::scenario_path;
+use crate::{PipelineRunner, RunRequest};
+use anyhow::{Context, Result};
+use hawkeye_shared::config::PredictorMode;
+use hawkeye_shared::Config;
+use std::time::Duration;
+
+/// One closed-loop run of `bench aim`: shots, hits, summed miss, first hit.
+struct AimRun {
+    shots: u64,
+    hits: u64,
+    miss_sum_m: f64,
+    /// Seconds from the first frame with a target in view to the first hit.
+    first_hit_s: Option<f64>,
+}
+
+fn aim_run(
+    cfg: &Config,
+    mode: PredictorMode,
+    shots: u64,
+    tag: &str,
+    runner: &mut dyn PipelineRunner,
+) -> Result<AimRun> {
+    let mut cfg = cfg.clone();
+    cfg.predictor.mode = mode;
+    cfg.instance = format!("aim{}{tag}", std::process::id());
+    // Stops at exactly `shots` fired projectiles; the duration only bounds a run whose fire
+    // rule (rightly) holds fire most of the time: the shooter fires at most `fire_rate_hz`.
+    let secs = 10.0 + shots as f64 / cfg.sim.fire_rate_hz.max(0.1) * 6.0;
+    let (_, summary) = runner.run_pipeline(
+        cfg,
+        RunRequest {
+            duration: Duration::from_secs_f64(secs),
+            json: true,
+            max_shots: Some(shots),
+        },
+    )?;
+    let fired = summary["shots"].as_u64().unwrap_or(0);
+    if fired < shots {
+        // A run that runs out of time before its shots: say what the pipeline did, so a rare
+        // one (fire held nearly all run) can be told apart from a slow one after the fact.
+        let aim = &summary["aim"];
+        tracing::warn!(
+            "bench aim: the {} run fired {fired} of {shots} shots in {secs:.0} s: {} frames \
+             published, {} detected, {} aim commands, virtual on-plate {} of {} (miss p50 {} \
+             mm), detection recall {}, stages {}, MCU link {}; whole summary: {summary}",
+            if mode == PredictorMode::Baseline {
+                "baseline"
+            } else {
+                "main"
+            },
+            summary["frames_published"],
+            summary["frames_detected"],
+            summary["aim_commands"],
+            aim["on_plate"],
+            aim["scored"],
+            aim["miss_mm"]["p50"],
+            summary["detection"]["recall"],
+            summary["stages"],
+            summary["serial"],
+        );
+    }
+    Ok(AimRun {
+        shots: fired,
+        hits: summary["hits"].as_u64().unwrap_or(0),
+        miss_sum_m: summary["shot_miss_sum_m"].as_f64().unwrap_or(0.0),
+        first_hit_s: summary["time_to_first_hit_s"].as_f64(),
+    })
+}
+
+/// Runs `bench aim` on `scenario` (a name under `config/scenarios` or a `.toml` path), `shots`
+/// shots in each run; returns the report: {"scenario","shots","hits","hit_rate",
+/// "baseline_hit_rate","mean_miss_m","time_to_first_hit_s"}.
+pub fn run(
+    scenario: &str,
+    shots: u64,
+    runner: &mut dyn PipelineRunner,
+) -> Result<serde_json::Value> {
+    let path = scenario_path(scenario)?;
+    let cfg = Config::load(Some(&path))
+        .with_context(|| format!("loading scenario {}", path.display()))?;
+    let name = path
+        .file_stem()
+        .map_or(scenario.to_string(), |s| s.to_string_lossy().into_owned());
+    let main = aim_run(&cfg, PredictorMode::Predict, shots, "p", runner)?;
+    let base = aim_run(&cfg, PredictorMode::Baseline, shots, "b", runner)?;
+    let rate = |r: &AimRun| {
+        if r.shots == 0 {
+            0.0
+        } else {
+            r.hits as f64 / r.shots as f64
+        }
+    };
+    Ok(serde_json::json!({
+        "scenario": name,
+        "shots": main.shots,
+        "hits": main.hits,
+        "hit_rate": (rate(&main) * 1e4).round() / 1e4,
+        "baseline_hit_rate": (rate(&base) * 1e4).round() / 1e4,
+        "mean_miss_m": if main.shots > 0 { ((main.miss_sum_m / main.shots as f64) * 1e4).round() / 1e4 } else { 0.0 },
+        "time_to_first_hit_s": main.first_hit_s.map(|t| (t * 1e3).round() / 1e3),
+    }))
+}

@@ -1,0 +1,149 @@
+//! `hawkeye bench ...` and the hidden `hawkeye bench-peer`: the flags become the options of
+//! `hawkeye_bench`, which measures; this module prints its reports (one JSON object with
+//! `--json`, else pretty JSON or a table) and lends it [`run::run_pipeline`] for the benches
+//! that run the pipeline.
+
+use crate::cli::{
+    BenchAimArgs, BenchCommand, BenchDetectArgs, BenchPeerArgs, BenchPipelineArgs, BenchRuneArgs,
+    BenchSerialArgs, BenchTransportArgs, RuneBenchMode,
+};
+use crate::run::{self, RunOptions};
+use anyhow::{Context, Result};
+use hawkeye_bench::detect::{DetectOptions, BACKENDS};
+use hawkeye_bench::pipeline::PipelineOptions;
+use hawkeye_bench::rune::{RuneKind, RuneOptions};
+use hawkeye_bench::transport::PeerArgs;
+use hawkeye_bench::{aim, detect, pipeline, rune, serial, transport, RunRequest};
+use hawkeye_shared::stage::EXIT_CONFIG;
+use hawkeye_shared::Config;
+use serde::Serialize;
+use std::process::ExitCode;
+
+/// Runs one `hawkeye bench` subcommand.
+pub fn execute(command: BenchCommand) -> Result<ExitCode> {
+    match command {
+        BenchCommand::Transport(a) => execute_transport(a),
+        BenchCommand::Pipeline(a) => execute_pipeline(a),
+        BenchCommand::Aim(a) => execute_aim(a),
+        BenchCommand::Serial(a) => execute_serial(a),
+        BenchCommand::Detect(a) => execute_detect(a),
+        BenchCommand::Rune(a) => execute_rune(a),
+    }
+}
+
+/// The supervisor's `run` as the benches' way to run the pipeline.
+fn run_pipeline(cfg: Config, req: RunRequest) -> Result<(ExitCode, serde_json::Value)> {
+    run::run_pipeline(
+        cfg,
+        RunOptions {
+            duration: Some(req.duration),
+            json: req.json,
+            max_shots: req.max_shots,
+        },
+    )
+}
+
+/// Prints `report`: one line of JSON with `--json`, else pretty-printed.
+fn print_json(report: &impl Serialize, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(report)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(report)?);
+    }
+    Ok(())
+}
+
+/// `hawkeye bench transport`.
+fn execute_transport(args: BenchTransportArgs) -> Result<ExitCode> {
+    let exe = std::env::current_exe().context("locating the hawkeye executable")?;
+    let report = transport::run(args.samples, &exe)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}", report.to_table());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `hawkeye bench-peer`: the receiving side of `bench transport`.
+pub fn execute_peer(a: BenchPeerArgs) -> Result<ExitCode> {
+    transport::run_peer(&PeerArgs {
+        transport: a.transport,
+        bytes: a.bytes,
+        samples: a.samples,
+        instance: a.instance,
+        socket: a.socket,
+    })?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `hawkeye bench pipeline`: prints the run's summary (the `run --json` object).
+fn execute_pipeline(args: BenchPipelineArgs) -> Result<ExitCode> {
+    let cfg = args.instance.load_config()?;
+    let opts = PipelineOptions {
+        instance_named: args.instance.instance.is_some(),
+        fps: args.fps,
+        duration_s: args.duration,
+        json: args.json,
+    };
+    let (code, summary) = pipeline::run(cfg, opts, &mut run_pipeline)?;
+    print_json(&summary, args.json)?;
+    Ok(code)
+}
+
+/// `hawkeye bench aim`.
+fn execute_aim(args: BenchAimArgs) -> Result<ExitCode> {
+    let report = aim::run(&args.scenario, args.shots, &mut run_pipeline)?;
+    print_json(&report, args.json)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `hawkeye bench serial`.
+fn execute_serial(args: BenchSerialArgs) -> Result<ExitCode> {
+    let report = serial::run(args.bytes, args.corruption, args.seed)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}", report.to_table());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `hawkeye bench detect`; an unknown `--backend` is a usage error (exit 2).
+fn execute_detect(args: BenchDetectArgs) -> Result<ExitCode> {
+    if !BACKENDS.contains(&args.backend.as_str()) {
+        eprintln!(
+            "hawkeye: --backend {:?} is not a detector backend; use classical or keypoint",
+            args.backend
+        );
+        return Ok(ExitCode::from(EXIT_CONFIG));
+    }
+    let cfg = args.instance.load_config()?;
+    let opts = DetectOptions {
+        backend: args.backend,
+        frames: args.frames,
+        seed: args.seed,
+    };
+    let report = detect::run(cfg, &opts)?;
+    print_json(&report, args.json)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `hawkeye bench rune`.
+fn execute_rune(args: BenchRuneArgs) -> Result<ExitCode> {
+    let opts = RuneOptions {
+        kind: match args.mode {
+            RuneBenchMode::Small => RuneKind::Small,
+            RuneBenchMode::Big => RuneKind::Big,
+        },
+        trials: args.trials,
+        closed_loop_trials: args.closed_loop_trials,
+        noise_frames: args.noise_frames,
+        closed_loop_s: args.closed_loop_s,
+        noise_deg: args.noise_deg,
+        seed: args.seed,
+    };
+    let report = rune::run(&opts, &mut run_pipeline)?;
+    print_json(&report, args.json)?;
+    Ok(ExitCode::SUCCESS)
+}
