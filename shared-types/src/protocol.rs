@@ -22,6 +22,17 @@
 //! | `0x0002` | host → MCU  | 28       | [`AimCommandPacket`]  |
 //! | other    | either      | ≤ 256    | skipped by length, reported as [`Frame::Unknown`] |
 //!
+//! # Bytes and structs
+//!
+//! The two payloads are plain old data: `#[repr(C)]` structs whose fields lie at their wire
+//! offsets, every field naturally aligned and no padding (a 4-byte word, 4-byte floats, then
+//! single bytes; `bytemuck`'s `Pod` derive refuses the struct otherwise). Their `to_bytes` and
+//! `from_bytes` are `bytemuck` casts, bit for bit (NaN payloads included), which is the
+//! little-endian wire format on the little-endian hosts hawkeye runs on; a big-endian build is
+//! refused at compile time. The frame around a payload is written and checked byte by byte
+//! instead: it is no fixed struct (the data length varies, the CRC-16 follows the data) and its
+//! `data_len` sits unaligned at offset 1.
+//!
 //! # Parsing
 //!
 //! [`FrameParser`] is a streaming parser: [`FrameParser::push`] appends received bytes to a bounded
@@ -161,55 +172,14 @@ pub enum ProtocolError {
     },
 }
 
-/// Little-endian reader over a payload whose length was checked beforehand.
-struct Reader<'a> {
-    buf: &'a [u8],
-    pos: usize,
-}
+// The payload structs are cast to and from their wire bytes as they lie in memory, which is the
+// little-endian wire format only on a little-endian host (every host hawkeye runs on: x86-64,
+// AArch64). A big-endian build would send byte-swapped fields: refuse it instead.
+#[cfg(not(target_endian = "little"))]
+compile_error!("protocol.rs casts the packets to their little-endian wire bytes: a big-endian host needs per-field byte swaps");
 
-impl<'a> Reader<'a> {
-    fn new(buf: &'a [u8]) -> Self {
-        Self { buf, pos: 0 }
-    }
-
-    fn take<const N: usize>(&mut self) -> [u8; N] {
-        let mut a = [0u8; N];
-        a.copy_from_slice(&self.buf[self.pos..self.pos + N]);
-        self.pos += N;
-        a
-    }
-
-    fn u8(&mut self) -> u8 {
-        let [b] = self.take::<1>();
-        b
-    }
-
-    fn u32(&mut self) -> u32 {
-        u32::from_le_bytes(self.take())
-    }
-
-    fn f32(&mut self) -> f32 {
-        // from_le_bytes goes through the bit pattern: NaN payloads survive.
-        f32::from_le_bytes(self.take())
-    }
-}
-
-/// Little-endian writer into a fixed payload array.
-struct Writer<'a> {
-    buf: &'a mut [u8],
-    pos: usize,
-}
-
-impl<'a> Writer<'a> {
-    fn new(buf: &'a mut [u8]) -> Self {
-        Self { buf, pos: 0 }
-    }
-
-    fn put(&mut self, bytes: &[u8]) {
-        self.buf[self.pos..self.pos + bytes.len()].copy_from_slice(bytes);
-        self.pos += bytes.len();
-    }
-}
+const _: () = assert!(std::mem::size_of::<GimbalStatePacket>() == GimbalStatePacket::DATA_LEN);
+const _: () = assert!(std::mem::size_of::<AimCommandPacket>() == AimCommandPacket::DATA_LEN);
 
 /// Appends one whole frame; `data.len()` must not exceed [`MAX_DATA_LEN`] (checked by callers).
 fn write_frame(out: &mut Vec<u8>, cmd_id: u16, seq: u8, data: &[u8]) {
@@ -257,7 +227,12 @@ pub fn encode_frame(
 /// Fields are the raw wire values; nothing is range-checked (see the module docs). Frames: the
 /// **gimbal** frame has x along the barrel, y left, z up; the **base** frame is fixed to the
 /// chassis with x forward, y left, z up (as in `hawkeye_shared::frames`).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+///
+/// The struct is the wire layout: `repr(C)` with the fields at their data offsets and no
+/// padding (checked by the `Pod` derive), so it is cast to and from its bytes (see the module
+/// docs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Zeroable, bytemuck::Pod)]
+#[repr(C)]
 pub struct GimbalStatePacket {
     /// MCU clock at the measurement, microseconds (wraps). Data offset 0.
     pub mcu_time_us: u32,
@@ -294,43 +269,16 @@ impl GimbalStatePacket {
     /// Whole frame length, bytes.
     pub const FRAME_LEN: usize = Self::DATA_LEN + FRAME_OVERHEAD;
 
-    /// The 36 little-endian data bytes.
+    /// The 36 little-endian data bytes: the struct's own bytes.
     pub fn to_bytes(&self) -> [u8; Self::DATA_LEN] {
         let mut d = [0u8; Self::DATA_LEN];
-        let mut w = Writer::new(&mut d);
-        w.put(&self.mcu_time_us.to_le_bytes());
-        for v in [
-            self.q_w,
-            self.q_x,
-            self.q_y,
-            self.q_z,
-            self.yaw_rate,
-            self.pitch_rate,
-            self.bullet_speed,
-        ] {
-            w.put(&v.to_le_bytes());
-        }
-        w.put(&[self.mode, self.enemy_color, self.flags, self.reserved]);
+        d.copy_from_slice(bytemuck::bytes_of(self));
         d
     }
 
-    /// Decodes the 36 data bytes (bit-exact, no value checks).
+    /// Decodes the 36 data bytes (bit-exact, no value checks: NaN payloads survive).
     pub fn from_bytes(data: &[u8; Self::DATA_LEN]) -> Self {
-        let mut r = Reader::new(data);
-        Self {
-            mcu_time_us: r.u32(),
-            q_w: r.f32(),
-            q_x: r.f32(),
-            q_y: r.f32(),
-            q_z: r.f32(),
-            yaw_rate: r.f32(),
-            pitch_rate: r.f32(),
-            bullet_speed: r.f32(),
-            mode: r.u8(),
-            enemy_color: r.u8(),
-            flags: r.u8(),
-            reserved: r.u8(),
-        }
+        bytemuck::pod_read_unaligned(data)
     }
 
     /// Decodes a data slice, which must be exactly 36 bytes ([`ProtocolError::WrongLength`]).
@@ -366,7 +314,11 @@ impl GimbalStatePacket {
 ///
 /// Fields are the raw wire values; nothing is range-checked. Angles are absolute in the
 /// **base** frame (x forward, y left, z up, fixed to the chassis).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+///
+/// The struct is the wire layout (`repr(C)`, fields at their data offsets, no padding), cast
+/// to and from its bytes like [`GimbalStatePacket`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Zeroable, bytemuck::Pod)]
+#[repr(C)]
 pub struct AimCommandPacket {
     /// Host latency from the capture of the frame this command was computed from to this send,
     /// microseconds. Data offset 0.
@@ -402,34 +354,16 @@ impl AimCommandPacket {
     /// Whole frame length, bytes.
     pub const FRAME_LEN: usize = Self::DATA_LEN + FRAME_OVERHEAD;
 
-    /// The 28 little-endian data bytes.
+    /// The 28 little-endian data bytes: the struct's own bytes.
     pub fn to_bytes(&self) -> [u8; Self::DATA_LEN] {
         let mut d = [0u8; Self::DATA_LEN];
-        let mut w = Writer::new(&mut d);
-        w.put(&self.latency_us.to_le_bytes());
-        for v in [self.yaw, self.pitch, self.yaw_velocity, self.pitch_velocity] {
-            w.put(&v.to_le_bytes());
-        }
-        w.put(&[self.fire, self.target, self.track_state, self.reserved]);
-        w.put(&self.distance.to_le_bytes());
+        d.copy_from_slice(bytemuck::bytes_of(self));
         d
     }
 
-    /// Decodes the 28 data bytes (bit-exact, no value checks).
+    /// Decodes the 28 data bytes (bit-exact, no value checks: NaN payloads survive).
     pub fn from_bytes(data: &[u8; Self::DATA_LEN]) -> Self {
-        let mut r = Reader::new(data);
-        Self {
-            latency_us: r.u32(),
-            yaw: r.f32(),
-            pitch: r.f32(),
-            yaw_velocity: r.f32(),
-            pitch_velocity: r.f32(),
-            fire: r.u8(),
-            target: r.u8(),
-            track_state: r.u8(),
-            reserved: r.u8(),
-            distance: r.f32(),
-        }
+        bytemuck::pod_read_unaligned(data)
     }
 
     /// Decodes a data slice, which must be exactly 28 bytes ([`ProtocolError::WrongLength`]).
