@@ -918,20 +918,6 @@ impl AttitudeEstimator {
         self.clock.mcu_ns_to_host_ns(self.history.newest()?.time_ns)
     }
 
-    /// Whether the samples received so far reach the instant a frame stamped `capture_ns` is
-    /// looked up at (see [`attitude_at_capture`](Self::attitude_at_capture)), so that its
-    /// attitude is interpolated between two samples rather than extrapolated past the newest.
-    /// False before the first packet.
-    pub fn covers_capture(&self, capture_ns: u64, camera_to_imu_delay_ns: i64) -> bool {
-        match (
-            shifted(capture_ns, camera_to_imu_delay_ns),
-            self.newest_host_ns(),
-        ) {
-            (Some(query), Some(newest)) => newest >= query,
-            _ => false,
-        }
-    }
-
     /// Attitude (gimbal → base) at host instant `host_ns` (CLOCK_MONOTONIC ns); `None` where the
     /// history has no answer (see [`ImuHistory::attitude_at`]) or before the first packet.
     pub fn attitude_at_host(&self, host_ns: u64) -> Option<UnitQuaternion<f64>> {

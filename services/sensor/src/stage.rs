@@ -11,7 +11,8 @@
 //! A frame whose capture instant the IMU stream does not reach yet (the MCU's packets are late:
 //! a busy host, a USB hiccup) is held for up to [`MAX_ATTITUDE_WAIT_NS`] while the link cycle
 //! keeps running, so its attitude is interpolated between two samples instead of extrapolated
-//! far past the newest one or lost. `mcu/state` is kept although no stage subscribes: it is the
+//! far past the newest one or lost. Each packet is stamped when it is read (see
+//! [`McuLink::poll`]): the clock mapping depends on stamps never earlier than arrival. `mcu/state` is kept although no stage subscribes: it is the
 //! gimbal's own record (what a recorder or a tuning view plots), and publishing to no subscriber
 //! costs a copy.
 
@@ -41,6 +42,12 @@ const LINK_CYCLE_NS: u64 = 1_000_000;
 /// IMU stream to reach it, ns. Past it the attitude is extrapolated from the newest sample (up
 /// to the history's limit) or the frame goes out marked attitude-invalid.
 pub const MAX_ATTITUDE_WAIT_NS: u64 = 10_000_000;
+
+/// How far past the newest IMU sample a frame's attitude may be extrapolated (with the gyro's
+/// rates) without holding the frame for more samples, ns: over a couple of milliseconds the
+/// extrapolation is as good as an interpolation, and holding every frame for the next sample
+/// would add its latency to every aim.
+const EXTRAPOLATION_SLACK_NS: u64 = 2_000_000;
 
 /// A stream whose newest sample is this much older than a frame's capture instant has stopped
 /// (MCU unplugged or silent): frames are not held for it, ns.
@@ -376,23 +383,17 @@ impl Sensor {
     }
 
     /// Looks up the attitude at `captured_ns` into `last_attitude`; false when there is none.
-    /// While the IMU stream is live but does not reach the capture instant yet, the link cycle
-    /// runs until it does or [`MAX_ATTITUDE_WAIT_NS`] has passed.
+    /// While the IMU stream is live but its newest sample is more than
+    /// [`EXTRAPOLATION_SLACK_NS`] before the capture instant, the link cycle runs until the
+    /// samples arrive or [`MAX_ATTITUDE_WAIT_NS`] has passed.
     fn attitude_at_capture(&mut self, rt: &mut StageRuntime, captured_ns: u64) -> bool {
         let delay = self.imu_delay_ns;
         let query_ns = captured_ns.saturating_add_signed(delay);
         let give_up_ns = query_ns + MAX_ATTITUDE_WAIT_NS;
         let mut waited = false;
         loop {
-            if self.estimator.covers_capture(captured_ns, delay) {
-                break;
-            }
             let now = monotonic_ns();
-            let live = self
-                .estimator
-                .newest_host_ns()
-                .is_some_and(|newest| newest + LIVE_STREAM_NS >= query_ns);
-            if !live || now >= give_up_ns {
+            if !hold_for_imu(self.estimator.newest_host_ns(), query_ns, now) {
                 break;
             }
             waited = true;
@@ -428,6 +429,19 @@ impl Sensor {
     }
 }
 
+/// Whether a frame looked up at host instant `query_ns` (its capture plus the camera-to-IMU
+/// delay) should wait at `now_ns` for more IMU samples, given the host time of the newest one:
+/// yes while the stream is live (newest within [`LIVE_STREAM_NS`]) but more than
+/// [`EXTRAPOLATION_SLACK_NS`] short of the instant, and [`MAX_ATTITUDE_WAIT_NS`] has not passed.
+fn hold_for_imu(newest_host_ns: Option<u64>, query_ns: u64, now_ns: u64) -> bool {
+    let Some(newest) = newest_host_ns else {
+        return false;
+    };
+    let reached = newest + EXTRAPOLATION_SLACK_NS >= query_ns;
+    let stopped = newest + LIVE_STREAM_NS < query_ns;
+    !reached && !stopped && now_ns < query_ns + MAX_ATTITUDE_WAIT_NS
+}
+
 /// Runs the sensor until SIGINT/SIGTERM.
 ///
 /// # Errors
@@ -440,4 +454,29 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
     drop(sensor);
     tracing::info!("sensor stopping");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_frame_waits_only_for_a_live_stream_that_has_not_reached_it_and_not_for_ever() {
+        let query = 1_000 * MS;
+        // Samples up to 1 ms before the capture: extrapolated at once, no wait.
+        assert!(!hold_for_imu(Some(query - MS), query, query + MS));
+        // 5 ms short (late samples on a busy host): wait...
+        assert!(hold_for_imu(Some(query - 5 * MS), query, query + MS));
+        // ...but not past the bound.
+        assert!(!hold_for_imu(
+            Some(query - 5 * MS),
+            query,
+            query + MAX_ATTITUDE_WAIT_NS
+        ));
+        // A stream that stopped (MCU unplugged) or never started: no wait.
+        assert!(!hold_for_imu(Some(query - 200 * MS), query, query + MS));
+        assert!(!hold_for_imu(None, query, query + MS));
+    }
 }
