@@ -273,12 +273,15 @@ pub fn run_on_port<P: Read + Write>(
         if now > next + 10 * period {
             next = now;
         }
-        let t_rx = now.saturating_sub(start_ns) as f64 * 1e-9;
+        // Commands are taken at the instant their bytes were read (after the read returns: a
+        // clock read before it would date commands that arrived while the thread was held up
+        // before their arrival).
+        let read_at = || monotonic_ns().saturating_sub(start_ns) as f64 * 1e-9;
         tick(
             &mut port,
             &mut mcu,
             t,
-            t_rx,
+            read_at,
             &mut buf,
             &mut out,
             outcomes.as_ref(),
@@ -288,8 +291,8 @@ pub fn run_on_port<P: Read + Write>(
 }
 
 /// One tick of [`run_on_port`]: the IMU sample of the scheduled instant `t` (arena seconds) is
-/// sent, then the bytes the host wrote are read and their commands taken at `t_rx`, the
-/// instant they are read (never before `t`). A thread that wakes late (a loaded host) thus
+/// sent, then the bytes the host wrote are read and their commands taken at `read_at()` (arena
+/// seconds, asked after each read returns), the instant they are read (never before `t`). A thread that wakes late (a loaded host) thus
 /// neither moves the gimbal nor fires earlier than the commands arrived: a real MCU handles a
 /// command when its bytes come in, and taking them at the scheduled instant instead fired up to
 /// ten periods early, a miss on a fast-spinning plate.
@@ -297,7 +300,7 @@ fn tick<P: Read + Write>(
     port: &mut P,
     mcu: &mut SimMcu,
     t: f64,
-    t_rx: f64,
+    read_at: impl Fn() -> f64,
     buf: &mut [u8],
     out: &mut Vec<u8>,
     outcomes: Option<&Sender<CommandOutcome>>,
@@ -308,12 +311,11 @@ fn tick<P: Read + Write>(
         Ok(n) if n == out.len() => mcu.stats.frames_tx += 1,
         _ => mcu.stats.frames_dropped += 1,
     }
-    let t_rx = t_rx.max(t);
     loop {
         match port.read(buf) {
             Ok(0) => break,
             Ok(n) => {
-                for o in mcu.receive(&buf[..n], t_rx) {
+                for o in mcu.receive(&buf[..n], read_at().max(t)) {
                     if let Some(tx) = outcomes {
                         let _ = tx.send(o);
                     }
@@ -434,7 +436,15 @@ mod tests {
         let (mut buf, mut out) = ([0u8; 64], Vec::new());
         let (tx, rx) = std::sync::mpsc::channel();
         // The tick scheduled at 1.000 s woke 8 ms late.
-        tick(&mut port, &mut m, 1.0, 1.008, &mut buf, &mut out, Some(&tx));
+        tick(
+            &mut port,
+            &mut m,
+            1.0,
+            || 1.008,
+            &mut buf,
+            &mut out,
+            Some(&tx),
+        );
         let o = rx.try_recv().expect("the command was taken");
         assert!(o.shot.is_some());
         // Taken at 1.008 s: the shooter is ready again one fire interval after that, not
