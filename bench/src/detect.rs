@@ -524,7 +524,7 @@ fn condition_keys(scene: &Scene) -> [String; 6] {
 /// scenes and on the real frames (when the data set is found).
 pub fn run(mut cfg: Config, opts: &DetectOptions) -> Result<DetectReport> {
     opencv::core::set_num_threads(1)?;
-    cfg.detector.backend = opts.backend.clone();
+    cfg.detector.backend = opts.backend.parse()?;
     let mut det =
         Detector::new(&cfg.detector, &cfg.camera).context("cannot set up the detector")?;
     // The scenes are built in the frame of a level camera: gravity is camera +y.
@@ -560,7 +560,7 @@ pub fn run(mut cfg: Config, opts: &DetectOptions) -> Result<DetectReport> {
             None
         }
     };
-    Ok(tally.report(opts, &cfg.detector.classifier, real))
+    Ok(tally.report(opts, cfg.detector.classifier.as_str(), real))
 }
 
 /// The detections of both colours in one BGR8 image; where both find the same plate, the

@@ -52,7 +52,7 @@ fn detect(c: &mut Criterion) {
 fn detect_keypoint(c: &mut Criterion) {
     opencv::core::set_num_threads(1).expect("opencv threads");
     let mut cfg = Config::default();
-    cfg.detector.backend = "keypoint".into();
+    cfg.detector.backend = hawkeye_shared::config::DetectorBackend::Keypoint;
     let (w, h) = (cfg.camera.width, cfg.camera.height);
     let stride = w as usize * 3;
     let mut frame = vec![0u8; stride * h as usize];

@@ -77,7 +77,8 @@ impl Detector {
             "keypoint" => Some(KeypointBackend {
                 model: KeypointModel::new(&cfg.keypoint_model, &cfg.onnxruntime_path)?,
                 detections: Vec::with_capacity(64),
-                network_number: cfg.keypoint_number == "network",
+                network_number: cfg.keypoint_number
+                    == hawkeye_shared::config::KeypointNumber::Network,
             }),
             _ => None,
         };

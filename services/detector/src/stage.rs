@@ -536,7 +536,7 @@ mod tests {
         use opencv::prelude::*;
 
         let mut cfg = Config::default();
-        cfg.detector.classifier = "template".into(); // no ONNX Runtime needed
+        cfg.detector.classifier = hawkeye_shared::config::ClassifierKind::Template; // no ONNX Runtime needed
         let mut det = Detector::new(&cfg.detector, &cfg.camera).unwrap();
         let mut rune = RuneDetector::new(&cfg.detector, &cfg.camera).unwrap();
         let c2g = camera_to_gimbal(&cfg.extrinsics);

@@ -14,7 +14,7 @@ use hawkeye_shared::messages::{label, plate_size, ArmorColor, ArmorList};
 
 fn keypoint_config(refine: bool) -> Config {
     let mut cfg = Config::default();
-    cfg.detector.backend = "keypoint".into();
+    cfg.detector.backend = hawkeye_shared::config::DetectorBackend::Keypoint;
     cfg.detector.keypoint_refine = refine;
     cfg
 }
@@ -148,21 +148,25 @@ fn a_model_of_the_wrong_shape_is_refused_naming_it_and_the_rebuild_command() {
 
 #[test]
 fn an_unknown_backend_or_number_source_is_a_configuration_error() {
-    let mut cfg = Config::default();
-    cfg.detector.backend = "yolo".into();
-    match Detector::new(&cfg.detector, &cfg.camera) {
-        Err(DetectorError::InvalidConfig { key, message }) => {
-            assert_eq!(key, "detector.backend");
-            assert!(message.contains("classical"), "{message}");
-        }
-        other => panic!("{:?}", other.err()),
-    }
-    let mut cfg = keypoint_config(true);
-    cfg.detector.keypoint_number = "both".into();
-    match Detector::new(&cfg.detector, &cfg.camera) {
-        Err(DetectorError::InvalidConfig { key, .. }) => {
-            assert_eq!(key, "detector.keypoint_number")
-        }
-        other => panic!("{:?}", other.err()),
+    // Both keys are enums: the config file itself refuses an unknown value, naming the key.
+    for (text, key, allowed) in [
+        (
+            "[detector]\nbackend = \"yolo\"\n",
+            "detector.backend",
+            "classical",
+        ),
+        (
+            "[detector]\nkeypoint_number = \"both\"\n",
+            "detector.keypoint_number",
+            "network",
+        ),
+    ] {
+        let message = Config::from_toml_str(text, "k.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains(key) && message.contains(allowed),
+            "{message}"
+        );
     }
 }

@@ -165,7 +165,7 @@ fn the_template_classifier_is_still_selectable() {
     let mut scene = Scene::new();
     let (w, h) = (scene.cfg.camera.width, scene.cfg.camera.height);
     let mut cfg = scene.cfg.detector.clone();
-    cfg.classifier = "template".into();
+    cfg.classifier = hawkeye_shared::config::ClassifierKind::Template;
     // The template classifier needs no model: a missing one does not matter.
     cfg.number_model = "/nonexistent/number.onnx".into();
     let mut det = Detector::new(&cfg, &scene.cfg.camera).unwrap();

@@ -5,8 +5,17 @@ use super::{invalid, Invalid};
 use crate::messages::PixelFormat;
 use serde::{Deserialize, Serialize};
 
-/// The accepted values of `camera.source`.
-pub const CAMERA_SOURCES: [&str; 3] = ["sim", "v4l2", "video"];
+string_enum! {
+    /// Where the frames come from (`camera.source`).
+    pub enum CameraSource in "camera.source", a "source" {
+        /// "sim": the simulated arena's camera.
+        Sim = "sim",
+        /// "v4l2": a UVC or other V4L2 camera at `camera.device`, through OpenCV.
+        V4l2 = "v4l2",
+        /// "video": the video file `camera.video_path`.
+        Video = "video",
+    }
+}
 
 /// Camera intrinsics, resolution and frame rate, and where the frames come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -14,7 +23,7 @@ pub const CAMERA_SOURCES: [&str; 3] = ["sim", "v4l2", "video"];
 pub struct CameraConfig {
     /// Frame source: "sim" (the simulated arena), "v4l2" (a UVC or other V4L2 camera at
     /// `device`, through OpenCV) or "video" (the file `video_path`). Default: "sim".
-    pub source: String,
+    pub source: CameraSource,
     /// Width in pixels. Default: 1440.
     pub width: u32,
     /// Height in pixels. Default: 1080.
@@ -78,7 +87,7 @@ impl CameraPixelFormat {
 impl Default for CameraConfig {
     fn default() -> Self {
         CameraConfig {
-            source: "sim".into(),
+            source: CameraSource::Sim,
             width: 1440,
             height: 1080,
             fps: 100.0,
@@ -113,16 +122,7 @@ impl CameraConfig {
 impl CameraConfig {
     /// Checks the `[camera]` values.
     pub(super) fn validate(&self) -> Result<(), Invalid> {
-        if !CAMERA_SOURCES.contains(&self.source.as_str()) {
-            return invalid(
-                "camera.source",
-                format!(
-                    "{:?} is not a known source; use \"sim\", \"v4l2\" or \"video\"",
-                    self.source
-                ),
-            );
-        }
-        if self.source == "v4l2" && self.device.is_empty() {
+        if self.source == CameraSource::V4l2 && self.device.is_empty() {
             return invalid(
                 "camera.device",
                 "must name the camera, e.g. \"/dev/video0\" or \"0\"",
@@ -137,7 +137,7 @@ impl CameraConfig {
                 ),
             );
         }
-        if self.source != "sim" && self.pixel_format != CameraPixelFormat::Bgr8 {
+        if self.source != CameraSource::Sim && self.pixel_format != CameraPixelFormat::Bgr8 {
             return invalid(
                 "camera.pixel_format",
                 format!(
@@ -146,7 +146,7 @@ impl CameraConfig {
                 ),
             );
         }
-        if self.source == "video" && self.video_path.is_empty() {
+        if self.source == CameraSource::Video && self.video_path.is_empty() {
             return invalid(
                 "camera.video_path",
                 "must name a video file when camera.source = \"video\"",

@@ -2,6 +2,36 @@
 
 use serde::{Deserialize, Serialize};
 
+string_enum! {
+    /// How plates are found (`detector.backend`).
+    pub enum DetectorBackend in "detector.backend", a "backend" {
+        /// "classical": light bars paired by geometry.
+        Classical = "classical",
+        /// "keypoint": the keypoint network finds plates and corners, light bars refine them.
+        Keypoint = "keypoint",
+    }
+}
+
+string_enum! {
+    /// The number classifier (`detector.classifier`).
+    pub enum ClassifierKind in "detector.classifier", a "classifier" {
+        /// "onnx": the trained model `detector.number_model`, run by ONNX Runtime.
+        Onnx = "onnx",
+        /// "template": correlation with the arena's glyphs.
+        Template = "template",
+    }
+}
+
+string_enum! {
+    /// Where the keypoint backend's numbers come from (`detector.keypoint_number`).
+    pub enum KeypointNumber in "detector.keypoint_number", a "number source" {
+        /// "classifier": the number classifier on the refined corners.
+        Classifier = "classifier",
+        /// "network": the network's own class.
+        Network = "network",
+    }
+}
+
 /// The armor detector: light-bar finding, the classical or keypoint backend, the number
 /// classifier.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -42,7 +72,7 @@ pub struct DetectorConfig {
     pub gravity_yaw_search: bool,
     /// Number classifier: "onnx" (the trained model `number_model`, run by ONNX Runtime) or
     /// "template" (correlation with the arena's glyphs). Default: "onnx".
-    pub classifier: String,
+    pub classifier: ClassifierKind,
     /// The ONNX number model; a relative path is looked up in the working directory, then in
     /// the hawkeye checkout the executable was built in. Default: "models/number.onnx".
     pub number_model: String,
@@ -53,7 +83,7 @@ pub struct DetectorConfig {
     /// How plates are found: "classical" (light bars paired by geometry) or "keypoint" (the
     /// keypoint network `keypoint_model` finds plates and their corners, then light bars refine
     /// them). Default: "classical".
-    pub backend: String,
+    pub backend: DetectorBackend,
     /// The keypoint backend's ONNX model (layout in the README), looked up as `number_model`.
     /// Default: "models/keypoint.onnx".
     pub keypoint_model: String,
@@ -69,7 +99,7 @@ pub struct DetectorConfig {
     /// Keypoint backend: where the number comes from: "classifier" (the number classifier on
     /// the refined corners, as the classical backend) or "network" (the network's own class).
     /// Default: "classifier".
-    pub keypoint_number: String,
+    pub keypoint_number: KeypointNumber,
 }
 
 impl Default for DetectorConfig {
@@ -87,15 +117,15 @@ impl Default for DetectorConfig {
             min_label_confidence: 0.55,
             label_size_check: true,
             gravity_yaw_search: true,
-            classifier: "onnx".into(),
+            classifier: ClassifierKind::Onnx,
             number_model: "models/number.onnx".into(),
             onnxruntime_path: String::new(),
-            backend: "classical".into(),
+            backend: DetectorBackend::Classical,
             keypoint_model: "models/keypoint.onnx".into(),
             keypoint_min_objectness: 0.5,
             keypoint_nms_iou: 0.45,
             keypoint_refine: true,
-            keypoint_number: "classifier".into(),
+            keypoint_number: KeypointNumber::Classifier,
         }
     }
 }

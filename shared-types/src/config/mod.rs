@@ -10,6 +10,83 @@
 //! [`SerialConfig`], [`SupervisorConfig`] and [`StagesConfig`]; [`SimConfig`] (`arena.rs`) is
 //! the simulated arena's table, none of whose keys a robot's config file needs.
 
+/// Declares the type of a key whose value is one of a closed set of strings: an enum that serde
+/// reads and writes as exactly those strings (the file and `hawkeye config show` spell them as
+/// before), whose unknown values are errors naming the key and the accepted values
+/// ([`UnknownValue`]), and whose `{:?}` prints the value as the file spells it (`"sim"`), so
+/// messages that print it read as they did when it was a string.
+macro_rules! string_enum {
+    (
+        $(#[$meta:meta])*
+        pub enum $name:ident in $key:literal, a $noun:literal {
+            $( $(#[$vmeta:meta])* $variant:ident = $text:literal, )+
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum $name {
+            $( $(#[$vmeta])* $variant, )+
+        }
+
+        impl $name {
+            /// Every value, in the order the error message lists them.
+            pub const ALL: &'static [$name] = &[$($name::$variant),+];
+
+            /// The dotted key that holds this value.
+            pub const KEY: &'static str = $key;
+
+            /// The value as the config file spells it.
+            pub fn as_str(self) -> &'static str {
+                match self {
+                    $($name::$variant => $text,)+
+                }
+            }
+        }
+
+        impl std::fmt::Display for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+
+        impl std::fmt::Debug for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "{:?}", self.as_str())
+            }
+        }
+
+        impl std::str::FromStr for $name {
+            type Err = $crate::config::UnknownValue;
+
+            fn from_str(s: &str) -> Result<Self, Self::Err> {
+                $name::ALL
+                    .iter()
+                    .copied()
+                    .find(|v| v.as_str() == s)
+                    .ok_or_else(|| $crate::config::UnknownValue {
+                        key: $key,
+                        noun: $noun,
+                        value: s.to_string(),
+                        allowed: &[$($text),+],
+                    })
+            }
+        }
+
+        impl serde::Serialize for $name {
+            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                serializer.serialize_str(self.as_str())
+            }
+        }
+
+        impl<'de> serde::Deserialize<'de> for $name {
+            fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                let text = String::deserialize(deserializer)?;
+                text.parse().map_err(serde::de::Error::custom)
+            }
+        }
+    };
+}
+
 mod arena;
 mod camera;
 mod detector;
@@ -99,6 +176,31 @@ impl Default for Config {
             supervisor: SupervisorConfig::default(),
             stages: StagesConfig::default(),
         }
+    }
+}
+
+/// A value that is not one of a key's accepted strings (`camera.source = "usb"`); it displays as
+/// `camera.source: "usb" is not a known source; use "sim", "v4l2" or "video"`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{key}: {value:?} is not a known {noun}; use {}", quoted_list(allowed))]
+pub struct UnknownValue {
+    /// Dotted key.
+    pub key: &'static str,
+    /// What the key names ("source", "backend").
+    pub noun: &'static str,
+    /// The value given.
+    pub value: String,
+    /// The accepted values.
+    pub allowed: &'static [&'static str],
+}
+
+/// `"a"`, `"a" or "b"`, `"a", "b" or "c"`.
+fn quoted_list(values: &[&str]) -> String {
+    let quoted: Vec<String> = values.iter().map(|v| format!("{v:?}")).collect();
+    match quoted.split_last() {
+        None => String::new(),
+        Some((last, [])) => last.clone(),
+        Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
     }
 }
 
@@ -264,14 +366,14 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            err.contains("camera.source") && err.contains("\"usb\""),
+            err.contains("camera.source") && err.contains("\"usb\"") && err.contains("c.toml"),
             "{err}"
         );
-        for v in CAMERA_SOURCES {
+        for v in CameraSource::ALL {
             assert!(err.contains(&format!("\"{v}\"")), "{err}");
         }
-        for v in CAMERA_SOURCES {
-            let extra = if v == "video" {
+        for v in CameraSource::ALL {
+            let extra = if *v == CameraSource::Video {
                 "video_path = \"a.avi\"\n"
             } else {
                 ""
@@ -282,9 +384,82 @@ mod tests {
                     .unwrap()
                     .camera
                     .source,
-                v
+                *v
             );
         }
+    }
+
+    #[test]
+    fn every_string_enum_rejects_an_unknown_value_naming_its_key_and_spells_its_values_as_before() {
+        // (table, key, a valid value other than the default, the accepted values)
+        let cases: [(&str, &str, &str, Vec<&str>); 4] = [
+            (
+                "camera",
+                "source",
+                "v4l2",
+                CameraSource::ALL.iter().map(|v| v.as_str()).collect(),
+            ),
+            (
+                "detector",
+                "backend",
+                "keypoint",
+                DetectorBackend::ALL.iter().map(|v| v.as_str()).collect(),
+            ),
+            (
+                "detector",
+                "classifier",
+                "template",
+                ClassifierKind::ALL.iter().map(|v| v.as_str()).collect(),
+            ),
+            (
+                "detector",
+                "keypoint_number",
+                "network",
+                KeypointNumber::ALL.iter().map(|v| v.as_str()).collect(),
+            ),
+        ];
+        for (table, key, valid, allowed) in cases {
+            let text = format!("[{table}]\n{key} = \"bogus\"\n");
+            let err = Config::from_toml_str(&text, "e.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains(&format!("{table}.{key}"))
+                    && err.contains("\"bogus\"")
+                    && err.contains("line 2"),
+                "{err}"
+            );
+            for v in &allowed {
+                assert!(err.contains(&format!("\"{v}\"")), "{key}: {err}");
+            }
+            // A valid value parses and is written back spelled as in the file.
+            let text = format!("[{table}]\n{key} = \"{valid}\"\n");
+            let cfg = Config::from_toml_str(&text, "e.toml").unwrap();
+            assert!(
+                cfg.to_toml().contains(&format!("{key} = \"{valid}\"")),
+                "{}",
+                cfg.to_toml()
+            );
+        }
+        let d = Config::default();
+        let shown = d.to_toml();
+        for line in [
+            "source = \"sim\"",
+            "backend = \"classical\"",
+            "classifier = \"onnx\"",
+            "keypoint_number = \"classifier\"",
+        ] {
+            assert!(shown.contains(line), "{shown}");
+        }
+        // Messages that print a value with {:?} read as they did for the string.
+        assert_eq!(format!("{:?}", d.camera.source), "\"sim\"");
+        assert_eq!(d.detector.backend.to_string(), "classical");
+        assert_eq!("video".parse::<CameraSource>(), Ok(CameraSource::Video));
+        let err = "yolo".parse::<DetectorBackend>().unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "detector.backend: \"yolo\" is not a known backend; use \"classical\" or \"keypoint\""
+        );
     }
 
     #[test]

@@ -44,15 +44,13 @@ pub fn classifier_from_config(
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-
     #[test]
     fn a_classifier_name_other_than_onnx_or_template_is_refused() {
-        let cfg = DetectorConfig {
-            classifier: "cnn".into(),
-            ..Default::default()
-        };
-        let msg = classifier_from_config(&cfg).err().unwrap().to_string();
+        // An enum: the config file itself refuses an unknown name, naming the key.
+        let msg =
+            hawkeye_shared::Config::from_toml_str("[detector]\nclassifier = \"cnn\"\n", "n.toml")
+                .unwrap_err()
+                .to_string();
         assert!(msg.contains("detector.classifier"), "{msg}");
     }
 }
