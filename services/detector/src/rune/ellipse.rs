@@ -56,16 +56,16 @@ impl Ellipse {
         ]
     }
 
-    /// Normalised radius of `p`: 1 on the ellipse.
-    pub(super) fn rho(&self, p: [f64; 2]) -> f64 {
-        let [x, y] = self.local(p);
+    /// Normalised radius of `point`: 1 on the ellipse.
+    pub(super) fn rho(&self, point: [f64; 2]) -> f64 {
+        let [x, y] = self.local(point);
         (x / self.a).hypot(y / self.b)
     }
 
-    /// Distance from the centre to the ellipse along the unit vector `u`, pixels.
-    pub(super) fn radius_towards(&self, u: [f64; 2]) -> f64 {
-        let x = self.cos * u[0] + self.sin * u[1];
-        let y = -self.sin * u[0] + self.cos * u[1];
+    /// Distance from the centre to the ellipse along the unit vector `direction`, pixels.
+    pub(super) fn radius_towards(&self, direction: [f64; 2]) -> f64 {
+        let x = self.cos * direction[0] + self.sin * direction[1];
+        let y = -self.sin * direction[0] + self.cos * direction[1];
         1.0 / (x / self.a).hypot(y / self.b)
     }
 
@@ -80,17 +80,18 @@ impl Ellipse {
         ]
     }
 
-    /// Parameter of the ellipse point in direction `u` from the centre.
-    pub(super) fn param_towards(&self, u: [f64; 2]) -> f64 {
-        let x = self.cos * u[0] + self.sin * u[1];
-        let y = -self.sin * u[0] + self.cos * u[1];
+    /// Parameter of the ellipse point along the unit vector `direction` from the centre.
+    pub(super) fn param_towards(&self, direction: [f64; 2]) -> f64 {
+        let x = self.cos * direction[0] + self.sin * direction[1];
+        let y = -self.sin * direction[0] + self.cos * direction[1];
         (y / self.b).atan2(x / self.a)
     }
 
-    pub(super) fn scaled(&self, k: f64) -> Self {
+    /// The ellipse with both semi-axes times `factor` (same centre and axes).
+    pub(super) fn scaled(&self, factor: f64) -> Self {
         Ellipse {
-            a: self.a * k,
-            b: self.b * k,
+            a: self.a * factor,
+            b: self.b * factor,
             ..*self
         }
     }
@@ -125,29 +126,30 @@ fn conic(e: &Ellipse) -> Matrix3<f64> {
 
 /// The pole of the homogeneous image line `line` with respect to the ellipse, pixels: for the
 /// vanishing line of the ellipse's plane, the image of the circle's centre.
-pub(super) fn pole(e: &Ellipse, line: &Vector3<f64>) -> Option<[f64; 2]> {
-    let p = conic(e).try_inverse()? * line;
+pub(super) fn pole(ellipse: &Ellipse, line: &Vector3<f64>) -> Option<[f64; 2]> {
+    let p = conic(ellipse).try_inverse()? * line;
     let (x, y) = (p.x / p.z, p.y / p.z);
     (x.is_finite() && y.is_finite()).then_some([x, y])
 }
 
-/// Where the ray from `c` (inside the ellipse) along the unit vector `d` leaves the ellipse.
-pub(super) fn ray_hit(e: &Ellipse, c: [f64; 2], d: [f64; 2]) -> Option<[f64; 2]> {
-    let m = conic(e);
-    let x0 = Vector3::new(c[0], c[1], 1.0);
-    let dd = Vector3::new(d[0], d[1], 0.0);
+/// Where the ray from `from` (inside the ellipse) along the unit vector `direction` leaves
+/// the ellipse.
+pub(super) fn ray_hit(ellipse: &Ellipse, from: [f64; 2], direction: [f64; 2]) -> Option<[f64; 2]> {
+    let m = conic(ellipse);
+    let x0 = Vector3::new(from[0], from[1], 1.0);
+    let dd = Vector3::new(direction[0], direction[1], 0.0);
     let (a, b, k) = (dd.dot(&(m * dd)), x0.dot(&(m * dd)), x0.dot(&(m * x0)));
     let disc = b * b - a * k;
     if !(a > 0.0 && disc >= 0.0) {
         return None;
     }
     let s = (-b + disc.sqrt()) / a;
-    (s > 0.0).then_some([c[0] + s * d[0], c[1] + s * d[1]])
+    (s > 0.0).then_some([from[0] + s * direction[0], from[1] + s * direction[1]])
 }
 
-/// The median of `v` (NaN when empty).
-pub(super) fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
+/// The median of `values` (NaN when empty).
+pub(super) fn median(values: &[f64]) -> f64 {
+    let mut s = values.to_vec();
     s.sort_by(f64::total_cmp);
     match s.len() {
         0 => f64::NAN,
@@ -156,11 +158,11 @@ pub(super) fn median(v: &[f64]) -> f64 {
     }
 }
 
-/// The unit vector along (x, y) ((1, 0) for a zero vector).
-pub(super) fn unit(x: f64, y: f64) -> [f64; 2] {
-    let n = x.hypot(y);
+/// The unit vector along (dx, dy) ((1, 0) for a zero vector).
+pub(super) fn unit(dx: f64, dy: f64) -> [f64; 2] {
+    let n = dx.hypot(dy);
     if n > 0.0 {
-        [x / n, y / n]
+        [dx / n, dy / n]
     } else {
         [1.0, 0.0]
     }

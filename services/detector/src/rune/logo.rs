@@ -116,15 +116,15 @@ fn arm_fill(img: &Img<'_>, l: [f64; 2], t: [f64; 2], ring: &Ring) -> f64 {
     lit as f64 / total as f64
 }
 
-/// The logo centre near `q`: the centre of the box where the maxima of the own channel over
-/// the columns and rows of a window of half side `half` (pixels) cross halfway between their
+/// The logo centre near `coarse`: the centre of the box where the maxima of the own channel
+/// over the columns and rows of a window of half side `half` (pixels) cross halfway between their
 /// extremes, to sub-pixel precision. `None` when the window leaves the frame or is lit at its
 /// edge.
-pub(super) fn refine_logo(img: &Img<'_>, q: [f64; 2], half: f64) -> Option<[f64; 2]> {
-    let x0 = (q[0] - half).floor();
-    let x1 = (q[0] + half).ceil();
-    let y0 = (q[1] - half).floor();
-    let y1 = (q[1] + half).ceil();
+pub(super) fn refine_logo(img: &Img<'_>, coarse: [f64; 2], half: f64) -> Option<[f64; 2]> {
+    let x0 = (coarse[0] - half).floor();
+    let x1 = (coarse[0] + half).ceil();
+    let y0 = (coarse[1] - half).floor();
+    let y1 = (coarse[1] + half).ceil();
     if x0 < 0.0 || y0 < 0.0 || x1 >= img.w as f64 || y1 >= img.h as f64 {
         return None;
     }

@@ -46,9 +46,9 @@ pub(super) struct Img<'a> {
 }
 
 impl Img<'_> {
-    /// The own channel at frame pixel (`x`, `y`).
-    pub(super) fn own(&self, x: usize, y: usize) -> u8 {
-        self.bgr[y * self.stride + x * 3 + self.ch]
+    /// The own channel at frame pixel (`col`, `row`).
+    pub(super) fn own(&self, col: usize, row: usize) -> u8 {
+        self.bgr[row * self.stride + col * 3 + self.ch]
     }
 
     /// The own channel at a sub-pixel position (bilinear), `None` outside the frame.
@@ -74,15 +74,15 @@ impl Img<'_> {
         self.mask[y as usize * self.mw + x as usize]
     }
 
-    /// Whether the pixel nearest `p` is lit in the rune's colour (false outside the frame).
-    pub(super) fn lit(&self, p: [f64; 2]) -> bool {
-        self.mask_at(p) == LIT
+    /// Whether the pixel nearest `point` is lit in the rune's colour (false outside the frame).
+    pub(super) fn lit(&self, point: [f64; 2]) -> bool {
+        self.mask_at(point) == LIT
     }
 
-    /// Whether pixel `(x, y)` or one of its 8 neighbours is [`OCCLUDED`] (the occluded region
-    /// already reaches [`OCCLUSION_GROWTH_PX`] beyond the light).
-    pub(super) fn occluded_near(&self, x: i32, y: i32) -> bool {
-        let (x, y) = (x - self.ox as i32, y - self.oy as i32);
+    /// Whether frame pixel (`col`, `row`) or one of its 8 neighbours is [`OCCLUDED`] (the
+    /// occluded region already reaches [`OCCLUSION_GROWTH_PX`] beyond the light).
+    pub(super) fn occluded_near(&self, col: i32, row: i32) -> bool {
+        let (x, y) = (col - self.ox as i32, row - self.oy as i32);
         if x < 1 || y < 1 || x + 1 >= self.mw as i32 || y + 1 >= self.mh as i32 {
             return false;
         }
@@ -91,39 +91,47 @@ impl Img<'_> {
             .any(|r| self.mask[r * self.mw + x - 1..=r * self.mw + x + 1].contains(&OCCLUDED))
     }
 
-    /// Whether the mask is set anywhere in the 3×3 pixels around `p`.
-    pub(super) fn lit_near(&self, p: [f64; 2]) -> bool {
-        (-1..=1).any(|dy| (-1..=1).any(|dx| self.lit([p[0] + dx as f64, p[1] + dy as f64])))
+    /// Whether the mask is set anywhere in the 3×3 pixels around `point`.
+    pub(super) fn lit_near(&self, point: [f64; 2]) -> bool {
+        (-1..=1).any(|dy| (-1..=1).any(|dx| self.lit([point[0] + dx as f64, point[1] + dy as f64])))
     }
 
-    /// Of the points of `ellipse` at `n` equally spaced parameters: the fraction lit and the
-    /// fraction occluded.
-    pub(super) fn fractions_on(&self, e: &Ellipse, n: usize) -> (f64, f64) {
+    /// Of the points of `ellipse` at `samples` equally spaced parameters: the fraction lit and
+    /// the fraction occluded.
+    pub(super) fn fractions_on(&self, ellipse: &Ellipse, samples: usize) -> (f64, f64) {
         let (mut lit, mut occluded) = (0, 0);
-        for i in 0..n {
-            match self.mask_at(e.point(i as f64 * TAU / n as f64)) {
+        for i in 0..samples {
+            match self.mask_at(ellipse.point(i as f64 * TAU / samples as f64)) {
                 LIT => lit += 1,
                 OCCLUDED => occluded += 1,
                 _ => {}
             }
         }
-        (lit as f64 / n as f64, occluded as f64 / n as f64)
+        (
+            lit as f64 / samples as f64,
+            occluded as f64 / samples as f64,
+        )
     }
 
-    /// The own channel at `n` equally spaced parameters of `e` (inside the frame).
-    pub(super) fn levels_on(&self, e: &Ellipse, n: usize) -> Vec<f64> {
-        (0..n)
+    /// The own channel at `samples` equally spaced parameters of `ellipse` (inside the frame).
+    pub(super) fn levels_on(&self, ellipse: &Ellipse, samples: usize) -> Vec<f64> {
+        (0..samples)
             .filter_map(|i| {
-                let p = e.point(i as f64 * TAU / n as f64);
+                let p = ellipse.point(i as f64 * TAU / samples as f64);
                 self.own_at(p[0], p[1])
             })
             .collect()
     }
 
-    /// `p` moved along the ray from `c` through it to where the own channel crosses `thr`
-    /// (the crossing nearest `p` within ±2 px), `None` when there is none.
-    pub(super) fn refine_radial(&self, p: [f64; 2], c: [f64; 2], thr: f64) -> Option<[f64; 2]> {
-        let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+    /// `point` moved along the ray from `center` through it to where the own channel crosses
+    /// `thr` (the crossing nearest `point` within ±2 px), `None` when there is none.
+    pub(super) fn refine_radial(
+        &self,
+        point: [f64; 2],
+        center: [f64; 2],
+        thr: f64,
+    ) -> Option<[f64; 2]> {
+        let (dx, dy) = (point[0] - center[0], point[1] - center[1]);
         let n = dx.hypot(dy);
         if n < 1.0 {
             return None;
@@ -133,7 +141,7 @@ impl Img<'_> {
         const HALF: i32 = 8;
         let at = |k: i32| {
             let t = f64::from(k) * STEP;
-            self.own_at(p[0] + u[0] * t, p[1] + u[1] * t)
+            self.own_at(point[0] + u[0] * t, point[1] + u[1] * t)
         };
         let mut best: Option<f64> = None;
         let mut prev = at(-HALF)?;
@@ -147,7 +155,7 @@ impl Img<'_> {
             }
             prev = v;
         }
-        best.map(|t| [p[0] + u[0] * t, p[1] + u[1] * t])
+        best.map(|t| [point[0] + u[0] * t, point[1] + u[1] * t])
     }
 }
 

@@ -43,9 +43,10 @@ pub(super) struct Ring {
 }
 
 impl Ring {
-    /// Pixels per metre in the rune plane along the image direction `u` (unit), from the ring.
-    pub(super) fn scale_towards(&self, u: [f64; 2]) -> f64 {
-        self.inner.radius_towards(u) / RING_INNER_M
+    /// Pixels per metre in the rune plane along the unit image vector `direction`, from the
+    /// ring.
+    pub(super) fn scale_towards(&self, direction: [f64; 2]) -> f64 {
+        self.inner.radius_towards(direction) / RING_INNER_M
     }
 }
 
