@@ -36,6 +36,11 @@ pub mod stage;
 /// crate (`hawkeye bench rune` imports `rune_aim::RunePlane`); new code uses [`rune::aim`].
 pub use rune::aim as rune_aim;
 
+/// Dispersion sigmas of margin the fire rules (armor and rune) keep inside the plate or target:
+/// a shot fires when the predicted miss plus this many standard deviations of the shooter's
+/// angular dispersion fits.
+pub(crate) const DISPERSION_MARGIN_SIGMAS: f64 = 2.0;
+
 /// Wraps an angle (radians) to (−π, π].
 pub fn wrap(angle: f64) -> f64 {
     let mut wrapped = angle % std::f64::consts::TAU;

@@ -13,7 +13,7 @@ use crate::plate_tracker::{
 use crate::robot_ekf::{ix, EkfParams, RobotEkf};
 use crate::rune::aim::{RuneAimParams, RuneAimer};
 use crate::rune::{RuneConfig, RuneKind};
-use crate::wrap;
+use crate::{wrap, DISPERSION_MARGIN_SIGMAS};
 use hawkeye_shared::config::{Ammo, PredictorConfig, PredictorMode, SpinAim};
 use hawkeye_shared::frames::{plate_width_m, quat_from_wire, yaw_pitch_of};
 use hawkeye_shared::messages::{
@@ -120,8 +120,6 @@ const SCORE_WEIGHT_PER_RAD: f64 = 4.0;
 const FEED_FORWARD_STEP_S: f64 = 0.01;
 /// Commands remembered for the gimbal tracking error.
 const SENT_HISTORY: usize = 64;
-/// Dispersion sigmas of margin the fire rules keep inside the plate or target.
-const DISPERSION_MARGIN_SIGMAS: f64 = 2.0;
 /// The seed's anti-spin fires when the computed delay is within one frame interval, taken
 /// from the frame times within these bounds, s.
 const SEED_FRAME_INTERVAL_S: (f64, f64) = (0.01, 0.02);

@@ -10,13 +10,12 @@
 
 use super::angle::ARM_STEP_RAD;
 use super::{RuneConfig, RuneKind, RunePredictor};
+use crate::DISPERSION_MARGIN_SIGMAS;
 use hawkeye_shared::messages::RuneTarget;
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 pub use hawkeye_shared::rune::{TARGET_OUTER_M, TARGET_RADIUS_M};
 
-/// Dispersion sigmas of margin the fire rule keeps inside the target.
-const DISPERSION_MARGIN_SIGMAS: f64 = 2.0;
 /// A stored self-check prediction is compared with an observation this close to its time, s
 /// (a little over half a 100 Hz frame interval).
 const CHECK_SLACK_S: f64 = 0.006;

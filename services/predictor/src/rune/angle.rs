@@ -25,6 +25,9 @@ use thiserror::Error;
 
 /// Angle between neighbouring arms, radians (2π/5 = 72°).
 pub const ARM_STEP_RAD: f64 = TAU / 5.0;
+/// The straight-line extrapolation needs samples spanning more than this, s (two frame
+/// intervals at 100 Hz); with less it holds the last angle.
+const MIN_LINE_SPAN_S: f64 = 0.02;
 
 /// Thresholds of the unwrapper and the direction detector.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -237,7 +240,7 @@ impl AngleTracker {
         let w = self.cfg.slope_window_s;
         let fit = LineFit::of(self.recent.iter().filter(|s| s.0 >= t_last - w));
         Some(match fit {
-            Some(f) if f.span > 0.02 => f.at(t_s),
+            Some(f) if f.span > MIN_LINE_SPAN_S => f.at(t_s),
             _ => th_last,
         })
     }

@@ -17,6 +17,15 @@ use crate::wrap;
 use hawkeye_shared::rng::SplitMix64;
 use std::f64::consts::TAU;
 
+/// How far ahead the prediction is scored, s.
+const AHEAD_S: f64 = 1.0;
+/// A prediction within this of the truth counts towards convergence, degrees.
+const CONVERGED_ERR_DEG: f64 = 1.0;
+/// Range of the intervals between arm switches (with `switches`), s.
+const SWITCH_INTERVAL_S: (f64, f64) = (1.0, 2.5);
+/// Range of a trial's absolute clock origin, s (so phase handling on a large clock is exercised).
+const CLOCK_ORIGIN_S: (f64, f64) = (100.0, 1100.0);
+
 /// What to evaluate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EvalConfig {
@@ -136,7 +145,7 @@ pub fn eval(cfg: &EvalConfig) -> EvalStats {
     let (mut not_converged, mut wrong_direction) = (0, 0);
     for _ in 0..cfg.trials {
         let truth = Truth {
-            t0: rng.range(100.0, 1100.0),
+            t0: rng.range(CLOCK_ORIGIN_S.0, CLOCK_ORIGIN_S.1),
             theta0: rng.range(0.0, TAU),
             sign: if rng.next_u64() & 1 == 0 { 1.0 } else { -1.0 },
             a: rng.range(BIG_A_RANGE.0, BIG_A_RANGE.1),
@@ -146,7 +155,7 @@ pub fn eval(cfg: &EvalConfig) -> EvalStats {
         };
         let mut p = RunePredictor::new(cfg.kind, cfg.rune);
         let mut arm = 0i64;
-        let mut next_switch = rng.range(1.0, 2.5);
+        let mut next_switch = rng.range(SWITCH_INTERVAL_S.0, SWITCH_INTERVAL_S.1);
         let mut fits = 0;
         let mut last_bad: Option<usize> = None;
         let mut ready_at = None;
@@ -155,7 +164,7 @@ pub fn eval(cfg: &EvalConfig) -> EvalStats {
             let t = truth.t0 + tau;
             if cfg.switches && tau >= next_switch {
                 arm += 1 + rng.below(4) as i64;
-                next_switch += rng.range(1.0, 2.5);
+                next_switch += rng.range(SWITCH_INTERVAL_S.0, SWITCH_INTERVAL_S.1);
             }
             let lit = |t: f64| truth.angle(t) + arm as f64 * super::angle::ARM_STEP_RAD;
             p.observe(t, wrap(lit(t) + noise * rng.gaussian()));
@@ -175,10 +184,10 @@ pub fn eval(cfg: &EvalConfig) -> EvalStats {
             let mut ok = false;
             if p.ready() {
                 ready_at.get_or_insert(tau);
-                if let Some(pred) = p.predict_angle(t + 1.0) {
-                    let e = wrap(pred - lit(t + 1.0)).abs().to_degrees();
+                if let Some(pred) = p.predict_angle(t + AHEAD_S) {
+                    let e = wrap(pred - lit(t + AHEAD_S)).abs().to_degrees();
                     errs.push(e);
-                    ok = e < 1.0;
+                    ok = e < CONVERGED_ERR_DEG;
                 }
             }
             if !ok {
