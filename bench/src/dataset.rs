@@ -3,7 +3,7 @@
 //!
 //! Arena frames over a spread of conditions ([`crate::scene`]) go through the detector's
 //! candidate stage; every candidate's number patch is warped exactly as the ONNX classifier
-//! warps it ([`hawkeye_detector::onnx::warp_number_patch`]) and labelled from the truth: a
+//! warps it ([`hawkeye_detector::number::onnx::warp_number_patch`]) and labelled from the truth: a
 //! candidate on a true plate, of the plate's size, with its corners on the plate's light-bar
 //! ends carries the plate's label; any other candidate is a negative (0). The true plates are
 //! also warped from their exact corners (and, as negatives, with the wrong size). Real patches
@@ -20,7 +20,7 @@ use anyhow::{Context, Result};
 use hawkeye_detector::candidates::CandidateStage;
 use hawkeye_detector::keypoint::{KEYPOINT_CLASS_LABELS, KEYPOINT_INPUT_H, KEYPOINT_INPUT_W};
 use hawkeye_detector::letterbox::{Letterbox, PAD_VALUE};
-use hawkeye_detector::onnx::{self, warp_number_patch, PATCH_H, PATCH_W};
+use hawkeye_detector::number::onnx::{self, warp_number_patch, PATCH_H, PATCH_W};
 use hawkeye_shared::config::Config;
 use hawkeye_shared::messages::{plate_size, ArmorColor, TruthPlate};
 use hawkeye_shared::rng::SplitMix64;

@@ -20,6 +20,14 @@ pub const PLATE_HEIGHT_M: f64 = 0.125;
 /// Backwards tilt of armor plates, radians (15°).
 pub const PLATE_PITCH_RAD: f64 = 15.0 * std::f64::consts::PI / 180.0;
 
+/// Radius of the outpost's armor ring, metres (the rules' 553 mm diameter): the arena builds
+/// its outpost with it, the predictor starts an outpost track with it.
+pub const OUTPOST_PLATE_RADIUS_M: f64 = 0.2765;
+/// Plate radius of a standard robot's plates 0 and 2, metres: the arena's standard robot, and
+/// the radius a predictor track of any robot but the outpost starts from (its filter learns the
+/// true radii).
+pub const STANDARD_PLATE_RADIUS_M: f64 = 0.25;
+
 /// Light-bar centre-line distance of a plate size (see [`crate::messages::plate_size`]).
 pub fn plate_width_m(size: u8) -> f64 {
     if size == crate::messages::plate_size::LARGE {

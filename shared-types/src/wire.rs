@@ -164,7 +164,8 @@ mod tests {
 
     #[test]
     fn bad_values_are_refused_with_what_was_wrong() {
-        let cases: [(fn(&mut GimbalStatePacket), ValueReject); 6] = [
+        type Spoil = fn(&mut GimbalStatePacket);
+        let cases: [(Spoil, ValueReject); 6] = [
             (|p| p.q_x = f32::NAN, ValueReject::Attitude),
             (|p| p.q_w = 0.9, ValueReject::Attitude),
             (|p| p.yaw_rate = f32::INFINITY, ValueReject::Rates),
@@ -208,7 +209,10 @@ mod tests {
             (p.yaw, p.pitch, p.yaw_velocity, p.pitch_velocity),
             (0.1, -0.2, 1.5, -0.5)
         );
-        assert_eq!((p.fire, p.target, p.track_state, p.distance), (1, 3, 2, 4.5));
+        assert_eq!(
+            (p.fire, p.target, p.track_state, p.distance),
+            (1, 3, 2, 4.5)
+        );
         assert_eq!(aim_command_packet(&cmd, 0).latency_us, 0);
     }
 }

@@ -77,11 +77,14 @@ impl Body {
         r2: Option<f64>,
         dz: Option<f64>,
     ) -> Self {
+        use hawkeye_shared::frames::{
+            OUTPOST_PLATE_RADIUS_M as OUTPOST, STANDARD_PLATE_RADIUS_M as STANDARD,
+        };
         let (n, size, lbl, d1, d2, ddz) = match kind {
-            RobotKind::Standard => (4, plate_size::SMALL, label_number, 0.25, 0.21, 0.05),
+            RobotKind::Standard => (4, plate_size::SMALL, label_number, STANDARD, 0.21, 0.05),
             RobotKind::Hero => (4, plate_size::LARGE, label::HERO, 0.27, 0.24, 0.04),
             RobotKind::Balance => (2, plate_size::LARGE, label_number, 0.25, 0.25, 0.0),
-            RobotKind::Outpost => (3, plate_size::SMALL, label::OUTPOST, 0.2765, 0.2765, 0.0),
+            RobotKind::Outpost => (3, plate_size::SMALL, label::OUTPOST, OUTPOST, OUTPOST, 0.0),
             RobotKind::Sentry => (4, plate_size::SMALL, label::SENTRY, 0.26, 0.26, 0.0),
         };
         let (r1, r2, dz) = (r1.unwrap_or(d1), r2.unwrap_or(d2), dz.unwrap_or(ddz));

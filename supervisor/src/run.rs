@@ -262,5 +262,8 @@ fn summary_json(
         "detection": m.score.detection.json(),
         // The MCU link's counters at the end (frames each way, CRC errors, reconnects).
         "serial": sup.status_rows().into_iter().find_map(|r| r.get("serial").cloned()),
+        // Frames published without a gimbal attitude: how many, the longest stretch, and how
+        // many waited for late IMU samples.
+        "attitude": sup.status_rows().into_iter().find_map(|r| r.get("attitude").cloned()),
     })
 }

@@ -426,6 +426,12 @@ impl Supervisor {
                         "rejected_values": c[counter::SERIAL_REJECTED_VALUES],
                         "reconnects": c[counter::SERIAL_RECONNECTS],
                     });
+                    // Frames without a gimbal attitude make the predictor hold fire.
+                    row["attitude"] = serde_json::json!({
+                        "lost_frames": c[counter::NO_ATTITUDE],
+                        "longest_gap_ms": c[counter::NO_ATTITUDE_LONGEST_MS],
+                        "waited_frames": c[counter::ATTITUDE_WAITED],
+                    });
                 }
                 row
             })

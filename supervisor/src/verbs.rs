@@ -55,11 +55,17 @@ pub fn execute_status(args: StatusArgs) -> Result<ExitCode> {
             "fps {}  capture→aim p50 {} µs p99 {} µs",
             v["fps"], v["e2e_us"]["p50"], v["e2e_us"]["p99"]
         );
-        if let Some(serial) = v["stages"]
+        let sensor = v["stages"]
             .as_array()
-            .and_then(|a| a.iter().find(|s| s["name"] == "sensor"))
-            .map(|s| &s["serial"])
-        {
+            .and_then(|a| a.iter().find(|s| s["name"] == "sensor"));
+        if let Some(attitude) = sensor.map(|s| &s["attitude"]).filter(|a| a.is_object()) {
+            println!(
+                "gimbal attitude: {} frames without it (longest stretch {} ms), {} waited for \
+                 late IMU samples",
+                attitude["lost_frames"], attitude["longest_gap_ms"], attitude["waited_frames"]
+            );
+        }
+        if let Some(serial) = sensor.map(|s| &s["serial"]) {
             println!(
                 "MCU link {}: {}, {} frames in, {} out, {} CRC errors, {} bad values",
                 serial["device"].as_str().unwrap_or("?"),

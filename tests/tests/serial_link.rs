@@ -44,6 +44,12 @@ fn status_reports_the_serial_link_to_the_simulated_mcu() {
         })
         .expect("frames keep flowing");
     let (frames1, missing1) = counters(&later);
+    let attitude = &stage(&later, "sensor")["attitude"];
+    assert_eq!(attitude["lost_frames"].as_u64(), Some(missing1), "{later}");
+    assert!(
+        attitude["longest_gap_ms"].as_u64().unwrap() < 1_000,
+        "no stretch of a second without attitude: {later}"
+    );
     assert!(
         (missing1 - missing0) * 50 <= frames1 - frames0,
         "attitude missing on {} of {} frames: {later}",
@@ -87,6 +93,17 @@ fn missing_mcu_device_keeps_frames_flowing_and_is_reported_down() {
     );
     assert_eq!(stage(&v, "sensor")["restarts"], 0, "{v}");
     assert_eq!(v["aim"]["scored"], 0, "nothing reaches a missing MCU: {v}");
+    // The lost attitude is visible: every frame, in one stretch as long as the run's frames.
+    let attitude = &v["attitude"];
+    assert!(attitude["lost_frames"].as_u64().unwrap() > 150, "{v}");
+    assert!(
+        attitude["longest_gap_ms"].as_u64().unwrap() >= 1_500,
+        "one stretch over the whole run: {v}"
+    );
+    assert_eq!(
+        attitude["waited_frames"], 0,
+        "no IMU stream to wait for: {v}"
+    );
 }
 
 /// `hawkeye sim-mcu --link PATH` exposes the simulated MCU on a pseudo-terminal: GimbalState

@@ -10,7 +10,7 @@ use crate::keypoint::{refine_on_bars, KeypointDetection, KeypointModel};
 use crate::light_bar::LightBar;
 use crate::number::{self, Classification, NumberClassifier};
 use crate::pnp::PnpSolver;
-use hawkeye_shared::config::{CameraConfig, DetectorConfig};
+use hawkeye_shared::config::{CameraConfig, DetectorBackend, DetectorConfig, KeypointNumber};
 use hawkeye_shared::frames::quat_to_wire;
 use hawkeye_shared::messages::{
     label, plate_size, Armor, ArmorColor, ArmorList, PixelFormat, MAX_ARMORS,
@@ -20,8 +20,7 @@ use opencv::prelude::*;
 
 // The error types and the debayering lived here before they got their own modules; their
 // former paths keep working.
-pub use crate::debayer::{debayer_rggb, refine_red_blue, DEBAYER_RGGB};
-pub use crate::error::{DetectError, DetectorError};
+use crate::error::{DetectError, DetectorError};
 
 /// A network plate size this sure (and geometrically plausible) is taken as is; otherwise the
 /// plate is read at both sizes and the number classifier decides.
@@ -73,14 +72,13 @@ impl Detector {
         classifier: Box<dyn NumberClassifier + Send>,
     ) -> Result<Self, DetectorError> {
         validate(cfg)?;
-        let keypoint = match cfg.backend.as_str() {
-            "keypoint" => Some(KeypointBackend {
+        let keypoint = match cfg.backend {
+            DetectorBackend::Keypoint => Some(KeypointBackend {
                 model: KeypointModel::new(&cfg.keypoint_model, &cfg.onnxruntime_path)?,
                 detections: Vec::with_capacity(64),
-                network_number: cfg.keypoint_number
-                    == hawkeye_shared::config::KeypointNumber::Network,
+                network_number: cfg.keypoint_number == KeypointNumber::Network,
             }),
-            _ => None,
+            DetectorBackend::Classical => None,
         };
         Ok(Detector {
             cfg: cfg.clone(),
@@ -441,24 +439,6 @@ fn validate(cfg: &DetectorConfig) -> Result<(), DetectorError> {
     ] {
         if !(v.is_finite() && v >= lo && v <= hi) {
             return bad(key, format!("{v} must be in [{lo}, {hi}]"));
-        }
-    }
-    match cfg.backend.as_str() {
-        "classical" | "keypoint" => {}
-        other => {
-            return bad(
-                "detector.backend",
-                format!("{other:?} is not a backend; use \"classical\" or \"keypoint\""),
-            )
-        }
-    }
-    match cfg.keypoint_number.as_str() {
-        "classifier" | "network" => {}
-        other => {
-            return bad(
-                "detector.keypoint_number",
-                format!("{other:?} is not a number source; use \"classifier\" or \"network\""),
-            )
         }
     }
     Ok(())

@@ -36,8 +36,6 @@ pub const ROW_LEN: usize = 21;
 /// Plate label of each class probability, in row order: 1–5, outpost, sentry, base.
 pub const KEYPOINT_CLASS_LABELS: [u8; 8] =
     [1, 2, 3, 4, 5, label::OUTPOST, label::SENTRY, label::BASE];
-/// The command that rebuilds the committed keypoint model.
-pub use crate::ort_runtime::KEYPOINT_REBUILD_COMMAND;
 
 /// One plate the network found, in frame pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -428,6 +426,7 @@ impl KeypointModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ort_runtime::KEYPOINT_REBUILD_COMMAND;
 
     fn row(
         corners: [[f32; 2]; 4],

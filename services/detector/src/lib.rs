@@ -41,7 +41,6 @@ pub mod keypoint;
 pub mod letterbox;
 pub mod light_bar;
 pub mod number;
-pub mod onnx;
 pub mod ort_runtime;
 pub mod pnp;
 pub mod rune;

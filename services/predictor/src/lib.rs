@@ -32,10 +32,6 @@ pub mod robot_ekf;
 pub mod rune;
 pub mod stage;
 
-/// The rune aim's former path (`hawkeye_predictor::rune_aim`), kept for callers outside this
-/// crate (`hawkeye bench rune` imports `rune_aim::RunePlane`); new code uses [`rune::aim`].
-pub use rune::aim as rune_aim;
-
 /// Dispersion sigmas of margin the fire rules (armor and rune) keep inside the plate or target:
 /// a shot fires when the predicted miss plus this many standard deviations of the shooter's
 /// angular dispersion fits.

@@ -104,12 +104,10 @@ fn rune_kind(mode: u8) -> Option<RuneKind> {
     }
 }
 
-/// Plate radius of the outpost, metres (the rules' 553 mm diameter; `hawkeye_sim::robot` uses
-/// the same): a new outpost track's radius.
-const OUTPOST_RADIUS_M: f64 = 0.2765;
-/// Radius a new track of any other robot starts with, metres (a standard robot's plates 0/2,
-/// `hawkeye_sim::robot`'s value); the EKF learns the true radii.
-const DEFAULT_RADIUS_M: f64 = 0.25;
+/// Plate radius of a new outpost track, metres.
+const OUTPOST_RADIUS_M: f64 = hawkeye_shared::frames::OUTPOST_PLATE_RADIUS_M;
+/// Radius a new track of any other robot starts with, metres; the EKF learns the true radii.
+const DEFAULT_RADIUS_M: f64 = hawkeye_shared::frames::STANDARD_PLATE_RADIUS_M;
 /// A robot whose estimated yaw rate exceeds this counts as spinning even before the anti-spin
 /// has counted enough plate transitions, rad/s.
 const SPIN_OMEGA_RAD_S: f64 = 2.0;

@@ -19,7 +19,7 @@ pub use template::{
 };
 
 use crate::error::DetectorError;
-use hawkeye_shared::config::DetectorConfig;
+use hawkeye_shared::config::{ClassifierKind, DetectorConfig};
 use onnx::OnnxClassifier;
 
 /// The number classifier `cfg.classifier` names: "onnx" ([`OnnxClassifier`] with
@@ -28,17 +28,13 @@ use onnx::OnnxClassifier;
 pub fn classifier_from_config(
     cfg: &DetectorConfig,
 ) -> Result<Box<dyn NumberClassifier + Send>, DetectorError> {
-    match cfg.classifier.as_str() {
-        "onnx" => Ok(Box::new(OnnxClassifier::new(
+    match cfg.classifier {
+        ClassifierKind::Onnx => Ok(Box::new(OnnxClassifier::new(
             &cfg.number_model,
             &cfg.onnxruntime_path,
             cfg.min_label_confidence,
         )?)),
-        "template" => Ok(Box::new(TemplateClassifier::new(cfg.min_label_confidence))),
-        other => Err(DetectorError::InvalidConfig {
-            key: "detector.classifier",
-            message: format!("{other:?} must be \"onnx\" or \"template\""),
-        }),
+        ClassifierKind::Template => Ok(Box::new(TemplateClassifier::new(cfg.min_label_confidence))),
     }
 }
 

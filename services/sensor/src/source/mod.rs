@@ -313,9 +313,6 @@ pub enum SourceError {
         /// Height of the video, pixels.
         got_height: u32,
     },
-    /// `camera.source` names no source this build has.
-    #[error("camera.source {0:?} is not a known source; use \"sim\", \"v4l2\" or \"video\"")]
-    UnknownSource(String),
     /// `camera.source = "sim"` but no arena camera was built (a bug in the sensor's set-up).
     #[error("camera.source = \"sim\" needs the simulated arena, which was not built")]
     ArenaMissing,
@@ -360,7 +357,6 @@ impl SourceError {
                 | SourceError::VideoNotFound { .. }
                 | SourceError::VideoUnreadable { .. }
                 | SourceError::VideoSize { .. }
-                | SourceError::UnknownSource(_)
         )
     }
 }
