@@ -143,6 +143,21 @@ pub fn plates_of(plate_label: u8, size: u8) -> usize {
     }
 }
 
+/// What the aim computations of one frame share.
+#[derive(Debug, Clone, Copy)]
+struct AimInputs {
+    /// Capture instant of the frame, seconds on CLOCK_MONOTONIC.
+    t_capture: f64,
+    /// The instant the aim is computed, seconds on CLOCK_MONOTONIC.
+    now: f64,
+    /// Muzzle speed, m/s.
+    speed: f64,
+    /// Gimbal yaw at capture, base frame, radians.
+    gimbal_yaw: f64,
+    /// Gimbal pitch at capture, base frame, radians.
+    gimbal_pitch: f64,
+}
+
 impl Predictor {
     /// A predictor as configured.
     pub fn new(cfg: &Config) -> Self {
@@ -362,16 +377,14 @@ impl Predictor {
         let now = now_ns as f64 * 1e-9;
         let speed = self.speed.observe(list.bullet_speed);
         if let Some(kind) = rune_kind(list.mode) {
-            let aim = self.update_rune(
-                kind,
-                list,
-                &attitude,
-                t,
+            let inputs = AimInputs {
+                t_capture: t,
                 now,
                 speed,
                 gimbal_yaw,
                 gimbal_pitch,
-            );
+            };
+            let aim = self.update_rune(kind, list, &attitude, inputs);
             return (self.command_from(now, cmd, aim, label::RUNE, 0), None);
         }
         self.rune = None;
@@ -465,7 +478,14 @@ impl Predictor {
         let aim = match self.cfg.mode {
             PredictorMode::Baseline => self.aim_baseline(ri, speed, gimbal_yaw, gimbal_pitch),
             PredictorMode::Predict => {
-                self.aim_predict(ri, t, now, lead, speed, gimbal_yaw, gimbal_pitch)
+                let inputs = AimInputs {
+                    t_capture: t,
+                    now,
+                    speed,
+                    gimbal_yaw,
+                    gimbal_pitch,
+                };
+                self.aim_predict(ri, inputs, lead)
             }
         };
         let Some(aim) = aim else {
@@ -533,18 +553,14 @@ impl Predictor {
 
     /// Rune mode: fuse the frame's rune detection and aim at where the lit target will be
     /// when the projectile arrives.
-    #[allow(clippy::too_many_arguments)]
     fn update_rune(
         &mut self,
         kind: RuneKind,
         list: &ArmorList,
         attitude: &nalgebra::UnitQuaternion<f64>,
-        t_capture: f64,
-        now: f64,
-        speed: f64,
-        gimbal_yaw: f64,
-        gimbal_pitch: f64,
+        inputs: AimInputs,
     ) -> Option<Aim> {
+        let t_capture = inputs.t_capture;
         if self.rune.as_ref().is_none_or(|r| r.kind() != kind) {
             self.target = None;
             self.robots.clear();
@@ -567,21 +583,20 @@ impl Predictor {
             |p| chain.camera_to_base(p, attitude),
             &rot,
         );
-        let aim = self.rune_aim(&mut aimer, t_capture, now, speed, gimbal_yaw, gimbal_pitch);
+        let aim = self.rune_aim(&mut aimer, inputs);
         self.rune = Some(aimer);
         self.last_t = t_capture;
         aim
     }
 
-    fn rune_aim(
-        &self,
-        aimer: &mut RuneAimer,
-        t_capture: f64,
-        now: f64,
-        speed: f64,
-        gimbal_yaw: f64,
-        gimbal_pitch: f64,
-    ) -> Option<Aim> {
+    fn rune_aim(&self, aimer: &mut RuneAimer, inputs: AimInputs) -> Option<Aim> {
+        let AimInputs {
+            t_capture,
+            now,
+            speed,
+            gimbal_yaw,
+            gimbal_pitch,
+        } = inputs;
         if aimer
             .last_seen()
             .is_none_or(|s| t_capture - s > RUNE_LOST_S)
@@ -670,17 +685,14 @@ impl Predictor {
 
     /// Predict mode: the EKF's plate that best faces the gun at impact, or on a spinning robot
     /// with `spin_aim = "seed"` the design document's timing.
-    #[allow(clippy::too_many_arguments)]
-    fn aim_predict(
-        &self,
-        robot_index: usize,
-        t_capture: f64,
-        now: f64,
-        lead: f64,
-        speed: f64,
-        gimbal_yaw: f64,
-        gimbal_pitch: f64,
-    ) -> Option<Aim> {
+    fn aim_predict(&self, robot_index: usize, inputs: AimInputs, lead: f64) -> Option<Aim> {
+        let AimInputs {
+            t_capture,
+            now,
+            speed,
+            gimbal_yaw,
+            gimbal_pitch,
+        } = inputs;
         let r = &self.robots[robot_index];
         let spinning = r.antispin.spinning(t_capture) || r.ekf.omega().abs() > SPIN_OMEGA_RAD_S;
         let width = plate_width_m(if r.label == label::HERO || r.ekf.plates == 2 {
@@ -693,7 +705,7 @@ impl Predictor {
             .tracking_error(t_capture, gimbal_yaw, gimbal_pitch)
             .unwrap_or((0.0, 0.0));
         if spinning && self.cfg.spin_aim == SpinAim::Seed && r.antispin.spinning(t_capture) {
-            return self.aim_seed(r, t_capture, now, lead, speed, width, disp, err);
+            return self.aim_seed(r, inputs, lead, width, disp, err);
         }
         // Fixed point: which plate, where, after lead + flight.
         let mut flight = 0.0;
@@ -750,18 +762,21 @@ impl Predictor {
     }
 
     /// The seed's anti-spin: hold on the translation filter's point, fire on the delay.
-    #[allow(clippy::too_many_arguments)]
     fn aim_seed(
         &self,
         robot: &RobotTrack,
-        t_capture: f64,
-        now: f64,
+        inputs: AimInputs,
         lead: f64,
-        speed: f64,
         plate_width: f64,
         dispersion: f64,
         gimbal_error: (f64, f64),
     ) -> Option<Aim> {
+        let AimInputs {
+            t_capture,
+            now,
+            speed,
+            ..
+        } = inputs;
         let latency = lead - (now - t_capture).max(0.0);
         let flight_at = |tf: f64| {
             robot
