@@ -235,6 +235,8 @@ fn summary_json(
     m: &Monitor,
     shm: u64,
 ) -> serde_json::Value {
+    let rows = sup.status_rows();
+    let sensor_field = |key: &str| rows.iter().find_map(|r| r.get(key).cloned());
     serde_json::json!({
         "instance": cfg.instance,
         "duration_s": (elapsed.as_secs_f64() * 1000.0).round() / 1000.0,
@@ -261,9 +263,9 @@ fn summary_json(
         "aim": m.score.aim_json(),
         "detection": m.score.detection.json(),
         // The MCU link's counters at the end (frames each way, CRC errors, reconnects).
-        "serial": sup.status_rows().into_iter().find_map(|r| r.get("serial").cloned()),
+        "serial": sensor_field("serial"),
         // Frames published without a gimbal attitude: how many, the longest stretch, and how
         // many waited for late IMU samples.
-        "attitude": sup.status_rows().into_iter().find_map(|r| r.get("attitude").cloned()),
+        "attitude": sensor_field("attitude"),
     })
 }

@@ -32,8 +32,7 @@ pub const REGION_HALF_W_M: f64 = 0.04;
 pub const REGION_HALF_H_M: f64 = 0.05;
 /// Plate label of each model output, in output order: 1–5, outpost, sentry, base, negative.
 pub const CLASS_LABELS: [u8; 9] = [1, 2, 3, 4, 5, label::OUTPOST, label::SENTRY, label::BASE, 0];
-/// The command that rebuilds the committed model.
-pub use crate::ort_runtime::NUMBER_REBUILD_COMMAND as REBUILD_COMMAND;
+
 /// Warps the number region of a plate candidate into `patch` ([`PATCH_W`] × [`PATCH_H`], type of
 /// `image`) with the homography fixed by the light-bar end points `corners` (pixels; left top,
 /// left bottom, right bottom, right top) of a plate of size `size`.
