@@ -7,12 +7,16 @@
 //! candidate on a true plate, of the plate's size, with its corners on the plate's light-bar
 //! ends carries the plate's label; any other candidate is a negative (0). The true plates are
 //! also warped from their exact corners (and, as negatives, with the wrong size). Real patches
-//! come from `../shared/data/armor_real` (labelled light-bar points; candidates away from every
-//! plate of a fully annotated image are negatives), split by image into train and test.
+//! come from `../shared/data/armor_real` (labelled light-bar points) and
+//! `../shared/data/armor_boxes` (boxes around the light bars, warped from the box's corners);
+//! candidates away from every plate of a fully annotated image are negatives. Every real patch
+//! names its recording: a trainer must split real data by recording (the `split` column's
+//! by-image split of real patches is kept for old scripts only).
 //!
 //! Output in `--out`: `patches.u8` (N patches of PATCH_H × PATCH_W grey bytes, row-major, one
 //! after the other), `patches.csv` (one row per patch: index, label, source, split, size,
-//! origin, distance_m, view_angle_deg, color, image) and `meta.json`.
+//! origin, distance_m, view_angle_deg, color, image, recording — `sim` for arena patches,
+//! `armor_real/purdue_easy`-style for real ones) and `meta.json`.
 
 use crate::real;
 use crate::scene::{bar_length_px, sample_scene, SceneRenderer, Spread};
@@ -64,6 +68,7 @@ struct Row<'a> {
     view_angle_deg: f64,
     color: ArmorColor,
     image: &'a str,
+    recording: &'a str,
 }
 
 impl Writer {
@@ -77,7 +82,7 @@ impl Writer {
         self.bin.write_all(bytes)?;
         writeln!(
             self.csv,
-            "{},{},{},{},{},{},{:.3},{:.1},{},{}",
+            "{},{},{},{},{},{},{:.3},{:.1},{},{},{}",
             self.count,
             row.label,
             row.source,
@@ -91,7 +96,8 @@ impl Writer {
             row.distance_m,
             row.view_angle_deg,
             color_name(row.color),
-            row.image
+            row.image,
+            row.recording
         )?;
         self.count += 1;
         let k = onnx::CLASS_LABELS
@@ -177,7 +183,7 @@ pub fn patches(args: &DatasetOptions) -> Result<()> {
     };
     writeln!(
         w.csv,
-        "index,label,source,split,size,origin,distance_m,view_angle_deg,color,image"
+        "index,label,source,split,size,origin,distance_m,view_angle_deg,color,image,recording"
     )?;
     let cfg = Config::default();
     let mut scenes = SceneRenderer::new(&cfg);
@@ -212,6 +218,7 @@ pub fn patches(args: &DatasetOptions) -> Result<()> {
             view_angle_deg: p.map_or(-1.0, |p| f64::from(p.view_angle_deg)),
             color: scene.color,
             image: "",
+            recording: "sim",
         };
         let cands = stage
             .run(&scenes.frame, width, height, stride, scene.color)?
@@ -248,7 +255,16 @@ pub fn patches(args: &DatasetOptions) -> Result<()> {
                 real::ARMOR_REAL_ENV
             ),
             Some(dir) => {
-                real_count = real_patches(&dir, &cfg, &mut w)?;
+                real_count = real_patches(&dir, &real::load(&dir)?, &cfg, &mut w)?;
+            }
+        }
+        match real::boxes_dir() {
+            None => eprintln!(
+                "hawkeye: ../shared/data/armor_boxes not found (set {}); no boxes patches",
+                real::ARMOR_BOXES_ENV
+            ),
+            Some(dir) => {
+                real_count += real_patches(&dir, &real::load_boxes(&dir)?, &cfg, &mut w)?;
             }
         }
     }
@@ -284,12 +300,16 @@ pub fn patches(args: &DatasetOptions) -> Result<()> {
 
 /// Patches of the real plates with points and known label, and negatives from the candidates
 /// of fully annotated images that lie on no plate.
-fn real_patches(dir: &std::path::Path, cfg: &Config, w: &mut Writer) -> Result<usize> {
-    let images = real::load(dir)?;
+fn real_patches(
+    dir: &std::path::Path,
+    images: &[real::RealImage],
+    cfg: &Config,
+    w: &mut Writer,
+) -> Result<usize> {
     let mut stage = CandidateStage::new(&cfg.detector);
     let mut patch = Mat::default();
     let start = w.count;
-    for img in &images {
+    for img in images {
         let colors: Vec<ArmorColor> = [ArmorColor::Red, ArmorColor::Blue]
             .into_iter()
             .filter(|c| img.plates.iter().any(|p| p.color == Some(*c)) || img.fully_annotated)
@@ -316,10 +336,14 @@ fn real_patches(dir: &std::path::Path, cfg: &Config, w: &mut Writer) -> Result<u
                 })
                 .collect();
             for p in img.plates.iter().filter(|p| p.color == Some(color)) {
-                let (Some(pts), Some(lbl)) = (p.points, p.label) else {
+                let pts = p.points.or(p.bbox.as_ref().map(real::box_corners));
+                let (Some(pts), Some(lbl)) = (pts, p.label) else {
                     continue;
                 };
-                let size = real::plate_size_of(img, p);
+                let size = match (p.points, &p.bbox) {
+                    (None, Some(b)) => real::box_plate_size(b),
+                    _ => real::plate_size_of(img, p),
+                };
                 warp_number_patch(stage.enemy_channel(), &pts, size, &mut patch)?;
                 w.add(
                     &patch,
@@ -333,6 +357,7 @@ fn real_patches(dir: &std::path::Path, cfg: &Config, w: &mut Writer) -> Result<u
                         view_angle_deg: -1.0,
                         color,
                         image: &img.file,
+                        recording: &img.recording,
                     },
                 )?;
             }
@@ -358,6 +383,7 @@ fn real_patches(dir: &std::path::Path, cfg: &Config, w: &mut Writer) -> Result<u
                             view_angle_deg: -1.0,
                             color,
                             image: &img.file,
+                            recording: &img.recording,
                         },
                     )?;
                 }

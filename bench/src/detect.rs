@@ -8,7 +8,7 @@
 //! plates within 60°; corner RMS, distance and yaw errors over matched plates; time of `Detector::detect`
 //! per frame on one OpenCV thread.
 
-use crate::real::{self, RealImage};
+pub use crate::real_score::{BarEndsBySource, RealGroup, RealReport};
 use crate::scene::{sample_scene, Scene, SceneRenderer, Spread};
 use crate::score::{view_angle_bin, ANGLE_BIN_DEG};
 use anyhow::{Context, Result};
@@ -21,7 +21,6 @@ use hawkeye_sim::truth::match_detections;
 use nalgebra::Vector3;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::Path;
 use std::time::Instant;
 
 /// Plates within this view angle count for recall, degrees.
@@ -104,59 +103,6 @@ struct Tally {
     n_corner: u32,
 }
 
-/// Real-frame figures.
-#[derive(Debug, Serialize)]
-pub struct RealReport {
-    /// Plates of known colour (with light-bar points or a box): the recall base.
-    pub plates: u32,
-    /// Found / plates of known colour.
-    pub recall: f64,
-    /// Matched plates whose detection has the labelled colour.
-    pub color_accuracy: f64,
-    /// Matched plates of known label read correctly.
-    pub label_accuracy: f64,
-    /// Detections on no labelled plate per fully annotated image.
-    pub false_positives_per_image: f64,
-    /// p95 distance of detected light-bar end points from the labelled ones, pixels.
-    pub bar_end_err_px_p95: f64,
-    /// Median signed error of the detected end points along the labelled bar, pixels
-    /// (positive: beyond the labelled end, negative: inside the bar). A labelling convention
-    /// (where on the bloom an end is marked) shows here, not across the bar.
-    pub bar_end_along_px_p50: f64,
-    /// p95 distance of the detected end points from the labelled bar's axis, pixels.
-    pub bar_end_across_px_p95: f64,
-    /// The bar-end figures per source of the labels (`purdue`: that team's threshold
-    /// detector; `pylrm`: hand-labelled).
-    pub bar_ends_by_source: Vec<BarEndsBySource>,
-    /// Plates with light-bar points.
-    pub plates_with_corners: u32,
-    /// Found / plates with light-bar points.
-    pub recall_corners: f64,
-    /// Plates with a box only (tiny `aichal_*` plates, colour unknown): found / all.
-    pub recall_boxes: f64,
-    /// Matched plates of known label.
-    pub labelled_matched: u32,
-    /// Fully annotated images.
-    pub fully_annotated_images: u32,
-    /// Images.
-    pub images: u32,
-}
-
-/// Bar-end figures of the plates of one label source.
-#[derive(Debug, Serialize)]
-pub struct BarEndsBySource {
-    /// Source: the image name's prefix (`purdue`, `pylrm`).
-    pub source: String,
-    /// End points scored.
-    pub points: u32,
-    /// See [`RealReport::bar_end_err_px_p95`].
-    pub err_px_p95: f64,
-    /// See [`RealReport::bar_end_along_px_p50`].
-    pub along_px_p50: f64,
-    /// See [`RealReport::bar_end_across_px_p95`].
-    pub across_px_p95: f64,
-}
-
 /// The whole report (`--json` prints it as one object).
 #[derive(Debug, Serialize)]
 pub struct DetectReport {
@@ -210,7 +156,7 @@ pub struct DetectReport {
     pub by_view_angle: Vec<ViewAngleBucket>,
 }
 
-fn percentile(v: &mut [f64], q: f64) -> f64 {
+pub(crate) fn percentile(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
@@ -219,7 +165,7 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     v[i]
 }
 
-fn ratio(a: u32, b: u32) -> f64 {
+pub(crate) fn ratio(a: u32, b: u32) -> f64 {
     if b == 0 {
         f64::NAN
     } else {
@@ -227,7 +173,7 @@ fn ratio(a: u32, b: u32) -> f64 {
     }
 }
 
-fn centroid(c: &[[f32; 2]; 4]) -> [f64; 2] {
+pub(crate) fn centroid(c: &[[f32; 2]; 4]) -> [f64; 2] {
     let mut m = [0.0; 2];
     for p in c {
         m[0] += f64::from(p[0]) / 4.0;
@@ -236,13 +182,13 @@ fn centroid(c: &[[f32; 2]; 4]) -> [f64; 2] {
     m
 }
 
-fn width_px(c: &[[f32; 2]; 4]) -> f64 {
+pub(crate) fn width_px(c: &[[f32; 2]; 4]) -> f64 {
     f64::from(c[3][0] - c[0][0]).hypot(f64::from(c[3][1] - c[0][1]))
 }
 
 /// The detection nearest to a plate's centre within the gate of `match_detections` (half the
 /// plate's pixel width, at least 8 px).
-fn nearest<'a>(corners: &[[f32; 2]; 4], dets: &'a [Armor]) -> Option<&'a Armor> {
+pub(crate) fn nearest<'a>(corners: &[[f32; 2]; 4], dets: &'a [Armor]) -> Option<&'a Armor> {
     let t = centroid(corners);
     let gate = (width_px(corners) / 2.0).max(8.0);
     dets.iter()
@@ -550,203 +496,13 @@ pub fn run(mut cfg: Config, opts: &DetectOptions) -> Result<DetectReport> {
         tally.times_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         tally.add_frame(&keys, &truth, &list, scene.color);
     }
-    let real = match real::data_dir() {
-        Some(dir) => Some(score_real(&dir, &mut det)?),
-        None => {
-            eprintln!(
-                "hawkeye: ../shared/data/armor_real not found (set {}); no real figures",
-                real::ARMOR_REAL_ENV
-            );
-            None
-        }
-    };
+    let real = crate::real_score::score(&mut det)?;
     Ok(tally.report(opts, cfg.detector.classifier.as_str(), real))
-}
-
-/// The detections of both colours in one BGR8 image; where both find the same plate, the
-/// better-read detection (a label, then the higher confidence) stays.
-fn detect_both_colors(
-    det: &mut Detector,
-    bgr: &[u8],
-    (w, h): (u32, u32),
-    list: &mut ArmorList,
-) -> Result<Vec<Armor>> {
-    let mut dets: Vec<Armor> = Vec::new();
-    for color in [ArmorColor::Red, ArmorColor::Blue] {
-        det.detect(bgr, w, h, w * 3, color, list)?;
-        for a in list.armors() {
-            let dup = dets.iter().position(|d| {
-                let (p, q) = (centroid(&d.corners), centroid(&a.corners));
-                (p[0] - q[0]).hypot(p[1] - q[1]) < width_px(&d.corners).max(8.0) / 2.0
-            });
-            match dup {
-                Some(k)
-                    if (a.label != 0, a.confidence) > (dets[k].label != 0, dets[k].confidence) =>
-                {
-                    dets[k] = *a
-                }
-                Some(_) => {}
-                None => dets.push(*a),
-            }
-        }
-    }
-    Ok(dets)
-}
-
-/// Scores the detector on the real frames (both colours searched in every image; where both
-/// find the same plate, the better-read detection stays).
-fn score_real(dir: &Path, det: &mut Detector) -> Result<RealReport> {
-    let images: Vec<RealImage> = real::load(dir)?;
-    let mut r = RealReport {
-        plates: 0,
-        recall: 0.0,
-        color_accuracy: 0.0,
-        label_accuracy: 0.0,
-        false_positives_per_image: 0.0,
-        bar_end_err_px_p95: 0.0,
-        bar_end_along_px_p50: 0.0,
-        bar_end_across_px_p95: 0.0,
-        bar_ends_by_source: Vec::new(),
-        plates_with_corners: 0,
-        recall_corners: 0.0,
-        recall_boxes: 0.0,
-        labelled_matched: 0,
-        fully_annotated_images: 0,
-        images: images.len() as u32,
-    };
-    let (mut found, mut color_ok, mut color_n) = (0u32, 0u32, 0u32);
-    let (mut found_corners, mut label_ok) = (0u32, 0u32);
-    let (mut boxes, mut found_boxes) = (0u32, 0u32);
-    let mut fps = 0u32;
-    let mut bar_err = Vec::new();
-    let (mut bar_along, mut bar_across) = (Vec::new(), Vec::new());
-    // Source → (errors, along, |across|).
-    type Errors = (Vec<f64>, Vec<f64>, Vec<f64>);
-    let mut by_source: std::collections::BTreeMap<String, Errors> = Default::default();
-    let mut list = ArmorList::default();
-    for img in &images {
-        let (bgr, w, h) = real::decode_bgr(&dir.join(&img.file))?;
-        let dets = detect_both_colors(det, &bgr, (w, h), &mut list)?;
-        let in_box = |b: &[f32; 4], d: &Armor| {
-            let c = centroid(&d.corners);
-            let g = 0.15 * f64::from(b[2] - b[0]);
-            c[0] >= f64::from(b[0]) - g
-                && c[0] <= f64::from(b[2]) + g
-                && c[1] >= f64::from(b[1]) - g
-                && c[1] <= f64::from(b[3]) + g
-        };
-        for p in &img.plates {
-            let hit = if let Some(pts) = &p.points {
-                r.plates_with_corners += 1;
-                nearest(pts, &dets).copied()
-            } else if let Some(b) = &p.bbox {
-                boxes += 1;
-                let hit = dets.iter().find(|d| in_box(b, d)).copied();
-                found_boxes += hit.is_some() as u32;
-                hit
-            } else {
-                None
-            };
-            if p.points.is_some() {
-                found_corners += hit.is_some() as u32;
-            }
-            if let Some(color) = p.color {
-                r.plates += 1;
-                found += hit.is_some() as u32;
-                if let Some(d) = hit {
-                    color_n += 1;
-                    color_ok += (d.color == color as u8) as u32;
-                }
-            }
-            if let (Some(d), Some(lbl)) = (hit, p.label) {
-                r.labelled_matched += 1;
-                label_ok += (d.label == lbl) as u32;
-            }
-            if let (Some(d), Some(pts)) = (hit, &p.points) {
-                for (k, (a, b)) in d.corners.iter().zip(pts).enumerate() {
-                    bar_err.push(f64::from(a[0] - b[0]).hypot(f64::from(a[1] - b[1])));
-                    // The other end of the same bar (points run left top, left bottom,
-                    // right bottom, right top).
-                    let (along, across) = along_across(*a, *b, pts[[1, 0, 3, 2][k]]);
-                    bar_along.push(along);
-                    bar_across.push(across.abs());
-                    let s = by_source.entry(label_source(&img.file)).or_default();
-                    s.0.push(*bar_err.last().unwrap_or(&0.0));
-                    s.1.push(along);
-                    s.2.push(across.abs());
-                }
-            }
-        }
-        if img.fully_annotated {
-            r.fully_annotated_images += 1;
-            for d in &dets {
-                let on_plate = img.plates.iter().any(|p| match (&p.points, &p.bbox) {
-                    (Some(pts), _) => nearest(pts, std::slice::from_ref(d)).is_some(),
-                    (None, Some(b)) => in_box(b, d),
-                    _ => false,
-                });
-                fps += (!on_plate) as u32;
-            }
-        }
-    }
-    r.recall = ratio(found, r.plates);
-    r.color_accuracy = ratio(color_ok, color_n);
-    r.label_accuracy = ratio(label_ok, r.labelled_matched);
-    r.false_positives_per_image = ratio(fps, r.fully_annotated_images);
-    r.bar_end_err_px_p95 = percentile(&mut bar_err, 0.95);
-    r.bar_end_along_px_p50 = percentile(&mut bar_along, 0.5);
-    r.bar_end_across_px_p95 = percentile(&mut bar_across, 0.95);
-    r.bar_ends_by_source = by_source
-        .into_iter()
-        .map(
-            |(source, (mut err, mut along, mut across))| BarEndsBySource {
-                source,
-                points: err.len() as u32,
-                err_px_p95: percentile(&mut err, 0.95),
-                along_px_p50: percentile(&mut along, 0.5),
-                across_px_p95: percentile(&mut across, 0.95),
-            },
-        )
-        .collect();
-    r.recall_corners = ratio(found_corners, r.plates_with_corners);
-    r.recall_boxes = ratio(found_boxes, boxes);
-    Ok(r)
-}
-
-/// The label source of a real image: its name's prefix (`images/purdue_easy_0001.jpg` →
-/// `purdue`).
-fn label_source(file: &str) -> String {
-    let name = file.rsplit('/').next().unwrap_or(file);
-    name.split(['_', '.']).next().unwrap_or(name).to_string()
-}
-
-/// The error of the detected end point `found` from the labelled end `end` of a bar whose
-/// other labelled end is `other`, split into (along the bar, outwards positive; across it),
-/// pixels.
-fn along_across(found: [f32; 2], end: [f32; 2], other: [f32; 2]) -> (f64, f64) {
-    let u = [f64::from(end[0] - other[0]), f64::from(end[1] - other[1])];
-    let len = u[0].hypot(u[1]).max(1e-9);
-    let u = [u[0] / len, u[1] / len];
-    let e = [f64::from(found[0] - end[0]), f64::from(found[1] - end[1])];
-    (e[0] * u[0] + e[1] * u[1], e[1] * u[0] - e[0] * u[1])
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn end_errors_split_along_and_across_the_bar() {
-        // A vertical bar from (10, 0) (top) to (10, 30); the found top end is 2 px above the
-        // labelled one (outwards) and 1 px to the right.
-        let (along, across) = along_across([11.0, -2.0], [10.0, 0.0], [10.0, 30.0]);
-        assert!((along - 2.0).abs() < 1e-9, "{along}");
-        assert!((across.abs() - 1.0).abs() < 1e-9, "{across}");
-        // The bottom end found 3 px inside the bar.
-        let (along, across) = along_across([10.0, 27.0], [10.0, 30.0], [10.0, 0.0]);
-        assert!((along + 3.0).abs() < 1e-9, "{along}");
-        assert!(across.abs() < 1e-9);
-    }
 
     #[test]
     fn view_angles_fall_in_15_degree_bands_up_to_75() {
@@ -758,12 +514,6 @@ mod tests {
         assert_eq!(view_band(-1.0), 0);
     }
 
-    #[test]
-    fn label_sources_are_name_prefixes() {
-        assert_eq!(label_source("images/purdue_easy_0001.jpg"), "purdue");
-        assert_eq!(label_source("images/pylrm_03.jpg"), "pylrm");
-        assert_eq!(label_source("aichal.jpg"), "aichal");
-    }
     use nalgebra::{Rotation3, UnitQuaternion};
 
     fn rotation_yaw_deg(r: &Rotation3<f64>) -> f64 {

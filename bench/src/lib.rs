@@ -14,7 +14,7 @@
 //! - [`aim`]: closed-loop hit rate against the baseline predictor (`bench aim`).
 //! - [`serial`]: the MCU frame parser (`bench serial`).
 //! - [`detect`]: the detector against rendered and real frames (`bench detect`), on the scenes
-//!   of [`scene`] and the real frames of [`real`].
+//!   of [`scene`] and the real frames of [`real`] (scored by [`real_score`]).
 //! - [`rune`]: the power-rune detector, predictor and closed loop (`bench rune`).
 //! - [`dataset`]: number patches and keypoint frames (`dataset patches`, `dataset keypoints`).
 //! - [`score`], [`hist`]: the monitor's scoring of detections and shots against the arena's
@@ -26,6 +26,7 @@ pub mod detect;
 pub mod hist;
 pub mod pipeline;
 pub mod real;
+pub mod real_score;
 pub mod rune;
 pub mod scenario;
 pub mod scene;

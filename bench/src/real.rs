@@ -1,7 +1,12 @@
-//! The real armor frames of `../shared/data/armor_real/` (next to the checkout; never copied
-//! into it): `labels.csv` (light-bar end points, colour, number per plate), `labels_bbox.csv`
-//! (boxes of the tiny `aichal_*` plates) and `images.csv` (which images are fully annotated).
-//! Pixels, origin top-left.
+//! The real armor frames next to the checkout (never copied into it), pixels, origin top-left:
+//! - `../shared/data/armor_real/`: `labels.csv` (light-bar end points, colour, number per
+//!   plate), `labels_bbox.csv` (boxes of the tiny `aichal_*` plates) and `images.csv` (which
+//!   images are fully annotated);
+//! - `../shared/data/armor_boxes/`: more robot-camera recordings with plates as boxes around
+//!   their light bars (`labels.csv`: `file,source,recording,color,label,x_min,y_min,x_max,y_max`).
+//!
+//! Every image carries its recording ([`RealImage::recording`]): frames of one recording are
+//! nearly identical, so real figures are split by recording, never by frame.
 
 use anyhow::{bail, Context, Result};
 use hawkeye_shared::messages::{label, plate_size, ArmorColor};
@@ -18,6 +23,24 @@ pub fn data_dir() -> Option<PathBuf> {
     }
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/armor_real");
     p.join("labels.csv").is_file().then_some(p)
+}
+
+/// Environment variable naming the boxes data set directory (overrides the default location).
+pub const ARMOR_BOXES_ENV: &str = "HAWKEYE_ARMOR_BOXES";
+
+/// The boxes data set directory: `$HAWKEYE_ARMOR_BOXES`, else `armor_boxes` beside the
+/// `armor_real` directory ([`data_dir`]), else `../shared/data/armor_boxes` from the checkout;
+/// `None` when it is absent.
+pub fn boxes_dir() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os(ARMOR_BOXES_ENV).filter(|p| !p.is_empty()) {
+        return Some(PathBuf::from(p));
+    }
+    let beside = data_dir().and_then(|d| d.parent().map(|p| p.join("armor_boxes")));
+    let default = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/armor_boxes");
+    [beside, Some(default)]
+        .into_iter()
+        .flatten()
+        .find(|p| p.join("labels.csv").is_file())
 }
 
 /// One labelled plate.
@@ -38,6 +61,9 @@ pub struct RealPlate {
 pub struct RealImage {
     /// Path relative to the data set directory (`images/...`).
     pub file: String,
+    /// The recording the frame belongs to, prefixed by its data set
+    /// (`armor_real/purdue_easy`, `armor_boxes/koala_blue_1`).
+    pub recording: String,
     /// Every visible plate is labelled (false positives can be counted).
     pub fully_annotated: bool,
     /// Plate size of the image's robot ("small", "large"; else unknown).
@@ -106,6 +132,7 @@ pub fn load(dir: &Path) -> Result<Vec<RealImage>> {
         .iter()
         .map(|r| RealImage {
             file: r[f].clone(),
+            recording: format!("armor_real/{}", recording_of(&r[f])),
             fully_annotated: r.get(full).is_some_and(|v| v.starts_with("yes")),
             plate_size: match r.get(size).map(String::as_str) {
                 Some("small") => Some(plate_size::SMALL),
@@ -161,17 +188,119 @@ pub fn load(dir: &Path) -> Result<Vec<RealImage>> {
             None
         };
         img.plates.push(RealPlate {
-            color: match r[c].as_str() {
-                "red" => Some(ArmorColor::Red),
-                "blue" => Some(ArmorColor::Blue),
-                _ => None,
-            },
+            color: parse_color(&r[c]),
             label: parse_label(&r[l]),
             points,
             bbox,
         });
     }
     Ok(images)
+}
+
+/// The recording of an `armor_real` frame: its file name without the directory, the extension
+/// and the trailing frame number (`images/purdue_easy_0001.jpg` → `purdue_easy`,
+/// `images/pylrm_video_f080.jpg` → `pylrm_video`, `images/aichal_156.jpg` → `aichal`).
+pub fn recording_of(file: &str) -> String {
+    let name = file.rsplit('/').next().unwrap_or(file);
+    let stem = name.rsplit_once('.').map_or(name, |(s, _)| s);
+    let frame_number = |t: &str| {
+        let digits = t.strip_prefix('f').unwrap_or(t);
+        !digits.is_empty() && digits.chars().all(|c| c.is_ascii_digit())
+    };
+    match stem.rsplit_once('_') {
+        Some((head, tail)) if frame_number(tail) => head.to_string(),
+        _ => stem.to_string(),
+    }
+}
+
+/// Loads the boxes data set at `dir` (`images.csv` and `labels.csv`; every plate has a box,
+/// its colour and, where readable, its number).
+pub fn load_boxes(dir: &Path) -> Result<Vec<RealImage>> {
+    let images_csv = dir.join("images.csv");
+    let (h, rows) = read_csv(&images_csv)?;
+    let (f, src, rec, full) = (
+        column(&h, "file", &images_csv)?,
+        column(&h, "source", &images_csv)?,
+        column(&h, "recording", &images_csv)?,
+        column(&h, "all_plates_annotated", &images_csv)?,
+    );
+    let mut images: Vec<RealImage> = rows
+        .iter()
+        .map(|r| {
+            let recording = if r[rec] == r[src] {
+                r[rec].clone()
+            } else {
+                format!("{}_{}", r[src], r[rec])
+            };
+            RealImage {
+                file: r[f].clone(),
+                recording: format!("armor_boxes/{recording}"),
+                fully_annotated: r.get(full).is_some_and(|v| v.starts_with("yes")),
+                plate_size: None,
+                plates: Vec::new(),
+            }
+        })
+        .collect();
+    let labels_csv = dir.join("labels.csv");
+    let (h, rows) = read_csv(&labels_csv)?;
+    let (f, c, l, x0) = (
+        column(&h, "file", &labels_csv)?,
+        column(&h, "color", &labels_csv)?,
+        column(&h, "label", &labels_csv)?,
+        column(&h, "x_min", &labels_csv)?,
+    );
+    for (n, r) in rows.iter().enumerate() {
+        let Some(img) = images.iter_mut().find(|i| i.file == r[f]) else {
+            bail!("{}: {} is not in images.csv", labels_csv.display(), r[f]);
+        };
+        let v: Vec<f32> = r
+            .get(x0..x0 + 4)
+            .unwrap_or_default()
+            .iter()
+            .filter_map(|s| s.parse().ok())
+            .collect();
+        if v.len() != 4 || v[2] <= v[0] || v[3] <= v[1] {
+            bail!(
+                "{} row {}: the box needs x_min < x_max and y_min < y_max, numbers (got {:?})",
+                labels_csv.display(),
+                n + 2,
+                r.get(x0..x0 + 4)
+            );
+        }
+        img.plates.push(RealPlate {
+            color: parse_color(&r[c]),
+            label: parse_label(&r[l]),
+            points: None,
+            bbox: Some([v[0], v[1], v[2], v[3]]),
+        });
+    }
+    Ok(images)
+}
+
+fn parse_color(s: &str) -> Option<ArmorColor> {
+    match s.trim() {
+        "red" => Some(ArmorColor::Red),
+        "blue" => Some(ArmorColor::Blue),
+        _ => None,
+    }
+}
+
+/// The light-bar end points a box stands for (left top, left bottom, right bottom, right top):
+/// the box is drawn around the plate's light bars, so on a plate seen from the front its corners
+/// are the bars' ends.
+pub fn box_corners(b: &[f32; 4]) -> [[f32; 2]; 4] {
+    [[b[0], b[1]], [b[0], b[3]], [b[2], b[3]], [b[2], b[1]]]
+}
+
+/// The plate size a box stands for, from its aspect: a small plate's light bars are about 2.4
+/// times as far apart as they are long (135 mm plate, 55 mm bars), a large plate's about 4.2
+/// (230 mm); boxes wider than 3.2 times their height are large plates.
+pub fn box_plate_size(b: &[f32; 4]) -> u8 {
+    if b[2] - b[0] > 3.2 * (b[3] - b[1]) {
+        plate_size::LARGE
+    } else {
+        plate_size::SMALL
+    }
 }
 
 /// Decodes a JPEG into BGR8 rows of `width * 3` bytes; returns (pixels, width, height).
@@ -226,6 +355,54 @@ mod tests {
             csv_fields(r#"a,"b, c",,"say ""hi""""#),
             vec!["a", "b, c", "", r#"say "hi""#]
         );
+    }
+
+    #[test]
+    fn recordings_are_file_names_without_their_frame_numbers() {
+        assert_eq!(recording_of("images/purdue_easy_0001.jpg"), "purdue_easy");
+        assert_eq!(
+            recording_of("images/purdue_farback_0012.jpg"),
+            "purdue_farback"
+        );
+        assert_eq!(recording_of("images/pylrm_video_f080.jpg"), "pylrm_video");
+        assert_eq!(recording_of("images/pylrm_03.jpg"), "pylrm");
+        assert_eq!(recording_of("images/aichal_156.jpg"), "aichal");
+        assert_eq!(recording_of("still.jpg"), "still");
+        assert_eq!(recording_of("images/robot_front.jpg"), "robot_front");
+    }
+
+    #[test]
+    fn the_boxes_set_loads_with_its_documented_counts() {
+        let Some(dir) = boxes_dir() else {
+            eprintln!("skipped: ../shared/data/armor_boxes not found (set {ARMOR_BOXES_ENV})");
+            return;
+        };
+        let images = load_boxes(&dir).unwrap();
+        assert_eq!(images.len(), 236, "README: 236 frames");
+        let plates: Vec<&RealPlate> = images.iter().flat_map(|i| &i.plates).collect();
+        assert_eq!(plates.len(), 253, "237 koala plates and 16 neurons plates");
+        assert!(plates.iter().all(|p| p.bbox.is_some() && p.color.is_some()));
+        let mut recordings: Vec<&str> = images.iter().map(|i| i.recording.as_str()).collect();
+        recordings.sort_unstable();
+        recordings.dedup();
+        assert_eq!(
+            recordings,
+            [
+                "armor_boxes/koala_blue_1",
+                "armor_boxes/koala_blue_2",
+                "armor_boxes/koala_red_1",
+                "armor_boxes/koala_red_2",
+                "armor_boxes/neurons"
+            ]
+        );
+    }
+
+    #[test]
+    fn a_box_stands_for_the_bar_ends_at_its_corners() {
+        let c = box_corners(&[10.0, 20.0, 50.0, 35.0]);
+        assert_eq!(c, [[10.0, 20.0], [10.0, 35.0], [50.0, 35.0], [50.0, 20.0]]);
+        assert_eq!(box_plate_size(&[0.0, 0.0, 40.0, 17.0]), plate_size::SMALL);
+        assert_eq!(box_plate_size(&[0.0, 0.0, 80.0, 19.0]), plate_size::LARGE);
     }
 
     #[test]
