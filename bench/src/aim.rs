@@ -1,5 +1,8 @@
 //! `hawkeye bench aim`: closed-loop hit rate on one arena scenario, the pipeline as configured
-//! (predict mode) against the aim-where-it-is-now baseline (`predictor.mode = "baseline"`).
+//! (predict mode) against the aim-where-it-is-now baseline (`predictor.mode = "baseline"`) and
+//! against the limit: the oracle ([`hawkeye_sim::oracle`]), the same arena's gimbal, shooter and
+//! dispersion aimed by the truth, so `hit_rate / oracle_hit_rate` says how much of what is
+//! physically hittable hawkeye hits.
 
 use crate::scenario::scenario_path;
 use crate::{PipelineRunner, RunRequest};
@@ -27,9 +30,7 @@ fn aim_run(
     let mut cfg = cfg.clone();
     cfg.predictor.mode = mode;
     cfg.instance = format!("aim{}{tag}", std::process::id());
-    // Stops at exactly `shots` fired projectiles; the duration only bounds a run whose fire
-    // rule (rightly) holds fire most of the time: the shooter fires at most `fire_rate_hz`.
-    let secs = 10.0 + shots as f64 / cfg.sim.fire_rate_hz.max(0.1) * 6.0;
+    let secs = run_seconds(&cfg, shots);
     let (_, summary) = runner.run_pipeline(
         cfg,
         RunRequest {
@@ -71,9 +72,18 @@ fn aim_run(
     })
 }
 
+/// The longest a run may take, seconds: it stops at exactly `shots` fired projectiles; the
+/// duration only bounds a run whose fire rule (rightly) holds fire most of the time (the
+/// shooter fires at most `fire_rate_hz`).
+fn run_seconds(cfg: &Config, shots: u64) -> f64 {
+    10.0 + shots as f64 / cfg.sim.fire_rate_hz.max(0.1) * 6.0
+}
+
 /// Runs `bench aim` on `scenario` (a name under `config/scenarios` or a `.toml` path), `shots`
 /// shots in each run; returns the report: {"scenario","shots","hits","hit_rate",
-/// "baseline_hit_rate","mean_miss_m","time_to_first_hit_s"}.
+/// "baseline_hit_rate","mean_miss_m","time_to_first_hit_s","oracle_hit_rate","oracle_shots",
+/// "oracle_strategy","oracle_mean_miss_m","hit_rate_of_oracle"} (the oracle fields null against
+/// the rune).
 pub fn run(
     scenario: &str,
     shots: u64,
@@ -87,6 +97,8 @@ pub fn run(
         .map_or(scenario.to_string(), |s| s.to_string_lossy().into_owned());
     let main = aim_run(&cfg, PredictorMode::Predict, shots, "p", runner)?;
     let base = aim_run(&cfg, PredictorMode::Baseline, shots, "b", runner)?;
+    let oracle = hawkeye_sim::oracle::run(&cfg, shots, run_seconds(&cfg, shots));
+    let round4 = |v: f64| (v * 1e4).round() / 1e4;
     let rate = |r: &AimRun| {
         if r.shots == 0 {
             0.0
@@ -102,5 +114,10 @@ pub fn run(
         "baseline_hit_rate": (rate(&base) * 1e4).round() / 1e4,
         "mean_miss_m": if main.shots > 0 { ((main.miss_sum_m / main.shots as f64) * 1e4).round() / 1e4 } else { 0.0 },
         "time_to_first_hit_s": main.first_hit_s.map(|t| (t * 1e3).round() / 1e3),
+        "oracle_hit_rate": oracle.map(|o| round4(o.hit_rate())),
+        "oracle_shots": oracle.map(|o| o.shots),
+        "oracle_strategy": oracle.map(|o| o.strategy.name()),
+        "oracle_mean_miss_m": oracle.filter(|o| o.shots > 0).map(|o| round4(o.miss_sum_m / o.shots as f64)),
+        "hit_rate_of_oracle": oracle.filter(|o| o.hits > 0).map(|o| round4(rate(&main) / o.hit_rate())),
     }))
 }

@@ -26,6 +26,7 @@ pub mod camera;
 pub mod distractors;
 pub mod gimbal;
 pub mod mcu;
+pub mod oracle;
 pub mod render;
 pub mod robot;
 pub mod rune;

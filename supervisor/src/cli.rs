@@ -286,7 +286,9 @@ pub struct BenchAimArgs {
     #[arg(long, default_value_t = 200)]
     pub shots: u64,
     /// Print JSON: {"scenario","shots","hits","hit_rate","baseline_hit_rate","mean_miss_m",
-    /// "time_to_first_hit_s"}
+    /// "time_to_first_hit_s","oracle_hit_rate","oracle_shots","oracle_strategy",
+    /// "oracle_mean_miss_m","hit_rate_of_oracle"} (oracle: the same arena's gimbal, shooter and
+    /// dispersion aimed by the truth; null against the rune)
     #[arg(long)]
     pub json: bool,
 }
