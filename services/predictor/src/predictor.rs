@@ -216,6 +216,8 @@ impl Predictor {
             jerk_noise: c.ekf_jerk_noise,
             accel_tau: c.ekf_accel_tau_s,
             yaw_accel_noise: c.ekf_yaw_accel_noise,
+            yaw_jerk_noise: c.ekf_yaw_jerk_noise,
+            yaw_accel_tau: c.ekf_yaw_accel_tau_s,
             lateral_sigma: c.measurement_noise_m,
             depth_sigma: c.measurement_depth_noise_m,
             yaw_sigma: c.measurement_yaw_noise_deg.to_radians(),

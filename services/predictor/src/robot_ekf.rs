@@ -6,10 +6,14 @@
 //! State (13): centre `x, vx, y, vy, z, vz` (z at the height of plates 0/2), yaw of plate 0's
 //! outward normal and its rate ω, radius `r1` of plates 0/2, radius `r2` of plates 1/3, the
 //! height offset `dz` of plates 1/3 (4-plate robots; a 2-plate balance and the 3-plate outpost
-//! use `r1` only) and the horizontal centre acceleration `ax, ay`. Plate `i` sits at yaw
-//! `yaw + 2πi/n`, `centre + r_i (cos, sin)`.
+//! use `r1` only), the horizontal centre acceleration `ax, ay` and the yaw's angular
+//! acceleration `α` (state 14). Plate `i` sits at yaw `yaw + 2πi/n`, `centre + r_i (cos, sin)`.
 //!
-//! Motion model: the yaw is constant-rate; the centre is constant-velocity plus a Singer
+//! Motion model: the yaw rate carries a Singer angular acceleration (driven by white angular
+//! jerk [`EkfParams::yaw_jerk_noise`], decaying with [`EkfParams::yaw_accel_tau`]): a driver who
+//! varies the spin (8 ± 4 rad/s over 2 s reaches ±12.6 rad/s²) turns the plates by ½αT² ≈ 0.3
+//! rad more or less than a constant rate over a 0.22 s lead, a whole plate's width at 0.25 m;
+//! `yaw_jerk_noise = 0` pins α at zero (constant rate). The centre is constant-velocity plus a Singer
 //! acceleration (first-order Gauss–Markov with time constant [`EkfParams::accel_tau`], driven by
 //! white jerk [`EkfParams::jerk_noise`]). A strafing robot's acceleration is smooth (a
 //! sinusoidal dodge reaches ~3 m/s² but its jerk stays ~5 m/s³), so estimating it removes most
@@ -24,7 +28,7 @@ use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
 use std::f64::consts::TAU;
 
 /// Dimension of the state.
-pub const N: usize = 13;
+pub const N: usize = 14;
 /// State vector.
 pub type State = SVector<f64, N>;
 /// State covariance.
@@ -58,6 +62,8 @@ pub mod ix {
     pub const AX: usize = 11;
     /// Centre y acceleration, m/s².
     pub const AY: usize = 12;
+    /// Yaw angular acceleration α, rad/s².
+    pub const ALPHA: usize = 13;
 }
 
 /// Initial standard deviations of the state in [`ix`] order and units, up to [`ix::DZ`]:
@@ -67,6 +73,9 @@ const INITIAL_SIGMA: [f64; 11] = [0.1, 1.5, 0.1, 1.5, 0.05, 0.3, 0.3, 12.0, 0.06
 /// Initial standard deviation of the centre acceleration, m/s² (0 when the acceleration states
 /// are off, `jerk_noise = 0`).
 const INITIAL_ACCEL_SIGMA_M_S2: f64 = 2.0;
+/// Initial standard deviation of the yaw's angular acceleration, rad/s² (0 when that state is
+/// off, `yaw_jerk_noise = 0`).
+const INITIAL_ALPHA_SIGMA_RAD_S2: f64 = 6.0;
 /// The centre's vertical white-acceleration density as a fraction of the horizontal one
 /// ([`EkfParams::accel_noise`]): robots drive, they hardly move up and down.
 const VERTICAL_ACCEL_NOISE_RATIO: f64 = 0.05;
@@ -89,8 +98,13 @@ pub struct EkfParams {
     pub jerk_noise: f64,
     /// Correlation time of the centre acceleration, s.
     pub accel_tau: f64,
-    /// Yaw white angular-acceleration density, (rad/s²)²·s.
+    /// Yaw white angular-acceleration density, (rad/s²)²·s (on top of the modelled α).
     pub yaw_accel_noise: f64,
+    /// White angular-jerk density driving the yaw's angular acceleration α, (rad/s³)²·s; 0
+    /// disables it (constant yaw rate).
+    pub yaw_jerk_noise: f64,
+    /// Correlation time of the yaw's angular acceleration, s.
+    pub yaw_accel_tau: f64,
     /// Lateral position sigma, m.
     pub lateral_sigma: f64,
     /// Depth (line-of-sight) position sigma, m.
@@ -162,7 +176,16 @@ impl RobotEkf {
         } else {
             0.0
         };
-        for (i, v) in INITIAL_SIGMA.iter().chain(&[accel0, accel0]).enumerate() {
+        let alpha0 = if params.yaw_jerk_noise > 0.0 {
+            INITIAL_ALPHA_SIGMA_RAD_S2
+        } else {
+            0.0
+        };
+        for (i, v) in INITIAL_SIGMA
+            .iter()
+            .chain(&[accel0, accel0, alpha0])
+            .enumerate()
+        {
             p[(i, i)] = v * v;
         }
         RobotEkf {
@@ -205,18 +228,19 @@ impl RobotEkf {
     /// Singer-model coefficients over `dt`: (position gain, velocity gain, decay) of the
     /// acceleration, so `p += v dt + a·g_p`, `v += a·g_v`, `a *= decay`.
     fn singer(&self, dt: f64) -> (f64, f64, f64) {
-        if self.params.jerk_noise <= 0.0 {
-            return (0.0, 0.0, 0.0);
-        }
-        let tau = self.params.accel_tau.max(MIN_ACCEL_TAU_S);
-        let e = (-dt / tau).exp();
-        (tau * tau * (e - 1.0 + dt / tau), tau * (1.0 - e), e)
+        singer(self.params.jerk_noise, self.params.accel_tau, dt)
     }
 
-    /// The state extrapolated `dt` seconds ahead (constant yaw rate; centre velocity plus the
-    /// decaying acceleration).
+    /// [`Self::singer`] of the yaw's angular acceleration.
+    fn yaw_singer(&self, dt: f64) -> (f64, f64, f64) {
+        singer(self.params.yaw_jerk_noise, self.params.yaw_accel_tau, dt)
+    }
+
+    /// The state extrapolated `dt` seconds ahead (yaw rate and centre velocity plus their
+    /// decaying accelerations).
     pub fn state_after(&self, dt: f64) -> State {
         let (gp, gv, decay) = self.singer(dt);
+        let (yp, yv, ydecay) = self.yaw_singer(dt);
         let mut x = self.x;
         x[ix::X] += x[ix::VX] * dt + x[ix::AX] * gp;
         x[ix::Y] += x[ix::VY] * dt + x[ix::AY] * gp;
@@ -225,7 +249,9 @@ impl RobotEkf {
         x[ix::AX] *= decay;
         x[ix::AY] *= decay;
         x[ix::Z] += x[ix::VZ] * dt;
-        x[ix::YAW] += x[ix::W] * dt;
+        x[ix::YAW] += x[ix::W] * dt + x[ix::ALPHA] * yp;
+        x[ix::W] += x[ix::ALPHA] * yv;
+        x[ix::ALPHA] *= ydecay;
         x
     }
 
@@ -271,6 +297,10 @@ impl RobotEkf {
             f[(v_, a_)] = gv;
             f[(a_, a_)] = decay;
         }
+        let (yp, yv, ydecay) = self.yaw_singer(dt);
+        f[(ix::YAW, ix::ALPHA)] = yp;
+        f[(ix::W, ix::ALPHA)] = yv;
+        f[(ix::ALPHA, ix::ALPHA)] = ydecay;
         let mut q = Cov::zeros();
         let (q11, q12, q22) = (dt.powi(3) / 3.0, dt.powi(2) / 2.0, dt);
         for (a, b, s) in [
@@ -294,16 +324,22 @@ impl RobotEkf {
         // White jerk into the (position, velocity, acceleration) triples.
         let sj = self.params.jerk_noise;
         if sj > 0.0 {
-            let m = [
-                [dt.powi(5) / 20.0, dt.powi(4) / 8.0, dt.powi(3) / 6.0],
-                [dt.powi(4) / 8.0, dt.powi(3) / 3.0, dt.powi(2) / 2.0],
-                [dt.powi(3) / 6.0, dt.powi(2) / 2.0, dt],
-            ];
+            let m = jerk_block(dt);
             for ids in [[ix::X, ix::VX, ix::AX], [ix::Y, ix::VY, ix::AY]] {
                 for (r, &i) in ids.iter().enumerate() {
                     for (c, &j) in ids.iter().enumerate() {
                         q[(i, j)] += m[r][c] * sj;
                     }
+                }
+            }
+        }
+        let sa = self.params.yaw_jerk_noise;
+        if sa > 0.0 {
+            let ids = [ix::YAW, ix::W, ix::ALPHA];
+            let m = jerk_block(dt);
+            for (r, &i) in ids.iter().enumerate() {
+                for (c, &j) in ids.iter().enumerate() {
+                    q[(i, j)] += m[r][c] * sa;
                 }
             }
         }
@@ -431,6 +467,27 @@ impl RobotEkf {
     }
 }
 
+/// Singer-model coefficients over `dt` of an acceleration with white-jerk density `jerk_noise`
+/// and correlation time `tau`: (position gain, velocity gain, decay), all 0 when `jerk_noise`
+/// is 0 (the acceleration state is off).
+fn singer(jerk_noise: f64, tau: f64, dt: f64) -> (f64, f64, f64) {
+    if jerk_noise <= 0.0 {
+        return (0.0, 0.0, 0.0);
+    }
+    let tau = tau.max(MIN_ACCEL_TAU_S);
+    let e = (-dt / tau).exp();
+    (tau * tau * (e - 1.0 + dt / tau), tau * (1.0 - e), e)
+}
+
+/// The covariance a unit white jerk adds over `dt` to (position, velocity, acceleration).
+fn jerk_block(dt: f64) -> [[f64; 3]; 3] {
+    [
+        [dt.powi(5) / 20.0, dt.powi(4) / 8.0, dt.powi(3) / 6.0],
+        [dt.powi(4) / 8.0, dt.powi(3) / 3.0, dt.powi(2) / 2.0],
+        [dt.powi(3) / 6.0, dt.powi(2) / 2.0, dt],
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -446,6 +503,8 @@ mod tests {
             jerk_noise: 0.0,
             accel_tau: 0.5,
             yaw_accel_noise: 20.0,
+            yaw_jerk_noise: 0.0,
+            yaw_accel_tau: 0.5,
             lateral_sigma: 0.01,
             depth_sigma: 0.04,
             yaw_sigma: 8f64.to_radians(),
@@ -458,20 +517,34 @@ mod tests {
     /// camera frame, back to base). Returns the filter and the worst centre/ω errors over the
     /// last second.
     fn replay(robot: &Robot, secs: f64, plates: usize, seed: u64) -> (RobotEkf, f64, f64, f64) {
-        let (f, c, w, r, _) = replay_with(robot, secs, plates, seed, params());
-        (f, c, w, r)
+        let out = replay_with(robot, secs, plates, seed, params());
+        (out.ekf, out.centre, out.omega, out.radius)
     }
 
-    /// [`replay`] with given noise settings; also returns the worst error of the centre
-    /// predicted 0.2 s ahead (the lead of a 4 m shot) across the line of sight over the last
-    /// second.
+    /// What [`replay_with`] found over the last second of a replay.
+    struct Replay {
+        ekf: RobotEkf,
+        /// Worst centre error, m.
+        centre: f64,
+        /// Worst ω error, rad/s.
+        omega: f64,
+        /// Worst r1 error, m.
+        radius: f64,
+        /// Worst error of the centre predicted 0.2 s ahead (the lead of a 4 m shot) across the
+        /// line of sight, m.
+        ahead: f64,
+        /// RMS error of the plates' yaw predicted 0.2 s ahead (modulo the plate spacing), rad.
+        yaw_ahead_rms: f64,
+    }
+
+    /// [`replay`] with given noise settings.
     fn replay_with(
         robot: &Robot,
         secs: f64,
         plates: usize,
         seed: u64,
         params: EkfParams,
-    ) -> (RobotEkf, f64, f64, f64, f64) {
+    ) -> Replay {
         let ext = ExtrinsicsConfig {
             rotation_rpy_deg: [0.0; 3],
             translation_m: [0.08, 0.0, 0.04],
@@ -482,6 +555,7 @@ mod tests {
         let mut ekf: Option<RobotEkf> = None;
         let (mut worst_c, mut worst_w, mut worst_r) = (0.0f64, 0.0f64, 0.0f64);
         let mut worst_ahead = 0.0f64;
+        let (mut yaw_sq, mut yaw_n) = (0.0f64, 0u32);
         let n = (secs * 100.0) as usize;
         for k in 0..n {
             let t = k as f64 * 0.01;
@@ -527,11 +601,23 @@ mod tests {
                         let truth = robot.center(t + 0.2);
                         // Lateral (across the line of sight, base y here): what decides a hit.
                         worst_ahead = worst_ahead.max((ahead[ix::Y] - truth.y).abs());
+                        let spacing = TAU / plates as f64;
+                        let e = wrap(ahead[ix::YAW] - robot.azimuth(t + 0.2));
+                        let e = e - spacing * (e / spacing).round();
+                        yaw_sq += e * e;
+                        yaw_n += 1;
                     }
                 }
             }
         }
-        (ekf.unwrap(), worst_c, worst_w, worst_r, worst_ahead)
+        Replay {
+            ekf: ekf.unwrap(),
+            centre: worst_c,
+            omega: worst_w,
+            radius: worst_r,
+            ahead: worst_ahead,
+            yaw_ahead_rms: (yaw_sq / f64::from(yaw_n.max(1))).sqrt(),
+        }
     }
 
     fn spin(w: f64, variation: f64) -> Robot {
@@ -604,15 +690,58 @@ mod tests {
         let mut worst = [0.0f64; 2];
         for seed in 10..14 {
             for (k, p) in [cv, singer].into_iter().enumerate() {
-                let (f, _, _, _, ahead) = replay_with(&robot, 6.0, 4, seed, p);
-                assert!(f.x.iter().all(|v| v.is_finite()));
-                worst[k] = worst[k].max(ahead);
+                let out = replay_with(&robot, 6.0, 4, seed, p);
+                assert!(out.ekf.x.iter().all(|v| v.is_finite()));
+                worst[k] = worst[k].max(out.ahead);
             }
         }
         let [cv_err, singer_err] = worst;
         assert!(
             singer_err < 0.12 && singer_err < 0.6 * cv_err,
             "0.2 s-ahead centre error: Singer {singer_err:.3} m, constant velocity {cv_err:.3} m"
+        );
+    }
+
+    #[test]
+    fn the_angular_acceleration_state_cuts_the_yaw_lead_error_of_a_varying_spin() {
+        // 8 ± 4 rad/s over a 2 s period (spin-varying-4m): up to ±12.6 rad/s².
+        let robot = Robot::new(&SimConfig {
+            scenario: Scenario::Spin,
+            distance_m: 4.0,
+            spin_rad_s: 8.0,
+            spin_variation_rad_s: 4.0,
+            spin_variation_period_s: 2.0,
+            ..SimConfig::default()
+        });
+        let constant = params();
+        let alpha = EkfParams {
+            yaw_accel_noise: 5.0,
+            yaw_jerk_noise: 2000.0,
+            ..params()
+        };
+        let steady = spin(7.0, 0.0);
+        let (mut varying, mut still) = ([0.0f64; 2], [0.0f64; 2]);
+        for seed in 20..23 {
+            for (k, p) in [constant, alpha].into_iter().enumerate() {
+                let out = replay_with(&robot, 6.0, 4, seed, p);
+                assert!(out.ekf.x.iter().all(|v| v.is_finite()));
+                varying[k] += out.yaw_ahead_rms / 3.0;
+                still[k] += replay_with(&steady, 6.0, 4, seed, p).yaw_ahead_rms / 3.0;
+            }
+        }
+        assert!(
+            varying[1] < 0.85 * varying[0],
+            "0.2 s-ahead yaw RMS on a varying spin: with α {:.3} rad, constant rate {:.3} rad",
+            varying[1],
+            varying[0]
+        );
+        // On a steady spin the extra state costs some yaw noise, bounded (the closed loop on
+        // spin-7 and spin-14 keeps its hit rate).
+        assert!(
+            still[1] < 2.0 * still[0],
+            "steady spin: with α {:.3} rad, constant rate {:.3} rad",
+            still[1],
+            still[0]
         );
     }
 

@@ -66,9 +66,17 @@ pub struct PredictorConfig {
     pub ekf_jerk_noise: f64,
     /// Whole-robot EKF: correlation time of the centre acceleration, seconds. Default: 0.5.
     pub ekf_accel_tau_s: f64,
-    /// Whole-robot EKF: white angular-acceleration density of the yaw, (rad/s²)²·s.
-    /// Default: 20.0.
+    /// Whole-robot EKF: white angular-acceleration density of the yaw on top of the modelled
+    /// angular acceleration, (rad/s²)²·s (20 without the angular-acceleration state).
+    /// Default: 5.0.
     pub ekf_yaw_accel_noise: f64,
+    /// Whole-robot EKF: white angular-jerk density driving the yaw's angular-acceleration
+    /// state (a driver varying the spin rate), (rad/s³)²·s; 0 turns it off (constant yaw rate;
+    /// then raise `ekf_yaw_accel_noise` to ~20). Default: 2000.
+    pub ekf_yaw_jerk_noise: f64,
+    /// Whole-robot EKF: correlation time of the yaw's angular acceleration, seconds.
+    /// Default: 0.5.
+    pub ekf_yaw_accel_tau_s: f64,
     /// Whole-robot EKF: PnP depth (along the line of sight) sigma, metres; the lateral sigma is
     /// `measurement_noise_m`. Default: 0.04.
     pub measurement_depth_noise_m: f64,
@@ -143,7 +151,9 @@ impl Default for PredictorConfig {
             ekf_accel_noise: 1.0,
             ekf_jerk_noise: 100.0,
             ekf_accel_tau_s: 0.5,
-            ekf_yaw_accel_noise: 20.0,
+            ekf_yaw_accel_noise: 5.0,
+            ekf_yaw_jerk_noise: 2000.0,
+            ekf_yaw_accel_tau_s: 0.5,
             measurement_depth_noise_m: 0.04,
             measurement_yaw_noise_deg: 8.0,
             nis_gate: 25.0,
@@ -215,6 +225,21 @@ impl PredictorConfig {
             return invalid(
                 "predictor.ekf_accel_tau_s",
                 format!("{} must be in (0, 10] seconds", self.ekf_accel_tau_s),
+            );
+        }
+        if !(self.ekf_yaw_jerk_noise >= 0.0 && self.ekf_yaw_jerk_noise.is_finite()) {
+            return invalid(
+                "predictor.ekf_yaw_jerk_noise",
+                format!(
+                    "{} must be >= 0 (0 turns the angular-acceleration state off)",
+                    self.ekf_yaw_jerk_noise
+                ),
+            );
+        }
+        if !(self.ekf_yaw_accel_tau_s > 0.0 && self.ekf_yaw_accel_tau_s <= 10.0) {
+            return invalid(
+                "predictor.ekf_yaw_accel_tau_s",
+                format!("{} must be in (0, 10] seconds", self.ekf_yaw_accel_tau_s),
             );
         }
         Ok(())
