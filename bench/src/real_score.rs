@@ -16,7 +16,8 @@ use std::path::Path;
 /// Real-frame figures.
 #[derive(Debug, Serialize)]
 pub struct RealReport {
-    /// Plates of known colour (with light-bar points or a box): the recall base.
+    /// Plates of known colour that can be located (light-bar points, a box, or the only plate of
+    /// its colour in the image): the recall base.
     pub plates: u32,
     /// Found / plates of known colour.
     pub recall: f64,
@@ -70,7 +71,7 @@ pub struct RealGroup {
     pub name: String,
     /// Images of the group (0 for label groups).
     pub images: u32,
-    /// Plates of known colour.
+    /// Plates of known colour that can be located (see [`RealReport::plates`]).
     pub plates: u32,
     /// Found / plates.
     pub recall: f64,
@@ -164,8 +165,12 @@ struct GroupTally {
 }
 
 impl GroupTally {
-    /// Adds one plate and what matched it.
-    fn plate(&mut self, p: &RealPlate, hit: Option<&Armor>) {
+    /// Adds one plate and what matched it; a plate that cannot be located
+    /// ([`locatable`]) is left out.
+    fn plate(&mut self, img: &RealImage, p: &RealPlate, hit: Option<&Armor>) {
+        if !locatable(img, p) {
+            return;
+        }
         if let Some(color) = p.color {
             self.plates += 1;
             self.found += hit.is_some() as u32;
@@ -229,7 +234,7 @@ impl RealGroups {
             };
             tally.images += 1;
             for (p, hit) in img.plates.iter().zip(hits) {
-                tally.plate(p, hit.as_ref());
+                tally.plate(img, p, hit.as_ref());
             }
             if let Some(n) = fps {
                 tally.fully_annotated_images += 1;
@@ -240,7 +245,7 @@ impl RealGroups {
             self.labels
                 .entry(label_name(p.label))
                 .or_default()
-                .plate(p, hit.as_ref());
+                .plate(img, p, hit.as_ref());
         }
     }
 
@@ -296,9 +301,18 @@ fn in_box(b: &[f32; 4], d: &Armor) -> bool {
         && c[1] <= f64::from(b[3]) + g
 }
 
+/// Whether a plate can be scored: it has light-bar points or a box, or it is the only plate of
+/// its colour in its image (some real frames name their plates without placing them).
+fn locatable(img: &RealImage, p: &RealPlate) -> bool {
+    p.points.is_some()
+        || p.bbox.is_some()
+        || (p.color.is_some() && img.plates.iter().filter(|q| q.color == p.color).count() == 1)
+}
+
 /// The detection matching each plate of `img` (in plate order: the nearest within half a plate
-/// for light-bar points, the first inside the box for a box) and, on a fully annotated image,
-/// the number of detections on no labelled plate.
+/// for light-bar points, the first inside the box for a box; a plate without either, the only
+/// one of its colour in the image, takes the image's one detection of that colour, if exactly
+/// one) and, on a fully annotated image, the number of detections on no labelled plate.
 fn match_image(img: &RealImage, dets: &[Armor]) -> (Vec<Option<Armor>>, Option<u32>) {
     let on = |p: &RealPlate, d: &Armor| match (&p.points, &p.bbox) {
         (Some(pts), _) => nearest(pts, std::slice::from_ref(d)).is_some(),
@@ -311,7 +325,14 @@ fn match_image(img: &RealImage, dets: &[Armor]) -> (Vec<Option<Armor>>, Option<u
         .map(|p| match (&p.points, &p.bbox) {
             (Some(pts), _) => nearest(pts, dets).copied(),
             (None, Some(b)) => dets.iter().find(|d| in_box(b, d)).copied(),
-            _ => None,
+            _ => {
+                let color = p.color.map(|c| c as u8);
+                let mut same = dets.iter().filter(|d| Some(d.color) == color);
+                match (locatable(img, p), same.next(), same.next()) {
+                    (true, Some(d), None) => Some(*d),
+                    _ => None,
+                }
+            }
         })
         .collect();
     let fps = img.fully_annotated.then(|| {
@@ -402,7 +423,7 @@ fn score_real(dir: &Path, det: &mut Detector, groups: &mut RealGroups) -> Result
             whole.false_positives += n;
         }
         for (p, hit) in img.plates.iter().zip(&hits) {
-            whole.plate(p, hit.as_ref());
+            whole.plate(img, p, hit.as_ref());
             if p.points.is_some() {
                 plates_with_corners += 1;
                 found_corners += hit.is_some() as u32;
@@ -521,6 +542,43 @@ mod tests {
             confidence,
             ..Armor::default()
         }
+    }
+
+    #[test]
+    fn a_plate_without_a_place_matches_only_as_its_colour_s_one_plate_and_detection() {
+        let named = |c: ArmorColor| RealPlate {
+            color: Some(c),
+            label: Some(1),
+            points: None,
+            bbox: None,
+        };
+        let img = RealImage {
+            file: "x.jpg".into(),
+            recording: "r".into(),
+            fully_annotated: false,
+            plate_size: None,
+            plates: vec![
+                named(ArmorColor::Blue),
+                named(ArmorColor::Red),
+                named(ArmorColor::Red),
+            ],
+        };
+        let dets = [
+            armor_at([10.0, 5.0], 1, ArmorColor::Blue, 0.9),
+            armor_at([50.0, 5.0], 3, ArmorColor::Red, 0.9),
+        ];
+        let (hits, fps) = match_image(&img, &dets);
+        // The lone blue plate takes the lone blue detection; two red plates cannot be told
+        // apart and are left out of the figures.
+        assert_eq!(hits[0].map(|d| d.label), Some(1));
+        assert!(hits[1].is_none() && hits[2].is_none());
+        assert!(!locatable(&img, &img.plates[1]));
+        assert_eq!(fps, None);
+        let mut t = GroupTally::default();
+        for (p, h) in img.plates.iter().zip(&hits) {
+            t.plate(&img, p, h.as_ref());
+        }
+        assert_eq!((t.plates, t.found, t.labelled, t.label_ok), (1, 1, 1, 1));
     }
 
     #[test]
