@@ -19,7 +19,8 @@ pub const SETUP_COMMAND: &str = "bash scripts/setup.sh";
 /// Environment variable naming the ONNX Runtime library; wins over the configuration.
 pub const ORT_DYLIB_ENV: &str = "ORT_DYLIB_PATH";
 /// The command that rebuilds the committed number model (`models/number.onnx`).
-pub const NUMBER_REBUILD_COMMAND: &str = ".venv/bin/python tools/train_number.py";
+pub const NUMBER_REBUILD_COMMAND: &str =
+    "scripts/setup-train.sh && .venv-train/bin/python tools/train_number.py";
 /// The command that rebuilds the committed keypoint model (`models/keypoint.onnx`).
 pub const KEYPOINT_REBUILD_COMMAND: &str = ".venv/bin/python tools/train_keypoint.py";
 

@@ -277,7 +277,7 @@ mod tests {
         let msg = err.to_string();
         assert!(msg.contains("/nonexistent/number.onnx"), "{msg}");
         assert!(
-            msg.contains(".venv/bin/python tools/train_number.py"),
+            msg.contains("scripts/setup-train.sh && .venv-train/bin/python tools/train_number.py"),
             "{msg}"
         );
         // A relative name lists every place it was looked for.
