@@ -18,6 +18,11 @@
    shift and scale jitter, low resolution, Gaussian or motion blur, stroke weight, exposure and
    gamma, contrast and black level (white balance of the enemy channel), occlusion, glare and
    light bars at the sides, read and shot noise, JPEG-like 8x8 DCT quantisation.
+   Synthetic hard negatives, made once per run (seeded): the view between two plates side by
+   side (dark, with faint to saturated light bars hugging the side edges, plate-edge and sticker
+   fragments, stickers cut off at one side; nothing in the middle, where a "1" is), `--gap-share`
+   of every epoch; a held-out set of another seed gives the rejection rate, and the failing patch
+   of the detector's number_model.rs test (`GAP_EXAMPLE`) is scored in the report.
 3. Network (flax linen, NCHW): per-patch standardisation inside the graph, three 3x3 stride-2
    convolutions (8, 16, 32 channels), a 5x4 convolution over the whole map (64, the dense
    layer), a dense layer to 9 logits; AdamW with a cosine schedule, softmax cross-entropy.
@@ -114,6 +119,129 @@ def load(data):
             rec.append("armor_real/" + recording_of(r["image"]))
     return dict(x=x, y=y, src=src, split=np.array([r["split"] for r in rows]),
                 rec=np.array(rec), meta=meta, has_recording_column="recording" in rows[0])
+
+
+# ---------------------------------------------------------------------------------------------
+# Synthetic hard negatives: the view between two plates side by side (the right light bar of
+# one plate paired with the left light bar of the next, a classic false pair). Warped like a
+# number region, such a quad is a dark patch with a faint or bright vertical bar hugging each
+# side edge; per-patch standardisation makes even faint bars strong, and a thin bright vertical
+# stroke is what a "1" is. Everything here stays within SIDE_ZONE px of x = 0 and x = W - 1, so
+# the network is never told that a centred stroke (a real "1") is a negative.
+
+SIDE_ZONE = 5.0
+GAP_KINDS = ["dark, no bar", "one side bar", "two side bars", "bars + plate edge / sticker fragment",
+             "sticker cut off at one side"]
+# The failing patch of services/detector/tests/number_model.rs::patches_that_are_no_plate_are_rejected
+# (the quad between two small plates at 2 m, 32x40 grey), zlib + base64; scored, never trained on.
+GAP_EXAMPLE = ("eNrV1LEJACAMAME1gmBl5QSKUwiCG2iwyf6lG7yVoN9e/yJ/FwNpiFbJqz3vjby9752820jkaUz2ed0zeT66sut1L+RFF/vyjtz5z/chG4Q9khs=")
+
+
+def gap_example():
+    import base64
+    import zlib
+    return np.frombuffer(zlib.decompress(base64.b64decode(GAP_EXAMPLE)), np.uint8).reshape(PATCH_H, PATCH_W)
+
+
+def _blur(p, sigma):
+    if sigma < 0.2:
+        return p
+    t = np.arange(-4, 5)
+    k = np.exp(-t ** 2 / (2 * sigma ** 2))
+    k /= k.sum()
+    q = np.pad(p, 4, mode="edge")
+    q = sum(w * q[:, 4 + d:4 + d + PATCH_W] for d, w in zip(t, k))
+    return sum(w * q[4 + d:4 + d + PATCH_H] for d, w in zip(t, k))
+
+
+def gap_negatives(n, seed, donors):
+    """n synthetic hard negatives (uint8 [n, 40, 32]) and their kind (index into GAP_KINDS).
+
+    A dark background (grey 5-60, a slight gradient, noise) with zero, one or two vertical light
+    bars near the side edges (centre at most SIDE_ZONE px in from x = 0 or x = 31, width 1-4 px,
+    half to full patch height, tilt up to +-5 degrees, brightness from faint to saturated with
+    bloom, a brightness ramp along the bar); sometimes a partial plate edge or sticker fragment
+    beside a bar (within 7 px of the edge); or a bright sticker fragment cut off at one side (a
+    strip of a sim plate's digit region, or a bright blob past the edge), with or without bars.
+    Then Gaussian blur, read and shot noise. `donors`: uint8 plate patches for the fragments."""
+    rng = np.random.default_rng(seed)
+    H, W = PATCH_H, PATCH_W
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    out = np.empty((n, H, W), np.uint8)
+    kinds = np.empty(n, np.int32)
+    for i in range(n):
+        bg = rng.uniform(5, 60)
+        p = bg + rng.uniform(-6, 6) * (yy / (H - 1) - 0.5) + rng.uniform(-6, 6) * (xx / (W - 1) - 0.5)
+        cut = rng.random() < 0.3
+        nbars = int(rng.choice(3, p=[0.25, 0.3, 0.45] if cut else [0.1, 0.3, 0.6]))
+        sides = [int(rng.random() < 0.5)] if nbars == 1 else (
+            [0, 1] if rng.random() < 0.85 else [int(rng.random() < 0.5)] * 2)[:nbars]
+        inner = []  # inner edge (x) and vertical extent of each bar, for fragments beside it
+        for side in sides:
+            w = rng.uniform(1, 4)
+            d = rng.uniform(-1.5, SIDE_ZONE)  # centre, px in from the edge
+            xc0 = d if side == 0 else W - 1 - d
+            length = rng.uniform(0.5, 1.0) * H
+            yc = H / 2 + rng.uniform(-1, 1) * ((H - length) / 2 + 3)
+            tilt = math.tan(math.radians(rng.uniform(-5, 5)))
+            xc = xc0 + tilt * (yy - yc)
+            across = np.clip(w / 2 + 0.5 - np.abs(xx - xc), 0, 1)
+            along = np.clip(length / 2 + 0.5 - np.abs(yy - yc), 0, 1)
+            amp = math.exp(rng.uniform(math.log(6), math.log(320)))  # faint .. saturated
+            ramp = 1 + rng.uniform(-0.5, 0.5) * (yy - yc) / length
+            bar = amp * ramp * across * along
+            if rng.random() < 0.4:  # bloom around a bright bar
+                halo = np.exp(-((xx - xc) ** 2) / (2 * rng.uniform(1.5, 4) ** 2)) * along
+                bar = bar + rng.uniform(0.1, 0.4) * amp * halo
+            p = p + bar
+            inner.append((side, xc0 + (w / 2 if side == 0 else -w / 2), yc, length))
+        kind = 4 if cut else (0 if nbars == 0 else nbars)
+        if not cut and inner and rng.random() < 0.3:  # a plate edge or sticker fragment by a bar
+            kind = 3
+            side, x_in, yc, length = inner[int(rng.integers(len(inner)))]
+            if rng.random() < 0.5:  # the plate's dark metal edge then a bit of the sticker
+                gap = rng.uniform(0.5, 2.5)
+                wid = rng.uniform(1, 4)
+                x0 = x_in + gap if side == 0 else x_in - gap - wid
+                x0 = min(max(x0, 0), 7 - wid) if side == 0 else max(x0, W - 8)
+                x1 = x0 + wid
+                h = rng.uniform(0.3, 0.9) * H
+                y0 = rng.uniform(0, H - h)
+                m = (np.clip(np.minimum(xx - x0 + 0.5, x1 - xx + 0.5), 0, 1)
+                     * np.clip(np.minimum(yy - y0 + 0.5, y0 + h - yy + 0.5), 0, 1))
+                p = p + rng.uniform(8, 120) * m
+            else:  # the plate's top or bottom edge: a short horizontal line from the side
+                y0 = yc + rng.choice([-1, 1]) * length / 2 + rng.uniform(-1.5, 1.5)
+                reach = rng.uniform(2, 7)
+                m = (np.clip(1.5 - np.abs(yy - y0), 0, 1)
+                     * np.clip((reach - xx if side == 0 else xx - (W - 1 - reach)) + 0.5, 0, 1))
+                p = p + rng.uniform(10, 90) * m
+        if cut:  # a bright sticker fragment cut off at one side
+            side = int(rng.random() < 0.5)
+            ws = int(rng.integers(2, 8))  # visible width
+            cols = np.arange(ws) if side == 0 else np.arange(W - ws, W)
+            if len(donors) and rng.random() < 0.6:  # a strip of a plate's digit region
+                dn = donors[int(rng.integers(len(donors)))].astype(np.float64)
+                c0 = int(rng.integers(8, 25 - ws))
+                strip = dn[:, c0:c0 + ws]
+                lo = np.percentile(dn, 20)
+                dy = int(rng.integers(-4, 5))
+                strip = np.roll(strip, dy, axis=0)
+                p[:, cols] = np.maximum(p[:, cols], bg + (strip - lo) * rng.uniform(0.5, 1.6))
+            else:  # a bright blob (stroke end, sticker corner) past the edge
+                cx = (-rng.uniform(0, 4)) if side == 0 else W - 1 + rng.uniform(0, 4)
+                rx, ry = rng.uniform(2.5, 7), rng.uniform(3, 16)
+                cy = rng.uniform(ry * 0.5, H - ry * 0.5)
+                blob = np.clip(1.5 - 1.5 * np.hypot((xx - cx) / rx, (yy - cy) / ry), 0, 1) ** 0.5
+                blob[:, ws:W - ws] = 0
+                p = p + rng.uniform(40, 230) * blob
+        if rng.random() < 0.6:
+            p = _blur(p, rng.uniform(0.3, 1.3))
+        sd = np.sqrt(rng.uniform(0.5, 6) ** 2 + rng.uniform(0, 0.5) * np.clip(p, 0, 255))
+        p = p + sd * rng.standard_normal((H, W))
+        out[i] = np.round(np.clip(p, 0, 255))
+        kinds[i] = kind
+    return out, kinds
 
 
 # ---------------------------------------------------------------------------------------------
@@ -242,8 +370,10 @@ def build(args):
     n_blurs = len(blurs)
     dct2 = jnp.asarray(np.kron(dct, dct), jnp.float32)  # vec(D b D^T) = kron(D, D) vec(b)
 
-    def augment_one(p, r, noise):
-        """One random variant of a patch (float grey 0-255, [40, 32]); r: n_uniforms in [0, 1)."""
+    def augment_one(p, r, noise, geo):
+        """One random variant of a patch (float grey 0-255, [40, 32]); r: n_uniforms in [0, 1);
+        geo: whether the geometric jitter applies (not to the synthetic gap negatives, whose side
+        bars it would move toward the centre, where a "1" is)."""
         it = iter(range(n_uniforms))
 
         def u(lo, hi):
@@ -263,7 +393,7 @@ def build(args):
         m = hm @ jnp.stack([xx.ravel(), yy.ravel(), jnp.ones(H * W)])
         warped = jax.scipy.ndimage.map_coordinates(p, [m[1] / m[2], m[0] / m[2]], order=1,
                                                    mode="nearest").reshape(H, W)
-        p = jnp.where(coin(0.7), warped, p)
+        p = jnp.where(coin(0.7) & geo, warped, p)
         # Low resolution (a far plate): area-filtered down to 35-90 % and back up; then blur:
         # Gaussian (sigma 0.4-1.4) or motion (a horizontal or vertical box of 1.5-5 px).
         low = jnp.where(coin(0.2), 1 + jnp.floor(u(0, len(low_levels) - 1e-3)), 0)
@@ -307,12 +437,14 @@ def build(args):
         # JPEG-like (in augment, on the whole batch): quality 25-85, in 30 % of the patches.
         return jnp.clip(p, 0, 255), u(25, 85), coin(0.3)
 
-    def augment(key, xb, prob):
-        """Augments a share `prob` of the batch xb (float [B, 40, 32]); the rest stays clean."""
+    def augment(key, xb, prob, geo=None):
+        """Augments a share `prob` of the batch xb (float [B, 40, 32]); the rest stays clean.
+        geo: bool [B], whether each patch gets the geometric jitter (default: all)."""
         k1, k2, k3 = jax.random.split(key, 3)
         r = jax.random.uniform(k1, (xb.shape[0], n_uniforms))
         noise = noise_bank[jax.random.randint(k2, (xb.shape[0],), 0, noise_bank.shape[0])]
-        aug, q, jpeg = jax.vmap(augment_one)(xb, r, noise)
+        geo = jnp.ones(xb.shape[0], bool) if geo is None else geo
+        aug, q, jpeg = jax.vmap(augment_one)(xb, r, noise, geo)
         # JPEG-like: 8x8 DCT blocks quantised with the luminance table at quality q.
         scale = jnp.where(q < 50, 5000 / q, 200 - 2 * q)[:, None, None]
         table = jnp.maximum(jnp.floor((q50.reshape(1, 1, 64) * scale + 50) / 100), 1)
@@ -334,8 +466,8 @@ def build(args):
         tx = optax.adamw(sched, weight_decay=args.weight_decay)
 
         @jax.jit
-        def step(params, opt, key, x_all, y_all, idx):
-            xb = augment(key, x_all[idx].astype(jnp.float32), args.augment_prob)
+        def step(params, opt, key, x_all, y_all, geo_all, idx):
+            xb = augment(key, x_all[idx].astype(jnp.float32), args.augment_prob, geo_all[idx])
             yb = y_all[idx]
 
             def loss_fn(p):
@@ -364,17 +496,21 @@ def build(args):
             out.append(np.asarray(logits_fn(params, jnp.asarray(xb)))[:n])
         return np.concatenate(out) if out else np.zeros((0, len(CLASS_NAMES)), np.float32)
 
-    def train(x_dev, y_dev, sim_idx, real_idx, seed, label):
-        """Trains one model on the patches x_dev[sim_idx] and x_dev[real_idx] (uint8 [M, 40, 32]
-        on the device, labels y_dev); real patches make up `--real-share` of every epoch (drawn
-        with repetition)."""
+    def train(x_dev, y_dev, geo_dev, sim_idx, real_idx, gap_idx, seed, label):
+        """Trains one model on the patches x_dev[sim_idx], x_dev[real_idx] and x_dev[gap_idx]
+        (uint8 [M, 40, 32] on the device, labels y_dev, geo_dev: geometric jitter or not); every
+        epoch has each sim patch once, and real patches and synthetic gap negatives make up
+        `--real-share` and `--gap-share` of it (drawn with repetition)."""
         t0 = time.time()
         rng = np.random.default_rng(seed)
         key = jax.random.key(seed)
         params = net.init(jax.random.fold_in(key, 0), jnp.zeros((1, 1, PATCH_H, PATCH_W)))
         share = args.real_share if len(real_idx) else 0.0
-        n_real = int(round(share / (1 - share) * len(sim_idx)))
-        per_epoch = (len(sim_idx) + n_real) // args.batch
+        gshare = args.gap_share if len(gap_idx) else 0.0
+        epoch_size = len(sim_idx) / (1 - share - gshare)
+        n_real = int(round(share * epoch_size))
+        n_gap = int(round(gshare * epoch_size))
+        per_epoch = (len(sim_idx) + n_real + n_gap) // args.batch
         total = per_epoch * args.epochs
         if total not in trainers:
             trainers[total] = make_trainer(total)
@@ -382,12 +518,13 @@ def build(args):
         opt = tx.init(params)
         losses, k = [], 0
         for epoch in range(args.epochs):
-            order = np.concatenate([sim_idx, rng.choice(real_idx, n_real)]) if n_real else sim_idx
+            order = np.concatenate([sim_idx, rng.choice(real_idx, n_real) if n_real else [],
+                                    rng.choice(gap_idx, n_gap) if n_gap else []]).astype(np.int64)
             order = rng.permutation(order)[:per_epoch * args.batch].reshape(per_epoch, args.batch)
             ep_loss = []
             for idx in order:
                 params, opt, loss = step(params, opt, jax.random.fold_in(key, 1 + k), x_dev, y_dev,
-                                         jnp.asarray(idx, jnp.int32))
+                                         geo_dev, jnp.asarray(idx, jnp.int32))
                 ep_loss.append(loss)
                 k += 1
             losses.append(float(np.mean([float(v) for v in ep_loss])))
@@ -395,7 +532,8 @@ def build(args):
                 log(f"{label}: epoch {epoch + 1}/{args.epochs} loss {losses[-1]:.4f} "
                     f"({time.time() - t0:.0f} s)")
         return params, dict(steps=total, seconds=time.time() - t0, final_loss=losses[-1],
-                            real_per_epoch=n_real, sim=len(sim_idx), real=len(real_idx))
+                            real_per_epoch=n_real, gap_per_epoch=n_gap, sim=len(sim_idx),
+                            real=len(real_idx), gap=len(gap_idx))
 
     return dict(jax=jax, jnp=jnp, net=net, train=train, predict_logits=predict_logits,
                 augment=augment_jit)
@@ -574,6 +712,14 @@ def main():
                     help="share of training patches augmented (the rest are seen clean)")
     ap.add_argument("--real-share", type=float, default=0.15,
                     help="share of each epoch drawn from the real training patches")
+    ap.add_argument("--gap-negatives", type=int, default=4000,
+                    help="synthetic gap negatives (the view between two plates) made once per run")
+    ap.add_argument("--gap-held-out", type=int, default=1000,
+                    help="synthetic gap negatives of another seed, held out for the rejection rate")
+    ap.add_argument("--gap-share", type=float, default=0.1,
+                    help="share of each epoch drawn from the synthetic gap negatives")
+    ap.add_argument("--accept", type=float, default=0.55,
+                    help="the detector's min_label_confidence, for the acceptance figures")
     ap.add_argument("--folds", type=int, default=5,
                     help="k of the grouped k-fold over real recordings (at most one per recording)")
     ap.add_argument("--out", default=os.path.join(ROOT, "models", "number.onnx"))
@@ -613,14 +759,27 @@ def main():
         f"{is_real.sum()} real in {len(set(rec[is_real]))} recordings); {len(vx)} calibration; "
         f"dumps {t_dump:.0f} s")
 
+    # Synthetic gap negatives: fragments of sim training plates for the training set, of sim
+    # held-out plates for the held-out set (another seed).
+    plate = y != NEG
+    t0 = time.time()
+    gap_x, gap_kind = gap_negatives(args.gap_negatives, args.seed + 2000, x[sim_train & plate])
+    gap_tx, gap_tkind = gap_negatives(args.gap_held_out, args.seed + 3000, x[sim_test & plate])
+    log(f"{len(gap_x)} synthetic gap negatives for training, {len(gap_tx)} held out "
+        f"({time.time() - t0:.1f} s)")
+
     lib = build(args)
     jax, jnp = lib["jax"], lib["jnp"]
     # Calibration set: every patch clean, and once augmented (fixed key).
     cal_x = np.concatenate([vx, np.asarray(lib["augment"](
         jax.random.key(args.seed + 7), jnp.asarray(vx, jnp.float32), 1.0)).astype(np.uint8)])
     cal_y = np.concatenate([vy, vy])
-    x_dev, y_dev = jnp.asarray(x), jnp.asarray(y)
+    # On the device: the dump's patches, then the synthetic gap negatives (no geometric jitter).
+    x_dev = jnp.asarray(np.concatenate([x, gap_x]))
+    y_dev = jnp.asarray(np.concatenate([y, np.full(len(gap_x), NEG, np.int32)]))
+    geo_dev = jnp.asarray(np.arange(len(x) + len(gap_x)) < len(x))
     sim_idx = np.flatnonzero(sim_train)
+    gap_idx = len(x) + np.arange(len(gap_x))
 
     # --- grouped k-fold over real recordings ---------------------------------------------------
     recordings = sorted(set(rec[is_real]))
@@ -632,7 +791,8 @@ def main():
     fold_info = []
     for fi, held in enumerate(folds):
         out_fold = is_real & np.isin(rec, held)
-        params, info = lib["train"](x_dev, y_dev, sim_idx, np.flatnonzero(is_real & ~out_fold),
+        params, info = lib["train"](x_dev, y_dev, geo_dev, sim_idx,
+                                    np.flatnonzero(is_real & ~out_fold), gap_idx,
                                     args.seed * 100 + fi + 1, f"fold {fi + 1}/{len(folds)}")
         t = fit_temperature(lib["predict_logits"](params, cal_x), cal_y)
         oof_logits[out_fold] = lib["predict_logits"](params, x[out_fold])
@@ -645,8 +805,8 @@ def main():
         log(f"fold {fi + 1}: held out {', '.join(held)}: real {acc:.4f}, T {t:.3f}")
 
     # --- the shipped model: sim train + all real -----------------------------------------------
-    params, final = lib["train"](x_dev, y_dev, sim_idx, np.flatnonzero(is_real), args.seed * 100,
-                                 "final")
+    params, final = lib["train"](x_dev, y_dev, geo_dev, sim_idx, np.flatnonzero(is_real), gap_idx,
+                                 args.seed * 100, "final")
     cal_logits = lib["predict_logits"](params, cal_x)
     temperature = fit_temperature(cal_logits, cal_y)
     sim_logits = lib["predict_logits"](params, x[sim_test])
@@ -669,7 +829,13 @@ def main():
     assert diff < 1e-4, diff
     one = sess.run(["probs"], {"patch": probe[:1]})[0]  # dynamic batch: N = 1 too
     assert one.shape == (1, 9) and np.abs(one - got[:1]).max() < 1e-5
-    venv = runtime_venv_check(args.out, probe[:512], got[:512])
+    # The synthetic gap negatives held out and the failing two-plate gap patch, by the ONNX file.
+    gap_ex = gap_example().astype(np.float32)[None, None]
+    gap_ex_p = sess.run(["probs"], {"patch": gap_ex})[0][0]
+    gap_tp = np.concatenate([sess.run(["probs"], {"patch": gap_tx[i:i + 1024].astype(np.float32)[:, None]})[0]
+                             for i in range(0, len(gap_tx), 1024)]) if len(gap_tx) else np.zeros((0, 9))
+    venv = runtime_venv_check(args.out, np.concatenate([probe[:512], gap_ex]),
+                              np.concatenate([got[:512], gap_ex_p[None]]))
     size = os.path.getsize(args.out)
     assert size < 2_000_000, size
     log(f"exported {args.out} ({size} bytes, ops {sorted(set(ops))}); onnxruntime vs JAX max |diff| "
@@ -687,9 +853,14 @@ def main():
     r_p_raw = softmax(r_logits) if have_cv else None
     r_p = softmax(r_logits / oof_t[is_real][:, None]) if have_cv else None
     r_pred = r_p.argmax(axis=1) if have_cv else None
+    gap_rej = gap_tp.argmax(axis=1) == NEG
+    gap_acc = gap_tp[:, :NEG].max(axis=1) >= args.accept
     elapsed = time.time() - t_start
     log(f"sim held-out {sim_acc:.4f}" + (f", real (grouped CV) {(r_pred == ry).mean():.4f}"
-                                         if have_cv else "") + f"; {elapsed:.0f} s")
+                                         if have_cv else "") +
+        f"; gap negatives held out: {gap_rej.mean():.4f} rejected, {gap_acc.mean():.4f} accepted; "
+        f"gap patch " + " ".join(f"{n} {q:.3f}" for n, q in zip(CLASS_NAMES, gap_ex_p)) +
+        f"; {elapsed:.0f} s")
 
     versions = ", ".join(f"{p} {version(p)}" for p in
                          ("jax", "jaxlib", "flax", "optax", "jax2onnx", "onnx", "onnxruntime", "numpy"))
@@ -703,6 +874,19 @@ def main():
                  count_row("sim held-out (every 10th frame)", y[sim_test]),
                  count_row(f"calibration (sim, seed {args.seed + 1000}, x2: clean + augmented)", cal_y)]
     data_rows += [count_row(f"real `{r}`", y[rec == r]) for r in recordings]
+    data_rows += [count_row(f"synthetic gap negatives, training (seed {args.seed + 2000})",
+                            np.full(len(gap_x), NEG)),
+                  count_row(f"synthetic gap negatives, held out (seed {args.seed + 3000})",
+                            np.full(len(gap_tx), NEG))]
+    gap_rows = []
+    for ki, kname in enumerate(GAP_KINDS + ["**all**"]):
+        m = gap_tkind == ki if ki < len(GAP_KINDS) else np.ones(len(gap_tx), bool)
+        gap_rows.append(f"| {kname} | {m.sum()} | {frac(int(gap_rej[m].sum()), int(m.sum()))} | "
+                        f"{frac(int(gap_acc[m].sum()), int(m.sum()))} |")
+    ex_read = int(gap_ex_p.argmax())
+    ex_verdict = ("rejected (negative)" if ex_read == NEG else
+                  f"read as {CLASS_NAMES[ex_read]}" + (" but below the detector's threshold, so rejected"
+                                                       if gap_ex_p[ex_read] < args.accept else ", ACCEPTED"))
 
     if have_cv:
         rec_rows = []
@@ -774,11 +958,18 @@ outpost, sentry, base, negative); per-patch standardisation and the temperature 
 - Network: standardise, conv 3x3/2 x{args.widths[0]}, x{args.widths[1]}, x{args.widths[2]} (ReLU), dense {args.hidden} (ReLU,
   as a 5x4 convolution), dense 9, softmax. AdamW (lr {args.lr}, warmup + cosine, weight decay
   {args.weight_decay}), batch {args.batch}, {args.epochs} epochs = {final['steps']} steps; each epoch every sim
-  training patch once plus {final['real_per_epoch']} draws from the {final['real']} real ones ({args.real_share:.0%});
+  training patch once plus {final['real_per_epoch']} draws from the {final['real']} real ones ({args.real_share:.0%}) and
+  {final['gap_per_epoch']} from the {final['gap']} synthetic gap negatives ({args.gap_share:.0%});
   {args.augment_prob:.0%} of the patches augmented on the fly (perspective, corner, shift and scale jitter, low resolution,
   Gaussian/motion blur, stroke weight, exposure and gamma, contrast and black level, occlusion, glare and
   light bars at the sides, read and shot
   noise, JPEG-like 8x8 DCT quantisation).
+- Synthetic gap negatives (the view between two plates side by side: the right light bar of one
+  paired with the left bar of the next), made once per run, seeded: dark patches (grey 5-60, noise)
+  with zero, one or two vertical light bars within {SIDE_ZONE:.0f} px of the side edges (faint to saturated,
+  1-4 px wide, half to full height, tilt, bloom, blur), sometimes a plate edge or sticker fragment by
+  a bar, or a bright sticker fragment cut off at one side; nothing in the middle columns (a centred
+  stroke is a "1"). They get the augmentation above except its geometric jitter.
 - Times (2 shared cores): dumps {t_dump:.0f} s, shipped model {final['seconds']:.0f} s, cross-validation
   {sum(f['seconds'] for f in fold_info):.0f} s ({len(fold_info)} models), whole run {elapsed:.0f} s.
 - Export: opset {OPSET}, ops {', '.join(sorted(set(ops)))}; onnxruntime {ort.__version__} against JAX on
@@ -798,6 +989,20 @@ outpost, sentry, base, negative); per-patch standardisation and the temperature 
 Accuracy {sim_acc:.4f} on {int(sim_test.sum())} patches of held-out frames.
 
 {confusion_md(sim_cm)}
+
+## Synthetic gap negatives (shipped model)
+
+Held out: {len(gap_tx)} synthetic gap negatives of another seed (fragments from sim held-out plates),
+scored by `{os.path.basename(args.out)}` with onnxruntime; the detector accepts a label at probability
+≥ {args.accept} (`detector.min_label_confidence`).
+
+| kind | patches | rejected (negative on top) | accepted by the detector (a label ≥ {args.accept}) |
+|---|---|---|---|
+{chr(10).join(gap_rows)}
+
+The patch that `services/detector/tests/number_model.rs::patches_that_are_no_plate_are_rejected`
+warps between two small plates side by side at 2 m (embedded in the script as `GAP_EXAMPLE`, never
+trained on): {', '.join(f"{n} {q:.3f}" for n, q in zip(CLASS_NAMES, gap_ex_p))}; {ex_verdict}.
 
 ## Real, by recording (grouped cross-validation)
 
