@@ -77,4 +77,47 @@ mod tests {
             std::path::PathBuf::from("/tmp/x.toml")
         );
     }
+
+    #[test]
+    fn every_shipped_scenario_loads_and_the_match_ones_share_the_match_conditions() {
+        let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/scenarios"));
+        let mut names: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        names.sort();
+        assert!(names.len() >= 19, "{names:?}");
+        let mut matches = 0;
+        for p in &names {
+            let cfg = hawkeye_shared::Config::load(Some(p))
+                .unwrap_or_else(|e| panic!("{}: {e:#}", p.display()));
+            let stem = p.file_stem().unwrap().to_string_lossy();
+            if stem.starts_with("match-") {
+                matches += 1;
+                let s = &cfg.sim;
+                assert_eq!(
+                    (
+                        s.dispersion_mrad,
+                        s.bullet_speed_sd_m_s,
+                        s.gimbal_time_constant_s
+                    ),
+                    (3.0, 0.5, 0.03),
+                    "{stem}"
+                );
+                assert_eq!(s.gimbal_command_latency_ms, 5.0, "{stem}");
+                assert!(
+                    s.optics.bloom > 0.0 && s.optics.motion_blur_samples > 1,
+                    "{stem}"
+                );
+                assert!(
+                    s.imu_bias_deg != [0.0, 0.0] && s.imu_noise_deg > 0.02,
+                    "{stem}"
+                );
+                assert_eq!(cfg.predictor.dispersion_mrad, 3.0, "{stem}");
+            }
+        }
+        assert_eq!(matches, 7);
+    }
 }
