@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Real-frame figures.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Default, Serialize)]
 pub struct RealReport {
     /// Plates of known colour that can be located (light-bar points, a box, or the only plate of
     /// its colour in the image): the recall base.
@@ -111,6 +111,9 @@ pub struct BarEndsBySource {
     pub across_px_p95: f64,
 }
 
+/// The name of the light-bar-ends set in [`RealReport::sets`].
+const REAL_SET: &str = "armor_real";
+
 /// Bins of the expected calibration error.
 const ECE_BINS: usize = 15;
 
@@ -190,6 +193,19 @@ impl GroupTally {
         }
     }
 
+    /// Adds one image: its plates' matches (`hits`, in plate order) and, on a fully annotated
+    /// image, its false detections.
+    fn image(&mut self, img: &RealImage, hits: &[Option<Armor>], fps: Option<u32>) {
+        self.images += 1;
+        for (p, hit) in img.plates.iter().zip(hits) {
+            self.plate(img, p, hit.as_ref());
+        }
+        if let Some(n) = fps {
+            self.fully_annotated_images += 1;
+            self.false_positives += n;
+        }
+    }
+
     fn report(&self, name: String) -> RealGroup {
         let conf_mean = if self.reads.is_empty() {
             f64::NAN
@@ -226,21 +242,10 @@ impl RealGroups {
     /// Adds one scored image of `set`: its plates' matches (`hits`, in plate order) and, on a
     /// fully annotated image, its false detections.
     fn image(&mut self, set: &str, img: &RealImage, hits: &[Option<Armor>], fps: Option<u32>) {
-        for key in [0, 1] {
-            let tally = if key == 0 {
-                self.sets.entry(set.to_string()).or_default()
-            } else {
-                self.recordings.entry(img.recording.clone()).or_default()
-            };
-            tally.images += 1;
-            for (p, hit) in img.plates.iter().zip(hits) {
-                tally.plate(img, p, hit.as_ref());
-            }
-            if let Some(n) = fps {
-                tally.fully_annotated_images += 1;
-                tally.false_positives += n;
-            }
-        }
+        let by_set = self.sets.entry(set.to_string()).or_default();
+        by_set.image(img, hits, fps);
+        let by_recording = self.recordings.entry(img.recording.clone()).or_default();
+        by_recording.image(img, hits, fps);
         for (p, hit) in img.plates.iter().zip(hits) {
             self.labels
                 .entry(label_name(p.label))
@@ -384,27 +389,9 @@ fn score_boxes(dir: &Path, det: &mut Detector, groups: &mut RealGroups) -> Resul
 fn score_real(dir: &Path, det: &mut Detector, groups: &mut RealGroups) -> Result<RealReport> {
     let images: Vec<RealImage> = real::load(dir)?;
     let mut r = RealReport {
-        plates: 0,
-        recall: 0.0,
-        color_accuracy: 0.0,
-        label_accuracy: 0.0,
-        false_positives_per_image: 0.0,
-        bar_end_err_px_p95: 0.0,
-        bar_end_along_px_p50: 0.0,
-        bar_end_across_px_p95: 0.0,
-        bar_ends_by_source: Vec::new(),
-        plates_with_corners: 0,
-        recall_corners: 0.0,
-        recall_boxes: 0.0,
-        labelled_matched: 0,
-        fully_annotated_images: 0,
         images: images.len() as u32,
-        label_ece: f64::NAN,
-        sets: Vec::new(),
-        by_recording: Vec::new(),
-        by_label: Vec::new(),
+        ..RealReport::default()
     };
-    let mut whole = GroupTally::default();
     let (mut plates_with_corners, mut found_corners) = (0u32, 0u32);
     let (mut boxes, mut found_boxes) = (0u32, 0u32);
     let mut bar_err = Vec::new();
@@ -417,13 +404,8 @@ fn score_real(dir: &Path, det: &mut Detector, groups: &mut RealGroups) -> Result
         let (bgr, w, h) = real::decode_bgr(&dir.join(&img.file))?;
         let dets = detect_both_colors(det, &bgr, (w, h), &mut list)?;
         let (hits, fps) = match_image(img, &dets);
-        groups.image("armor_real", img, &hits, fps);
-        if let Some(n) = fps {
-            whole.fully_annotated_images += 1;
-            whole.false_positives += n;
-        }
+        groups.image(REAL_SET, img, &hits, fps);
         for (p, hit) in img.plates.iter().zip(&hits) {
-            whole.plate(img, p, hit.as_ref());
             if p.points.is_some() {
                 plates_with_corners += 1;
                 found_corners += hit.is_some() as u32;
@@ -449,7 +431,11 @@ fn score_real(dir: &Path, det: &mut Detector, groups: &mut RealGroups) -> Result
             }
         }
     }
-    let g = whole.report(String::new());
+    // The set's own tally is the whole of these frames.
+    let g = match groups.sets.get(REAL_SET) {
+        Some(t) => t.report(String::new()),
+        None => GroupTally::default().report(String::new()),
+    };
     r.plates = g.plates;
     r.recall = g.recall;
     r.color_accuracy = g.color_accuracy;
@@ -621,27 +607,7 @@ mod tests {
         let dets = [armor_at([10.0, 5.0], label::NONE, ArmorColor::Red, 0.3)];
         let (hits, fps) = match_image(&b, &dets);
         groups.image("armor_boxes", &b, &hits, fps);
-        let mut r = RealReport {
-            plates: 0,
-            recall: 0.0,
-            color_accuracy: 0.0,
-            label_accuracy: 0.0,
-            false_positives_per_image: 0.0,
-            bar_end_err_px_p95: 0.0,
-            bar_end_along_px_p50: 0.0,
-            bar_end_across_px_p95: 0.0,
-            bar_ends_by_source: Vec::new(),
-            plates_with_corners: 0,
-            recall_corners: 0.0,
-            recall_boxes: 0.0,
-            labelled_matched: 0,
-            fully_annotated_images: 0,
-            images: 0,
-            label_ece: f64::NAN,
-            sets: Vec::new(),
-            by_recording: Vec::new(),
-            by_label: Vec::new(),
-        };
+        let mut r = RealReport::default();
         groups.report_into(&mut r);
         assert_eq!(r.sets.len(), 1);
         let set = &r.sets[0];

@@ -97,6 +97,27 @@ struct Shooter {
     enemy: u8,
 }
 
+impl Shooter {
+    /// The arena's shooter as `cfg` describes it (the simulated MCU's values).
+    fn new(cfg: &Config) -> Self {
+        let sim = &cfg.sim;
+        Shooter {
+            world: World::new(sim),
+            physics: Ballistics {
+                g: cfg.predictor.gravity_m_s2,
+                drag_k: sim.drag_k(),
+            },
+            speed: sim.muzzle_speed_m_s(),
+            speed_sd: sim.bullet_speed_sd_m_s,
+            dispersion_rad: sim.dispersion_mrad * 1e-3,
+            fire_interval_s: 1.0 / sim.fire_rate_hz.max(0.1),
+            fire_delay_s: sim.fire_delay_ms * 1e-3,
+            latency_s: sim.gimbal_command_latency_ms * 1e-3,
+            enemy: sim.enemy_color as u8,
+        }
+    }
+}
+
 /// The (yaw, pitch) that sends a projectile of `speed` from the origin through `target`'s
 /// position at the instant it arrives, fired at `t_fire`; with the flight time. `None` when out
 /// of range.
@@ -226,20 +247,7 @@ fn aim_point<'a>(
 /// Flies `strategy` for at most `shots` shots or `duration_s` virtual seconds.
 fn fly(cfg: &Config, strategy: Strategy, shots: u64, duration_s: f64) -> OracleRun {
     let sim = &cfg.sim;
-    let s = Shooter {
-        world: World::new(sim),
-        physics: Ballistics {
-            g: cfg.predictor.gravity_m_s2,
-            drag_k: sim.drag_k(),
-        },
-        speed: sim.muzzle_speed_m_s(),
-        speed_sd: sim.bullet_speed_sd_m_s,
-        dispersion_rad: sim.dispersion_mrad * 1e-3,
-        fire_interval_s: 1.0 / sim.fire_rate_hz.max(0.1),
-        fire_delay_s: sim.fire_delay_ms * 1e-3,
-        latency_s: sim.gimbal_command_latency_ms * 1e-3,
-        enemy: sim.enemy_color as u8,
-    };
+    let s = Shooter::new(cfg);
     let mut gimbal = SimGimbal::from_config(sim);
     let mut rng = SplitMix64(sim.seed ^ SEED_SALT);
     let period = 1.0 / cfg.camera.fps.max(1.0);
@@ -331,27 +339,10 @@ mod tests {
     use super::*;
     use hawkeye_shared::config::{RuneMode, Scenario};
 
-    fn shooter(cfg: &Config) -> Shooter {
-        Shooter {
-            world: World::new(&cfg.sim),
-            physics: Ballistics {
-                g: cfg.predictor.gravity_m_s2,
-                drag_k: cfg.sim.drag_k(),
-            },
-            speed: cfg.sim.muzzle_speed_m_s(),
-            speed_sd: 0.0,
-            dispersion_rad: 0.0,
-            fire_interval_s: 0.1,
-            fire_delay_s: 0.0,
-            latency_s: 0.0,
-            enemy: cfg.sim.enemy_color as u8,
-        }
-    }
-
     #[test]
     fn the_ballistic_solution_hits_its_point() {
         let cfg = Config::default();
-        let s = shooter(&cfg);
+        let s = Shooter::new(&cfg);
         let target = |_t: f64| Point3::new(5.0, 1.0, 0.3);
         let (yaw, pitch, flight) = solve_aim(&s, 0.0, 0.2, &target).unwrap();
         assert!((yaw - 1.0f64.atan2(5.0)).abs() < 1e-9);
@@ -369,7 +360,7 @@ mod tests {
     #[test]
     fn a_moving_target_is_led_by_its_flight_time() {
         let cfg = Config::default();
-        let s = shooter(&cfg);
+        let s = Shooter::new(&cfg);
         // 2 m/s to the left: the aim leads by about 2 m/s times the flight time.
         let target = |t: f64| Point3::new(4.0, 2.0 * t, 0.0);
         let (yaw, _, flight) = solve_aim(&s, 0.0, 0.1, &target).unwrap();
