@@ -341,9 +341,19 @@ fn match_image(img: &RealImage, dets: &[Armor]) -> (Vec<Option<Armor>>, Option<u
         })
         .collect();
     let fps = img.fully_annotated.then(|| {
-        dets.iter()
-            .filter(|d| !img.plates.iter().any(|p| on(p, d)))
-            .count() as u32
+        let mut n = 0;
+        for d in dets.iter().filter(|d| !img.plates.iter().any(|p| on(p, d))) {
+            tracing::debug!(
+                file = %img.file,
+                color = d.color,
+                label = d.label,
+                confidence = d.confidence,
+                center = ?centroid(&d.corners),
+                "false detection on a real frame"
+            );
+            n += 1;
+        }
+        n
     });
     (hits, fps)
 }

@@ -237,6 +237,7 @@ impl Detector {
                 Classification {
                     label: if sure { p.label } else { label::NONE },
                     confidence: p.confidence,
+                    negative: 0.0,
                 }
             }));
         } else {
@@ -263,6 +264,13 @@ impl Detector {
                 p.cost += NO_NUMBER_PENALTY;
             }
         }
+        // What the classifier is sure is no plate is dropped before the pairs compete for
+        // bars, so that it can neither be reported nor take a bar from a real plate.
+        let reject = self.cfg.negative_reject as f32;
+        let mut negatives = self.classes.iter().map(|c| c.negative >= reject);
+        self.candidates
+            .pairs
+            .retain(|_| !negatives.next().unwrap_or(false));
         Ok(())
     }
 
@@ -400,6 +408,18 @@ fn validate(cfg: &DetectorConfig) -> Result<(), DetectorError> {
     for (key, v, lo, hi) in [
         ("detector.color_margin", cfg.color_margin, 0.0, 255.0),
         (
+            "detector.rim_color_margin",
+            cfg.rim_color_margin,
+            0.0,
+            f64::MAX,
+        ),
+        (
+            "detector.negative_reject",
+            cfg.negative_reject,
+            0.0,
+            f64::MAX,
+        ),
+        (
             "detector.min_light_area_px",
             cfg.min_light_area_px,
             0.0,
@@ -488,6 +508,55 @@ mod tests {
         );
         assert!(a.confidence >= 0.55 && a.confidence <= 1.0, "{a:?}");
         assert!(a.reprojection_error_px < 2.0, "{a:?}");
+    }
+
+    /// A classifier that calls every candidate "not a plate" with probability `negative`.
+    struct SaysNegative(f32);
+
+    impl NumberClassifier for SaysNegative {
+        fn classify(
+            &mut self,
+            _image: &Mat,
+            _corners: &[[f32; 2]; 4],
+            _size: u8,
+        ) -> opencv::Result<number::Classification> {
+            Ok(number::Classification {
+                label: label::NONE,
+                confidence: 1.0 - self.0,
+                negative: self.0,
+            })
+        }
+    }
+
+    #[test]
+    fn a_candidate_the_classifier_is_sure_is_no_plate_is_dropped_not_reported_unlabelled() {
+        let cam = CameraConfig::default();
+        let p = Plate::new(SMALL, 3, Red, [0.0, 0.1, 3.0], 0.0);
+        let img = render(&cam, &[p]);
+        let count = |negative: f32, reject: f64| {
+            let cfg = DetectorConfig {
+                negative_reject: reject,
+                ..DetectorConfig::default()
+            };
+            let classifier = Box::new(SaysNegative(negative));
+            let mut det = Detector::with_classifier(&cfg, &cam, classifier).unwrap();
+            let mut out = ArmorList::default();
+            let bytes = img.data_bytes().unwrap();
+            det.detect(bytes, cam.width, cam.height, cam.width * 3, Red, &mut out)
+                .unwrap();
+            out.armors().iter().map(|a| a.label).collect::<Vec<_>>()
+        };
+        assert_eq!(
+            count(0.99, 0.97),
+            Vec::<u8>::new(),
+            "sure negative: dropped"
+        );
+        assert_eq!(
+            count(0.9, 0.97),
+            vec![label::NONE],
+            "unsure: kept, unlabelled"
+        );
+        assert_eq!(count(0.99, 1.5), vec![label::NONE], "rejection off: kept");
     }
 
     #[test]

@@ -156,12 +156,11 @@ impl LightBarFinder {
             else {
                 continue;
             };
-            let color = if stats.color_difference >= cfg.color_margin {
-                ArmorColor::Red
-            } else if -stats.color_difference >= cfg.color_margin {
-                ArmorColor::Blue
-            } else {
-                continue; // white or grey: number sticker, reflections
+            let rows = binary.len() / cols.max(1);
+            let floor = (f32::from(cfg.binary_threshold) * RIM_FLOOR_FRACTION) as u8;
+            let rim = || rim_chroma(bytes, stride, binary, (cols, rows), &self.spans, floor);
+            let Some(color) = bar_color(stats.color_difference, rim, cfg) else {
+                continue; // white or grey: number sticker, reflections, white lights
             };
             if color != enemy {
                 continue;
@@ -195,6 +194,106 @@ impl LightBarFinder {
         }
         Ok(())
     }
+}
+
+/// The colour of a blob whose mean (red − blue) over its pixels is `color_difference`
+/// (0–255 units), or `None` for white or grey light.
+///
+/// A blob clearly red or blue over its pixels (`cfg.color_margin`) is that colour. A paler one
+/// may be a bar whose core the camera clips to white (real industrial cameras at match exposure
+/// clip red bars to white or magenta and blue ones to cyan, with only a thin coloured fringe);
+/// its colour is then read on its rim ([`rim_chroma`], computed only here, for the pale blobs),
+/// where the light falls off unclipped, and must reach `cfg.rim_color_margin`. A white light,
+/// a number sticker or a reflection has a grey rim and stays refused.
+fn bar_color(
+    color_difference: f64,
+    rim: impl FnOnce() -> Option<f64>,
+    cfg: &DetectorConfig,
+) -> Option<ArmorColor> {
+    if color_difference >= cfg.color_margin {
+        return Some(ArmorColor::Red);
+    }
+    if -color_difference >= cfg.color_margin {
+        return Some(ArmorColor::Blue);
+    }
+    if cfg.rim_color_margin > 1.0 {
+        return None;
+    }
+    let chroma = rim()?;
+    if chroma >= cfg.rim_color_margin {
+        Some(ArmorColor::Red)
+    } else if -chroma >= cfg.rim_color_margin {
+        Some(ArmorColor::Blue)
+    } else {
+        None
+    }
+}
+
+/// How far beyond a blob its rim reaches, pixels (across each row, and above and below it).
+const RIM_PX: i32 = 2;
+/// Rim pixels darker than this fraction of the seed threshold in both the red and the blue
+/// channel are background, not the bar's falloff.
+const RIM_FLOOR_FRACTION: f32 = 0.3;
+/// The fewest rim pixels that name a colour.
+const RIM_MIN_PIXELS: u32 = 6;
+
+/// Chroma Σ(R − B) / Σ(R + B) of a blob's rim, in [−1, 1]: positive for a red fringe,
+/// negative for a blue one, near 0 for grey. The rim is the pixels up to [`RIM_PX`] beyond each
+/// end of every row span of the blob (and above its top and below its bottom span) that lie
+/// outside the seed mask `binary` (`rows` × `cols`) and reach `floor` in red or blue; `bgr` is
+/// the BGR8 frame (row `stride` bytes). `None` when fewer than [`RIM_MIN_PIXELS`] qualify.
+fn rim_chroma(
+    bgr: &[u8],
+    stride: usize,
+    binary: &[u8],
+    (cols, rows): (usize, usize),
+    spans: &[(i32, i32)],
+    floor: u8,
+) -> Option<f64> {
+    let (&(top, _), row_spans) = spans.split_first()?;
+    let (mut n, mut diff, mut sum) = (0u32, 0i64, 0i64);
+    let mut take = |x: i32, y: i32| {
+        if x < 0 || y < 0 || x as usize >= cols || y as usize >= rows {
+            return;
+        }
+        let (x, y) = (x as usize, y as usize);
+        if binary.get(y * cols + x).is_none_or(|&m| m != 0) {
+            return;
+        }
+        let Some(px) = bgr.get(y * stride + x * 3..y * stride + x * 3 + 3) else {
+            return;
+        };
+        let (b, r) = (px[BLUE], px[RED]);
+        if r.max(b) < floor {
+            return;
+        }
+        n += 1;
+        diff += i64::from(r) - i64::from(b);
+        sum += i64::from(r) + i64::from(b);
+    };
+    for (i, &(x0, x1)) in row_spans.iter().enumerate() {
+        if x0 > x1 {
+            continue;
+        }
+        let y = top + i as i32;
+        for k in 1..=RIM_PX {
+            take(x0 - k, y);
+            take(x1 + k, y);
+        }
+    }
+    let ends = [
+        (row_spans.first(), top - 1, -1),
+        (row_spans.last(), top + row_spans.len() as i32, 1),
+    ];
+    for (span, start, step) in ends {
+        let Some(&(x0, x1)) = span else { continue };
+        for k in 0..RIM_PX {
+            for x in x0..=x1 {
+                take(x, start + step * k);
+            }
+        }
+    }
+    (n >= RIM_MIN_PIXELS && sum > 0).then(|| diff as f64 / sum as f64)
 }
 
 /// Fills `spans` with the row extents of a contour: `spans[0]` is (top row, row count), then
@@ -649,6 +748,24 @@ mod tests {
         out
     }
 
+    /// A bar whose core (x 100..=105, y 50..=79) is `core` inside a 2-px rim of colour `rim`
+    /// (BGR), found with `rim_color_margin` = `margin`.
+    fn clipped_bar(core: Scalar, rim: Scalar, enemy: ArmorColor, margin: f64) -> Vec<LightBar> {
+        let m = frame_with(&[
+            (core::Rect::new(98, 48, 10, 34), rim),
+            (core::Rect::new(100, 50, 6, 30), core),
+        ]);
+        let cfg = DetectorConfig {
+            rim_color_margin: margin,
+            ..DetectorConfig::default()
+        };
+        let mut f = LightBarFinder::new();
+        let mut out = Vec::new();
+        let bytes = m.data_bytes().unwrap();
+        f.find(&m, bytes, 900, enemy, &cfg, &mut out).unwrap();
+        out
+    }
+
     const RED_CORE: Scalar = Scalar::new(150.0, 150.0, 255.0, 0.0);
     const WHITE: Scalar = Scalar::new(200.0, 200.0, 200.0, 0.0);
 
@@ -677,6 +794,29 @@ mod tests {
         let bars = find(&m, ArmorColor::Red);
         assert_eq!(bars.len(), 1);
         assert!((bars[0].center[0] - 202.5).abs() < 0.6);
+    }
+
+    #[test]
+    fn a_bar_clipped_to_white_is_known_by_the_colour_of_its_rim() {
+        // The core is clipped near white (too pale for color_margin 40 either way); the
+        // falloff around it, below the seed threshold, keeps the light's colour.
+        let core = Scalar::new(245.0, 250.0, 255.0, 0.0);
+        let red_rim = Scalar::new(20.0, 30.0, 90.0, 0.0);
+        let blue_rim = Scalar::new(90.0, 40.0, 20.0, 0.0);
+        let grey_rim = Scalar::new(80.0, 80.0, 80.0, 0.0);
+        let red = clipped_bar(core, red_rim, ArmorColor::Red, 0.2);
+        assert_eq!(red.len(), 1, "{red:?}");
+        assert_eq!(red[0].color, ArmorColor::Red);
+        assert!((red[0].length - 30.0).abs() < 1.0, "{red:?}");
+        assert!(clipped_bar(core, red_rim, ArmorColor::Blue, 0.2).is_empty());
+        let blue = clipped_bar(core, blue_rim, ArmorColor::Blue, 0.2);
+        assert_eq!(blue.len(), 1, "{blue:?}");
+        assert_eq!(blue[0].color, ArmorColor::Blue);
+        // A white light with a grey surround stays refused; so does everything pale with the
+        // rim test off.
+        assert!(clipped_bar(core, grey_rim, ArmorColor::Red, 0.2).is_empty());
+        assert!(clipped_bar(core, grey_rim, ArmorColor::Blue, 0.2).is_empty());
+        assert!(clipped_bar(core, red_rim, ArmorColor::Red, 1.5).is_empty());
     }
 
     #[test]

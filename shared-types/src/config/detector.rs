@@ -42,6 +42,12 @@ pub struct DetectorConfig {
     pub binary_threshold: u8,
     /// Minimum mean (enemy − other) colour difference over a bar, 0–255. Default: 40.
     pub color_margin: f64,
+    /// For a bar whose mean colour is too pale for `color_margin` (a core the camera clips to
+    /// white, as real industrial cameras do at match exposure): the least chroma
+    /// (R − B) / (R + B) of its rim, the unclipped falloff just outside the blob, that still
+    /// names its colour, 0–1. Above 1 the rim test is off and pale bars are refused.
+    /// Default: 0.2.
+    pub rim_color_margin: f64,
     /// Minimum light-bar contour area, pixels. Default: 12.
     pub min_light_area_px: f64,
     /// Light-bar length/width ratio range. Default: [1.5, 20.0].
@@ -63,6 +69,12 @@ pub struct DetectorConfig {
     pub max_pair_angle_deg: f64,
     /// Minimum number-classifier score to accept a label, 0–1. Default: 0.55.
     pub min_label_confidence: f64,
+    /// A candidate whose number classifier gives the "not a plate" class at least this
+    /// probability is dropped, not reported unlabelled: the negative class is the detector's
+    /// defence against lights that pair like bars (LED strips, wheel lights, the gap between
+    /// two plates). 0–1; above 1 keeps every candidate (the template classifier has no negative
+    /// class and never drops). Default: 0.97.
+    pub negative_reject: f64,
     /// Reject labels that cannot appear on the plate's size (large: 1, 3–5, base; small: 2–7).
     /// Default: true.
     pub label_size_check: bool,
@@ -107,6 +119,7 @@ impl Default for DetectorConfig {
         DetectorConfig {
             binary_threshold: 100,
             color_margin: 40.0,
+            rim_color_margin: 0.2,
             min_light_area_px: 12.0,
             light_ratio: [1.5, 20.0],
             max_light_tilt_deg: 40.0,
@@ -115,6 +128,7 @@ impl Default for DetectorConfig {
             large_center_ratio: [1.2, 5.6],
             max_pair_angle_deg: 35.0,
             min_label_confidence: 0.55,
+            negative_reject: 0.97,
             label_size_check: true,
             gravity_yaw_search: true,
             classifier: ClassifierKind::Onnx,

@@ -12,6 +12,9 @@ pub struct Classification {
     pub label: u8,
     /// Score of the label in 0..=1 (for a rejection: the best score found).
     pub confidence: f32,
+    /// Probability that the candidate is no plate at all (a learned classifier's negative
+    /// class), 0..=1; 0 from a classifier without a negative class.
+    pub negative: f32,
 }
 
 /// Classifies the number of a plate candidate.

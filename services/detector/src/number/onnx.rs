@@ -33,6 +33,9 @@ pub const REGION_HALF_H_M: f64 = 0.05;
 /// Plate label of each model output, in output order: 1–5, outpost, sentry, base, negative.
 pub const CLASS_LABELS: [u8; 9] = [1, 2, 3, 4, 5, label::OUTPOST, label::SENTRY, label::BASE, 0];
 
+/// Index of the negative ("not a plate") class in [`CLASS_LABELS`].
+const NEGATIVE_CLASS: usize = 8;
+
 /// Warps the number region of a plate candidate into `patch` ([`PATCH_W`] × [`PATCH_H`], type of
 /// `image`) with the homography fixed by the light-bar end points `corners` (pixels; left top,
 /// left bottom, right bottom, right top) of a plate of size `size`.
@@ -199,15 +202,18 @@ impl OnnxClassifier {
             .expect("nine classes");
         let best_number = p[..8].iter().copied().fold(0.0f32, f32::max);
         let lbl = CLASS_LABELS[best];
+        let negative = p[NEGATIVE_CLASS].clamp(0.0, 1.0);
         if lbl == label::NONE || pb < self.min_confidence {
             Classification {
                 label: label::NONE,
                 confidence: best_number.clamp(0.0, 1.0),
+                negative,
             }
         } else {
             Classification {
                 label: lbl,
                 confidence: pb.clamp(0.0, 1.0),
+                negative,
             }
         }
     }

@@ -114,6 +114,7 @@ impl NumberClassifier for TemplateClassifier {
         Ok(Classification {
             label,
             confidence: score.clamp(0.0, 1.0),
+            negative: 0.0,
         })
     }
 }
