@@ -4,11 +4,19 @@
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
-use std::io::{BufRead, BufReader, ErrorKind, Write};
+use std::io::{BufRead, BufReader, ErrorKind, Read, Write};
 use std::os::unix::fs::PermissionsExt;
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, Instant};
+
+/// Longest one control request may hold the supervisor loop: reading its line and writing the
+/// reply together, whatever the client does (a client that trickles its request or does not
+/// read the reply is cut off). Part of the loop's watchdog budget ([`crate::watchdog`]).
+pub const CONTROL_IO_LIMIT: Duration = Duration::from_millis(200);
+
+/// Longest request line accepted, bytes.
+const MAX_REQUEST_BYTES: usize = 4096;
 
 /// A control request.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,20 +53,20 @@ impl ControlServer {
         })
     }
 
-    /// Serves every pending connection with `handle`.
+    /// Serves one pending connection, if any, with `handle`, within [`CONTROL_IO_LIMIT`]
+    /// (one per call, so a burst of clients cannot hold the supervisor loop; the loop turns
+    /// every few milliseconds).
     pub fn poll(&self, mut handle: impl FnMut(Request) -> serde_json::Value) {
-        loop {
-            let stream = match self.listener.accept() {
-                Ok((s, _)) => s,
-                Err(e) if e.kind() == ErrorKind::WouldBlock => return,
-                Err(e) => {
-                    tracing::warn!("control socket accept failed: {e}");
-                    return;
-                }
-            };
-            if let Err(e) = serve(stream, &mut handle) {
-                tracing::warn!("control request failed: {e:#}");
+        let stream = match self.listener.accept() {
+            Ok((s, _)) => s,
+            Err(e) if e.kind() == ErrorKind::WouldBlock => return,
+            Err(e) => {
+                tracing::warn!("control socket accept failed: {e}");
+                return;
             }
+        };
+        if let Err(e) = serve(stream, &mut handle) {
+            tracing::warn!("control request failed: {e:#}");
         }
     }
 }
@@ -73,8 +81,8 @@ fn serve(
     mut stream: UnixStream,
     handle: &mut impl FnMut(Request) -> serde_json::Value,
 ) -> Result<()> {
+    let deadline = Instant::now() + CONTROL_IO_LIMIT;
     stream.set_nonblocking(false)?;
-    stream.set_read_timeout(Some(Duration::from_millis(500)))?;
     let me = nix::unistd::geteuid().as_raw();
     let peer = nix::sys::socket::getsockopt(&stream, nix::sys::socket::sockopt::PeerCredentials)?;
     let reply = if peer.uid() != me {
@@ -86,8 +94,7 @@ fn serve(
         serde_json::json!({"error": format!(
             "refused: this pipeline belongs to uid {me}; uid {} may not control it", peer.uid())})
     } else {
-        let mut line = String::new();
-        BufReader::new(&stream).read_line(&mut line)?;
+        let line = read_line_by(&stream, deadline)?;
         match serde_json::from_str::<Request>(line.trim()) {
             Ok(req) => handle(req),
             Err(e) => serde_json::json!({"error": format!("malformed request {line:?}: {e}")}),
@@ -95,8 +102,59 @@ fn serve(
     };
     let mut text = reply.to_string();
     text.push('\n');
+    stream.set_write_timeout(Some(remaining(deadline)?))?;
     stream.write_all(text.as_bytes())?;
     Ok(())
+}
+
+/// Time left until `deadline`; an error once it has passed.
+fn remaining(deadline: Instant) -> std::io::Result<Duration> {
+    let left = deadline.saturating_duration_since(Instant::now());
+    if left.is_zero() {
+        return Err(std::io::Error::new(
+            ErrorKind::TimedOut,
+            format!("client took more than {} ms", CONTROL_IO_LIMIT.as_millis()),
+        ));
+    }
+    Ok(left)
+}
+
+/// Reads one request line (without its newline) from `stream` by `deadline`: each read waits
+/// only for the time left, so a client sending a byte at a time cannot stretch it.
+fn read_line_by(mut stream: &UnixStream, deadline: Instant) -> std::io::Result<String> {
+    let mut bytes = Vec::new();
+    let mut chunk = [0u8; 512];
+    loop {
+        stream.set_read_timeout(Some(remaining(deadline)?))?;
+        match stream.read(&mut chunk) {
+            Ok(0) => break,
+            Ok(n) => {
+                bytes.extend_from_slice(&chunk[..n]);
+                if let Some(end) = bytes.iter().position(|&b| b == b'\n') {
+                    bytes.truncate(end);
+                    break;
+                }
+                if bytes.len() > MAX_REQUEST_BYTES {
+                    return Err(std::io::Error::new(
+                        ErrorKind::InvalidData,
+                        format!("request longer than {MAX_REQUEST_BYTES} bytes"),
+                    ));
+                }
+            }
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                return Err(std::io::Error::new(
+                    ErrorKind::TimedOut,
+                    format!(
+                        "client sent no complete request within {} ms",
+                        CONTROL_IO_LIMIT.as_millis()
+                    ),
+                ))
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(String::from_utf8_lossy(&bytes).into_owned())
 }
 
 /// Sends one request to the supervisor of `instance` and returns its reply.
@@ -156,6 +214,32 @@ mod tests {
                 stage: "detector".into()
             }
         );
+    }
+
+    #[test]
+    fn a_client_that_sends_nothing_is_cut_off_and_the_next_one_is_served() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.sock");
+        let server = ControlServer::bind(&path).unwrap();
+        let silent = UnixStream::connect(&path).unwrap();
+        let mut served = 0;
+        // The silent client is accepted first; poll must return without a request from it.
+        server.poll(|_| {
+            served += 1;
+            serde_json::json!({})
+        });
+        assert_eq!(served, 0);
+        let mut rest = Vec::new();
+        (&silent).read_to_end(&mut rest).unwrap();
+        assert!(rest.is_empty(), "the silent client got {rest:?}");
+        let mut s = UnixStream::connect(&path).unwrap();
+        s.write_all(b"{\"cmd\":\"stop\"}\n").unwrap();
+        let mut seen = None;
+        server.poll(|r| {
+            seen = Some(r);
+            serde_json::json!({"ok": true})
+        });
+        assert_eq!(seen, Some(Request::Stop));
     }
 
     #[test]

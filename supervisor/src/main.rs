@@ -4,7 +4,7 @@
 //! limit stopped the pipeline.
 //!
 //! Modules, each depending only on those after it: `cli` (the clap structs), then the commands:
-//! `run` (supervise the pipeline: `supervise`, `control`, `monitor`, `paths`), `verbs`
+//! `run` (supervise the pipeline: `watchdog`, `supervise`, `control`, `monitor`, `paths`), `verbs`
 //! (`status`, `restart`, `stop`, `config`), `sim_mcu`, and `bench` / `dataset`, which call the
 //! `hawkeye-bench` crate (giving it `run` as the way to run the pipeline).
 
@@ -18,6 +18,7 @@ mod run;
 mod sim_mcu;
 mod supervise;
 mod verbs;
+mod watchdog;
 
 use clap::Parser;
 use cli::{Cli, Command};

@@ -7,6 +7,7 @@ use crate::control::{self, ControlServer, Request};
 use crate::monitor::{self, Monitor};
 use crate::paths;
 use crate::supervise::{Outcome, Supervisor};
+use crate::watchdog::{self, LOOP_WAIT};
 use anyhow::{bail, Context, Result};
 use hawkeye_shared::messages::StageId;
 use hawkeye_shared::services;
@@ -38,6 +39,15 @@ pub fn execute_run(args: RunArgs) -> Result<ExitCode> {
         cfg.camera.fps = fps;
         cfg = Config::from_toml_str(&cfg.to_toml(), "--fps")?;
     }
+    if let Some(interval) = systemd_watchdog() {
+        let origin = args.instance.config.as_ref().map_or_else(
+            || "<embedded default>".to_string(),
+            |p| p.display().to_string(),
+        );
+        for warning in watchdog::check(interval, &cfg.supervisor, &origin)? {
+            tracing::warn!("{warning}");
+        }
+    }
     let (code, summary) = run_pipeline(
         cfg,
         RunOptions {
@@ -50,6 +60,13 @@ pub fn execute_run(args: RunArgs) -> Result<ExitCode> {
         println!("{summary}");
     }
     Ok(code)
+}
+
+/// The systemd watchdog interval (`WatchdogSec`) when this process runs under one, from
+/// `WATCHDOG_USEC` (and `WATCHDOG_PID`, which must be this process).
+fn systemd_watchdog() -> Option<Duration> {
+    let mut usec = 0u64;
+    (sd_notify::watchdog_enabled(false, &mut usec) && usec > 0).then(|| Duration::from_micros(usec))
 }
 
 /// Runs and supervises the pipeline until a signal, `hawkeye stop`, the duration, or the
@@ -90,9 +107,11 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
 
     let tty = std::io::stderr().is_terminal() && !opts.json;
     let mut ready_sent = false;
-    let mut watchdog_usec = 0u64;
-    let watchdog = sd_notify::watchdog_enabled(false, &mut watchdog_usec);
-    let mut last_watchdog = Instant::now();
+    // WATCHDOG=1 means "this loop turns and supervises" (see crate::watchdog), so it is sent
+    // from the loop whatever the stages are doing; a stage in backoff is the supervisor's job.
+    let watchdog_interval = systemd_watchdog();
+    let mut last_watchdog: Option<Instant> = None;
+    let mut overdue_logged = false;
     let mut last_status = Instant::now();
     let mut shm_peak = 0u64;
     let mut stop_requested = false;
@@ -100,7 +119,7 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
     let mut pending_restarts = Vec::new();
 
     loop {
-        if node.wait(Duration::from_millis(5)).is_err() {
+        if node.wait(LOOP_WAIT).is_err() {
             tracing::info!("signal received; stopping");
             break;
         }
@@ -140,12 +159,21 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
                 started.elapsed().as_secs_f64() * 1e3
             );
         }
-        if watchdog
-            && sup.all_running()
-            && last_watchdog.elapsed() > Duration::from_micros(watchdog_usec / 2)
-        {
-            let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Watchdog]);
-            last_watchdog = Instant::now();
+        if let Some(interval) = watchdog_interval {
+            let overdue = sup.overdue_stage();
+            if let Some(id) = overdue.filter(|_| !overdue_logged) {
+                tracing::error!(
+                    "supervisor left {} past its deadline; withholding WATCHDOG=1 so systemd \
+                     restarts the service",
+                    id.name()
+                );
+            }
+            overdue_logged = overdue.is_some();
+            if overdue.is_none() && watchdog::ping_due(last_watchdog.map(|t| t.elapsed()), interval)
+            {
+                let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Watchdog]);
+                last_watchdog = Some(Instant::now());
+            }
         }
         if last_status.elapsed() > Duration::from_millis(500) {
             last_status = Instant::now();

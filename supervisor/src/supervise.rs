@@ -18,6 +18,17 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+/// Longest the supervisor waits for a SIGKILLed stage to be reaped before it moves on, so that
+/// a process stuck in the kernel (uninterruptible sleep in a camera or USB driver) cannot stall
+/// the supervisor loop past the systemd watchdog ([`crate::watchdog`]); such a process is
+/// reaped on a later tick.
+pub const REAP_LIMIT: Duration = Duration::from_millis(50);
+
+/// How long past one of its own deadlines (a due restart, the start-up timeout, the heartbeat
+/// deadline) a stage may be left before the supervisor counts itself as not supervising: one
+/// tick acts on every deadline, so only a supervisor that is wedged or has a bug gets there.
+pub const OVERDUE_SLACK: Duration = Duration::from_millis(1000);
+
 /// Life-cycle state of a stage.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StageState {
@@ -94,6 +105,8 @@ pub struct Supervisor {
     failures: VecDeque<Instant>,
     health: Subscriber<Ipc, Heartbeat, ()>,
     serial_device: String,
+    /// SIGKILLed processes that were not reaped within [`REAP_LIMIT`]; reaped on later ticks.
+    dying: Vec<Child>,
 }
 
 /// Directory holding the stage binaries: the one `hawkeye` itself lives in.
@@ -147,6 +160,7 @@ impl Supervisor {
             failures: VecDeque::new(),
             health,
             serial_device: cfg.serial.device.clone(),
+            dying: Vec::new(),
         })
     }
 
@@ -200,6 +214,8 @@ impl Supervisor {
     /// One supervision step: heartbeats, reaping, deadlines, due restarts.
     pub fn tick(&mut self) -> Option<Outcome> {
         let now = Instant::now();
+        self.dying
+            .retain_mut(|c| !matches!(c.try_wait(), Ok(Some(_)) | Err(_)));
         while let Ok(Some(hb)) = self.health.receive() {
             let hb = *hb.payload();
             let Some(id) = StageId::from_u8(hb.stage) else {
@@ -334,13 +350,38 @@ impl Supervisor {
     }
 
     fn kill(&mut self, i: usize) {
-        if let Some(mut child) = self.stages[i].child.take() {
+        if let Some(child) = self.stages[i].child.take() {
             let _ = killpg(Pid::from_raw(child.id() as i32), Signal::SIGKILL);
-            let _ = child.wait();
+            self.reap(child);
         }
     }
 
-    /// Stops stage `i`: SIGTERM to its group, the grace period, then SIGKILL; always reaped.
+    /// Reaps a SIGKILLed `child`, waiting at most [`REAP_LIMIT`]; one still there is reaped on
+    /// later ticks.
+    fn reap(&mut self, mut child: Child) {
+        let start = Instant::now();
+        loop {
+            match child.try_wait() {
+                Ok(Some(_)) | Err(_) => return,
+                Ok(None) if start.elapsed() < REAP_LIMIT => {
+                    std::thread::sleep(Duration::from_millis(1))
+                }
+                Ok(None) => {
+                    tracing::warn!(
+                        "pid {} did not die within {} ms of SIGKILL (stuck in the kernel?); \
+                         reaping it later",
+                        child.id(),
+                        REAP_LIMIT.as_millis()
+                    );
+                    self.dying.push(child);
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Stops stage `i`: SIGTERM to its group, the grace period, then SIGKILL; reaped (within
+    /// `stop_grace_ms` + [`REAP_LIMIT`], or on a later tick).
     fn terminate(&mut self, i: usize) {
         let grace = Duration::from_millis(self.cfg.stop_grace_ms);
         if let Some(mut child) = self.stages[i].child.take() {
@@ -357,7 +398,7 @@ impl Supervisor {
                     _ => {
                         tracing::warn!("{} ignored SIGTERM; killing", self.stages[i].id.name());
                         let _ = killpg(pgid, Signal::SIGKILL);
-                        let _ = child.wait();
+                        self.reap(child);
                         break;
                     }
                 }
@@ -384,6 +425,28 @@ impl Supervisor {
             self.stages[i].state = StageState::Stopped;
         }
         let _ = services::clean_dead_nodes(&self.instance);
+    }
+
+    /// A stage one of whose deadlines passed more than [`OVERDUE_SLACK`] ago without the
+    /// supervisor acting on it, if any (see [`overdue`]). After a [`Supervisor::tick`] there is
+    /// none unless the supervisor is broken; `hawkeye run` then withholds `WATCHDOG=1`.
+    pub fn overdue_stage(&self) -> Option<StageId> {
+        let now = Instant::now();
+        self.stages
+            .iter()
+            .find(|s| {
+                overdue(
+                    s.state,
+                    Deadlines {
+                        spawned_at: s.spawned_at,
+                        last_beat: s.last_beat,
+                        restart_at: s.restart_at,
+                    },
+                    &self.cfg,
+                    now,
+                )
+            })
+            .map(|s| s.id)
     }
 
     /// True once every stage that should run has beaten at least once.
@@ -439,11 +502,121 @@ impl Supervisor {
     }
 }
 
+/// The instants a stage's deadlines are counted from.
+#[derive(Debug, Clone, Copy)]
+pub struct Deadlines {
+    /// When the current process was spawned.
+    pub spawned_at: Instant,
+    /// Its last heartbeat.
+    pub last_beat: Option<Instant>,
+    /// When its restart is due (in backoff).
+    pub restart_at: Option<Instant>,
+}
+
+/// True when a stage in `state` has been left more than [`OVERDUE_SLACK`] past a deadline the
+/// supervisor must act on at `now`: a running stage past `heartbeat_deadline_ms` without a beat,
+/// a starting one past `startup_timeout_ms`, one in backoff past its restart instant or with
+/// none set (it would never come back). A stopped stage has no deadline.
+pub fn overdue(state: StageState, d: Deadlines, cfg: &SupervisorConfig, now: Instant) -> bool {
+    let past = |deadline: Instant| now.saturating_duration_since(deadline) > OVERDUE_SLACK;
+    match state {
+        StageState::Running => d
+            .last_beat
+            .is_some_and(|t| past(t + Duration::from_millis(cfg.heartbeat_deadline_ms))),
+        StageState::Starting => past(d.spawned_at + Duration::from_millis(cfg.startup_timeout_ms)),
+        StageState::Backoff => d.restart_at.is_none_or(past),
+        StageState::Stopped => false,
+    }
+}
+
 fn describe(status: ExitStatus) -> String {
     use std::os::unix::process::ExitStatusExt;
     match (status.code(), status.signal()) {
         (Some(c), _) => format!("exit code {c}"),
         (None, Some(sig)) => format!("killed by signal {sig}"),
         _ => "unknown status".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(base: Instant, ms: u64) -> Instant {
+        base + Duration::from_millis(ms)
+    }
+
+    #[test]
+    fn a_stage_waiting_out_its_backoff_or_start_up_is_not_overdue() {
+        let cfg = SupervisorConfig::default();
+        let t0 = Instant::now();
+        let backoff = Deadlines {
+            spawned_at: t0,
+            last_beat: None,
+            restart_at: Some(at(t0, cfg.backoff_max_ms)),
+        };
+        // The whole 5 s of the longest backoff: the supervisor is doing its job.
+        assert!(!overdue(StageState::Backoff, backoff, &cfg, at(t0, 4999)));
+        assert!(!overdue(
+            StageState::Backoff,
+            backoff,
+            &cfg,
+            at(t0, cfg.backoff_max_ms)
+        ));
+        let starting = Deadlines {
+            restart_at: None,
+            ..backoff
+        };
+        assert!(!overdue(
+            StageState::Starting,
+            starting,
+            &cfg,
+            at(t0, cfg.startup_timeout_ms)
+        ));
+    }
+
+    #[test]
+    fn a_deadline_left_unacted_on_makes_the_supervisor_overdue() {
+        let cfg = SupervisorConfig::default();
+        let t0 = Instant::now();
+        let slack = OVERDUE_SLACK.as_millis() as u64;
+        let d = Deadlines {
+            spawned_at: t0,
+            last_beat: Some(t0),
+            restart_at: Some(t0),
+        };
+        let late = |ms| at(t0, ms + slack + 1);
+        assert!(overdue(
+            StageState::Running,
+            d,
+            &cfg,
+            late(cfg.heartbeat_deadline_ms)
+        ));
+        assert!(!overdue(
+            StageState::Running,
+            d,
+            &cfg,
+            at(t0, cfg.heartbeat_deadline_ms)
+        ));
+        assert!(overdue(
+            StageState::Starting,
+            d,
+            &cfg,
+            late(cfg.startup_timeout_ms)
+        ));
+        assert!(overdue(StageState::Backoff, d, &cfg, late(0)));
+        assert!(!overdue(StageState::Stopped, d, &cfg, late(1_000_000)));
+    }
+
+    #[test]
+    fn a_stage_in_backoff_with_no_restart_set_is_overdue_at_once() {
+        let cfg = SupervisorConfig::default();
+        let t0 = Instant::now();
+        let d = Deadlines {
+            spawned_at: t0,
+            last_beat: None,
+            restart_at: None,
+        };
+        assert!(overdue(StageState::Backoff, d, &cfg, t0));
     }
 }
