@@ -3,6 +3,8 @@
 //! - [`source`]: the camera, a [`source::FrameSource`]: the simulated arena (`camera.source =
 //!   "sim"`), a V4L2 camera (`"v4l2"`) or a video file (`"video"`), delivering each frame straight
 //!   into the loaned shared-memory sample;
+//! - [`access`]: permission to open the camera and serial devices (a refused open names the
+//!   device and the group to join, and is a configuration error);
 //! - [`serial`]: the serial driver for the MCU (GimbalState in, AimCommand out, reconnects);
 //! - [`imu`]: the MCU clock mapping and the gimbal attitude at each frame's capture instant;
 //! - [`stage`]: the [`stage::Sensor`] that ties them together and publishes `camera/frame`,
@@ -11,6 +13,7 @@
 //!   only when configured, scoring commands on `sim/score` and publishing `sim/truth`.
 #![warn(missing_docs)]
 
+pub mod access;
 pub mod attitude_loss;
 pub mod imu;
 pub mod pacing;

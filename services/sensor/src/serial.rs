@@ -109,11 +109,28 @@ impl McuLink {
             }
             Err(e) => {
                 if !self.down_logged {
-                    tracing::warn!(
-                        "cannot open MCU serial device {}: {e}; frames go on without gimbal attitude, retrying every ≤ {} ms (check the cable and serial.device)",
-                        self.device,
-                        self.cfg.reconnect_max_ms
-                    );
+                    // Refused after start (the device came back with other permissions, or
+                    // udev has not applied its rule yet): keep retrying, but say what to fix.
+                    let denied = match e.kind() {
+                        serialport::ErrorKind::Io(kind) => crate::access::access_error(
+                            kind,
+                            "MCU serial device",
+                            std::path::Path::new(&self.device),
+                            crate::access::SERIAL_GROUP,
+                        ),
+                        _ => None,
+                    };
+                    match denied {
+                        Some(denied) => tracing::warn!(
+                            "{denied}; frames go on without gimbal attitude, retrying every ≤ {} ms",
+                            self.cfg.reconnect_max_ms
+                        ),
+                        None => tracing::warn!(
+                            "cannot open MCU serial device {}: {e}; frames go on without gimbal attitude, retrying every ≤ {} ms (check the cable and serial.device)",
+                            self.device,
+                            self.cfg.reconnect_max_ms
+                        ),
+                    }
                     self.down_logged = true;
                 }
                 self.schedule_retry(now_ns);

@@ -155,7 +155,9 @@ impl Sensor {
     /// opens its device at the first cycle and reopens it when lost).
     ///
     /// # Errors
-    /// The camera source cannot be opened (a missing device or file is a [`ConfigFault`]); the
+    /// The camera source cannot be opened (a missing device or file, or one the user may not
+    /// open, is a [`ConfigFault`]); the MCU serial device exists but the user may not open it
+    /// (a [`ConfigFault`]); the
     /// iceoryx2 services cannot be created; the simulated MCU cannot start.
     pub fn open(rt: &StageRuntime) -> Result<Self> {
         let cfg = &rt.config;
@@ -172,6 +174,15 @@ impl Sensor {
             cfg.camera.source,
             camera.format()
         );
+        // The link opens its device later and waits for one that is missing, but one the user
+        // may not open will not become openable by waiting: a configuration error now.
+        crate::access::check_access(
+            "MCU serial device",
+            std::path::Path::new(sim.device()),
+            crate::access::SERIAL_GROUP,
+        )
+        .map_err(ConfigFault::new)
+        .context("checking the MCU serial device")?;
         let link = McuLink::new(sim.device(), &cfg.serial);
         let scenario = if simulated::camera_is_arena(cfg) {
             format!(", scenario {:?}", cfg.sim.scenario)

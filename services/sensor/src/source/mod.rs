@@ -250,6 +250,9 @@ pub enum SourceError {
         /// The configured device.
         device: String,
     },
+    /// The stage's user may not open the device (not in its group).
+    #[error(transparent)]
+    Access(#[from] crate::access::DeviceAccessError),
     /// The device exists but OpenCV's V4L2 backend cannot open it.
     #[error(
         "cannot open camera device {device} with V4L2: {reason}; check that no other program \
@@ -346,13 +349,14 @@ pub enum SourceError {
 }
 
 impl SourceError {
-    /// True for errors of the configuration or the setup (a missing device or file, a refused
-    /// resolution, an undecodable file): restarting the sensor cannot help, so the sensor exits
-    /// with code 2 and the supervisor stops.
+    /// True for errors of the configuration or the setup (a missing device or file, a device
+    /// the user may not open, a refused resolution, an undecodable file): restarting the sensor
+    /// cannot help, so the sensor exits with code 2 and the supervisor stops.
     pub fn is_config(&self) -> bool {
         matches!(
             self,
             SourceError::DeviceNotFound { .. }
+                | SourceError::Access(_)
                 | SourceError::ResolutionRefused { .. }
                 | SourceError::VideoNotFound { .. }
                 | SourceError::VideoUnreadable { .. }
@@ -410,6 +414,14 @@ mod tests {
         }
         .is_config());
         assert!(SourceError::VideoNotFound { path: "a".into() }.is_config());
+        let denied = crate::access::access_error(
+            std::io::ErrorKind::PermissionDenied,
+            "camera device",
+            std::path::Path::new("/dev/video0"),
+            crate::access::CAMERA_GROUP,
+        )
+        .unwrap();
+        assert!(SourceError::Access(denied).is_config());
         assert!(!SourceError::NotReady.is_config());
         assert!(!SourceError::ThreadGone("x".into()).is_config());
         let msg = SourceError::VideoNotFound {

@@ -17,6 +17,7 @@
 
 use super::capture::{CaptureThread, Handoff};
 use super::{Capture, FrameBuffer, FrameFormat, FrameSource, Readiness, SourceError};
+use crate::access::{check_access, CAMERA_GROUP};
 use hawkeye_shared::clock::monotonic_ns;
 use hawkeye_shared::config::CameraConfig;
 use opencv::core::Mat;
@@ -60,15 +61,19 @@ fn open_device(cam: &CameraConfig) -> Result<(VideoCapture, Accepted), SourceErr
     let device = cam.device.clone();
     let cap = match cam.device.parse::<i32>() {
         Ok(index) => {
-            if !Path::new(&format!("/dev/video{index}")).exists() {
+            let path = format!("/dev/video{index}");
+            if !Path::new(&path).exists() {
                 return Err(SourceError::DeviceNotFound { device });
             }
+            // OpenCV reports a refused open only as "not opened": ask the kernel first.
+            check_access("camera device", Path::new(&path), CAMERA_GROUP)?;
             VideoCapture::new(index, videoio::CAP_V4L2)?
         }
         Err(_) => {
             if !Path::new(&cam.device).exists() {
                 return Err(SourceError::DeviceNotFound { device });
             }
+            check_access("camera device", Path::new(&cam.device), CAMERA_GROUP)?;
             VideoCapture::from_file(&cam.device, videoio::CAP_V4L2)?
         }
     };
@@ -160,9 +165,10 @@ impl V4l2Source {
     /// Opens `cam.device` and starts grabbing.
     ///
     /// # Errors
-    /// [`SourceError::DeviceNotFound`] (no such device) and
-    /// [`SourceError::ResolutionRefused`] (configuration errors); [`SourceError::DeviceOpen`]
-    /// (busy, no permission) and OpenCV failures.
+    /// [`SourceError::DeviceNotFound`] (no such device), [`SourceError::Access`] (the user is
+    /// not in the device's group) and [`SourceError::ResolutionRefused`] (configuration
+    /// errors); [`SourceError::DeviceOpen`] (busy, or refused for another reason) and OpenCV
+    /// failures.
     pub fn open(cam: &CameraConfig) -> Result<Self, SourceError> {
         let (cap, accepted) = open_device(cam)?;
         let format = FrameFormat::bgr8(cam.width, cam.height);
