@@ -40,6 +40,12 @@ pub enum PixelFormat {
     BayerRg8 = 1,
     /// 1 byte per pixel, grey.
     Mono8 = 2,
+    /// 1 byte per pixel, Bayer BGGR mosaic (B G on even rows, G R on odd rows).
+    BayerBg8 = 3,
+    /// 1 byte per pixel, Bayer GRBG mosaic (G R on even rows, B G on odd rows).
+    BayerGr8 = 4,
+    /// 1 byte per pixel, Bayer GBRG mosaic (G B on even rows, R G on odd rows).
+    BayerGb8 = 5,
 }
 
 impl PixelFormat {
@@ -47,8 +53,23 @@ impl PixelFormat {
     pub fn bytes_per_pixel(self) -> u32 {
         match self {
             PixelFormat::Bgr8 => 3,
-            PixelFormat::BayerRg8 | PixelFormat::Mono8 => 1,
+            PixelFormat::BayerRg8
+            | PixelFormat::Mono8
+            | PixelFormat::BayerBg8
+            | PixelFormat::BayerGr8
+            | PixelFormat::BayerGb8 => 1,
         }
+    }
+
+    /// True for the Bayer mosaics (one colour sample per pixel, to be debayered).
+    pub fn is_bayer(self) -> bool {
+        matches!(
+            self,
+            PixelFormat::BayerRg8
+                | PixelFormat::BayerBg8
+                | PixelFormat::BayerGr8
+                | PixelFormat::BayerGb8
+        )
     }
 
     /// Decodes the wire value; `None` for an unknown layout.
@@ -57,6 +78,9 @@ impl PixelFormat {
             0 => Some(PixelFormat::Bgr8),
             1 => Some(PixelFormat::BayerRg8),
             2 => Some(PixelFormat::Mono8),
+            3 => Some(PixelFormat::BayerBg8),
+            4 => Some(PixelFormat::BayerGr8),
+            5 => Some(PixelFormat::BayerGb8),
             _ => None,
         }
     }
@@ -526,6 +550,9 @@ pub mod counter {
     pub const SERIAL_REJECTED_VALUES: usize = 13;
     /// Sensor: times the device was (re)opened after being lost.
     pub const SERIAL_RECONNECTS: usize = 14;
+    /// Sensor: 1 while the camera delivers (a GenICam camera that is absent or was unplugged:
+    /// 0 while the sensor waits for it; the other sources are always 1).
+    pub const CAMERA_CONNECTED: usize = 15;
 }
 
 /// Simulated-arena score (`sim/score`), published by the sim sensor: for every aim command, where
@@ -596,7 +623,14 @@ mod tests {
 
     #[test]
     fn pixel_formats_round_trip() {
-        for f in [PixelFormat::Bgr8, PixelFormat::BayerRg8, PixelFormat::Mono8] {
+        for f in [
+            PixelFormat::Bgr8,
+            PixelFormat::BayerRg8,
+            PixelFormat::Mono8,
+            PixelFormat::BayerBg8,
+            PixelFormat::BayerGr8,
+            PixelFormat::BayerGb8,
+        ] {
             assert_eq!(PixelFormat::from_u32(f as u32), Some(f));
         }
         assert_eq!(PixelFormat::from_u32(7), None);

@@ -136,9 +136,9 @@ impl Detector {
         self.detect_in(&image, frame, enemy, out)
     }
 
-    /// Detects the plates in a frame of either layout: BGR8 as [`Detector::detect`], or a
-    /// Bayer RG8 mosaic (1 byte per pixel, R G on even rows, G B on odd rows; rows every
-    /// `frame.stride` bytes), which is first debayered into a reused BGR8 image.
+    /// Detects the plates in a frame of any colour layout: BGR8 as [`Detector::detect`], or a
+    /// Bayer mosaic of any of the four layouts (1 byte per pixel, rows every `frame.stride`
+    /// bytes), which is first debayered into a reused BGR8 image.
     pub fn detect_frame(
         &mut self,
         frame: FrameView<'_>,
@@ -154,7 +154,10 @@ impl Detector {
                 enemy,
                 out,
             ),
-            PixelFormat::BayerRg8 => {
+            PixelFormat::BayerRg8
+            | PixelFormat::BayerBg8
+            | PixelFormat::BayerGr8
+            | PixelFormat::BayerGb8 => {
                 let mut bgr = std::mem::take(&mut self.debayered);
                 let floor = self.cfg.binary_threshold;
                 let result = debayer_refined(frame, floor, &mut bgr).and_then(|()| {
@@ -263,6 +266,9 @@ impl Detector {
             if p.label == label::NONE {
                 p.cost += NO_NUMBER_PENALTY;
             }
+            // Of two readings without a number that share a bar, the one less likely to be
+            // no plate at all keeps it (a light paired with a plate's bar loses to the plate).
+            p.cost += NO_NUMBER_PENALTY * c.negative.clamp(0.0, 1.0);
         }
         // What the classifier is sure is no plate is dropped before the pairs compete for
         // bars, so that it can neither be reported nor take a bar from a real plate.

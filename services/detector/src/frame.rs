@@ -59,7 +59,10 @@ impl<'a> FrameView<'a> {
         }
         let (bpp, typ) = match format {
             PixelFormat::Bgr8 => (3, CV_8UC3),
-            PixelFormat::BayerRg8 => (1, CV_8UC1),
+            PixelFormat::BayerRg8
+            | PixelFormat::BayerBg8
+            | PixelFormat::BayerGr8
+            | PixelFormat::BayerGb8 => (1, CV_8UC1),
             PixelFormat::Mono8 => return Err(DetectError::UnsupportedFormat(format)),
         };
         let row = u64::from(width) * bpp;

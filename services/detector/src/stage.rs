@@ -75,12 +75,12 @@ impl FrameReject {
     }
 }
 
-/// Checks that a frame header describes a BGR8 or Bayer RG8 image that exactly fills
+/// Checks that a frame header describes a BGR8 or Bayer (any layout) image that exactly fills
 /// `payload_len` bytes; returns its layout.
 pub fn check_frame(header: &FrameHeader, payload_len: usize) -> Result<PixelFormat, FrameReject> {
     let format = match PixelFormat::from_u32(header.pixel_format) {
         None => return Err(FrameReject::UnknownPixelFormat(header.pixel_format)),
-        Some(f @ (PixelFormat::Bgr8 | PixelFormat::BayerRg8)) => f,
+        Some(f) if f == PixelFormat::Bgr8 || f.is_bayer() => f,
         Some(other) => return Err(FrameReject::UnsupportedPixelFormat(other)),
     };
     let (width, height, stride) = (header.width, header.height, header.stride);

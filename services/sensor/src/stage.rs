@@ -148,6 +148,8 @@ pub struct Sensor {
     sim: Simulated,
     next_link_ns: u64,
     said_ended: bool,
+    /// Incomplete camera frames already counted as rejected.
+    incomplete_counted: u64,
 }
 
 impl Sensor {
@@ -212,6 +214,7 @@ impl Sensor {
             sim,
             next_link_ns: 0,
             said_ended: false,
+            incomplete_counted: 0,
         })
     }
 
@@ -257,6 +260,7 @@ impl Sensor {
         self.forward_commands(rt);
         self.sim.publish_scores();
         self.report_link(rt);
+        self.report_camera(rt);
         rt.beat_if_due();
     }
 
@@ -425,6 +429,17 @@ impl Sensor {
                 true
             }
             None => false,
+        }
+    }
+
+    /// The camera's health into the counters: connected, and its incomplete frames as rejected
+    /// inputs.
+    fn report_camera(&mut self, rt: &mut StageRuntime) {
+        let h = self.camera.health();
+        rt.counters[counter::CAMERA_CONNECTED] = u64::from(h.connected);
+        if h.incomplete > self.incomplete_counted {
+            rt.count(counter::REJECTED, h.incomplete - self.incomplete_counted);
+            self.incomplete_counted = h.incomplete;
         }
     }
 

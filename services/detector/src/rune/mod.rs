@@ -233,7 +233,10 @@ impl RuneDetector {
                 rune_color,
                 out,
             ),
-            PixelFormat::BayerRg8 => {
+            PixelFormat::BayerRg8
+            | PixelFormat::BayerBg8
+            | PixelFormat::BayerGr8
+            | PixelFormat::BayerGb8 => {
                 *out = RuneTarget::default();
                 let mut bgr = std::mem::take(&mut self.debayered);
                 let floor = self.mask.threshold;

@@ -8,7 +8,8 @@
 //! 1 kHz MCU link cycle keeps running between frames.
 //!
 //! Implementations: [`SimSource`] (`camera.source = "sim"`), [`V4l2Source`] (`"v4l2"`),
-//! [`VideoSource`] (`"video"`). [`open`] picks one from the configuration. A vendor SDK backend
+//! [`VideoSource`] (`"video"`), [`GenicamSource`] (`"genicam"`: USB3 Vision and GigE Vision
+//! cameras through Aravis). [`open`] picks one from the configuration. A vendor SDK backend
 //! (Hikrobot MVS, Daheng Galaxy) is one more type implementing [`FrameSource`] and one more arm
 //! in [`open`]; the sensor stage does not change.
 //!
@@ -16,10 +17,12 @@
 //! frame is the middle of its exposure as well as the source can tell.
 
 mod capture;
+mod genicam;
 mod sim;
 mod v4l2;
 mod video;
 
+pub use genicam::{enable_fake_interface, silence_ns, GenicamSource, TimestampMap};
 pub use sim::SimSource;
 pub use v4l2::{capture_delay_ns, V4l2Source};
 pub use video::{pace, Pace, VideoSource};
@@ -95,6 +98,29 @@ pub struct Capture {
     pub exposure_us: f32,
 }
 
+/// How a source's camera is doing, for the sensor's counters (`hawkeye status`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SourceHealth {
+    /// The camera is there and streaming (false while a GenICam camera is waited for).
+    pub connected: bool,
+    /// Frames the camera sent that arrived incomplete (lost packets, timeout) and were dropped,
+    /// since the source opened.
+    pub incomplete: u64,
+    /// GigE Vision packets that never arrived (even after resend requests), since the source
+    /// opened.
+    pub lost_packets: u64,
+}
+
+impl Default for SourceHealth {
+    fn default() -> Self {
+        SourceHealth {
+            connected: true,
+            incomplete: 0,
+            lost_packets: 0,
+        }
+    }
+}
+
 /// A camera: delivers frames of a fixed format, each stamped at capture.
 ///
 /// The sensor calls [`wait_ready`](FrameSource::wait_ready) with the next instant its MCU link
@@ -128,6 +154,12 @@ pub trait FrameSource {
     /// only the simulated arena knows it.
     fn truth(&self) -> Option<hawkeye_shared::messages::Truth> {
         None
+    }
+
+    /// Whether the camera is there, and the incomplete frames it sent; a source that cannot
+    /// lose its camera is always connected.
+    fn health(&self) -> SourceHealth {
+        SourceHealth::default()
     }
 }
 
@@ -346,6 +378,39 @@ pub enum SourceError {
     /// An OpenCV call failed.
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
+    /// No GenICam camera answers to `camera.genicam.device` (yet): the sensor waits for it.
+    #[error(
+        "no GenICam camera {device} found ({reason}): check it is plugged in and powered \
+         (arv-tool-0.8 lists the cameras Aravis sees), or set camera.genicam.device"
+    )]
+    GenicamNotFound {
+        /// The configured device ("(first camera)" when empty).
+        device: String,
+        /// What Aravis said.
+        reason: String,
+    },
+    /// The GenICam camera refuses a configured value.
+    #[error("camera {device} refuses {key} = {value}; it accepts {allowed}")]
+    Rejected {
+        /// The camera.
+        device: String,
+        /// The configuration key.
+        key: String,
+        /// The configured value.
+        value: String,
+        /// What the camera allows (its range, its list, or why nothing).
+        allowed: String,
+    },
+    /// An Aravis call on an open GenICam camera failed.
+    #[error("camera {device}: {what} failed: {reason}")]
+    Genicam {
+        /// The camera.
+        device: String,
+        /// The step.
+        what: String,
+        /// What Aravis said.
+        reason: String,
+    },
 }
 
 impl SourceError {
@@ -361,6 +426,7 @@ impl SourceError {
                 | SourceError::VideoNotFound { .. }
                 | SourceError::VideoUnreadable { .. }
                 | SourceError::VideoSize { .. }
+                | SourceError::Rejected { .. }
         )
     }
 }
@@ -370,13 +436,14 @@ impl SourceError {
 /// sources ignore it.
 ///
 /// # Errors
-/// What [`V4l2Source::open`] or [`VideoSource::open`] return;
+/// What [`V4l2Source::open`], [`VideoSource::open`] or [`GenicamSource::open`] return;
 /// [`SourceError::ArenaMissing`] for `"sim"` without the arena's camera.
 pub fn open(cfg: &Config, arena: Option<SimSource>) -> Result<Box<dyn FrameSource>, SourceError> {
     match cfg.camera.source {
         CameraSource::Sim => Ok(Box::new(arena.ok_or(SourceError::ArenaMissing)?)),
         CameraSource::V4l2 => Ok(Box::new(V4l2Source::open(&cfg.camera)?)),
         CameraSource::Video => Ok(Box::new(VideoSource::open(&cfg.camera)?)),
+        CameraSource::Genicam => Ok(Box::new(GenicamSource::open(&cfg.camera)?)),
     }
 }
 
