@@ -722,6 +722,10 @@ def main():
                     help="the detector's min_label_confidence, for the acceptance figures")
     ap.add_argument("--folds", type=int, default=5,
                     help="k of the grouped k-fold over real recordings (at most one per recording)")
+    ap.add_argument("--fold-models", default=os.path.join(ROOT, "target", "number-folds"),
+                    help="where each fold's model goes, with folds.json naming the recordings it "
+                         "never saw (`hawkeye bench detect --number-folds DIR` reads the real "
+                         "frames with them); empty: not written")
     ap.add_argument("--out", default=os.path.join(ROOT, "models", "number.onnx"))
     ap.add_argument("--report", default=os.path.join(ROOT, "models", "number_report.md"))
     args = ap.parse_args()
@@ -803,6 +807,18 @@ def main():
         fold_info.append(info)
         acc = (oof_logits[out_fold].argmax(axis=1) == y[out_fold]).mean()
         log(f"fold {fi + 1}: held out {', '.join(held)}: real {acc:.4f}, T {t:.3f}")
+        if args.fold_models:
+            os.makedirs(args.fold_models, exist_ok=True)
+            export_onnx(lib, params, t, os.path.join(args.fold_models, f"fold{fi + 1}.onnx"),
+                        args.seed)
+    if args.fold_models and folds:
+        source = args.data or f"hawkeye dataset patches --count {args.frames} --seed {args.seed}"
+        manifest = {"seed": args.seed, "commit": git_commit(), "data": source,
+                    "folds": [{"model": f"fold{i + 1}.onnx", "recordings": list(held)}
+                              for i, held in enumerate(folds)]}
+        with open(os.path.join(args.fold_models, "folds.json"), "w") as fh:
+            json.dump(manifest, fh, indent=1)
+        log(f"fold models and folds.json in {args.fold_models}")
 
     # --- the shipped model: sim train + all real -----------------------------------------------
     params, final = lib["train"](x_dev, y_dev, geo_dev, sim_idx, np.flatnonzero(is_real), gap_idx,

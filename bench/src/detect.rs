@@ -8,6 +8,7 @@
 //! plates within 60°; corner RMS, distance and yaw errors over matched plates; time of `Detector::detect`
 //! per frame on one OpenCV thread.
 
+use crate::number_folds::NumberFolds;
 pub use crate::real_score::{BarEndsBySource, RealGroup, RealReport};
 use crate::scene::{sample_scene, Scene, SceneRenderer, Spread};
 use crate::score::{view_angle_bin, ANGLE_BIN_DEG};
@@ -218,6 +219,9 @@ pub struct DetectOptions {
     pub frames: usize,
     /// Seed of the scene generator.
     pub seed: u64,
+    /// A folds directory of held-out number models (see [`NumberFolds`]): each real recording
+    /// is then read by the model trained without it.
+    pub number_folds: Option<std::path::PathBuf>,
 }
 
 impl Tally {
@@ -496,7 +500,16 @@ pub fn run(mut cfg: Config, opts: &DetectOptions) -> Result<DetectReport> {
         tally.times_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         tally.add_frame(&keys, &truth, &list, scene.color);
     }
-    let real = crate::real_score::score(&mut det)?;
+    let mut folds = match &opts.number_folds {
+        Some(dir) => Some(NumberFolds::load(
+            dir,
+            &cfg.detector,
+            &cfg.camera,
+            Some(crate::scene::GRAVITY_CAMERA),
+        )?),
+        None => None,
+    };
+    let real = crate::real_score::score(&mut det, folds.as_mut())?;
     Ok(tally.report(opts, cfg.detector.classifier.as_str(), real))
 }
 

@@ -14,7 +14,8 @@
 //! - [`aim`]: closed-loop hit rate against the baseline predictor (`bench aim`).
 //! - [`serial`]: the MCU frame parser (`bench serial`).
 //! - [`detect`]: the detector against rendered and real frames (`bench detect`), on the scenes
-//!   of [`scene`] and the real frames of [`real`] (scored by [`real_score`]).
+//!   of [`scene`] and the real frames of [`real`] (scored by [`real_score`], with the held-out
+//!   number models of [`number_folds`] when given).
 //! - [`rune`]: the power-rune detector, predictor and closed loop (`bench rune`).
 //! - [`dataset`]: number patches and keypoint frames (`dataset patches`, `dataset keypoints`).
 //! - [`score`], [`hist`]: the monitor's scoring of detections and shots against the arena's
@@ -24,6 +25,7 @@ pub mod aim;
 pub mod dataset;
 pub mod detect;
 pub mod hist;
+pub mod number_folds;
 pub mod pipeline;
 pub mod real;
 pub mod real_score;

@@ -5,12 +5,13 @@
 //! hides which recording a detector fails on.
 
 use crate::detect::{centroid, nearest, percentile, ratio, width_px};
+use crate::number_folds::NumberFolds;
 use crate::real::{self, RealImage, RealPlate};
 use anyhow::Result;
 use hawkeye_detector::Detector;
 use hawkeye_shared::messages::{label, Armor, ArmorColor, ArmorList};
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 /// Real-frame figures.
@@ -54,6 +55,12 @@ pub struct RealReport {
     /// label (15 equal bins of the reported confidence; reads of "no number" left out): how far
     /// the confidence is from the share of reads that are right.
     pub label_ece: f64,
+    /// The folds directory whose held-out number models read the real frames
+    /// (`bench detect --number-folds`), or null when the shipped model read them all: its
+    /// number figures are then on its own training frames.
+    pub number_folds: Option<String>,
+    /// With `number_folds`: the recordings no fold held out, read by the shipped model.
+    pub recordings_not_held_out: Vec<String>,
     /// Every real set scored as a whole (`armor_real`, and `armor_boxes` when it is found).
     pub sets: Vec<RealGroup>,
     /// The same figures per recording (frames of one recording are nearly identical: real
@@ -358,10 +365,32 @@ fn match_image(img: &RealImage, dets: &[Armor]) -> (Vec<Option<Armor>>, Option<u
     (hits, fps)
 }
 
+/// The detector that reads each real recording: a fold's, whose number model never saw the
+/// recording, when there are folds; else the shipped one.
+struct Readers<'a> {
+    shipped: &'a mut Detector,
+    folds: Option<&'a mut NumberFolds>,
+    not_held_out: BTreeSet<String>,
+}
+
+impl Readers<'_> {
+    fn for_recording(&mut self, recording: &str) -> &mut Detector {
+        match self.folds.as_deref_mut() {
+            Some(f) if f.holds(recording) => f.detector_for(recording).expect("held out"),
+            Some(_) => {
+                self.not_held_out.insert(recording.to_string());
+                self.shipped
+            }
+            None => self.shipped,
+        }
+    }
+}
+
 /// Scores the detector on every real set found: `armor_real` (the report's own fields, by
 /// recording and label too) and `armor_boxes` (in `sets`, `by_recording` and `by_label`).
-/// `None` when `armor_real` is not found.
-pub fn score(det: &mut Detector) -> Result<Option<RealReport>> {
+/// With `folds`, each recording a fold held out is read by that fold's detector (see
+/// [`NumberFolds`]). `None` when `armor_real` is not found.
+pub fn score(det: &mut Detector, folds: Option<&mut NumberFolds>) -> Result<Option<RealReport>> {
     let Some(dir) = real::data_dir() else {
         eprintln!(
             "hawkeye: ../shared/data/armor_real not found (set {}); no real figures",
@@ -370,23 +399,32 @@ pub fn score(det: &mut Detector) -> Result<Option<RealReport>> {
         return Ok(None);
     };
     let mut groups = RealGroups::default();
-    let mut r = score_real(&dir, det, &mut groups)?;
+    let folds_dir = folds.as_ref().map(|f| f.dir().display().to_string());
+    let mut readers = Readers {
+        shipped: det,
+        folds,
+        not_held_out: BTreeSet::new(),
+    };
+    let mut r = score_real(&dir, &mut readers, &mut groups)?;
     match real::boxes_dir() {
-        Some(dir) => score_boxes(&dir, det, &mut groups)?,
+        Some(dir) => score_boxes(&dir, &mut readers, &mut groups)?,
         None => eprintln!(
             "hawkeye: ../shared/data/armor_boxes not found (set {}); no boxes figures",
             real::ARMOR_BOXES_ENV
         ),
     }
     groups.report_into(&mut r);
+    r.number_folds = folds_dir;
+    r.recordings_not_held_out = readers.not_held_out.into_iter().collect();
     Ok(Some(r))
 }
 
 /// Scores the detector on the boxes set into `groups`.
-fn score_boxes(dir: &Path, det: &mut Detector, groups: &mut RealGroups) -> Result<()> {
+fn score_boxes(dir: &Path, readers: &mut Readers, groups: &mut RealGroups) -> Result<()> {
     let mut list = ArmorList::default();
     for img in &real::load_boxes(dir)? {
         let (bgr, w, h) = real::decode_bgr(&dir.join(&img.file))?;
+        let det = readers.for_recording(&img.recording);
         let dets = detect_both_colors(det, &bgr, (w, h), &mut list)?;
         let (hits, fps) = match_image(img, &dets);
         groups.image("armor_boxes", img, &hits, fps);
@@ -396,7 +434,7 @@ fn score_boxes(dir: &Path, det: &mut Detector, groups: &mut RealGroups) -> Resul
 
 /// Scores the detector on the `armor_real` frames (both colours searched in every image; where
 /// both find the same plate, the better-read detection stays), adding them to `groups` too.
-fn score_real(dir: &Path, det: &mut Detector, groups: &mut RealGroups) -> Result<RealReport> {
+fn score_real(dir: &Path, readers: &mut Readers, groups: &mut RealGroups) -> Result<RealReport> {
     let images: Vec<RealImage> = real::load(dir)?;
     let mut r = RealReport {
         images: images.len() as u32,
@@ -412,6 +450,7 @@ fn score_real(dir: &Path, det: &mut Detector, groups: &mut RealGroups) -> Result
     let mut list = ArmorList::default();
     for img in &images {
         let (bgr, w, h) = real::decode_bgr(&dir.join(&img.file))?;
+        let det = readers.for_recording(&img.recording);
         let dets = detect_both_colors(det, &bgr, (w, h), &mut list)?;
         let (hits, fps) = match_image(img, &dets);
         groups.image(REAL_SET, img, &hits, fps);

@@ -123,6 +123,7 @@ fn execute_detect(args: BenchDetectArgs) -> Result<ExitCode> {
         backend: args.backend,
         frames: args.frames,
         seed: args.seed,
+        number_folds: args.number_folds,
     };
     let report = detect::run(cfg, &opts)?;
     print_json(&report, args.json)?;

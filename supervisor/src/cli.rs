@@ -193,6 +193,11 @@ pub struct BenchDetectArgs {
     /// Seed of the scene generator.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Read each real recording with the number model trained without it: a directory of fold
+    /// models and their `folds.json`, as tools/train_number.py writes (target/number-folds).
+    /// Without it the shipped model, trained on every real recording, reads them all.
+    #[arg(long, value_name = "DIR")]
+    pub number_folds: Option<std::path::PathBuf>,
     /// Print one JSON object: {"backend","frames","recall","precision","label_accuracy",
     /// "corner_rms_px","distance_err_pct_p95","yaw_err_deg_p95","ms_per_frame_p50",
     /// "ms_per_frame_p99","by_distance":[{"m","recall",...}],"real":{"plates","recall",
