@@ -1,0 +1,457 @@
+//! Reading a recording back: [`Recording::open`] checks that the file is a complete hawkeye
+//! MCAP (or, with `partial`, reads a crashed one up to its last complete chunk) and indexes
+//! every small message; [`Recording::frames`] then streams the raw frames with their headers.
+//!
+//! Everything that makes a file unusable is an error that names what is missing: the MCAP
+//! magic (not an MCAP file), the footer (a truncated file), the configuration record, the
+//! frame channels (recorded by another tool, or with `--frames none|jpeg`).
+
+use crate::msgs::{self, topic, Recorded};
+use hawkeye_shared::messages::{AimCommand, ArmorList, FrameHeader, GimbalState};
+use mcap::read::{ChunkFlattener, Options};
+use mcap::records::Record;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+/// The magic bytes an MCAP file starts (and ends) with.
+pub const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// Why a recording cannot be read (or replayed).
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file cannot be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// The file does not start with the MCAP magic.
+    #[error("{path} is not an MCAP file: the MCAP magic bytes are missing at its start")]
+    NotMcap {
+        /// File.
+        path: PathBuf,
+    },
+    /// The file ends before its footer (the recorder was killed, or the copy is short).
+    #[error(
+        "{path} is truncated: {what} is missing ({messages} messages in complete chunks before \
+         it are readable; replay them with --partial)"
+    )]
+    Truncated {
+        /// File.
+        path: PathBuf,
+        /// What the reader expected next.
+        what: String,
+        /// Messages read before it.
+        messages: u64,
+    },
+    /// A part of a hawkeye recording is missing.
+    #[error("{path} is not a usable hawkeye recording: {what} is missing")]
+    Missing {
+        /// File.
+        path: PathBuf,
+        /// What is missing.
+        what: String,
+    },
+    /// A message does not decode as its channel's type.
+    #[error("{path}: a message on {topic} does not decode: {reason}")]
+    Decode {
+        /// File.
+        path: PathBuf,
+        /// Channel topic.
+        topic: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// A frame read back: its header and pixels.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// The header the sensor published.
+    pub header: FrameHeader,
+    /// `height * stride` bytes.
+    pub pixels: Vec<u8>,
+}
+
+/// A recording, indexed.
+#[derive(Debug)]
+pub struct Recording {
+    /// File.
+    pub path: PathBuf,
+    bytes: Vec<u8>,
+    /// The configuration in effect when it was recorded (TOML).
+    pub config_toml: String,
+    /// Where that configuration came from.
+    pub config_source: String,
+    /// Headers of the recorded frames, in file order.
+    pub frame_headers: Vec<FrameHeader>,
+    /// Raw images in the file.
+    pub raw_frames: u64,
+    /// JPEG images in the file.
+    pub jpeg_frames: u64,
+    /// Gimbal states, in file order.
+    pub states: Vec<GimbalState>,
+    /// Armor lists, in file order.
+    pub armor_lists: Vec<ArmorList>,
+    /// Aim commands, in file order.
+    pub aim_commands: Vec<AimCommand>,
+    /// Messages per topic.
+    pub messages: BTreeMap<String, u64>,
+    /// Metadata records by name.
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// False when the file ends before its footer (read with `partial`).
+    pub complete: bool,
+}
+
+fn decode<T: Recorded>(path: &Path, topic: &str, data: &[u8]) -> Result<T, ReadError> {
+    msgs::decode(data).map_err(|e| ReadError::Decode {
+        path: path.to_path_buf(),
+        topic: topic.to_string(),
+        reason: e.to_string(),
+    })
+}
+
+/// What a record stream ended with.
+enum End {
+    Footer,
+    Error(String),
+    Eof,
+}
+
+impl Recording {
+    /// Reads and indexes a recording. With `partial`, a file that ends before its footer is
+    /// read up to its last complete chunk instead of being refused.
+    ///
+    /// # Errors
+    /// See [`ReadError`].
+    pub fn open(path: &Path, partial: bool) -> Result<Self, ReadError> {
+        let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        if !bytes.starts_with(MCAP_MAGIC) {
+            return Err(ReadError::NotMcap {
+                path: path.to_path_buf(),
+            });
+        }
+        let mut rec = Recording {
+            path: path.to_path_buf(),
+            bytes: Vec::new(),
+            config_toml: String::new(),
+            config_source: String::new(),
+            frame_headers: Vec::new(),
+            raw_frames: 0,
+            jpeg_frames: 0,
+            states: Vec::new(),
+            armor_lists: Vec::new(),
+            aim_commands: Vec::new(),
+            messages: BTreeMap::new(),
+            metadata: BTreeMap::new(),
+            complete: false,
+        };
+        let end = rec.index(&bytes)?;
+        let total: u64 = rec.messages.values().sum();
+        match end {
+            End::Footer => rec.complete = true,
+            End::Error(e) if !partial => {
+                return Err(ReadError::Truncated {
+                    path: path.to_path_buf(),
+                    what: format!("everything after an unreadable record ({e}), and the footer"),
+                    messages: total,
+                })
+            }
+            End::Eof if !partial => {
+                return Err(ReadError::Truncated {
+                    path: path.to_path_buf(),
+                    what: "the footer (summary and end magic)".to_string(),
+                    messages: total,
+                })
+            }
+            End::Error(e) => {
+                tracing::warn!(
+                    "{} ends early ({e}): read {total} messages before it",
+                    path.display()
+                )
+            }
+            End::Eof => tracing::warn!(
+                "{} has no footer (the recorder did not finish it): read {total} messages",
+                path.display()
+            ),
+        }
+        let missing = |what: &str| ReadError::Missing {
+            path: path.to_path_buf(),
+            what: what.to_string(),
+        };
+        let config = rec.metadata.get(msgs::CONFIG_METADATA).ok_or_else(|| {
+            missing("the `hawkeye.config` metadata record (the configuration in effect)")
+        })?;
+        rec.config_toml = config
+            .get("toml")
+            .cloned()
+            .ok_or_else(|| missing("the `toml` key of the `hawkeye.config` metadata record"))?;
+        rec.config_source = config.get("source").cloned().unwrap_or_default();
+        rec.bytes = bytes;
+        Ok(rec)
+    }
+
+    /// One pass over the records: channels, metadata and every small message.
+    fn index(&mut self, bytes: &[u8]) -> Result<End, ReadError> {
+        let mut topics: HashMap<u16, String> = HashMap::new();
+        let reader = match ChunkFlattener::new_with_options(bytes, Options::IgnoreEndMagic.into()) {
+            Ok(r) => r,
+            Err(e) => return Ok(End::Error(e.to_string())),
+        };
+        for record in reader {
+            let record = match record {
+                Ok(r) => r,
+                Err(e) => return Ok(End::Error(e.to_string())),
+            };
+            match record {
+                Record::Channel(c) => {
+                    topics.insert(c.id, c.topic.clone());
+                }
+                Record::Metadata(m) => {
+                    self.metadata.insert(m.name, m.metadata);
+                }
+                Record::Message { header, data } => {
+                    let Some(t) = topics.get(&header.channel_id) else {
+                        continue;
+                    };
+                    *self.messages.entry(t.clone()).or_insert(0) += 1;
+                    let p = &self.path;
+                    match t.as_str() {
+                        topic::FRAME_HEADER => self.frame_headers.push(decode(p, t, &data)?),
+                        topic::FRAME_RAW => self.raw_frames += 1,
+                        topic::FRAME_JPEG => self.jpeg_frames += 1,
+                        topic::MCU_STATE => self.states.push(decode(p, t, &data)?),
+                        topic::ARMORS => self.armor_lists.push(decode(p, t, &data)?),
+                        topic::AIM => self.aim_commands.push(decode(p, t, &data)?),
+                        _ => {}
+                    }
+                }
+                Record::Footer(_) => return Ok(End::Footer),
+                _ => {}
+            }
+        }
+        Ok(End::Eof)
+    }
+
+    /// Messages on a topic.
+    pub fn count(&self, topic: &str) -> u64 {
+        self.messages.get(topic).copied().unwrap_or(0)
+    }
+
+    /// Checks that the recording has raw frames to replay.
+    ///
+    /// # Errors
+    /// [`ReadError::Missing`] naming the frame channel.
+    pub fn require_raw_frames(&self) -> Result<(), ReadError> {
+        if self.raw_frames > 0 && !self.frame_headers.is_empty() {
+            return Ok(());
+        }
+        let why = if self.jpeg_frames > 0 {
+            "raw frames (`camera/image`): it holds JPEG frames only (recorded with --frames jpeg), \
+             which the detector cannot be given exactly as captured"
+        } else if self.count(topic::META) > 0 {
+            "raw frames (`camera/image`): it holds frame headers only (recorded with --frames none)"
+        } else {
+            "the `camera/image` and `camera/frame_header` channels (no frames at all)"
+        };
+        Err(ReadError::Missing {
+            path: self.path.clone(),
+            what: why.to_string(),
+        })
+    }
+
+    /// The raw frames with their headers, in file order; a partial file's stream stops at its
+    /// last complete chunk.
+    pub fn frames(&self) -> impl Iterator<Item = Result<Frame, ReadError>> + '_ {
+        let mut topics: HashMap<u16, String> = HashMap::new();
+        let mut pending: Option<FrameHeader> = None;
+        let reader = ChunkFlattener::new_with_options(&self.bytes, Options::IgnoreEndMagic.into())
+            .ok()
+            .into_iter()
+            .flatten();
+        reader
+            .map_while(|r| r.ok())
+            .filter_map(move |record| match record {
+                Record::Channel(c) => {
+                    topics.insert(c.id, c.topic.clone());
+                    None
+                }
+                Record::Message { header, data } => {
+                    let t = topics.get(&header.channel_id)?;
+                    match t.as_str() {
+                        topic::FRAME_HEADER => match decode::<FrameHeader>(&self.path, t, &data) {
+                            Ok(h) => {
+                                pending = Some(h);
+                                None
+                            }
+                            Err(e) => Some(Err(e)),
+                        },
+                        topic::FRAME_RAW => {
+                            let h = pending.take().filter(|h| h.seq as u32 == header.sequence)?;
+                            Some(
+                                msgs::decode_raw_image(&data)
+                                    .map(|img| Frame {
+                                        header: h,
+                                        pixels: img.data.to_vec(),
+                                    })
+                                    .map_err(|e| ReadError::Decode {
+                                        path: self.path.clone(),
+                                        topic: t.clone(),
+                                        reason: e.to_string(),
+                                    }),
+                            )
+                        }
+                        _ => None,
+                    }
+                }
+                _ => None,
+            })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::writer::{FrameMode, RecordingWriter, WriterOptions};
+    use hawkeye_shared::messages::PixelFormat;
+
+    fn header(seq: u64) -> FrameHeader {
+        FrameHeader {
+            seq,
+            width: 64,
+            height: 32,
+            stride: 64,
+            pixel_format: PixelFormat::BayerRg8 as u32,
+            ..Default::default()
+        }
+    }
+
+    /// A recording of `n` frames of incompressible pixels (so chunks close often), each with
+    /// a list and a command, flushed after every frame.
+    fn write(n: u64, frames: FrameMode) -> (Vec<u8>, Vec<Vec<u8>>) {
+        let mut w = RecordingWriter::new(
+            std::io::Cursor::new(Vec::new()),
+            WriterOptions {
+                frames,
+                jpeg_quality: 70,
+            },
+        )
+        .unwrap();
+        w.write_config("instance = \"r\"\n", "unit").unwrap();
+        let mut all = Vec::new();
+        let mut x = 1u32;
+        for seq in 0..n {
+            let px: Vec<u8> = (0..64 * 32)
+                .map(|_| {
+                    x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    (x >> 24) as u8
+                })
+                .collect();
+            let h = header(seq);
+            w.write(topic::META, &h, seq, seq).unwrap();
+            w.write_frame(&h, &px, seq).unwrap();
+            w.write(
+                topic::ARMORS,
+                &ArmorList {
+                    frame_seq: seq,
+                    ..Default::default()
+                },
+                seq,
+                seq,
+            )
+            .unwrap();
+            w.write(
+                topic::AIM,
+                &AimCommand {
+                    frame_seq: seq,
+                    ..Default::default()
+                },
+                seq,
+                seq,
+            )
+            .unwrap();
+            w.flush().unwrap();
+            all.push(px);
+        }
+        (w.finish().unwrap().into_inner(), all)
+    }
+
+    fn file(bytes: &[u8]) -> (tempfile::TempDir, PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.mcap");
+        std::fs::write(&p, bytes).unwrap();
+        (dir, p)
+    }
+
+    #[test]
+    fn a_recording_reads_back_with_its_config_frames_and_messages() {
+        let (bytes, pixels) = write(5, FrameMode::Raw);
+        let (_d, p) = file(&bytes);
+        let rec = Recording::open(&p, false).unwrap();
+        assert!(rec.complete);
+        assert_eq!(rec.config_toml, "instance = \"r\"\n");
+        assert_eq!((rec.raw_frames, rec.frame_headers.len()), (5, 5));
+        assert_eq!(rec.armor_lists.len(), 5);
+        assert_eq!(rec.aim_commands[4].frame_seq, 4);
+        assert_eq!(rec.count(topic::META), 5);
+        rec.require_raw_frames().unwrap();
+        let frames: Vec<Frame> = rec.frames().map(Result::unwrap).collect();
+        assert_eq!(frames.len(), 5);
+        for (f, px) in frames.iter().zip(&pixels) {
+            assert_eq!(&f.pixels, px);
+        }
+        assert_eq!(frames[3].header, header(3));
+    }
+
+    #[test]
+    fn a_truncated_file_is_refused_naming_the_footer_and_read_with_partial() {
+        let (bytes, _) = write(6, FrameMode::Raw);
+        let cut = &bytes[..bytes.len() * 2 / 3];
+        let (_d, p) = file(cut);
+        let err = Recording::open(&p, false).unwrap_err().to_string();
+        assert!(
+            err.contains("truncated") && err.contains("--partial"),
+            "{err}"
+        );
+        let rec = Recording::open(&p, true).unwrap();
+        assert!(!rec.complete);
+        let n = rec.frames().count();
+        assert!((2..6).contains(&n), "{n} frames readable");
+    }
+
+    #[test]
+    fn a_foreign_file_is_refused_naming_what_is_missing() {
+        let (_d, p) = file(b"PNG not a recording at all");
+        let err = Recording::open(&p, false).unwrap_err().to_string();
+        assert!(err.contains("MCAP magic"), "{err}");
+
+        let mut w = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
+        w.finish().unwrap();
+        let (_d2, p2) = file(&w.into_inner().into_inner());
+        let err = Recording::open(&p2, false).unwrap_err().to_string();
+        assert!(err.contains("hawkeye.config"), "{err}");
+    }
+
+    #[test]
+    fn jpeg_and_header_only_recordings_cannot_be_replayed_and_say_why() {
+        let (bytes, _) = write(2, FrameMode::Jpeg);
+        let (_d, p) = file(&bytes);
+        let rec = Recording::open(&p, false).unwrap();
+        assert_eq!(rec.jpeg_frames, 2);
+        let err = rec.require_raw_frames().unwrap_err().to_string();
+        assert!(err.contains("JPEG"), "{err}");
+        let (bytes, _) = write(2, FrameMode::None);
+        let (_d, p) = file(&bytes);
+        let err = Recording::open(&p, false)
+            .unwrap()
+            .require_raw_frames()
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("--frames none"), "{err}");
+    }
+}
