@@ -58,9 +58,10 @@ pub struct DetectorConfig {
     /// pairs of steep plates reach 0.67; 0.7 lost them, and 0.6 admits no false pair in the
     /// arena bench or on the real frames).
     pub min_bar_length_ratio: f64,
-    /// Bar-centre distance over mean bar length for small plates (2.4 head-on, 1.2 at 60° yaw).
-    /// Where it overlaps the large range, a pair is tried as both sizes and the number decides.
-    /// Default: [1.0, 2.7].
+    /// Bar-centre distance over mean bar length for small plates (2.4 head-on, 1.2 at 60° yaw,
+    /// for 55 mm bars; real small plates measure up to 3.3, their lit strips being shorter than
+    /// the bars' housings). Where it overlaps the large range, a pair is tried as both sizes and
+    /// the number decides. Default: [1.0, 3.4].
     pub small_center_ratio: [f64; 2],
     /// Bar-centre distance over mean bar length for large plates (4.1 head-on, 2.1 at 60° yaw,
     /// 1.4 at 70°). Default: [1.2, 5.6].
@@ -125,7 +126,7 @@ impl Default for DetectorConfig {
             light_ratio: [1.5, 20.0],
             max_light_tilt_deg: 40.0,
             min_bar_length_ratio: 0.6,
-            small_center_ratio: [1.0, 2.7],
+            small_center_ratio: [1.0, 3.4],
             large_center_ratio: [1.2, 5.6],
             max_pair_angle_deg: 35.0,
             min_label_confidence: 0.55,
