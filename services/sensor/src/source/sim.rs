@@ -142,9 +142,21 @@ mod tests {
             assert!(buf.is_initialised());
             stamps.push((cap.seq, cap.captured_ns, cap.skipped));
         }
-        // 100 fps on absolute deadlines from t0.
-        assert_eq!(stamps[0], (0, t0, 0));
-        assert_eq!(stamps[1], (1, t0 + 10_000_000, 0));
+        // 100 fps on absolute deadlines from t0: every frame is stamped with its own deadline,
+        // and a deadline the test thread slept through (a loaded machine) is counted as
+        // skipped, never stamped late.
+        let (seq0, ns0, skipped0) = stamps[0];
+        let (seq1, ns1, skipped1) = stamps[1];
+        assert_eq!(
+            (seq0, ns0),
+            (skipped0, t0 + seq0 * 10_000_000),
+            "{stamps:?}"
+        );
+        assert_eq!(
+            (seq1, ns1),
+            (seq0 + 1 + skipped1, t0 + seq1 * 10_000_000),
+            "{stamps:?}"
+        );
         // SAFETY: read_into initialised every byte (checked above).
         let px: Vec<u8> = mem.iter().map(|b| unsafe { b.assume_init() }).collect();
         // The red light bars of the plate 3 m ahead, on the grey background.
