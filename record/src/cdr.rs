@@ -44,7 +44,7 @@ impl CdrWriter {
     }
 
     fn align(&mut self, n: usize) {
-        while (self.buf.len() - 4) % n != 0 {
+        while !(self.buf.len() - 4).is_multiple_of(n) {
             self.buf.push(0);
         }
     }
@@ -111,7 +111,7 @@ impl<'a> CdrReader<'a> {
     /// # Errors
     /// The message ends first.
     pub fn prim<const N: usize>(&mut self) -> Result<[u8; N], DecodeError> {
-        while (self.pos - 4) % N != 0 {
+        while !(self.pos - 4).is_multiple_of(N) {
             self.pos += 1;
         }
         let s = self.take(N)?;

@@ -22,4 +22,6 @@
 pub mod cdr;
 pub mod msgs;
 pub mod reader;
+pub mod recorder;
+pub mod replay;
 pub mod writer;

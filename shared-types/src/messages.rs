@@ -197,6 +197,10 @@ pub mod frame_flags {
     /// [`crate::protocol::FLAG_RESET_TRACKER`]) since the previous frame: the predictor forgets
     /// every armor and rune track before it uses this frame.
     pub const RESET_TRACKER: u8 = 2;
+    /// The frame comes from a recording (`hawkeye replay`), and `stamps.predictor_start_ns`
+    /// is the instant the robot's predictor took this frame's list: the predictor aims from
+    /// that instant instead of its clock, so a replay computes what the robot computed.
+    pub const REPLAYED: u8 = 4;
 }
 
 /// Gimbal state as the MCU reports it (`mcu/state`).

@@ -53,6 +53,12 @@ pub enum Command {
     Stop(StopArgs),
     /// Setup: print the configuration in effect as TOML.
     Config(ConfigArgs),
+    /// Monitoring: record a running instance (frames, MCU states, armor lists, aim commands,
+    /// the config in effect) into an MCAP file, as one more subscriber.
+    Record(RecordArgs),
+    /// Tools: replay a recording in place of the sensor through a detector and predictor of
+    /// its own, and hash what they publish.
+    Replay(ReplayArgs),
     /// Tools: run the simulated MCU alone behind a pseudo-terminal (for testing other programs
     /// against hawkeye's serial protocol).
     SimMcu(SimMcuArgs),
@@ -144,6 +150,74 @@ pub struct ConfigArgs {
     /// Instance selection.
     #[command(flatten)]
     pub instance: InstanceArgs,
+}
+
+/// How `record` writes frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RecordFrames {
+    /// As captured (Foxglove RawImage: bgr8, bayer_rggb8, ...); what `replay` needs.
+    Raw,
+    /// JPEG at --jpeg-quality (Foxglove CompressedImage); smaller, not replayable.
+    Jpeg,
+    /// Frame headers only.
+    None,
+}
+
+/// `hawkeye record`.
+#[derive(Debug, Clone, Args)]
+pub struct RecordArgs {
+    /// Instance selection (the instance to attach to; it may start later).
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// The MCAP file to write.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Frames raw, as JPEG or none.
+    #[arg(long, value_enum, default_value = "raw")]
+    pub frames: RecordFrames,
+    /// JPEG quality 1-100 (with --frames jpeg).
+    #[arg(long, value_name = "Q", default_value_t = 80,
+          value_parser = clap::value_parser!(u8).range(1..=100))]
+    pub jpeg_quality: u8,
+    /// Record at most this many frames a second (skipped ones are not counted as dropped).
+    #[arg(long, value_name = "F")]
+    pub max_fps: Option<f64>,
+    /// Print one JSON object when the recording ends:
+    /// {"file","duration_s","frames_recorded","frames_dropped","messages","bytes"}
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye replay`.
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// The recording (MCAP from `hawkeye record`).
+    pub file: PathBuf,
+    /// Instance selection: --config replaces the recording's configuration; --instance names
+    /// the replay's private instance (default `replay-<pid>`).
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// As fast as the stages go, one frame at a time (deterministic) instead of at the
+    /// recorded pace.
+    #[arg(long)]
+    pub fast: bool,
+    /// Start this many seconds after the first recorded frame.
+    #[arg(long, value_name = "S")]
+    pub from: Option<f64>,
+    /// End this many seconds after the first recorded frame.
+    #[arg(long, value_name = "S")]
+    pub to: Option<f64>,
+    /// Replay a truncated recording (a recorder that was killed) up to its last complete
+    /// chunk instead of refusing it.
+    #[arg(long)]
+    pub partial: bool,
+    /// Print one JSON object: {"file","frames","armor_lists","aim_commands","digest",
+    /// "recorded":{"armor_lists_compared","armor_lists_equal"}}
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `hawkeye sim-mcu`.

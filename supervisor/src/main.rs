@@ -5,7 +5,8 @@
 //!
 //! Modules, each depending only on those after it: `cli` (the clap structs), then the commands:
 //! `run` (supervise the pipeline: `watchdog`, `supervise`, `control`, `monitor`, `paths`), `verbs`
-//! (`status`, `restart`, `stop`, `config`), `sim_mcu`, and `bench` / `dataset`, which call the
+//! (`status`, `restart`, `stop`, `config`), `record` (`record`, `replay`: the `hawkeye-record`
+//! crate), `sim_mcu`, and `bench` / `dataset`, which call the
 //! `hawkeye-bench` crate (giving it `run` as the way to run the pipeline).
 
 mod bench;
@@ -14,6 +15,7 @@ mod control;
 mod dataset;
 mod monitor;
 mod paths;
+mod record;
 mod run;
 mod sim_mcu;
 mod supervise;
@@ -35,6 +37,8 @@ fn main() -> ExitCode {
         Command::Restart(a) => verbs::execute_restart(a),
         Command::Stop(a) => verbs::execute_stop(a),
         Command::Config(a) => verbs::execute_config(a),
+        Command::Record(a) => record::execute_record(a),
+        Command::Replay(a) => record::execute_replay(a),
         Command::SimMcu(a) => sim_mcu::execute(a),
         Command::Bench(c) => bench::execute(c),
         Command::Dataset(c) => dataset::execute(c),

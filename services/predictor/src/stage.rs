@@ -3,7 +3,7 @@
 use crate::predictor::Predictor;
 use anyhow::{Context, Result};
 use hawkeye_shared::clock::monotonic_ns;
-use hawkeye_shared::messages::counter;
+use hawkeye_shared::messages::{counter, frame_flags, ArmorList};
 use hawkeye_shared::services::{self, names};
 use hawkeye_shared::stage::StageRuntime;
 
@@ -36,7 +36,7 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
             let list = *sample.payload();
             drop(sample);
             rt.count(counter::INPUTS, 1);
-            let (mut cmd, rejection) = predictor.update(&list, start);
+            let (mut cmd, rejection) = predictor.update(&list, aim_instant(&list, start));
             if let Some(why) = rejection {
                 rt.count(counter::REJECTED, 1);
                 if !warned {
@@ -62,4 +62,30 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         }
     })?;
     Ok(())
+}
+
+/// The instant to aim from: the clock (`now_ns`), except for a replayed frame that carries the
+/// instant the robot's predictor took its list ([`frame_flags::REPLAYED`]).
+pub fn aim_instant(list: &ArmorList, now_ns: u64) -> u64 {
+    if list.frame_flags & frame_flags::REPLAYED != 0 && list.stamps.predictor_start_ns != 0 {
+        list.stamps.predictor_start_ns
+    } else {
+        now_ns
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_replayed_list_is_aimed_from_the_recorded_instant_and_a_live_one_from_the_clock() {
+        let mut list = ArmorList::default();
+        list.stamps.predictor_start_ns = 5;
+        assert_eq!(aim_instant(&list, 9), 9);
+        list.frame_flags = frame_flags::REPLAYED | frame_flags::ATTITUDE_VALID;
+        assert_eq!(aim_instant(&list, 9), 5);
+        list.stamps.predictor_start_ns = 0;
+        assert_eq!(aim_instant(&list, 9), 9);
+    }
 }

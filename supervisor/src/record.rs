@@ -1,0 +1,182 @@
+//! `hawkeye record` and `hawkeye replay`: thin verbs over the `hawkeye-record` crate. `record`
+//! finds the configuration in effect (the running supervisor's copy, else the one the options
+//! name); `replay` starts a detector and a predictor of its own on a private instance with the
+//! recording's configuration, replays into them and stops them.
+
+use crate::cli::{RecordArgs, RecordFrames, ReplayArgs};
+use crate::paths;
+use crate::supervise::stage_binary;
+use anyhow::{Context, Result};
+use hawkeye_record::reader::Recording;
+use hawkeye_record::recorder::{self, RecordOptions};
+use hawkeye_record::replay::{self, ReplayOptions};
+use hawkeye_record::writer::{FrameMode, WriterOptions};
+use hawkeye_shared::messages::StageId;
+use hawkeye_shared::services;
+use hawkeye_shared::stage::SUPERVISED_ENV;
+use hawkeye_shared::Config;
+use std::os::unix::fs::OpenOptionsExt;
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+/// `hawkeye record`.
+pub fn execute_record(args: RecordArgs) -> Result<ExitCode> {
+    let cfg = args.instance.load_config()?;
+    let running = paths::instance_dir(&cfg.instance).join("config.toml");
+    let (config_toml, config_source) = match std::fs::read_to_string(&running) {
+        Ok(text) => (text, running.display().to_string()),
+        Err(_) => {
+            tracing::warn!(
+                "instance {:?} has no running supervisor yet: recording the configuration it \
+                 would run with",
+                cfg.instance
+            );
+            let origin = args.instance.config.as_ref().map_or_else(
+                || "<embedded default>".to_string(),
+                |p| p.display().to_string(),
+            );
+            (cfg.to_toml(), origin)
+        }
+    };
+    let opts = RecordOptions {
+        writer: WriterOptions {
+            frames: match args.frames {
+                RecordFrames::Raw => FrameMode::Raw,
+                RecordFrames::Jpeg => FrameMode::Jpeg,
+                RecordFrames::None => FrameMode::None,
+            },
+            jpeg_quality: args.jpeg_quality,
+        },
+        max_fps: args.max_fps,
+        duration: args.duration.map(Duration::from_secs_f64),
+        config_toml,
+        config_source,
+    };
+    let summary = recorder::record(&cfg.instance, &args.out, &opts)
+        .with_context(|| format!("recording instance {:?}", cfg.instance))?;
+    tracing::info!(
+        "recorded {} frames ({} dropped), {} messages, {} bytes into {}",
+        summary.frames_recorded,
+        summary.frames_dropped,
+        summary.messages,
+        summary.bytes,
+        summary.file
+    );
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The replay's stage processes: stopped (SIGTERM, then SIGKILL) and their shared memory
+/// removed on drop, whatever way the replay ends.
+struct Stages {
+    instance: String,
+    children: Vec<Child>,
+    dir: std::path::PathBuf,
+}
+
+impl Drop for Stages {
+    fn drop(&mut self) {
+        for c in &self.children {
+            let _ = nix::sys::signal::kill(
+                nix::unistd::Pid::from_raw(c.id() as i32),
+                nix::sys::signal::Signal::SIGTERM,
+            );
+        }
+        let start = Instant::now();
+        for c in &mut self.children {
+            while start.elapsed() < Duration::from_secs(5) {
+                if let Ok(Some(_)) = c.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        let _ = services::clean_dead_nodes(&self.instance);
+        services::remove_shm_if_unused(&self.instance);
+        let _ = std::fs::remove_file(self.dir.join("config.toml"));
+        let _ = std::fs::remove_dir(&self.dir);
+    }
+}
+
+/// `hawkeye replay FILE`.
+pub fn execute_replay(args: ReplayArgs) -> Result<ExitCode> {
+    let rec = Recording::open(&args.file, args.partial)?;
+    rec.require_raw_frames()?;
+    let mut cfg = match &args.instance.config {
+        Some(path) => Config::load(Some(path))?,
+        None => Config::from_toml_str(
+            &rec.config_toml,
+            &format!("{} (its hawkeye.config record)", args.file.display()),
+        )?,
+    };
+    cfg.instance = match &args.instance.instance {
+        Some(i) => i.clone(),
+        None => format!("replay-{}", std::process::id()),
+    };
+    services::validate_instance(&cfg.instance)?;
+    let instance = cfg.instance.clone();
+    let dir = paths::create_instance_dir(&instance)?;
+    services::clean_dead_nodes(&instance)?;
+    services::remove_shm_if_unused(&instance);
+    let config_path = dir.join("config.toml");
+    {
+        use std::io::Write;
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .mode(0o600)
+            .open(&config_path)
+            .with_context(|| format!("writing {}", config_path.display()))?;
+        f.write_all(cfg.to_toml().as_bytes())?;
+    }
+    let node = services::create_node(&instance, "hawkeye-replay")?;
+    let mut stages = Stages {
+        instance: instance.clone(),
+        children: Vec::new(),
+        dir,
+    };
+    for id in [StageId::Detector, StageId::Predictor] {
+        let program = stage_binary(id)?;
+        let child = Command::new(&program)
+            .arg("--config")
+            .arg(&config_path)
+            .arg("--instance")
+            .arg(&instance)
+            .env(SUPERVISED_ENV, "1")
+            .stdin(Stdio::null())
+            .spawn()
+            .with_context(|| format!("starting {}", program.display()))?;
+        stages.children.push(child);
+    }
+    replay::wait_for_stages(&node, Duration::from_secs(60))?;
+    let opts = ReplayOptions {
+        fast: args.fast,
+        from_s: args.from,
+        to_s: args.to,
+        ..ReplayOptions::default()
+    };
+    let summary = replay::replay(&rec, &node, &opts)
+        .with_context(|| format!("replaying {}", args.file.display()))?;
+    drop(stages);
+    drop(node);
+    let _ = services::clean_dead_nodes(&instance);
+    services::remove_shm_if_unused(&instance);
+    tracing::info!(
+        "replayed {} frames: {} armor lists ({} of {} recorded ones equal), {} aim commands, digest {}",
+        summary.frames,
+        summary.armor_lists,
+        summary.recorded.armor_lists_equal,
+        summary.recorded.armor_lists_compared,
+        summary.aim_commands,
+        summary.digest
+    );
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
