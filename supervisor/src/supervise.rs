@@ -489,6 +489,10 @@ impl Supervisor {
                         "rejected_values": c[counter::SERIAL_REJECTED_VALUES],
                         "reconnects": c[counter::SERIAL_RECONNECTS],
                     });
+                    // A GenICam camera that is absent or unplugged reads 0 while it is waited for.
+                    row["camera"] = serde_json::json!({
+                        "connected": c[counter::CAMERA_CONNECTED] == 1 && s.child.is_some(),
+                    });
                     // Frames without a gimbal attitude make the predictor hold fire.
                     row["attitude"] = serde_json::json!({
                         "lost_frames": c[counter::NO_ATTITUDE],

@@ -65,6 +65,9 @@ pub fn execute_status(args: StatusArgs) -> Result<ExitCode> {
                 attitude["lost_frames"], attitude["longest_gap_ms"], attitude["waited_frames"]
             );
         }
+        if sensor.is_some_and(|s| s["camera"]["connected"] == false) {
+            println!("camera: waiting for it (absent or unplugged); the MCU link keeps running");
+        }
         if let Some(serial) = sensor.map(|s| &s["serial"]) {
             println!(
                 "MCU link {}: {}, {} frames in, {} out, {} CRC errors, {} bad values",

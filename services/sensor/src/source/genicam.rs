@@ -54,6 +54,8 @@ const REOPEN_INITIAL_NS: u64 = 100_000_000;
 const REOPEN_MAX_NS: u64 = 2_000_000_000;
 /// Longest the capture thread blocks in Aravis before it looks at its stop flag, µs.
 const POP_TIMEOUT_US: u64 = 20_000;
+/// Longest the source waits for its capture thread to stop when dropped, ns.
+const STOP_WAIT_NS: u64 = 1_500_000_000;
 /// Frames over which [`TimestampMap`] keeps its smallest offset before starting a new window.
 const MAP_WINDOW: u32 = 256;
 
@@ -162,6 +164,8 @@ struct Shared {
     lost_packets: u64,
     failure: Option<SourceError>,
     exposure_us: f32,
+    /// Vendor, model and id of the camera once connected.
+    id: Option<String>,
 }
 
 struct Handoff {
@@ -223,6 +227,34 @@ fn rejected(device: &str, key: &str, value: impl ToString, allowed: impl ToStrin
     }
 }
 
+/// The Aravis device id of the discovered camera whose serial number is `serial`.
+fn device_id_of_serial(serial: &str) -> Option<String> {
+    let text = |p: *const std::ffi::c_char| {
+        // SAFETY: Aravis returns NULL or a NUL-terminated string it owns, valid until the
+        // next device-list update (this thread copies it at once; updates happen in this
+        // function only, which the capture thread alone calls).
+        (!p.is_null()).then(|| {
+            unsafe { std::ffi::CStr::from_ptr(p) }
+                .to_string_lossy()
+                .into_owned()
+        })
+    };
+    // SAFETY: no arguments; Aravis rebuilds its device list (its own lock guards it).
+    unsafe { aravis_sys::arv_update_device_list() };
+    // SAFETY: no arguments.
+    let n = unsafe { aravis_sys::arv_get_n_devices() };
+    (0..n).find_map(|i| {
+        // SAFETY: `i` is below the device count just read.
+        let (sn, id) = unsafe {
+            (
+                text(aravis_sys::arv_get_device_serial_nbr(i)),
+                text(aravis_sys::arv_get_device_id(i)),
+            )
+        };
+        (sn.as_deref() == Some(serial)).then_some(id).flatten()
+    })
+}
+
 /// Checks `value` against the camera's `bounds` of `key` and sets it.
 fn set_bounded(
     device: &str,
@@ -251,10 +283,19 @@ fn open_camera(cam: &CameraConfig) -> Result<Opened, SourceError> {
         enable_fake_interface();
     }
     let id = (!g.device.is_empty()).then_some(g.device.as_str());
-    let camera = Camera::new(id).map_err(|e| SourceError::GenicamNotFound {
-        device: name.clone(),
-        reason: e.message().to_string(),
-    })?;
+    let camera = match Camera::new(id) {
+        Ok(c) => c,
+        // Aravis matches ids, "Vendor-Serial", user ids and addresses; a bare serial number
+        // is looked up among the discovered cameras.
+        Err(e) => match id.and_then(device_id_of_serial) {
+            Some(found) => Camera::new(Some(&found)),
+            None => Err(e),
+        }
+        .map_err(|e| SourceError::GenicamNotFound {
+            device: name.clone(),
+            reason: e.message().to_string(),
+        })?,
+    };
     let dev = &name;
     if camera.is_gv_device() {
         if g.packet_size == 0 {
@@ -478,37 +519,29 @@ fn open_camera(cam: &CameraConfig) -> Result<Opened, SourceError> {
 }
 
 impl GenicamSource {
-    /// Opens the camera `cam.genicam.device` names (the first one when empty), sets it up and
-    /// starts streaming; a camera that is not there yet is waited for.
+    /// Starts the capture thread, which opens the camera `cam.genicam.device` names (the first
+    /// one when empty), sets it up and streams; a camera that is not there yet is waited for.
     ///
     /// # Errors
-    /// [`SourceError::Rejected`] (a configuration error): the camera refuses a configured
-    /// value, the message gives what it allows; [`SourceError::Genicam`] when the camera
-    /// answers but cannot be set up; [`SourceError::ThreadGone`] when no thread can start.
+    /// [`SourceError::ThreadGone`] when no thread can start. Set-up failures come from
+    /// [`FrameSource::wait_ready`]: [`SourceError::Rejected`] (a configuration error) when the
+    /// camera refuses a configured value, the message giving what it allows.
     pub fn open(cam: &CameraConfig) -> Result<Self, SourceError> {
         let format = FrameFormat::of_camera(cam);
         let name = device_name(cam);
-        let first = match open_camera(cam) {
-            Ok(o) => Some(o),
-            Err(e @ SourceError::GenicamNotFound { .. }) => {
-                tracing::warn!(
-                    "sensor: waiting for camera {name} ({e}); retrying with backoff, the MCU \
-                     link keeps running"
-                );
-                None
-            }
-            Err(e) => return Err(e),
-        };
-        let connected = first.is_some();
+        // Opening blocks (GigE discovery, a USB reset): it happens on the capture thread, so the
+        // stage's heartbeats and MCU link start at once. A refused value arrives as the error
+        // of the next `wait_ready`.
+        let first: Option<Opened> = None;
+        let connected = false;
         let describe = format!(
-            "GenICam camera {}, {}x{} {} at {} fps ({}), exposure {} µs",
-            first.as_ref().map_or(name.clone(), |o| o.id.clone()),
+            "GenICam camera {name}, {}x{} {} at {} fps ({}), exposure {} µs",
             cam.width,
             cam.height,
             cam.pixel_format.as_str(),
             cam.fps,
             cam.genicam.trigger,
-            first.as_ref().map_or(cam.exposure_us, |o| o.exposure_us),
+            cam.exposure_us,
         );
         let handoff = Arc::new(Handoff {
             shared: Mutex::new(Shared {
@@ -518,7 +551,8 @@ impl GenicamSource {
                 incomplete: 0,
                 lost_packets: 0,
                 failure: None,
-                exposure_us: first.as_ref().map_or(cam.exposure_us, |o| o.exposure_us) as f32,
+                exposure_us: cam.exposure_us as f32,
+                id: None,
             }),
             put: Condvar::new(),
             stop: AtomicBool::new(false),
@@ -569,7 +603,10 @@ impl FrameSource for GenicamSource {
                 .wait_timeout(s, Duration::from_nanos(until_ns - now))
                 .unwrap_or_else(|e| e.into_inner())
                 .0;
-            if s.ready.is_none() && self.thread.as_ref().is_some_and(|t| t.is_finished()) {
+            if s.ready.is_none()
+                && s.failure.is_none()
+                && self.thread.as_ref().is_some_and(|t| t.is_finished())
+            {
                 return Err(SourceError::ThreadGone("GenICam camera".into()));
             }
         }
@@ -639,7 +676,10 @@ impl FrameSource for GenicamSource {
     }
 
     fn describe(&self) -> String {
-        self.describe.clone()
+        match &self.handoff.lock().id {
+            Some(id) => format!("{} ({id})", self.describe),
+            None => self.describe.clone(),
+        }
     }
 
     fn health(&self) -> SourceHealth {
@@ -656,7 +696,18 @@ impl Drop for GenicamSource {
     fn drop(&mut self) {
         self.handoff.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
-            let _ = t.join();
+            // The thread looks at the flag every 20 ms, but a call into Aravis on a camera that
+            // stopped answering can block for its timeouts: wait a bounded time, then let the
+            // thread go (the process is ending, or a new source replaces this one).
+            let give_up = monotonic_ns() + STOP_WAIT_NS;
+            while !t.is_finished() && monotonic_ns() < give_up {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if t.is_finished() {
+                let _ = t.join();
+            } else {
+                tracing::warn!("the GenICam capture thread did not stop in time; leaving it");
+            }
         }
     }
 }
@@ -695,22 +746,25 @@ impl Grabber {
     fn run(self, first: Option<Opened>) {
         let mut opened = first;
         let mut generation = 0u64;
-        let mut backoff = REOPEN_INITIAL_NS;
-        let mut said_waiting = opened.is_none();
+        let mut delay = 0u64;
+        let mut said_waiting = false;
         while !self.stopping() {
             let Some(o) = opened.take() else {
-                if !self.sleep(backoff) {
+                if !self.sleep(delay) {
                     return;
                 }
                 match open_camera(&self.cam) {
                     Ok(o) => {
-                        tracing::info!("camera {} is connected", o.id);
+                        tracing::info!(
+                            "camera {} is connected: {}, exposure {} µs",
+                            self.name,
+                            o.id,
+                            o.exposure_us
+                        );
                         opened = Some(o);
-                        backoff = REOPEN_INITIAL_NS;
                         said_waiting = false;
                     }
                     Err(e) if e.is_config() => {
-                        tracing::error!("camera {}: {e}", self.name);
                         let mut s = self.handoff.lock();
                         s.failure = Some(e);
                         self.handoff.put.notify_all();
@@ -718,11 +772,19 @@ impl Grabber {
                     }
                     Err(e) => {
                         if !said_waiting {
-                            tracing::warn!("sensor: waiting for camera {} ({e})", self.name);
+                            tracing::warn!(
+                                "sensor: waiting for camera {} ({e}); retrying with backoff, the \
+                                 MCU link keeps running",
+                                self.name
+                            );
                             said_waiting = true;
                         }
                         tracing::debug!("camera {} not opened: {e}", self.name);
-                        backoff = (backoff * 2).min(REOPEN_MAX_NS);
+                        delay = if delay == 0 {
+                            REOPEN_INITIAL_NS
+                        } else {
+                            (delay * 2).min(REOPEN_MAX_NS)
+                        };
                     }
                 }
                 continue;
@@ -732,6 +794,7 @@ impl Grabber {
                 let mut s = self.handoff.lock();
                 s.connected = true;
                 s.exposure_us = o.exposure_us as f32;
+                s.id = Some(o.id.clone());
                 s.returned.clear();
             }
             let lost = self.stream(&o, generation);
@@ -751,7 +814,7 @@ impl Grabber {
                         self.name
                     );
                     said_waiting = true;
-                    backoff = REOPEN_INITIAL_NS;
+                    delay = REOPEN_INITIAL_NS;
                 }
             }
         }
@@ -838,13 +901,15 @@ impl Grabber {
                     s.incomplete += 1;
                     s.incomplete
                 };
-                tracing::warn!(
-                    "camera {}: frame {} incomplete ({status:?}, {}x{}); dropped ({n} so far)",
-                    self.name,
-                    buffer.frame_id(),
-                    buffer.image_width(),
-                    buffer.image_height()
-                );
+                // Said for the 1st, 2nd, 4th, 8th... so a lossy link does not flood the log.
+                if n.is_power_of_two() {
+                    tracing::warn!(
+                        "camera {}: frame {} incomplete ({status:?}); dropped ({n} so far; GigE: \
+                         check the packet size, the link and the host's socket buffers)",
+                        self.name,
+                        buffer.frame_id(),
+                    );
+                }
                 o.stream.push_buffer(buffer);
                 continue;
             }
@@ -931,6 +996,20 @@ mod tests {
         }
     }
 
+    /// The error the camera's set-up ends in (a watchdog of 20 s stops a hung test).
+    fn set_up_error(cam: &CameraConfig) -> SourceError {
+        let mut src = GenicamSource::open(cam).unwrap();
+        let give_up = monotonic_ns() + 20 * S;
+        loop {
+            assert!(monotonic_ns() < give_up, "no set-up error");
+            match src.wait_ready(monotonic_ns() + 10_000_000) {
+                Err(e) => return e,
+                Ok(Readiness::Ready) => panic!("the camera delivered a frame"),
+                Ok(_) => {}
+            }
+        }
+    }
+
     /// The next `n` frames of `src` (a watchdog of 20 s of waiting stops a hung test; nothing
     /// is asserted about time).
     fn frames(src: &mut GenicamSource, n: usize) -> Vec<(Capture, Vec<u8>)> {
@@ -970,9 +1049,9 @@ mod tests {
                 stride: 640,
             }
         );
+        let got = frames(&mut src, 6);
         assert!(src.health().connected);
         assert!(src.describe().contains("Fake"), "{}", src.describe());
-        let got = frames(&mut src, 6);
         for w in got.windows(2) {
             let (a, b) = (&w[0].0, &w[1].0);
             assert_eq!(b.seq, a.seq + 1 + b.skipped, "{a:?} {b:?}");
@@ -1005,7 +1084,7 @@ mod tests {
         let _turn = FAKE.lock().unwrap_or_else(|e| e.into_inner());
         let mut cam = fake(640, 480, CameraPixelFormat::Mono8);
         cam.exposure_us = 1e9;
-        let err = GenicamSource::open(&cam).err().expect("refused");
+        let err = set_up_error(&cam);
         assert!(err.is_config(), "{err}");
         let msg = err.to_string();
         eprintln!("{msg}");
@@ -1014,9 +1093,7 @@ mod tests {
             "{msg}"
         );
         // A layout the camera does not offer names the ones it does.
-        let err = GenicamSource::open(&fake(640, 480, CameraPixelFormat::Bgr8))
-            .err()
-            .expect("refused");
+        let err = set_up_error(&fake(640, 480, CameraPixelFormat::Bgr8));
         let msg = err.to_string();
         eprintln!("{msg}");
         assert!(
@@ -1024,14 +1101,13 @@ mod tests {
             "{msg}"
         );
         // A size beyond the sensor names the range.
-        let err = GenicamSource::open(&fake(4096, 480, CameraPixelFormat::Mono8))
-            .err()
-            .expect("refused");
+        let err = set_up_error(&fake(4096, 480, CameraPixelFormat::Mono8));
         assert!(err.to_string().contains("camera.width"), "{err}");
     }
 
     #[test]
     fn an_absent_camera_is_waited_for_without_an_error() {
+        let _turn = FAKE.lock().unwrap_or_else(|e| e.into_inner());
         let mut cam = fake(640, 480, CameraPixelFormat::Mono8);
         cam.genicam.device = "Fake_hawkeye_absent".into();
         let mut src = GenicamSource::open(&cam).unwrap();
