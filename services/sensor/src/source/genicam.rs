@@ -913,8 +913,9 @@ impl Grabber {
                 o.stream.push_buffer(buffer);
                 continue;
             }
+            // Never later than the receipt: the attitude lookup must not wait for the future.
             let captured_ns = match map.map(buffer.timestamp(), receipt_ns) {
-                Some(t) => t + half_exposure_ns,
+                Some(t) => (t + half_exposure_ns).min(receipt_ns),
                 None => receipt_ns.saturating_sub(delay_ns),
             };
             let frame_id = buffer.frame_id();
