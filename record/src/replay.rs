@@ -37,7 +37,7 @@ pub enum ReplayError {
         waited_ms: u64,
     },
     /// The stages never came up.
-    #[error("the detector and predictor did not open their ports within {0} s")]
+    #[error("the detector and predictor did not open their ports within {0} ms")]
     StagesNotReady(u64),
     /// Publishing failed.
     #[error("cannot publish frame {seq}: {reason}")]
@@ -83,6 +83,12 @@ pub struct Comparison {
     pub armor_lists_compared: u64,
     /// Of those, lists with the same detections (everything but the stage clocks).
     pub armor_lists_equal: u64,
+    /// Frames with a recorded and a replayed aim command.
+    pub aim_commands_compared: u64,
+    /// Of those, the same command (everything but the stage clocks). A recording that starts
+    /// while the predictor already tracks, or in which the detector skipped frames, differs
+    /// until the replay's tracks have caught up.
+    pub aim_commands_equal: u64,
 }
 
 /// What `hawkeye replay --json` prints.
@@ -96,8 +102,9 @@ pub struct ReplaySummary {
     pub armor_lists: u64,
     /// Aim commands received.
     pub aim_commands: u64,
-    /// FNV-1a 64 (hex) over every armor list and aim command in order, their CDR encoding
-    /// with the stage clocks (detector and predictor start and end) zeroed.
+    /// FNV-1a 64 (hex) over every armor list in the order received, then every aim command in
+    /// the order received (each stream's order is fixed, their interleaving is not): their
+    /// CDR encoding with the stage clocks (detector and predictor start and end) zeroed.
     pub digest: String,
     /// The replay's lists against the recorded ones.
     pub recorded: Comparison,
@@ -134,10 +141,15 @@ impl Digest {
 
     /// Adds an aim command, its stage clocks zeroed.
     pub fn aim(&mut self, aim: &AimCommand) {
-        let mut a = *aim;
-        zero_clocks(&mut a.stamps);
-        self.update(&crate::cdr::encode(&a));
+        self.update(&aim_bytes(aim));
     }
+}
+
+/// An aim command's CDR encoding with its stage clocks zeroed.
+fn aim_bytes(aim: &AimCommand) -> Vec<u8> {
+    let mut a = *aim;
+    zero_clocks(&mut a.stamps);
+    crate::cdr::encode(&a)
 }
 
 fn zero_clocks(s: &mut hawkeye_shared::messages::StageStamps) {
@@ -166,6 +178,14 @@ pub fn same_detections(a: &ArmorList, b: &ArmorList) -> bool {
     let mut wb = crate::cdr::CdrWriter::new();
     b.put(&mut wb);
     wa.finish() == wb.finish()
+}
+
+/// True when two aim commands are the same but for the stage clocks.
+pub fn same_command(a: &AimCommand, b: &AimCommand) -> bool {
+    let (mut a, mut b) = (*a, *b);
+    zero_clocks(&mut a.stamps);
+    zero_clocks(&mut b.stamps);
+    crate::cdr::encode(&a) == crate::cdr::encode(&b)
 }
 
 /// The instant the robot's predictor took each frame's list: from the recorded aim command of
@@ -224,7 +244,7 @@ pub fn wait_for_stages(node: &Node<Ipc>, timeout: Duration) -> Result<(), Replay
             return Ok(());
         }
         if start.elapsed() > timeout {
-            return Err(ReplayError::StagesNotReady(timeout.as_secs()));
+            return Err(ReplayError::StagesNotReady(timeout.as_millis() as u64));
         }
         if node.wait(Duration::from_millis(20)).is_err() {
             return Err(ReplayError::Interrupted);
@@ -292,12 +312,17 @@ pub fn replay(
     };
     let recorded: HashMap<u64, ArmorList> =
         rec.armor_lists.iter().map(|l| (l.frame_seq, *l)).collect();
+    let recorded_aims: HashMap<u64, AimCommand> =
+        rec.aim_commands.iter().map(|a| (a.frame_seq, *a)).collect();
     let instant = predictor_instants(rec);
     let mut gimbal = rec.states.clone();
     gimbal.sort_by_key(|s| s.host_time_ns);
     let mut next_state = 0;
 
     let mut digest = Digest::default();
+    // Aim commands are hashed after the lists: a command may be received before the list it
+    // was computed from when the predictor is quicker than this loop's two receives.
+    let mut aim_stream: Vec<u8> = Vec::new();
     let mut summary = ReplaySummary {
         file: rec.path.display().to_string(),
         frames: 0,
@@ -306,7 +331,10 @@ pub fn replay(
         digest: String::new(),
         recorded: Comparison::default(),
     };
-    let take = |summary: &mut ReplaySummary, digest: &mut Digest| -> (Option<u64>, Option<u64>) {
+    let take = |summary: &mut ReplaySummary,
+                digest: &mut Digest,
+                aim_stream: &mut Vec<u8>|
+     -> (Option<u64>, Option<u64>) {
         let (mut last_list, mut last_aim) = (None, None);
         while let Ok(Some(s)) = lists.receive() {
             let l = *s.payload();
@@ -321,9 +349,16 @@ pub fn replay(
             last_list = Some(l.frame_seq);
         }
         while let Ok(Some(s)) = aims.receive() {
-            digest.aim(s.payload());
+            let a = *s.payload();
+            aim_stream.extend_from_slice(&aim_bytes(&a));
             summary.aim_commands += 1;
-            last_aim = Some(s.payload().frame_seq);
+            if let Some(r) = recorded_aims.get(&a.frame_seq) {
+                summary.recorded.aim_commands_compared += 1;
+                if same_command(r, &a) {
+                    summary.recorded.aim_commands_equal += 1;
+                }
+            }
+            last_aim = Some(a.frame_seq);
         }
         (last_list, last_aim)
     };
@@ -343,7 +378,7 @@ pub fn replay(
                 if node.wait(Duration::from_micros(500)).is_err() {
                     return Err(ReplayError::Interrupted);
                 }
-                take(&mut summary, &mut digest);
+                take(&mut summary, &mut digest, &mut aim_stream);
             }
         }
         while next_state < gimbal.len() && gimbal[next_state].host_time_ns <= t {
@@ -371,7 +406,7 @@ pub fn replay(
             let asked = Instant::now();
             let (mut got_list, mut got_aim) = (false, false);
             while !(got_list && got_aim) {
-                let (l, a) = take(&mut summary, &mut digest);
+                let (l, a) = take(&mut summary, &mut digest, &mut aim_stream);
                 got_list |= l == Some(seq);
                 got_aim |= a == Some(seq);
                 if asked.elapsed() > opts.answer_timeout {
@@ -393,9 +428,10 @@ pub fn replay(
     // At the recorded pace the last outputs may still be on their way.
     let quiet_since = Instant::now();
     while !opts.fast && quiet_since.elapsed() < Duration::from_millis(500) {
-        take(&mut summary, &mut digest);
+        take(&mut summary, &mut digest, &mut aim_stream);
         std::thread::sleep(Duration::from_millis(5));
     }
+    digest.update(&aim_stream);
     summary.digest = digest.hex();
     Ok(summary)
 }

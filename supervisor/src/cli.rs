@@ -215,7 +215,8 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub partial: bool,
     /// Print one JSON object: {"file","frames","armor_lists","aim_commands","digest",
-    /// "recorded":{"armor_lists_compared","armor_lists_equal"}}
+    /// "recorded":{"armor_lists_compared","armor_lists_equal","aim_commands_compared",
+    /// "aim_commands_equal"}} (the replay's outputs against the recorded ones of the same frames)
     #[arg(long)]
     pub json: bool,
 }

@@ -102,6 +102,9 @@ impl Drop for Stages {
     }
 }
 
+/// How long the replay's detector and predictor may take to open their ports.
+const STAGE_START: Duration = Duration::from_secs(60);
+
 /// `hawkeye replay FILE`.
 pub fn execute_replay(args: ReplayArgs) -> Result<ExitCode> {
     let rec = Recording::open(&args.file, args.partial)?;
@@ -153,7 +156,33 @@ pub fn execute_replay(args: ReplayArgs) -> Result<ExitCode> {
             .with_context(|| format!("starting {}", program.display()))?;
         stages.children.push(child);
     }
-    replay::wait_for_stages(&node, Duration::from_secs(60))?;
+    let started = Instant::now();
+    loop {
+        match replay::wait_for_stages(&node, Duration::from_millis(500)) {
+            Ok(()) => break,
+            Err(replay::ReplayError::StagesNotReady(_)) => {
+                if started.elapsed() >= STAGE_START {
+                    anyhow::bail!(
+                        "the replay's detector and predictor did not open their ports within {} s",
+                        STAGE_START.as_secs()
+                    );
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
+        for (c, id) in stages
+            .children
+            .iter_mut()
+            .zip([StageId::Detector, StageId::Predictor])
+        {
+            if let Ok(Some(status)) = c.try_wait() {
+                anyhow::bail!(
+                    "the replay's {} exited before it was ready ({status})",
+                    id.name()
+                );
+            }
+        }
+    }
     let opts = ReplayOptions {
         fast: args.fast,
         from_s: args.from,
@@ -167,12 +196,15 @@ pub fn execute_replay(args: ReplayArgs) -> Result<ExitCode> {
     let _ = services::clean_dead_nodes(&instance);
     services::remove_shm_if_unused(&instance);
     tracing::info!(
-        "replayed {} frames: {} armor lists ({} of {} recorded ones equal), {} aim commands, digest {}",
+        "replayed {} frames: {} armor lists ({} of {} recorded ones equal), {} aim commands \
+         ({} of {} equal), digest {}",
         summary.frames,
         summary.armor_lists,
         summary.recorded.armor_lists_equal,
         summary.recorded.armor_lists_compared,
         summary.aim_commands,
+        summary.recorded.aim_commands_equal,
+        summary.recorded.aim_commands_compared,
         summary.digest
     );
     if args.json {

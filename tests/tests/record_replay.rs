@@ -1,0 +1,279 @@
+//! `hawkeye record` and `hawkeye replay` against the real pipeline on the simulated arena: a
+//! recording reads back with the mcap crate's own reader (Foxglove image schema, hawkeye's
+//! channels, the config record), replays fast twice to the same digest and to the armor lists
+//! that were recorded, and a recorder killed mid-recording leaves a file readable up to its
+//! last chunk. Each test runs on its own instances and leaves nothing in /dev/shm.
+
+use hawkeye_e2e::{all_running, binary, Harness};
+use hawkeye_record::msgs::{self, topic};
+use hawkeye_record::reader::Recording;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The arena at 50 fps in Bayer RG8 (1 byte a pixel keeps the files small).
+const ARENA: &str = "[camera]\npixel_format = \"bayer_rg8\"\nfps = 50.0\n";
+
+fn json(out: &Output, what: &str) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{what} failed: {}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{what} printed no JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
+/// `hawkeye replay FILE --fast --json [extra]` on the private instance of `h`.
+fn replay(h: &Harness, file: &Path, extra: &[&str]) -> Output {
+    Command::new(binary("hawkeye"))
+        .arg("replay")
+        .arg(file)
+        .args(["--fast", "--json", "--instance", &h.instance])
+        .args(extra)
+        .env("HAWKEYE_LOG", "info")
+        .stdin(Stdio::null())
+        .output()
+        .expect("running hawkeye replay")
+}
+
+/// Topics and messages per topic of an MCAP file, read with the mcap crate alone (what
+/// Foxglove and other tools see), plus the schema of each topic.
+struct Contents {
+    messages: BTreeMap<String, u64>,
+    schemas: BTreeMap<String, (String, String)>,
+    first_image: Option<Vec<u8>>,
+}
+
+fn read_with_mcap(bytes: &[u8]) -> (Contents, Option<String>) {
+    let mut c = Contents {
+        messages: BTreeMap::new(),
+        schemas: BTreeMap::new(),
+        first_image: None,
+    };
+    let stream =
+        mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .expect("an MCAP start");
+    for m in stream {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => return (c, Some(e.to_string())),
+        };
+        let t = m.channel.topic.clone();
+        *c.messages.entry(t.clone()).or_insert(0) += 1;
+        if let Some(s) = &m.channel.schema {
+            c.schemas
+                .insert(t.clone(), (s.name.clone(), s.encoding.clone()));
+        }
+        if t == topic::FRAME_RAW && c.first_image.is_none() {
+            c.first_image = Some(m.data.to_vec());
+        }
+    }
+    (c, None)
+}
+
+/// Records about 10 s of the arena (the recorder started first, so it sees the pipeline from
+/// its first frame), reads the file back with the mcap crate, and replays it fast twice:
+/// the same digest both times, one armor list and one aim command per frame, every armor
+/// list of a recorded frame equal to the recorded one, and, when the detector skipped no
+/// frame while recording, every aim command too.
+#[test]
+fn a_recording_of_the_arena_replays_fast_twice_to_the_same_digest_and_the_recorded_lists() {
+    let mut h = Harness::new("rec");
+    let cfg = h.config(ARENA);
+    let file = h.dir.path().join("arena.mcap");
+    let recorder = h
+        .hawkeye(
+            &cfg,
+            &[
+                "record",
+                "--out",
+                file.to_str().unwrap(),
+                "--duration",
+                "10",
+                "--json",
+            ],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning hawkeye record");
+    let run = h.spawn_run(&cfg, &["--duration", "11"]);
+    let rec_out = recorder.wait_with_output().expect("hawkeye record");
+    let summary = json(&rec_out, "hawkeye record");
+    let run_out = h.wait_output(run, Duration::from_secs(60));
+    assert!(run_out.status.success(), "hawkeye run failed");
+
+    for key in [
+        "file",
+        "duration_s",
+        "frames_recorded",
+        "frames_dropped",
+        "messages",
+        "bytes",
+    ] {
+        assert!(summary.get(key).is_some(), "{key} missing from {summary}");
+    }
+    let frames = summary["frames_recorded"].as_u64().unwrap();
+    assert!(frames > 0, "{summary}");
+    let bytes = std::fs::read(&file).unwrap();
+    assert_eq!(summary["bytes"].as_u64(), Some(bytes.len() as u64));
+
+    // What any MCAP tool sees.
+    let (c, error) = read_with_mcap(&bytes);
+    assert_eq!(error, None, "a finished recording reads to its end");
+    assert_eq!(c.messages.get(topic::FRAME_RAW), Some(&frames));
+    assert_eq!(c.messages.get(topic::FRAME_HEADER), Some(&frames));
+    for t in [topic::META, topic::MCU_STATE, topic::ARMORS, topic::AIM] {
+        assert!(
+            c.messages.get(t).is_some_and(|n| *n > 0),
+            "no {t}: {:?}",
+            c.messages
+        );
+    }
+    assert!(
+        c.messages[topic::MCU_STATE] > c.messages[topic::META],
+        "states at 1 kHz"
+    );
+    assert_eq!(
+        summary["messages"].as_u64(),
+        Some(c.messages.values().sum::<u64>())
+    );
+    assert_eq!(
+        c.schemas[topic::FRAME_RAW],
+        (
+            "foxglove_msgs/msg/RawImage".to_string(),
+            "ros2msg".to_string()
+        )
+    );
+    assert_eq!(c.schemas[topic::ARMORS].0, "hawkeye_msgs/msg/ArmorList");
+    let image = msgs::decode_raw_image(c.first_image.as_ref().unwrap()).unwrap();
+    assert_eq!(
+        (image.encoding, image.width, image.height),
+        ("bayer_rggb8", 1440, 1080)
+    );
+    let summary_section = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let names: BTreeSet<String> = summary_section
+        .metadata_indexes
+        .iter()
+        .map(|m| m.name.clone())
+        .collect();
+    assert!(names.contains(msgs::CONFIG_METADATA), "{names:?}");
+    let rec = Recording::open(&file, false).unwrap();
+    let recorded_cfg = hawkeye_shared::Config::from_toml_str(&rec.config_toml, "record").unwrap();
+    assert_eq!(
+        recorded_cfg.instance, h.instance,
+        "the running pipeline's config"
+    );
+
+    // Two fast replays, each on its own private instance.
+    let mut digests = Vec::new();
+    for _ in 0..2 {
+        let r = Harness::new("rpl");
+        let out = json(&replay(&r, &file, &[]), "hawkeye replay");
+        assert_eq!(out["frames"].as_u64(), Some(frames), "{out}");
+        assert_eq!(out["armor_lists"].as_u64(), Some(frames), "{out}");
+        assert_eq!(out["aim_commands"].as_u64(), Some(frames), "{out}");
+        let compared = out["recorded"]["armor_lists_compared"].as_u64().unwrap();
+        assert!(compared > 0, "{out}");
+        assert_eq!(
+            out["recorded"]["armor_lists_equal"].as_u64(),
+            Some(compared),
+            "every recorded armor list comes back: {out}"
+        );
+        // With every frame's list recorded (the detector skipped none), the predictor saw
+        // what the robot's saw: every command comes back too.
+        if compared == frames {
+            assert_eq!(
+                out["recorded"]["aim_commands_equal"], out["recorded"]["aim_commands_compared"],
+                "{out}"
+            );
+        }
+        digests.push(out["digest"].as_str().unwrap().to_string());
+        drop(r);
+    }
+    assert_eq!(digests[0], digests[1]);
+
+    // A time range replays the frames within it only.
+    let r = Harness::new("rpl");
+    let part = json(
+        &replay(&r, &file, &["--from", "2", "--to", "4"]),
+        "replay range",
+    );
+    let n = part["frames"].as_u64().unwrap();
+    assert!(n > 0 && n < frames, "{part}");
+    assert!(r.shm_files().is_empty(), "replay left {:?}", r.shm_files());
+}
+
+/// A recorder SIGKILLed mid-recording leaves a file the mcap reader reads up to its last
+/// complete chunk; `replay` refuses it as truncated, naming the footer, and replays it with
+/// `--partial`. A file that is not MCAP is refused naming the missing magic.
+#[test]
+fn a_recorder_killed_mid_recording_leaves_a_file_readable_up_to_its_last_chunk() {
+    let mut h = Harness::new("crash");
+    let cfg = h.config(ARENA);
+    h.spawn_run(&cfg, &["--duration", "60"]);
+    assert!(
+        h.wait_status(&cfg, Duration::from_secs(30), all_running)
+            .is_some(),
+        "the pipeline did not come up"
+    );
+    let file = h.dir.path().join("crash.mcap");
+    let mut recorder = h
+        .hawkeye(
+            &cfg,
+            &[
+                "record",
+                "--out",
+                file.to_str().unwrap(),
+                "--duration",
+                "120",
+            ],
+        )
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawning hawkeye record");
+    // Kill it once at least a few frames are in complete chunks.
+    let start = Instant::now();
+    loop {
+        let frames = Recording::open(&file, true).map_or(0, |r| r.raw_frames);
+        if frames >= 5 {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "nothing recorded"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    recorder.kill().unwrap();
+    recorder.wait().unwrap();
+
+    let bytes = std::fs::read(&file).unwrap();
+    let (c, _end) = read_with_mcap(&bytes);
+    assert!(c.messages.get(topic::FRAME_RAW).is_some_and(|n| *n >= 5));
+    assert!(c.messages.get(topic::MCU_STATE).is_some_and(|n| *n > 0));
+
+    let r = Harness::new("rpl");
+    let refused = replay(&r, &file, &[]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("truncated") && err.contains("footer"), "{err}");
+    let out = json(&replay(&r, &file, &["--partial"]), "replay --partial");
+    assert!(out["frames"].as_u64().unwrap() >= 5, "{out}");
+
+    let foreign = h.dir.path().join("foreign.mcap");
+    std::fs::write(&foreign, b"not a recording\n").unwrap();
+    let refused = replay(&r, &foreign, &[]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("MCAP magic"), "{err}");
+    assert!(r.shm_files().is_empty(), "replay left {:?}", r.shm_files());
+}
