@@ -28,7 +28,8 @@
 //! Faults: a camera absent at start or unplugged while running (Aravis's control-lost signal,
 //! or a camera silent for [`silence_ns`] that does not answer a register read) is said once
 //! ("waiting for camera"), reopened with backoff (100 ms doubling to 2 s) and set up again; the
-//! MCU link keeps running meanwhile and `mcu`'s counter `camera_connected` reads 0.
+//! MCU link keeps running meanwhile and `hawkeye status` shows `camera.connected: false`
+//! (counter `CAMERA_CONNECTED`).
 //!
 //! Zero copy: Aravis can fill caller memory (`arv_buffer_new_full`), but a buffer queued to the
 //! stream is filled at a time Aravis chooses, while an iceoryx2 sample must stay loaned from
@@ -532,7 +533,6 @@ impl GenicamSource {
         // Opening blocks (GigE discovery, a USB reset): it happens on the capture thread, so the
         // stage's heartbeats and MCU link start at once. A refused value arrives as the error
         // of the next `wait_ready`.
-        let first: Option<Opened> = None;
         let connected = false;
         let describe = format!(
             "GenICam camera {name}, {}x{} {} at {} fps ({}), exposure {} µs",
@@ -565,7 +565,7 @@ impl GenicamSource {
         };
         let thread = std::thread::Builder::new()
             .name("genicam-grabber".into())
-            .spawn(move || grabber.run(first))
+            .spawn(move || grabber.run())
             .map_err(|e| SourceError::ThreadGone(format!("GenICam camera: {e}")))?;
         Ok(GenicamSource {
             handoff,
@@ -743,8 +743,8 @@ impl Grabber {
         !self.stopping()
     }
 
-    fn run(self, first: Option<Opened>) {
-        let mut opened = first;
+    fn run(self) {
+        let mut opened: Option<Opened> = None;
         let mut generation = 0u64;
         let mut delay = 0u64;
         let mut said_waiting = false;
