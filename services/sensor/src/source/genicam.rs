@@ -1119,4 +1119,55 @@ mod tests {
         }
         assert!(!src.health().connected);
     }
+
+    #[test]
+    fn software_triggered_frames_arrive_from_the_fake_camera() {
+        let _turn = FAKE.lock().unwrap_or_else(|e| e.into_inner());
+        let mut cam = fake(320, 240, CameraPixelFormat::BayerRg8);
+        cam.genicam.trigger = GenicamTrigger::Software;
+        let mut src = GenicamSource::open(&cam).unwrap();
+        let got = frames(&mut src, 3);
+        assert!(got.windows(2).all(|w| w[1].0.seq > w[0].0.seq));
+    }
+
+    #[test]
+    fn a_trigger_line_the_camera_lacks_is_refused_naming_its_lines() {
+        let _turn = FAKE.lock().unwrap_or_else(|e| e.into_inner());
+        let mut cam = fake(320, 240, CameraPixelFormat::Mono8);
+        cam.genicam.trigger = GenicamTrigger::Line;
+        cam.genicam.trigger_line = "Line9".into();
+        let err = set_up_error(&cam);
+        let msg = err.to_string();
+        eprintln!("{msg}");
+        assert!(
+            err.is_config() && msg.contains("camera.genicam.trigger_line") && msg.contains("Line0"),
+            "{msg}"
+        );
+        // The line it has is accepted; no frame comes without a pulse on it, and none is
+        // needed to tell the camera is there.
+        cam.genicam.trigger_line = "Line0".into();
+        let mut src = GenicamSource::open(&cam).unwrap();
+        let give_up = monotonic_ns() + 20 * S;
+        while !src.health().connected {
+            assert!(monotonic_ns() < give_up, "never connected");
+            assert_ne!(
+                src.wait_ready(monotonic_ns() + 10_000_000).unwrap(),
+                Readiness::Ready
+            );
+        }
+    }
+
+    #[test]
+    fn a_gain_beyond_the_fake_cameras_range_is_refused_with_it() {
+        let _turn = FAKE.lock().unwrap_or_else(|e| e.into_inner());
+        let mut cam = fake(320, 240, CameraPixelFormat::Mono8);
+        cam.genicam.gain_db = Some(99.0);
+        let err = set_up_error(&cam);
+        let msg = err.to_string();
+        eprintln!("{msg}");
+        assert!(
+            err.is_config() && msg.contains("camera.genicam.gain_db") && msg.contains("..="),
+            "{msg}"
+        );
+    }
 }
