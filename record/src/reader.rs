@@ -54,6 +54,14 @@ pub enum ReadError {
         /// What is missing.
         what: String,
     },
+    /// The recording has no raw frames to replay.
+    #[error("{path} has no raw frames (`camera/image`) to replay: {why}")]
+    NoRawFrames {
+        /// File.
+        path: PathBuf,
+        /// What it holds instead.
+        why: String,
+    },
     /// A message does not decode as its channel's type.
     #[error("{path}: a message on {topic} does not decode: {reason}")]
     Decode {
@@ -246,22 +254,22 @@ impl Recording {
     /// Checks that the recording has raw frames to replay.
     ///
     /// # Errors
-    /// [`ReadError::Missing`] naming the frame channel.
+    /// [`ReadError::NoRawFrames`] saying what the file holds instead.
     pub fn require_raw_frames(&self) -> Result<(), ReadError> {
         if self.raw_frames > 0 && !self.frame_headers.is_empty() {
             return Ok(());
         }
         let why = if self.jpeg_frames > 0 {
-            "raw frames (`camera/image`): it holds JPEG frames only (recorded with --frames jpeg), \
-             which the detector cannot be given exactly as captured"
+            "it holds JPEG frames only (recorded with --frames jpeg), which cannot give the \
+             detector the pixels as captured"
         } else if self.count(topic::META) > 0 {
-            "raw frames (`camera/image`): it holds frame headers only (recorded with --frames none)"
+            "it holds frame headers only (recorded with --frames none)"
         } else {
-            "the `camera/image` and `camera/frame_header` channels (no frames at all)"
+            "it has neither the `camera/image` nor the `camera/frame_header` channel"
         };
-        Err(ReadError::Missing {
+        Err(ReadError::NoRawFrames {
             path: self.path.clone(),
-            what: why.to_string(),
+            why: why.to_string(),
         })
     }
 
