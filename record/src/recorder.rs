@@ -8,7 +8,8 @@
 //! most [`MAX_QUEUED_FRAMES`] wait for it — which are counted in
 //! [`RecordSummary::frames_dropped`], as are frames the frame subscriber's one-deep buffer
 //! lost. The writer closes a chunk every second, so a recorder killed mid-recording leaves a
-//! file readable up to its last second.
+//! file readable up to its last second. The recorder lowers its own priority
+//! ([`RECORDER_NICE`]) so that on a busy machine the stages get the CPU first.
 
 use crate::msgs::topic;
 use crate::writer::{FrameMode, RecordingWriter, WriteError, WriterOptions};
@@ -31,6 +32,9 @@ use std::time::{Duration, Instant};
 pub const MAX_QUEUED_FRAMES: usize = 4;
 /// Small messages waiting for the writer at most.
 const QUEUE_LEN: usize = 8192;
+/// Niceness the recorder runs at: below the stages, so on a busy machine the scheduler gives
+/// the pipeline the CPU and the recorder drops (and counts) frames instead.
+pub const RECORDER_NICE: i32 = 10;
 /// How often the writer closes its chunk and flushes the file.
 pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
 
@@ -241,6 +245,10 @@ pub fn record(
     out: &Path,
     opts: &RecordOptions,
 ) -> Result<RecordSummary, RecordError> {
+    // SAFETY: setpriority on this process only; a failure (not permitted) leaves the priority.
+    if unsafe { nix::libc::setpriority(nix::libc::PRIO_PROCESS, 0, RECORDER_NICE) } != 0 {
+        tracing::warn!("cannot lower the recorder's priority to nice {RECORDER_NICE}");
+    }
     let node = services::create_node(instance, &format!("hawkeye-record-{}", std::process::id()))?;
     let frames = if opts.writer.frames == FrameMode::None {
         None
