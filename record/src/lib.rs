@@ -4,7 +4,8 @@
 //!
 //! Frames are Foxglove `RawImage` / `CompressedImage` messages, hawkeye's own messages are
 //! CDR with ros2msg schemas ([`msgs`]), so a recording opens in Foxglove or Lichtblick as it
-//! is, and the configuration in effect is a metadata record.
+//! is, with the plates drawn over the image, the gimbal attitude and the camera calibration
+//! ([`foxglove`]), and the configuration in effect is a metadata record.
 //!
 //! ```
 //! use hawkeye_record::writer::{RecordingWriter, WriterOptions};
@@ -20,6 +21,7 @@
 #![warn(missing_docs)]
 
 pub mod cdr;
+pub mod foxglove;
 pub mod msgs;
 pub mod reader;
 pub mod recorder;

@@ -11,6 +11,7 @@
 //! file readable up to its last second. The recorder lowers its own priority
 //! ([`RECORDER_NICE`]) so that on a busy machine the stages get the CPU first.
 
+use crate::foxglove as fox;
 use crate::msgs::topic;
 use crate::writer::{FrameMode, RecordingWriter, WriteError, WriterOptions};
 use hawkeye_shared::clock::monotonic_ns;
@@ -117,9 +118,19 @@ fn write_item<W: std::io::Write + std::io::Seek>(
 ) -> Result<(), WriteError> {
     match item {
         Item::Frame(h, px, t) => w.write_frame(h, px, *t),
-        Item::Meta(h, t) => w.write(topic::META, h, *t, h.stamps.captured_ns),
+        Item::Meta(h, t) => {
+            w.write(topic::META, h, *t, h.stamps.captured_ns)?;
+            match fox::encode_gimbal_transform(h) {
+                Some(tf) => w.write_encoded(fox::TF_TOPIC, 0, *t, h.stamps.captured_ns, &tf),
+                None => Ok(()),
+            }
+        }
         Item::State(s, t) => w.write(topic::MCU_STATE, s, *t, s.host_time_ns),
-        Item::Armors(l, t) => w.write(topic::ARMORS, l.as_ref(), *t, l.stamps.captured_ns),
+        Item::Armors(l, t) => {
+            w.write(topic::ARMORS, l.as_ref(), *t, l.stamps.captured_ns)?;
+            let a = fox::encode_annotations(l);
+            w.write_encoded(fox::ANNOTATIONS_TOPIC, 0, *t, l.stamps.captured_ns, &a)
+        }
         Item::Aim(a, t) => w.write(topic::AIM, a, *t, a.stamps.captured_ns),
         Item::Sent(s, t) => w.write(topic::SENT, s, *t, s.captured_ns),
         Item::Truth(x, t) => w.write(topic::TRUTH, x.as_ref(), *t, x.captured_ns),
@@ -278,6 +289,10 @@ pub fn record(
     })?;
     let mut w = RecordingWriter::new(BufWriter::with_capacity(1 << 20, file), opts.writer)?;
     w.write_config(&opts.config_toml, &opts.config_source)?;
+    match hawkeye_shared::Config::from_toml_str(&opts.config_toml, &opts.config_source) {
+        Ok(cfg) => w.write_scene(&cfg, monotonic_ns())?,
+        Err(e) => tracing::warn!("no camera calibration in the recording: {e}"),
+    }
     w.write_metadata(
         crate::msgs::RECORDING_METADATA,
         BTreeMap::from([

@@ -5,6 +5,7 @@
 //! the open chunk, so a recorder that flushes every second and is then killed leaves a file
 //! whose every message up to that flush reads back ([`crate::reader`]).
 
+use crate::foxglove as fox;
 use crate::msgs::{self, topic, Recorded};
 use hawkeye_shared::messages::{
     AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, PixelFormat, StageStamps, Truth,
@@ -130,6 +131,17 @@ impl<W: Write + Seek> RecordingWriter<W> {
         rw.hawkeye_channel::<StageStamps>(topic::SENT)?;
         rw.hawkeye_channel::<Truth>(topic::TRUTH)?;
         rw.hawkeye_channel::<AimScore>(topic::SCORE)?;
+        rw.channel(
+            fox::ANNOTATIONS_TOPIC,
+            fox::ANNOTATIONS_SCHEMA,
+            &fox::annotations_schema(),
+        )?;
+        rw.channel(fox::TF_TOPIC, fox::TF_SCHEMA, &fox::tf_schema())?;
+        rw.channel(
+            fox::CALIBRATION_TOPIC,
+            fox::CALIBRATION_SCHEMA,
+            &fox::calibration_schema(),
+        )?;
         Ok(rw)
     }
 
@@ -178,7 +190,11 @@ impl<W: Write + Seek> RecordingWriter<W> {
         )
     }
 
-    fn raw(
+    /// Writes an already encoded message on a topic (nothing if the topic has no channel).
+    ///
+    /// # Errors
+    /// The writer fails.
+    pub fn write_encoded(
         &mut self,
         topic: &'static str,
         sequence: u32,
@@ -215,7 +231,29 @@ impl<W: Write + Seek> RecordingWriter<W> {
         publish_time: u64,
     ) -> Result<(), WriteError> {
         let bytes = msgs::encode(msg);
-        self.raw(topic, 0, log_time, publish_time, &bytes)
+        self.write_encoded(topic, 0, log_time, publish_time, &bytes)
+    }
+
+    /// Writes what Foxglove needs once: the camera calibration and the camera's mount on the
+    /// gimbal, from the configuration in effect.
+    ///
+    /// # Errors
+    /// The writer fails.
+    pub fn write_scene(&mut self, cfg: &hawkeye_shared::Config, t: u64) -> Result<(), WriteError> {
+        self.write_encoded(
+            fox::CALIBRATION_TOPIC,
+            0,
+            t,
+            t,
+            &fox::encode_calibration(cfg, t),
+        )?;
+        self.write_encoded(
+            fox::TF_TOPIC,
+            0,
+            t,
+            t,
+            &fox::encode_camera_transform(cfg, t),
+        )
     }
 
     /// Writes a frame: its header on [`topic::FRAME_HEADER`], then the image as the options
@@ -234,7 +272,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
         }
         let seq = header.seq as u32;
         let t = header.stamps.captured_ns;
-        self.raw(topic::FRAME_HEADER, seq, log_time, t, &msgs::encode(header))?;
+        self.write_encoded(topic::FRAME_HEADER, seq, log_time, t, &msgs::encode(header))?;
         let image = match self.opts.frames {
             FrameMode::Raw => msgs::encode_raw_image(header, pixels),
             FrameMode::Jpeg => {
@@ -248,7 +286,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
         } else {
             topic::FRAME_JPEG
         };
-        self.raw(topic, seq, log_time, t, &image)?;
+        self.write_encoded(topic, seq, log_time, t, &image)?;
         self.frames += 1;
         Ok(())
     }
