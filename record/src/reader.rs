@@ -8,9 +8,10 @@
 
 use crate::msgs::{self, topic, Recorded};
 use hawkeye_shared::messages::{AimCommand, ArmorList, FrameHeader, GimbalState};
-use mcap::read::{ChunkFlattener, Options};
 use mcap::records::Record;
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::{BTreeMap, HashMap};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// The magic bytes an MCAP file starts (and ends) with.
@@ -88,7 +89,6 @@ pub struct Frame {
 pub struct Recording {
     /// File.
     pub path: PathBuf,
-    bytes: Vec<u8>,
     /// The configuration in effect when it was recorded (TOML).
     pub config_toml: String,
     /// Where that configuration came from.
@@ -121,6 +121,48 @@ fn decode<T: Recorded>(path: &Path, topic: &str, data: &[u8]) -> Result<T, ReadE
     })
 }
 
+/// The records of an MCAP file, chunks unpacked, read from the file as they are needed (a
+/// recording is never held in memory whole); the stream ends with an error where the file
+/// is cut.
+struct FileRecords {
+    file: std::io::BufReader<std::fs::File>,
+    reader: LinearReader,
+}
+
+impl FileRecords {
+    fn open(path: &Path) -> std::io::Result<Self> {
+        Ok(FileRecords {
+            file: std::io::BufReader::with_capacity(1 << 20, std::fs::File::open(path)?),
+            reader: LinearReader::new_with_options(
+                LinearReaderOptions::default().with_skip_end_magic(true),
+            ),
+        })
+    }
+}
+
+impl Iterator for FileRecords {
+    type Item = mcap::McapResult<Record<'static>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let buf = self.reader.insert(need);
+                    match self.file.read(buf) {
+                        Ok(n) => self.reader.notify_read(n),
+                        Err(e) => return Some(Err(e.into())),
+                    }
+                }
+                Ok(LinearReadEvent::Record { data, opcode }) => {
+                    return Some(mcap::parse_record(opcode, data).map(|r| r.into_owned()))
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}
+
 /// What a record stream ended with.
 enum End {
     Footer,
@@ -135,18 +177,20 @@ impl Recording {
     /// # Errors
     /// See [`ReadError`].
     pub fn open(path: &Path, partial: bool) -> Result<Self, ReadError> {
-        let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+        let io = |source| ReadError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
-        if !bytes.starts_with(MCAP_MAGIC) {
+        };
+        let mut magic = [0u8; 8];
+        let mut f = std::fs::File::open(path).map_err(io)?;
+        let n = f.read(&mut magic).map_err(io)?;
+        if n < magic.len() || &magic != MCAP_MAGIC {
             return Err(ReadError::NotMcap {
                 path: path.to_path_buf(),
             });
         }
         let mut rec = Recording {
             path: path.to_path_buf(),
-            bytes: Vec::new(),
             config_toml: String::new(),
             config_source: String::new(),
             frame_headers: Vec::new(),
@@ -159,7 +203,7 @@ impl Recording {
             metadata: BTreeMap::new(),
             complete: false,
         };
-        let end = rec.index(&bytes)?;
+        let end = rec.index(FileRecords::open(path).map_err(io)?)?;
         let total: u64 = rec.messages.values().sum();
         match end {
             End::Footer => rec.complete = true,
@@ -200,17 +244,12 @@ impl Recording {
             .cloned()
             .ok_or_else(|| missing("the `toml` key of the `hawkeye.config` metadata record"))?;
         rec.config_source = config.get("source").cloned().unwrap_or_default();
-        rec.bytes = bytes;
         Ok(rec)
     }
 
     /// One pass over the records: channels, metadata and every small message.
-    fn index(&mut self, bytes: &[u8]) -> Result<End, ReadError> {
+    fn index(&mut self, reader: FileRecords) -> Result<End, ReadError> {
         let mut topics: HashMap<u16, String> = HashMap::new();
-        let reader = match ChunkFlattener::new_with_options(bytes, Options::IgnoreEndMagic.into()) {
-            Ok(r) => r,
-            Err(e) => return Ok(End::Error(e.to_string())),
-        };
         for record in reader {
             let record = match record {
                 Ok(r) => r,
@@ -278,10 +317,7 @@ impl Recording {
     pub fn frames(&self) -> impl Iterator<Item = Result<Frame, ReadError>> + '_ {
         let mut topics: HashMap<u16, String> = HashMap::new();
         let mut pending: Option<FrameHeader> = None;
-        let reader = ChunkFlattener::new_with_options(&self.bytes, Options::IgnoreEndMagic.into())
-            .ok()
-            .into_iter()
-            .flatten();
+        let reader = FileRecords::open(&self.path).ok().into_iter().flatten();
         reader
             .map_while(|r| r.ok())
             .filter_map(move |record| match record {

@@ -19,13 +19,26 @@ use std::os::unix::fs::OpenOptionsExt;
 use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
+/// The configuration a running supervisor wrote for its stages, once it is complete (a
+/// supervisor starting at this moment may have created the file and not yet written it).
+fn running_config(path: &std::path::Path) -> Option<String> {
+    for _ in 0..20 {
+        let text = std::fs::read_to_string(path).ok()?;
+        if Config::from_toml_str(&text, &path.display().to_string()).is_ok() && !text.is_empty() {
+            return Some(text);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    None
+}
+
 /// `hawkeye record`.
 pub fn execute_record(args: RecordArgs) -> Result<ExitCode> {
     let cfg = args.instance.load_config()?;
     let running = paths::instance_dir(&cfg.instance).join("config.toml");
-    let (config_toml, config_source) = match std::fs::read_to_string(&running) {
-        Ok(text) => (text, running.display().to_string()),
-        Err(_) => {
+    let (config_toml, config_source) = match running_config(&running) {
+        Some(text) => (text, running.display().to_string()),
+        None => {
             tracing::warn!(
                 "instance {:?} has no running supervisor yet: recording the configuration it \
                  would run with",
