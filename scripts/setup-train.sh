@@ -6,6 +6,7 @@
 #
 #   scripts/setup-train.sh
 #   .venv-train/bin/python tools/train_number.py
+#   .venv-train/bin/python tools/train_keypoint.py
 set -euo pipefail
 cd "$(dirname "$0")/.."
 req=tools/requirements-train.txt
@@ -42,9 +43,10 @@ if ! cmp -s "$req" "$stamp" || ! "$venv/bin/python" -c 'import jax, flax, optax,
   cp "$req" "$stamp"
 fi
 "$venv/bin/python" - <<'EOF' >&2
-import flax, jax, jax2onnx, onnxruntime, optax  # noqa: F401
+import flax, jax, jax2onnx, onnxruntime, optax, scipy  # noqa: F401
 from importlib.metadata import version
 print("setup-train: .venv-train ready: " + ", ".join(
     f"{p} {version(p)}" for p in ("jax", "flax", "optax", "jax2onnx", "onnx", "onnxruntime")))
-print("setup-train: train with .venv-train/bin/python tools/train_number.py")
+print("setup-train: train with .venv-train/bin/python tools/train_number.py "
+      "(or tools/train_keypoint.py)")
 EOF

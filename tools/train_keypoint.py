@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""Trains hawkeye's armor-plate keypoint network (numpy only) and exports it to ONNX
+"""Trains hawkeye's armor-plate keypoint network (JAX + optax) and exports it to ONNX
 (models/keypoint.onnx, report models/keypoint_report.md).
 
-    .venv/bin/python tools/train_keypoint.py             # dump frames, train, export, report
-    .venv/bin/python tools/train_keypoint.py --data DIR  # train on an existing dump
-    .venv/bin/python tools/train_keypoint.py --synthetic DIR --frames 400  # write a toy dump
+    scripts/setup-train.sh                                     # the training venv, once
+    .venv-train/bin/python tools/train_keypoint.py             # dump frames, train, export, report
+    .venv-train/bin/python tools/train_keypoint.py --data DIR  # train on an existing dump
+    .venv-train/bin/python tools/train_keypoint.py --synthetic DIR --frames 400  # write a toy dump
                                                           # (pipeline test without hawkeye)
 
 1. Frames: `hawkeye dataset keypoints` renders letterboxed 384x288 arena frames (1-8 m,
@@ -12,8 +13,8 @@
    camera frames of ../shared/data/armor_real, with every plate's four light-bar corners
    (left top, left bottom, right bottom, right top) in input pixels; split train/test by
    images.csv.
-2. A tiny YOLO-pose-style fully convolutional net, trained in plain numpy float32 (im2col +
-   matmul convolutions, hand-written backward, Adam) on random 192x144 crops around plates plus
+2. A tiny YOLO-pose-style fully convolutional net, trained with JAX (lax convolutions, autodiff)
+   and optax's Adam on random 192x144 crops around plates plus
    background crops, with exposure, noise, blur, scale/translation and red<->blue channel-swap
    augmentation. One row per stride-16 cell: 4 corners (cell centre + offset x 16), objectness,
    colour, plate size, number class.
@@ -28,15 +29,15 @@
    (row r = gy * 24 + gx), columns x0 y0 x1 y1 x2 y2 x3 y3 (input pixels, pixel-centre
    convention: pixel i covers [i-0.5, i+0.5]), obj (sigmoid), red blue (softmax), small large
    (softmax), c1 c2 c3 c4 c5 outpost sentry base (softmax). No NMS in the graph.
-   Checked against the numpy forward with onnxruntime.
+   Checked against the JAX forward with onnxruntime.
 4. Held-out evaluation (sim and real) with a simple decoder (obj > 0.5, NMS by mean corner
    distance), matched to the truth by mean corner error < max(0.25 x bar length, 3 px).
 5. models/keypoint_report.md: data, architecture, FLOPs, timings, metrics by distance.
 
 The default run (dump + train + export + report) takes under 20 minutes on 2 cores: training
 ends after --steps or --max-train-s seconds, whichever comes first (the cosine learning-rate
-schedule follows whichever is further along, so a slow machine gets a complete, shorter run). Requirements: tools/requirements.txt
-(numpy, scipy, onnx, onnxruntime; no deep-learning framework).
+schedule follows whichever is further along, so a slow machine gets a complete, shorter run). Requirements: tools/requirements-train.txt
+(JAX, optax, numpy, scipy, onnx, onnxruntime), installed into .venv-train by scripts/setup-train.sh.
 """
 
 import argparse
@@ -70,11 +71,28 @@ NOUT = 21
 # Measured worse: c6 dilation 4 (receptive field 223 px) fell to sim held-out recall 0.66 /
 # precision 0.47 (from 0.95 / 0.93) with the same data and time: in the 12x9-cell training crops
 # most of its +-4-cell taps read zero padding, in whole frames they read image.
-LAYERS = [(3, 16, 3, 2, 1), (16, 32, 3, 2, 1), (32, 64, 3, 2, 1), (64, 64, 3, 2, 1),
-          (64, 64, 3, 1, 2), (64, 64, 3, 1, 2), (64, NOUT, 1, 1, 1)]
+WIDTHS = (16, 32, 64, 64, 64, 64)  # channels of c1..c6 (`--widths`)
+
+
+def make_layers(widths):
+    """(cin, cout, kernel, stride, dilation) of c1..c7 for the channels `widths` of c1..c6."""
+    w1, w2, w3, w4, w5, w6 = widths
+    return [(3, w1, 3, 2, 1), (w1, w2, 3, 2, 1), (w2, w3, 3, 2, 1), (w3, w4, 3, 2, 1),
+            (w4, w5, 3, 1, 2), (w5, w6, 3, 1, 2), (w6, NOUT, 1, 1, 1)]
+
+
+LAYERS = make_layers(WIDTHS)
 POS_RADIUS = 0.75  # neighbour cells whose centre is this close (cells) to a plate centre
 OBJ_THRESHOLD = 0.5
 IN_MEAN, IN_SCALE = 0.2, 4.0  # network input = (images - IN_MEAN) * IN_SCALE
+
+
+def version(package):
+    from importlib.metadata import PackageNotFoundError, version as v
+    try:
+        return v(package)
+    except PackageNotFoundError:
+        return "?"
 
 
 def log(msg):
@@ -220,7 +238,7 @@ def write_synthetic(out, count, seed):
 
 
 # ----------------------------------------------------------------------------------------------
-# the network (NHWC float32 numpy)
+# the network (NHWC float32, JAX)
 
 
 def init_params(rng):
@@ -237,75 +255,30 @@ def init_params(rng):
     return params
 
 
-def conv_forward(x, w, b, s, d):
-    """x float32[N, H, W, C], w [k, k, C, O]; zero 'same' padding d*(k-1)/2, stride s.
-    Returns y [N, Ho, Wo, O] and the im2col matrix for the backward pass."""
-    k, _, c, o = w.shape
-    n, h, wd, _ = x.shape
-    if k == 1:
-        cols = x.reshape(-1, c)
-        return (cols @ w.reshape(c, o) + b).reshape(n, h, wd, o), cols
-    p = d * (k - 1) // 2
-    xp = np.pad(x, ((0, 0), (p, p), (p, p), (0, 0)))
-    ho = (h + 2 * p - d * (k - 1) - 1) // s + 1
-    wo = (wd + 2 * p - d * (k - 1) - 1) // s + 1
-    # im2col: sliding windows, strided, laid out [N, Ho, Wo, ky, kx, C].
-    win = np.lib.stride_tricks.sliding_window_view(xp, (d * (k - 1) + 1, d * (k - 1) + 1), axis=(1, 2))
-    win = win[:, ::s, ::s][:, :ho, :wo, :, ::d, ::d]  # [N, Ho, Wo, C, k, k]
-    cols = np.ascontiguousarray(win.transpose(0, 1, 2, 4, 5, 3)).reshape(-1, k * k * c)
-    y = cols @ w.reshape(k * k * c, o)
-    y += b
-    return y.reshape(n, ho, wo, o), cols
+def jax_forward(params, x, norm):
+    """x float32[N, H, W, 3] in 0..1 -> raw head float32[N, H/16, W/16, 21], in JAX.
 
+    `params` is the flat list [w0, b0, w1, b1, ...] of `init_params` (w HWIO, NHWC data); each
+    convolution pads 'same' as d*(k-1)/2 zeros, strides s, dilates d; ReLU after every layer but
+    the head. Gradients come from JAX's autodiff."""
+    import jax
+    import jax.numpy as jnp
 
-def conv_backward(dy, cols, x_shape, w, s, d, need_dx=True):
-    k, _, c, o = w.shape
-    n, h, wd, _ = x_shape
-    dy2 = dy.reshape(-1, o)
-    dw = (cols.T @ dy2).reshape(w.shape)
-    db = dy2.sum(axis=0)
-    if not need_dx:
-        return None, dw, db
-    dcols = dy2 @ w.reshape(k * k * c, o).T
-    if k == 1:
-        return dcols.reshape(x_shape), dw, db
-    p = d * (k - 1) // 2
-    ho, wo = dy.shape[1], dy.shape[2]
-    dcols = dcols.reshape(n, ho, wo, k, k, c)
-    dxp = np.zeros((n, h + 2 * p, wd + 2 * p, c), dtype=np.float32)
-    for ky in range(k):
-        for kx in range(k):  # col2im by slice adds
-            dxp[:, ky * d: ky * d + s * (ho - 1) + 1: s, kx * d: kx * d + s * (wo - 1) + 1: s] += dcols[:, :, :, ky, kx]
-    return dxp[:, p: p + h, p: p + wd], dw, db
-
-
-def forward(params, x, norm, train=False):
-    """x float32[N, H, W, 3] in 0..1 -> raw head float32[N, H/16, W/16, 21] (+ caches)."""
-    h = (x - norm[0]) * norm[1]
-    caches = []
+    h = (x - jnp.asarray(norm[0])) * jnp.asarray(norm[1])
     for i, (cin, cout, k, s, d) in enumerate(LAYERS):
         w, b = params[2 * i], params[2 * i + 1]
-        y, cols = conv_forward(h, w, b, s, d)
-        last = i == len(LAYERS) - 1
-        if not last:
-            np.maximum(y, 0, out=y)
-        if train:
-            caches.append((cols, h.shape, y if not last else None))
-        h = y
-    return h, caches
+        p = d * (k - 1) // 2
+        h = jax.lax.conv_general_dilated(h, w, window_strides=(s, s), padding=[(p, p), (p, p)],
+                                         rhs_dilation=(d, d),
+                                         dimension_numbers=("NHWC", "HWIO", "NHWC")) + b
+        if i < len(LAYERS) - 1:
+            h = jax.nn.relu(h)
+    return h
 
 
-def backward(params, caches, dout):
-    grads = [None] * len(params)
-    g = dout
-    for i in reversed(range(len(LAYERS))):
-        cin, cout, k, s, d = LAYERS[i]
-        cols, x_shape, y = caches[i]
-        if y is not None:
-            g = g * (y > 0)
-        g, dw, db = conv_backward(g, cols, x_shape, params[2 * i], s, d, need_dx=i > 0)
-        grads[2 * i], grads[2 * i + 1] = dw, db
-    return grads
+def forward(params, x, norm):
+    """The network's forward in numpy terms: x float32[N, H, W, 3] 0..1 -> raw head (numpy)."""
+    return np.asarray(jax_forward([np.asarray(p) for p in params], np.asarray(x, np.float32), norm))
 
 
 def flops(h=IN_H, w=IN_W):
@@ -399,41 +372,27 @@ W_BOX, W_OBJ, W_COL, W_SIZE, W_CLS = 3.0, 1.0, 1.0, 0.5, 0.5
 POS_WEIGHT = 2.0
 
 
-def loss_and_grad(raw, pos, valid, off, cls):
-    """raw [B, gh, gw, 21]. Returns (total loss, parts dict, d loss / d raw)."""
-    g = np.zeros_like(raw)
-    npos = max(1, int(pos.sum()))
-    parts = {}
-    # objectness: BCE, positive cells weighted POS_WEIGHT, normalised by the positive count
+def jax_loss(raw, pos, valid, off, cls):
+    """raw [B, gh, gw, 21] (JAX). Returns (total loss, parts): objectness BCE on the valid cells
+    (positives weighted POS_WEIGHT), L1 on the corner offsets (stride units) and cross-entropy on
+    colour / size / number of the positive cells, each normalised by the positive count."""
+    import jax
+    import jax.numpy as jnp
+
+    posf = pos.astype(jnp.float32)
+    npos = jnp.maximum(1.0, posf.sum())
     z = raw[..., 8]
-    p = 1.0 / (1.0 + np.exp(-z))
-    y = pos.astype(np.float32)
-    wgt = valid * np.where(pos, POS_WEIGHT, 1.0)
-    bce = np.maximum(z, 0) - z * y + np.log1p(np.exp(-np.abs(z)))
-    parts["obj"] = float((bce * wgt).sum() / npos)
-    g[..., 8] = W_OBJ * wgt * (p - y) / npos
-    # corners: L1 on offsets (stride units)
-    d = raw[..., :8][pos] - off[pos]
-    parts["box"] = float(np.abs(d).sum() / npos / 8)
-    gb = np.zeros_like(raw[..., :8])
-    gb[pos] = np.sign(d) / npos / 8
-    g[..., :8] = W_BOX * gb
-    # colour / size / class cross-entropy
-    for name, (a, b), wk, col in [("col", (9, 11), W_COL, 0), ("size", (11, 13), W_SIZE, 1),
-                                  ("cls", (13, 21), W_CLS, 2)]:
-        zz = raw[..., a:b][pos]
-        t = cls[pos][:, col]
-        zz = zz - zz.max(axis=1, keepdims=True)
-        e = np.exp(zz)
-        sm = e / e.sum(axis=1, keepdims=True)
-        parts[name] = float(-np.log(sm[np.arange(len(t)), t] + 1e-12).sum() / npos)
-        sm[np.arange(len(t)), t] -= 1
-        gg = np.zeros(raw.shape[:-1] + (b - a,), dtype=np.float32)
-        gg[pos] = sm / npos
-        g[..., a:b] = wk * gg
+    wgt = valid.astype(jnp.float32) * jnp.where(pos, POS_WEIGHT, 1.0)
+    bce = jnp.maximum(z, 0) - z * posf + jnp.log1p(jnp.exp(-jnp.abs(z)))
+    parts = {"obj": (bce * wgt).sum() / npos,
+             "box": (jnp.abs(raw[..., :8] - off) * posf[..., None]).sum() / npos / 8}
+    for name, (a, b), col in [("col", (9, 11), 0), ("size", (11, 13), 1), ("cls", (13, 21), 2)]:
+        logp = jax.nn.log_softmax(raw[..., a:b], axis=-1)
+        t = jnp.take_along_axis(logp, cls[..., col:col + 1], axis=-1)[..., 0]
+        parts[name] = -(t * posf).sum() / npos
     total = (W_OBJ * parts["obj"] + W_BOX * parts["box"] + W_COL * parts["col"] +
              W_SIZE * parts["size"] + W_CLS * parts["cls"])
-    return total, parts, g
+    return total, parts
 
 
 # ----------------------------------------------------------------------------------------------
@@ -720,6 +679,8 @@ def main():
     ap.add_argument("--epochs", type=float, default=None,
                     help="instead of --steps: passes over the training images (one crop each)")
     ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--widths", type=int, nargs=6, default=list(WIDTHS),
+                    help="channels of the six 3x3 convolutions c1..c6")
     ap.add_argument("--crop", default="192x144", help="training crop WxH (multiples of 16)")
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--real-fraction", type=float, default=0.1,
@@ -729,6 +690,8 @@ def main():
     ap.add_argument("--out", default=os.path.join(ROOT, "models", "keypoint.onnx"))
     ap.add_argument("--report", default=os.path.join(ROOT, "models", "keypoint_report.md"))
     args = ap.parse_args()
+    global LAYERS
+    LAYERS = make_layers(args.widths)
     t_start = time.time()
     rng = np.random.default_rng(args.seed)
     if args.synthetic:
@@ -758,10 +721,26 @@ def main():
     # frames are darker than real ones, a per-data-set scale would blow the real ones up)
     norm = (np.full((1, 1, 1, 3), IN_MEAN, dtype=np.float32), np.full((1, 1, 1, 3), IN_SCALE, dtype=np.float32))
 
-    params = init_params(rng)
-    m1 = [np.zeros_like(p) for p in params]
-    m2 = [np.zeros_like(p) for p in params]
-    b1, b2, eps = 0.9, 0.999, 1e-8
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    params = [jnp.asarray(p) for p in init_params(rng)]
+    # Adam (optax) with the learning rate set every step from the schedule below, which follows
+    # the clock as well as the step count.
+    opt = optax.inject_hyperparams(optax.adam)(learning_rate=args.lr, b1=0.9, b2=0.999, eps=1e-8)
+    opt_state = opt.init(params)
+
+    @jax.jit
+    def train_step(params, opt_state, lr, x, pos, valid, off, cls):
+        def loss_fn(p):
+            return jax_loss(jax_forward(p, x, norm), pos, valid, off, cls)
+
+        (loss, parts), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
+        opt_state.hyperparams["learning_rate"] = lr
+        updates, opt_state = opt.update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state, loss, parts
+
     steps = args.steps
     if args.epochs is not None:
         steps = int(math.ceil(args.epochs * train.sum() / args.batch))
@@ -803,19 +782,13 @@ def main():
     worker.start()
     for step in range(steps):
         x, pos, valid, off, cls = batches.get()
-        raw, caches = forward(params, x, norm, train=True)
-        loss, parts, g = loss_and_grad(raw, pos, valid, off, cls)
-        grads = backward(params, caches, g)
         # cosine decay over whichever runs out first, the steps or the time budget
         frac = min(1.0, max(step / steps, (time.time() - t_train0) / args.max_train_s))
         lr = args.lr * min(1.0, (step + 1) / max(1, warm)) * (0.5 * (1 + math.cos(math.pi * frac)) * 0.95 + 0.05)
-        for k, (p, gr) in enumerate(zip(params, grads)):
-            m1[k] = b1 * m1[k] + (1 - b1) * gr
-            m2[k] = b2 * m2[k] + (1 - b2) * gr * gr
-            mh = m1[k] / (1 - b1 ** (step + 1))
-            vh = m2[k] / (1 - b2 ** (step + 1))
-            p -= (lr * mh / (np.sqrt(vh) + eps)).astype(np.float32)
-        hist.append([loss] + [parts[k] for k in ("obj", "box", "col", "size", "cls")])
+        params, opt_state, loss, parts = train_step(
+            params, opt_state, jnp.float32(lr), jnp.asarray(x), jnp.asarray(pos), jnp.asarray(valid),
+            jnp.asarray(off), jnp.asarray(cls, jnp.int32))
+        hist.append([float(loss)] + [float(parts[k]) for k in ("obj", "box", "col", "size", "cls")])
         done = step + 1
         el = time.time() - t_train0
         if step % 100 == 0 or step == steps - 1:
@@ -828,6 +801,7 @@ def main():
     stop.set()
     worker.join()
     t_train = time.time() - t_train0
+    params = [np.asarray(p, np.float32) for p in params]
 
     # export and check
     export_onnx(params, norm, args.out)
@@ -840,12 +814,12 @@ def main():
     chk = test[:4]
     xin = np.stack([data.images[i] for i in chk]).astype(np.float32) / 255.0
     got = sess.run(None, {"images": np.ascontiguousarray(xin.transpose(0, 3, 1, 2))})[0]
-    want = decode(forward(params, xin, norm)[0])
+    want = decode(forward(params, xin, norm))
     d_px = float(np.abs(got[..., :8] - want[..., :8]).max())
     d_prob = float(np.abs(got[..., 8:] - want[..., 8:]).max())
     assert got.shape == (len(chk), GH * GW, NOUT), got.shape
     assert d_px < 1e-3 and d_prob < 1e-4, (d_px, d_prob)
-    log(f"exported {args.out} ({os.path.getsize(args.out)} bytes); onnxruntime vs numpy max diff "
+    log(f"exported {args.out} ({os.path.getsize(args.out)} bytes); onnxruntime vs JAX max diff "
         f"{d_px:.1e} px, {d_prob:.1e} prob")
     t0 = time.time()
     for _ in range(5):
@@ -910,7 +884,7 @@ onnxruntime {ms_frame:.1f} ms per frame on this machine ({so.intra_op_num_thread
 
 ## Training
 
-numpy float32, im2col + matmul convolutions, Adam (lr {args.lr:g}, warm-up {warm} steps, cosine to 5 %),
+JAX {version("jax")} (lax convolutions, autodiff) and optax {version("optax")} Adam (lr {args.lr:g}, warm-up {warm} steps, cosine to 5 %),
 {done} steps × {args.batch} crops of {cw}×{ch} ({done * args.batch} crops; {args.real_fraction:.0%} from real
 frames), {t_train:.0f} s ({t_train / max(done, 1) * 1000:.0f} ms/step). Crops: 80 % around a random plate,
 else anywhere; scale 0.8–1.25 on half of them; red↔blue channel swap, exposure gain 0.6–1.6, Gaussian or

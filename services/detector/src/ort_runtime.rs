@@ -22,7 +22,8 @@ pub const ORT_DYLIB_ENV: &str = "ORT_DYLIB_PATH";
 pub const NUMBER_REBUILD_COMMAND: &str =
     "scripts/setup-train.sh && .venv-train/bin/python tools/train_number.py";
 /// The command that rebuilds the committed keypoint model (`models/keypoint.onnx`).
-pub const KEYPOINT_REBUILD_COMMAND: &str = ".venv/bin/python tools/train_keypoint.py";
+pub const KEYPOINT_REBUILD_COMMAND: &str =
+    "scripts/setup-train.sh && .venv-train/bin/python tools/train_keypoint.py";
 
 /// Error setting up an ONNX model (the number classifier or the keypoint network).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
