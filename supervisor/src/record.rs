@@ -4,6 +4,7 @@
 //! recording's configuration, replays into them and stops them.
 
 use crate::cli::{RecordArgs, RecordFrames, ReplayArgs};
+use crate::control::{self, Request};
 use crate::paths;
 use crate::supervise::stage_binary;
 use anyhow::{Context, Result};
@@ -135,6 +136,12 @@ pub fn execute_replay(args: ReplayArgs) -> Result<ExitCode> {
     };
     services::validate_instance(&cfg.instance)?;
     let instance = cfg.instance.clone();
+    if control::request(&instance, &Request::Status).is_ok() {
+        anyhow::bail!(
+            "instance {instance:?} is running a pipeline; a replay needs an instance of its own \
+             (leave out --instance, or name an unused one)"
+        );
+    }
     let dir = paths::create_instance_dir(&instance)?;
     services::clean_dead_nodes(&instance)?;
     services::remove_shm_if_unused(&instance);
