@@ -468,6 +468,44 @@ mod tests {
     }
 
     #[test]
+    fn each_frame_is_aimed_from_its_recorded_instant_or_the_median_delay() {
+        let aim = |seq: u64, captured: u64, start: u64| AimCommand {
+            frame_seq: seq,
+            stamps: StageStamps {
+                captured_ns: captured,
+                predictor_start_ns: start,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let rec = Recording {
+            path: "x.mcap".into(),
+            config_toml: String::new(),
+            config_source: String::new(),
+            frame_headers: Vec::new(),
+            raw_frames: 0,
+            jpeg_frames: 0,
+            states: Vec::new(),
+            armor_lists: Vec::new(),
+            aim_commands: vec![aim(1, 100, 130), aim(2, 200, 250), aim(3, 300, 340)],
+            messages: Default::default(),
+            metadata: Default::default(),
+            complete: true,
+        };
+        let at = predictor_instants(&rec);
+        let frame = |seq: u64, captured: u64| FrameHeader {
+            seq,
+            stamps: StageStamps {
+                captured_ns: captured,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert_eq!(at(&frame(2, 200)), 250, "the recorded instant");
+        assert_eq!(at(&frame(9, 900)), 940, "capture + the median delay (40)");
+    }
+
+    #[test]
     fn a_replayed_frame_carries_the_robots_predictor_instant() {
         let h = FrameHeader {
             seq: 9,
