@@ -166,6 +166,7 @@ fn a_recording_of_the_arena_replays_fast_twice_to_the_same_digest_and_the_record
         .collect();
     assert!(names.contains(msgs::CONFIG_METADATA), "{names:?}");
     let rec = Recording::open(&file, false).unwrap();
+    let first_seq = rec.frame_headers[0].seq;
     let recorded_cfg = hawkeye_shared::Config::from_toml_str(&rec.config_toml, "record").unwrap();
     assert_eq!(
         recorded_cfg.instance, h.instance,
@@ -187,9 +188,10 @@ fn a_recording_of_the_arena_replays_fast_twice_to_the_same_digest_and_the_record
             Some(compared),
             "every recorded armor list comes back: {out}"
         );
-        // With every frame's list recorded (the detector skipped none), the predictor saw
-        // what the robot's saw: every command comes back too.
-        if compared == frames {
+        // With the pipeline recorded from its first frame, no frame dropped by the recorder
+        // and every frame's list recorded (the detector skipped none), the replay's predictor
+        // sees what the robot's saw: every command comes back too.
+        if first_seq == 0 && summary["frames_dropped"] == 0 && compared == frames {
             assert_eq!(
                 out["recorded"]["aim_commands_equal"], out["recorded"]["aim_commands_compared"],
                 "{out}"
