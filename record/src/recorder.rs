@@ -24,7 +24,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -53,8 +53,11 @@ pub enum RecordError {
         /// OS error.
         source: std::io::Error,
     },
-    /// Writing failed (the recording up to the last flushed chunk is in the file).
-    #[error(transparent)]
+    /// Writing failed (disk full): the recording stopped; what was flushed before is in the
+    /// file, readable with `--partial`.
+    #[error(
+        "the recording stopped; the file holds what was flushed before (replay it with --partial)"
+    )]
     Write(#[from] WriteError),
 }
 
@@ -138,10 +141,22 @@ fn write_item<W: std::io::Write + std::io::Seek>(
     }
 }
 
+/// An error with its sources, `a: b: c`.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(x) = src {
+        s.push_str(&format!(": {x}"));
+        src = x.source();
+    }
+    s
+}
+
 fn writer_thread(
     mut w: RecordingWriter<BufWriter<std::fs::File>>,
     rx: Receiver<Item>,
     queued_frames: Arc<AtomicUsize>,
+    failed: Arc<AtomicBool>,
 ) -> WriterResult {
     let mut error = None;
     let mut lost_frames = 0;
@@ -156,8 +171,9 @@ fn writer_thread(
             let is_frame = matches!(item, Item::Frame(..));
             if error.is_none() {
                 if let Err(e) = write_item(&mut w, &item) {
-                    tracing::error!("recording stops writing: {e}");
+                    tracing::error!("recording stops writing: {}", chain(&e));
                     error = Some(e);
+                    failed.store(true, Ordering::Relaxed);
                 }
             } else if is_frame {
                 lost_frames += 1;
@@ -169,8 +185,9 @@ fn writer_thread(
         if error.is_none() && last_flush.elapsed() >= FLUSH_PERIOD {
             last_flush = Instant::now();
             if let Err(e) = w.flush() {
-                tracing::error!("recording stops writing: {e}");
+                tracing::error!("recording stops writing: {}", chain(&e));
                 error = Some(e);
+                failed.store(true, Ordering::Relaxed);
             }
         }
     }
@@ -305,11 +322,12 @@ pub fn record(
 
     let (tx, rx) = mpsc::sync_channel::<Item>(QUEUE_LEN);
     let queued = Arc::new(AtomicUsize::new(0));
+    let failed = Arc::new(AtomicBool::new(false));
     let writer = {
-        let queued = queued.clone();
+        let (queued, failed) = (queued.clone(), failed.clone());
         std::thread::Builder::new()
             .name("record-writer".into())
-            .spawn(move || writer_thread(w, rx, queued))
+            .spawn(move || writer_thread(w, rx, queued, failed))
             .map_err(|source| RecordError::Create {
                 path: out.to_path_buf(),
                 source,
@@ -334,6 +352,11 @@ pub fn record(
             break;
         }
         if opts.duration.is_some_and(|d| started.elapsed() >= d) {
+            break;
+        }
+        // A full or failing disk: what was flushed stays readable; stop instead of dropping
+        // every frame from now on.
+        if failed.load(Ordering::Relaxed) {
             break;
         }
         if let Some(sub) = &frames {

@@ -40,7 +40,7 @@ impl FrameMode {
 #[derive(Debug, thiserror::Error)]
 pub enum WriteError {
     /// The MCAP writer failed (disk full, closed file).
-    #[error("cannot write the recording: {0}")]
+    #[error("cannot write the recording")]
     Mcap(#[from] mcap::McapError),
     /// A frame could not be JPEG-encoded.
     #[error("cannot JPEG-encode frame {seq}: {reason}")]
