@@ -5,7 +5,7 @@
 //!
 //! Modules, one concept each: [`board`] (the pattern and finding it in one image), [`solve`]
 //! (the intrinsic solve and outliers), [`coverage`], [`input`] (views from a folder of images
-//! or a video), [`config_write`] (the `[camera]` keys into a TOML file, in place), [`plot`].
+//! or a video), [`synth`] (views rendered from a known camera, for tests), [`config_write`] (the `[camera]` keys into a TOML file, in place), [`plot`].
 //!
 //! ```no_run
 //! use hawkeye_calibrate::{board::{BoardKind, Pattern}, calibrate, input, Options};
@@ -28,6 +28,7 @@ pub mod coverage;
 pub mod input;
 pub mod plot;
 pub mod solve;
+pub mod synth;
 
 use board::{GrayImage, Pattern, PatternError};
 use coverage::Coverage;

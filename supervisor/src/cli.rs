@@ -68,6 +68,9 @@ pub enum Command {
     /// Tools: data sets for the number classifier (`tools/train_number.py`).
     #[command(subcommand)]
     Dataset(DatasetCommand),
+    /// Setup: calibrate the camera from views of a board.
+    #[command(subcommand)]
+    Calibrate(CalibrateCommand),
     /// Internal: the receiving side of `bench transport`.
     #[command(hide = true)]
     BenchPeer(BenchPeerArgs),
@@ -430,6 +433,68 @@ pub struct BenchPipelineArgs {
     pub json: bool,
 }
 
+/// `hawkeye calibrate ...`.
+#[derive(Debug, Subcommand)]
+pub enum CalibrateCommand {
+    /// Intrinsics and distortion from a folder of images or a video of a chessboard or circle
+    /// grid (OpenCV calibrateCamera); outlier views are named and dropped. Writes
+    /// camera.fx/fy/cx/cy/distortion into --config in place (comments and other keys kept).
+    /// Views from the live camera are not supported yet.
+    Camera(CalibrateCameraArgs),
+}
+
+/// The printed board of `hawkeye calibrate camera --board`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CalibrationBoard {
+    /// Black and white squares (--cols x --rows inner corners; findChessboardCornersSB).
+    Chessboard,
+    /// A symmetric grid of dark circles (--cols per row, --rows rows).
+    Circles,
+    /// OpenCV's asymmetric circle grid (--cols per row, --rows rows).
+    Acircles,
+}
+
+/// `hawkeye calibrate camera`.
+#[derive(Debug, Clone, Args)]
+#[command(group(clap::ArgGroup::new("views").required(true).args(["images", "video"])))]
+pub struct CalibrateCameraArgs {
+    /// Folder of views (.png, .jpg, .jpeg, .bmp; in name order).
+    #[arg(long, value_name = "DIR")]
+    pub images: Option<PathBuf>,
+    /// Video file of the board moving; every --video-step-th frame is a view.
+    #[arg(long, value_name = "FILE")]
+    pub video: Option<PathBuf>,
+    /// Take every N-th frame of --video.
+    #[arg(long, value_name = "N", default_value_t = 10,
+          value_parser = clap::value_parser!(u32).range(1..))]
+    pub video_step: u32,
+    /// What is printed on the board.
+    #[arg(long, value_enum, default_value = "chessboard")]
+    pub board: CalibrationBoard,
+    /// Inner corners (chessboard) or circles per row.
+    #[arg(long, value_name = "N", default_value_t = 9)]
+    pub cols: u32,
+    /// Inner corners (chessboard) or circles per column.
+    #[arg(long, value_name = "M", default_value_t = 6)]
+    pub rows: u32,
+    /// Side of a square, or the circle spacing, metres (it scales the poses, not the camera).
+    #[arg(long, value_name = "S", default_value_t = 0.025)]
+    pub square_m: f64,
+    /// Fewest views with the board to solve from.
+    #[arg(long, value_name = "N", default_value_t = 6)]
+    pub min_views: usize,
+    /// Config file (TOML) to write camera.fx, fy, cx, cy and distortion into, in place.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Draw coverage and residual vectors into this PNG.
+    #[arg(long, value_name = "FILE.png")]
+    pub plot: Option<PathBuf>,
+    /// Print one JSON object: {"views","views_used","dropped":[names],"rms_px","mean_px",
+    /// "fx","fy","cx","cy","dist":[k1,k2,p1,p2,k3],"coverage"}
+    #[arg(long)]
+    pub json: bool,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -438,6 +503,43 @@ mod tests {
     #[test]
     fn cli_definition_is_consistent() {
         Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn calibrate_camera_needs_images_or_a_video_and_parses_its_board() {
+        assert!(Cli::try_parse_from(["hawkeye", "calibrate", "camera"]).is_err());
+        assert!(Cli::try_parse_from([
+            "hawkeye",
+            "calibrate",
+            "camera",
+            "--images",
+            "d",
+            "--video",
+            "v.mp4"
+        ])
+        .is_err());
+        let cli = Cli::try_parse_from([
+            "hawkeye",
+            "calibrate",
+            "camera",
+            "--images",
+            "d",
+            "--board",
+            "acircles",
+            "--cols",
+            "4",
+            "--rows",
+            "11",
+            "--square-m",
+            "0.02",
+            "--json",
+        ])
+        .unwrap();
+        let Command::Calibrate(CalibrateCommand::Camera(a)) = cli.command else {
+            panic!("not calibrate camera");
+        };
+        assert_eq!(a.board, CalibrationBoard::Acircles);
+        assert_eq!((a.cols, a.rows, a.square_m, a.json), (4, 11, 0.02, true));
     }
 
     #[test]

@@ -6,10 +6,11 @@
 //! Modules, each depending only on those after it: `cli` (the clap structs), then the commands:
 //! `run` (supervise the pipeline: `watchdog`, `supervise`, `control`, `monitor`, `paths`), `verbs`
 //! (`status`, `restart`, `stop`, `config`), `record` (`record`, `replay`: the `hawkeye-record`
-//! crate), `sim_mcu`, and `bench` / `dataset`, which call the
-//! `hawkeye-bench` crate (giving it `run` as the way to run the pipeline).
+//! crate), `sim_mcu`, `calibrate` (the `hawkeye-calibrate` crate), and `bench` / `dataset`,
+//! which call the `hawkeye-bench` crate (giving it `run` as the way to run the pipeline).
 
 mod bench;
+mod calibrate;
 mod cli;
 mod control;
 mod dataset;
@@ -42,6 +43,7 @@ fn main() -> ExitCode {
         Command::SimMcu(a) => sim_mcu::execute(a),
         Command::Bench(c) => bench::execute(c),
         Command::Dataset(c) => dataset::execute(c),
+        Command::Calibrate(c) => calibrate::execute(c),
         Command::BenchPeer(a) => bench::execute_peer(a),
     };
     match result {
