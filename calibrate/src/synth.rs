@@ -6,7 +6,7 @@
 // 3 × 3 matrix arithmetic reads best with index loops.
 #![allow(clippy::needless_range_loop)]
 
-use crate::board::{GrayImage, Pattern};
+use crate::board::{BoardKind, GrayImage, Pattern};
 
 /// A camera to render through.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,7 +92,7 @@ fn undistort(cam: &SynthCamera, xd: f64, yd: f64) -> (f64, f64) {
     (x, y)
 }
 
-/// The chessboard `pattern` (origin at its first inner corner, as `Pattern::object_points`)
+/// The board `pattern` (origin at its first point, as `Pattern::object_points`)
 /// seen through `cam` from pose (r, t): board x, y = H⁻¹ · ray, with H = [r1 r2 t]. `seed`
 /// picks the noise (±3 grey levels).
 pub fn render(
@@ -110,8 +110,6 @@ pub fn render(
     ];
     let hi = inverse(&hom);
     let s = pattern.square_m;
-    // Squares from -1 to cols (inclusive) across: cols + 1 squares, a white margin of one more.
-    let (nx, ny) = (pattern.cols as f64, pattern.rows as f64);
     let mut rng = seed
         .wrapping_mul(6364136223846793005)
         .wrapping_add(1442695040888963407);
@@ -139,16 +137,8 @@ pub fn render(
                     let (bx, by) = (q[0] / q[2] / s, q[1] / q[2] / s);
                     let level = if q[2] <= 0.0 {
                         90.0
-                    } else if bx >= -1.0 && bx < nx && by >= -1.0 && by < ny {
-                        if (bx.floor() as i64 + by.floor() as i64) % 2 == 0 {
-                            30.0
-                        } else {
-                            220.0
-                        }
-                    } else if bx >= -2.0 && bx < nx + 1.0 && by >= -2.0 && by < ny + 1.0 {
-                        220.0
                     } else {
-                        90.0
+                        board_level(pattern, bx, by)
                     };
                     sum += level;
                 }
@@ -211,4 +201,53 @@ pub fn save_png(image: &GrayImage, path: &std::path::Path) -> std::io::Result<()
         .ok_or_else(|| std::io::Error::other("image data does not match its size"))?;
     buf.save_with_format(path, image::ImageFormat::Png)
         .map_err(std::io::Error::other)
+}
+
+/// Grey level of the board at (bx, by), in units of `square_m` from its first point; 90 off
+/// the board. A chessboard has cols + 1 × rows + 1 squares (from −1 to cols) inside a white
+/// margin of one square; circles (radius 0.3 spacings, 0.35 for the asymmetric grid) sit on a
+/// white board reaching one spacing beyond the outer centres.
+fn board_level(pattern: &Pattern, bx: f64, by: f64) -> f64 {
+    let (nx, ny) = (f64::from(pattern.cols), f64::from(pattern.rows));
+    let (dark, white, off) = (30.0, 220.0, 90.0);
+    match pattern.kind {
+        BoardKind::Chessboard => {
+            if bx >= -1.0 && bx < nx && by >= -1.0 && by < ny {
+                if (bx.floor() as i64 + by.floor() as i64) % 2 == 0 {
+                    dark
+                } else {
+                    white
+                }
+            } else if bx >= -2.0 && bx < nx + 1.0 && by >= -2.0 && by < ny + 1.0 {
+                white
+            } else {
+                off
+            }
+        }
+        BoardKind::Circles | BoardKind::AsymmetricCircles => {
+            let asym = pattern.kind == BoardKind::AsymmetricCircles;
+            let width = if asym { 2.0 * nx - 1.0 } else { nx - 1.0 };
+            if bx < -1.0 || bx > width + 1.0 || by < -1.0 || by > ny {
+                return off;
+            }
+            let i = by.round().clamp(0.0, ny - 1.0);
+            let mut best = f64::INFINITY;
+            for row in [i - 1.0, i, i + 1.0] {
+                if row < 0.0 || row > ny - 1.0 {
+                    continue;
+                }
+                let shift = if asym { row.rem_euclid(2.0) } else { 0.0 };
+                let step = if asym { 2.0 } else { 1.0 };
+                let j = ((bx - shift) / step).round().clamp(0.0, nx - 1.0);
+                let (ccx, ccy) = (j * step + shift, row);
+                best = best.min((bx - ccx).hypot(by - ccy));
+            }
+            let radius = if asym { 0.35 } else { 0.3 };
+            if best < radius {
+                dark
+            } else {
+                white
+            }
+        }
+    }
 }

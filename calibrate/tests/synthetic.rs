@@ -220,3 +220,80 @@ fn a_folder_of_images_is_read_grey_in_name_order_and_bad_files_are_named() {
     let e = hawkeye_calibrate::input::video_frames(&dir.path().join("none.mp4"), 5).unwrap_err();
     assert!(e.to_string().contains("cannot open the video"), "{e}");
 }
+
+#[test]
+fn every_step_th_frame_of_a_video_is_a_view_and_calibrates_the_camera() {
+    use opencv::core::{Mat, Size, CV_8UC3};
+    use opencv::prelude::*;
+    use opencv::videoio::VideoWriter;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("board.avi");
+    let fourcc = VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
+    let size = Size::new(W as i32, H as i32);
+    let mut writer = VideoWriter::new(path.to_str().unwrap(), fourcc, 10.0, size, true).unwrap();
+    assert!(
+        writer.is_opened().unwrap(),
+        "VideoWriter MJPG/.avi did not open"
+    );
+    let mut frame =
+        Mat::new_rows_cols_with_default(H as i32, W as i32, CV_8UC3, 0.0.into()).unwrap();
+    // Each view twice: frames 0, 2, 4, … are the 15 views.
+    for v in views() {
+        let bytes = frame.data_bytes_mut().unwrap();
+        for (px, g) in bytes.chunks_exact_mut(3).zip(&v.image.data) {
+            px.fill(*g);
+        }
+        writer.write(&frame).unwrap();
+        writer.write(&frame).unwrap();
+    }
+    writer.release().unwrap();
+    let read = hawkeye_calibrate::input::video_frames(&path, 2).unwrap();
+    assert_eq!(read.len(), 15);
+    assert_eq!(read[1].name, "frame-000002");
+    assert_eq!((read[0].image.width, read[0].image.height), (W, H));
+    let cal = calibrate(&read, &Options::new(pattern())).unwrap();
+    eprintln!(
+        "video: {:?} rms {:.3}",
+        cal.solution.intrinsics, cal.solution.rms_px
+    );
+    assert_recovered(&cal.solution.intrinsics);
+}
+
+#[test]
+fn symmetric_and_asymmetric_circle_grids_calibrate_the_camera() {
+    for pattern in [
+        Pattern {
+            kind: BoardKind::Circles,
+            cols: 9,
+            rows: 6,
+            square_m: 0.03,
+        },
+        Pattern {
+            // OpenCV's own 4 x 11 (an odd number of rows: with an even one the grid turned
+            // by 180° is another layout, and the found order matches no rigid pose).
+            kind: BoardKind::AsymmetricCircles,
+            cols: 4,
+            rows: 11,
+            square_m: 0.02,
+        },
+    ] {
+        let views: Vec<View> = synth::standard_poses(&pattern)
+            .iter()
+            .enumerate()
+            .map(|(i, (r, t))| View {
+                name: format!("c{i:02}.png"),
+                image: synth::render(&CAM, &pattern, r, *t, i as u64 + 100),
+            })
+            .collect();
+        let cal = calibrate(&views, &Options::new(pattern)).unwrap();
+        eprintln!(
+            "{pattern}: {:?} rms {:.3}, not found {:?}, dropped {:?}",
+            cal.solution.intrinsics,
+            cal.solution.rms_px,
+            cal.not_found,
+            cal.solution.dropped()
+        );
+        assert!(cal.not_found.len() <= 2, "{pattern}: {:?}", cal.not_found);
+        assert_recovered(&cal.solution.intrinsics);
+    }
+}
