@@ -119,15 +119,14 @@ fn camera(a: CalibrateCameraArgs) -> Result<ExitCode> {
 }
 
 fn print_table(cal: &Calibration, r: &Report) {
-    println!("{:<32} {:>9} {:>9}  ", "view", "rms_px", "mean_px");
+    println!("{:<32} {:>9} {:>9}", "view", "rms_px", "mean_px");
     for v in &cal.solution.views {
-        println!(
-            "{:<32} {:>9.3} {:>9.3}  {}",
-            v.name,
-            v.rms_px,
-            v.mean_px,
-            if v.dropped { "dropped (outlier)" } else { "" }
-        );
+        let line = format!("{:<32} {:>9.3} {:>9.3}", v.name, v.rms_px, v.mean_px);
+        if v.dropped {
+            println!("{line}  dropped (outlier)");
+        } else {
+            println!("{line}");
+        }
     }
     for name in &cal.not_found {
         println!("{name:<32} {:>9} {:>9}  no board", "-", "-");
