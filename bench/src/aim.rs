@@ -40,19 +40,30 @@ fn aim_run(
         },
     )?;
     let fired = summary["shots"].as_u64().unwrap_or(0);
+    let which = if mode == PredictorMode::Baseline {
+        "baseline"
+    } else {
+        "main"
+    };
+    if fired == 0 {
+        // No shot, no hit rate: reporting 0 would read as an aim that misses everything.
+        anyhow::bail!(
+            "bench aim: the {which} run fired no shot in {secs:.0} s ({} frames published, {} \
+             aim commands, stages {}): there is no hit rate to report. A run whose stages did \
+             not start in time (a machine too busy) shows it in the stages; rerun it",
+            summary["frames_published"],
+            summary["aim_commands"],
+            summary["stages"],
+        );
+    }
     if fired < shots {
         // A run that runs out of time before its shots: say what the pipeline did, so a rare
         // one (fire held nearly all run) can be told apart from a slow one after the fact.
         let aim = &summary["aim"];
         tracing::warn!(
-            "bench aim: the {} run fired {fired} of {shots} shots in {secs:.0} s: {} frames \
+            "bench aim: the {which} run fired {fired} of {shots} shots in {secs:.0} s: {} frames \
              published, {} detected, {} aim commands, virtual on-plate {} of {} (miss p50 {} \
              mm), detection recall {}, stages {}, MCU link {}; whole summary: {summary}",
-            if mode == PredictorMode::Baseline {
-                "baseline"
-            } else {
-                "main"
-            },
             summary["frames_published"],
             summary["frames_detected"],
             summary["aim_commands"],
@@ -120,4 +131,38 @@ pub fn run(
         "oracle_mean_miss_m": oracle.filter(|o| o.shots > 0).map(|o| round4(o.miss_sum_m / o.shots as f64)),
         "hit_rate_of_oracle": oracle.filter(|o| o.hits > 0).map(|o| round4(rate(&main) / o.hit_rate())),
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::process::ExitCode;
+
+    /// A runner that answers every run with the summary `summary`.
+    fn answering(
+        summary: serde_json::Value,
+    ) -> impl FnMut(Config, RunRequest) -> Result<(ExitCode, serde_json::Value)> {
+        move |_cfg, _req| Ok((ExitCode::SUCCESS, summary.clone()))
+    }
+
+    #[test]
+    fn a_run_that_fired_no_shot_is_an_error_not_a_hit_rate_of_zero() {
+        let cfg = Config::default();
+        let mut none = answering(serde_json::json!({
+            "shots": 0, "hits": 0, "frames_published": 0, "aim_commands": 0,
+            "stages": "detector starting",
+        }));
+        let err = aim_run(&cfg, PredictorMode::Predict, 10, "t", &mut none)
+            .err()
+            .expect("no shot is an error");
+        let msg = format!("{err:#}");
+        assert!(
+            msg.contains("fired no shot") && msg.contains("detector starting"),
+            "{msg}"
+        );
+        let mut some =
+            answering(serde_json::json!({"shots": 4, "hits": 3, "shot_miss_sum_m": 0.2}));
+        let run = aim_run(&cfg, PredictorMode::Baseline, 10, "t", &mut some).unwrap();
+        assert_eq!((run.shots, run.hits), (4, 3));
+    }
 }
