@@ -22,6 +22,27 @@ pub fn control_socket(instance: &str) -> PathBuf {
     instance_dir(instance).join("control.sock")
 }
 
+/// Writes `cfg` as `config.toml` into the instance directory `dir`, readable by the owner only
+/// (the stages and `restart` read the configuration in effect from there); returns its path.
+pub fn write_instance_config(
+    dir: &std::path::Path,
+    cfg: &hawkeye_shared::Config,
+) -> Result<PathBuf> {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
+    let path = dir.join("config.toml");
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(&path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    f.write_all(cfg.to_toml().as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
 /// Creates the instance directory with mode 0700 (the base with 01777 if new).
 pub fn create_instance_dir(instance: &str) -> Result<PathBuf> {
     let base = base_dir();

@@ -16,7 +16,6 @@ use hawkeye_shared::messages::StageId;
 use hawkeye_shared::services;
 use hawkeye_shared::stage::SUPERVISED_ENV;
 use hawkeye_shared::Config;
-use std::os::unix::fs::OpenOptionsExt;
 use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
@@ -145,18 +144,7 @@ pub fn execute_replay(args: ReplayArgs) -> Result<ExitCode> {
     let dir = paths::create_instance_dir(&instance)?;
     services::clean_dead_nodes(&instance)?;
     services::remove_shm_if_unused(&instance);
-    let config_path = dir.join("config.toml");
-    {
-        use std::io::Write;
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .mode(0o600)
-            .open(&config_path)
-            .with_context(|| format!("writing {}", config_path.display()))?;
-        f.write_all(cfg.to_toml().as_bytes())?;
-    }
+    let config_path = paths::write_instance_config(&dir, &cfg)?;
     let node = services::create_node(&instance, "hawkeye-replay")?;
     let mut stages = Stages {
         instance: instance.clone(),

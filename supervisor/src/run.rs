@@ -8,13 +8,12 @@ use crate::monitor::{self, Monitor};
 use crate::paths;
 use crate::supervise::{Outcome, Supervisor};
 use crate::watchdog::{self, LOOP_WAIT};
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use hawkeye_shared::messages::StageId;
 use hawkeye_shared::services;
 use hawkeye_shared::stage::EXIT_CONFIG;
 use hawkeye_shared::Config;
-use std::io::{IsTerminal, Write};
-use std::os::unix::fs::OpenOptionsExt;
+use std::io::IsTerminal;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -86,17 +85,7 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
     if cleaned + stale > 0 {
         tracing::info!("cleaned {cleaned} dead node(s) and {stale} stale shared-memory file(s) of instance {instance}");
     }
-    let config_path = dir.join("config.toml");
-    {
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .mode(0o600)
-            .open(&config_path)
-            .with_context(|| format!("writing {}", config_path.display()))?;
-        f.write_all(cfg.to_toml().as_bytes())?;
-    }
+    let config_path = paths::write_instance_config(&dir, &cfg)?;
     let node = services::create_node(&instance, "hawkeye-supervisor")?;
     let mut monitor = Monitor::new(&node)?;
     monitor.score.shot_limit = opts.max_shots;
