@@ -557,6 +557,10 @@ pub mod counter {
     /// Sensor: 1 while the camera delivers (a GenICam camera that is absent or was unplugged:
     /// 0 while the sensor waits for it; the other sources are always 1).
     pub const CAMERA_CONNECTED: usize = 15;
+    /// Detector, predictor: generation of the live parameters in effect
+    /// ([`crate::config::live::LiveUpdate::generation`]; 0: the configuration the stage started
+    /// with). The sensor, which has no live keys, uses this slot for [`SERIAL_CONNECTED`].
+    pub const PARAMS_GENERATION: usize = 8;
 }
 
 /// Simulated-arena score (`sim/score`), published by the sim sensor: for every aim command, where

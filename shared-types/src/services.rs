@@ -34,6 +34,8 @@ pub mod names {
     pub const MCU_SENT: &str = "mcu/sent";
     /// Ground truth of every simulated frame (scorers and benches only).
     pub const SIM_TRUTH: &str = "sim/truth";
+    /// Live parameters from the supervisor to the stages (`hawkeye set`).
+    pub const PARAMS: &str = "hawkeye/params";
 }
 
 /// Subscribers a frame publisher serves: the detector plus one tool (recorder, viewer).
@@ -305,6 +307,23 @@ pub fn truth_service(node: &Node<Ipc>) -> Result<TopicService<Truth>, ServiceErr
             max_publishers: 2,
             max_subscribers: 2,
             max_buffer: 64,
+        },
+    )
+}
+
+/// `hawkeye/params`: the live values of one stage at a time, from the supervisor (see
+/// [`crate::config::live`]); a few deep, no history (a stage that starts takes the file, not
+/// the values of the process before it).
+pub fn params_service(
+    node: &Node<Ipc>,
+) -> Result<TopicService<crate::config::live::LiveUpdate>, ServiceError> {
+    topic(
+        node,
+        names::PARAMS,
+        TopicQos {
+            max_publishers: 2,
+            max_subscribers: 4,
+            max_buffer: 4,
         },
     )
 }

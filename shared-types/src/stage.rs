@@ -2,11 +2,13 @@
 //! counters and the wait loop that ends on SIGINT/SIGTERM.
 
 use crate::clock::monotonic_ns;
+use crate::config::live::{LiveUpdate, LIVE};
 use crate::config::{Config, ConfigError};
-use crate::messages::{Heartbeat, StageId, HEARTBEAT_COUNTERS};
+use crate::messages::{counter, Heartbeat, StageId, HEARTBEAT_COUNTERS};
 use crate::services::{self, Ipc, ServiceError};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use std::path::PathBuf;
@@ -140,6 +142,8 @@ pub struct StageRuntime {
     last_beat_ns: u64,
     period_ns: u64,
     supervisor: Option<nix::unistd::Pid>,
+    /// `hawkeye/params`, for a stage with live keys ([`crate::config::live::LIVE`]).
+    live: Option<Subscriber<Ipc, LiveUpdate, ()>>,
 }
 
 /// Environment variable the supervisor sets on its stages; a supervised stage exits when its
@@ -158,6 +162,20 @@ impl StageRuntime {
                 reason: e.to_string(),
             })?;
         let period_ns = config.supervisor.heartbeat_period_ms.max(1) * 1_000_000;
+        // Subscribed before the first heartbeat: once the supervisor sees this stage running,
+        // a live change reaches it.
+        let live = if LIVE.iter().any(|p| p.stage == stage) {
+            let sub = services::params_service(&node)?
+                .subscriber_builder()
+                .create()
+                .map_err(|e| ServiceError::Port {
+                    what: "live-parameter subscriber".into(),
+                    reason: e.to_string(),
+                })?;
+            Some(sub)
+        } else {
+            None
+        };
         let mut rt = StageRuntime {
             stage,
             config,
@@ -167,6 +185,7 @@ impl StageRuntime {
             last_beat_ns: 0,
             period_ns,
             supervisor: std::env::var_os(SUPERVISED_ENV).map(|_| nix::unistd::getppid()),
+            live,
         };
         rt.beat();
         Ok(rt)
@@ -193,6 +212,62 @@ impl StageRuntime {
         if monotonic_ns().saturating_sub(self.last_beat_ns) >= self.period_ns {
             self.beat();
         }
+    }
+
+    /// Takes the newest live-parameter update sent for this stage, if one came since the last
+    /// call, into [`StageRuntime::config`] and reports its generation in a heartbeat at once
+    /// ([`counter::PARAMS_GENERATION`]); true when the configuration changed, and the stage
+    /// then hands the new values to what uses them. A stage calls it between two frames, so a
+    /// frame is processed with one set of values; with nothing pending it costs one empty
+    /// receive. An update that does not pass the file's checks (not one the supervisor sent) is
+    /// refused with a warning and the values in effect stay.
+    pub fn take_live_params(&mut self) -> bool {
+        let Some(sub) = &self.live else {
+            return false;
+        };
+        let mut newest = None;
+        loop {
+            match sub.receive() {
+                Ok(Some(sample)) => {
+                    let update = *sample.payload();
+                    if update.stage == self.stage as u8 {
+                        newest = Some(update);
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!("cannot receive live parameters: {e:?}");
+                    break;
+                }
+            }
+        }
+        let Some(update) = newest else {
+            return false;
+        };
+        if update.generation <= self.counters[counter::PARAMS_GENERATION] {
+            return false;
+        }
+        let mut next = self.config.clone();
+        if !update.apply(self.stage, &mut next) {
+            tracing::warn!(
+                "{}: ignored live parameters from a hawkeye build with another table of live keys",
+                self.stage.name()
+            );
+            return false;
+        }
+        if let Err(e) = Config::from_toml_str(&next.to_toml(), "live parameters") {
+            tracing::warn!("{}: refused live parameters: {e}", self.stage.name());
+            return false;
+        }
+        self.config = next;
+        self.counters[counter::PARAMS_GENERATION] = update.generation;
+        tracing::info!(
+            "{}: live parameters of generation {} in effect",
+            self.stage.name(),
+            update.generation
+        );
+        self.beat();
+        true
     }
 
     /// Adds `n` to counter `idx`.

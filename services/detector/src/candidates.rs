@@ -32,6 +32,12 @@ impl CandidateStage {
         }
     }
 
+    /// Takes new settings (the live keys of [`hawkeye_shared::config::live`]) for the frames
+    /// that follow.
+    pub fn set_config(&mut self, cfg: &DetectorConfig) {
+        self.cfg = cfg.clone();
+    }
+
     /// Every pair candidate (corners in pixels, each size it was tried as) of colour `enemy` in
     /// a BGR8 frame of `width` × `height` pixels with rows every `stride` bytes, as
     /// [`crate::Detector::detect`] classifies them.

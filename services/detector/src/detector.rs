@@ -106,6 +106,27 @@ impl Detector {
         self.pnp.set_gravity(gravity_camera);
     }
 
+    /// Takes the live keys of `cfg` ([`hawkeye_shared::config::live::LIVE`]: thresholds,
+    /// pairing geometry, label confidence, keypoint settings) for the frames that follow; the
+    /// rest of `cfg` (backend, models, classifier) needs a new detector. Every per-frame
+    /// setting is read from the detector's copy, so the whole table is taken over. Call it
+    /// between frames, with a `cfg` that passed [`DetectorConfig::check`].
+    pub fn set_live(&mut self, cfg: &DetectorConfig) {
+        let built = (
+            self.cfg.backend,
+            self.cfg.classifier,
+            self.cfg.keypoint_number,
+        );
+        self.cfg = cfg.clone();
+        // What this detector was built with stays what it is.
+        (
+            self.cfg.backend,
+            self.cfg.classifier,
+            self.cfg.keypoint_number,
+        ) = built;
+        self.candidates.set_config(&self.cfg);
+    }
+
     /// Whether the stage should give this detector gravity (`detector.gravity_yaw_search`).
     pub fn gravity_yaw_search(&self) -> bool {
         self.cfg.gravity_yaw_search
@@ -387,87 +408,10 @@ pub fn keypoint_pairs(
     }
 }
 
+/// The file's checks of `[detector]` ([`DetectorConfig::check`]).
 fn validate(cfg: &DetectorConfig) -> Result<(), DetectorError> {
-    let bad =
-        |key: &'static str, message: String| Err(DetectorError::InvalidConfig { key, message });
-    let range_ok = |r: [f64; 2]| r[0].is_finite() && r[1].is_finite() && r[0] <= r[1];
-    if !range_ok(cfg.light_ratio) || cfg.light_ratio[0] <= 0.0 {
-        return bad(
-            "detector.light_ratio",
-            format!(
-                "{:?} must be [min, max] with 0 < min <= max",
-                cfg.light_ratio
-            ),
-        );
-    }
-    for (key, r) in [
-        ("detector.small_center_ratio", cfg.small_center_ratio),
-        ("detector.large_center_ratio", cfg.large_center_ratio),
-    ] {
-        if !range_ok(r) || r[0] < 0.0 {
-            return bad(
-                key,
-                format!("{r:?} must be [min, max] with 0 <= min <= max"),
-            );
-        }
-    }
-    for (key, v, lo, hi) in [
-        ("detector.color_margin", cfg.color_margin, 0.0, 255.0),
-        (
-            "detector.rim_color_margin",
-            cfg.rim_color_margin,
-            0.0,
-            f64::MAX,
-        ),
-        (
-            "detector.negative_reject",
-            cfg.negative_reject,
-            0.0,
-            f64::MAX,
-        ),
-        (
-            "detector.min_light_area_px",
-            cfg.min_light_area_px,
-            0.0,
-            f64::MAX,
-        ),
-        (
-            "detector.max_light_tilt_deg",
-            cfg.max_light_tilt_deg,
-            0.0,
-            90.0,
-        ),
-        (
-            "detector.min_bar_length_ratio",
-            cfg.min_bar_length_ratio,
-            0.0,
-            1.0,
-        ),
-        (
-            "detector.max_pair_angle_deg",
-            cfg.max_pair_angle_deg,
-            0.0,
-            90.0,
-        ),
-        (
-            "detector.min_label_confidence",
-            cfg.min_label_confidence,
-            0.0,
-            1.0,
-        ),
-        (
-            "detector.keypoint_min_objectness",
-            cfg.keypoint_min_objectness,
-            0.0,
-            1.0,
-        ),
-        ("detector.keypoint_nms_iou", cfg.keypoint_nms_iou, 0.0, 1.0),
-    ] {
-        if !(v.is_finite() && v >= lo && v <= hi) {
-            return bad(key, format!("{v} must be in [{lo}, {hi}]"));
-        }
-    }
-    Ok(())
+    cfg.check()
+        .map_err(|(key, message)| DetectorError::InvalidConfig { key, message })
 }
 
 #[cfg(test)]

@@ -261,6 +261,11 @@ impl DetectorStage {
             let Some(frame) = self.take_newest(rt) else {
                 return;
             };
+            // Live parameters change between frames, never within one.
+            if rt.take_live_params() {
+                self.detector.set_live(&rt.config.detector);
+                self.rune.set_live(&rt.config.detector);
+            }
             self.process(rt, frame);
             rt.beat_if_due();
         }

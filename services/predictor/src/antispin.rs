@@ -56,6 +56,15 @@ pub struct AntiSpin {
 }
 
 impl AntiSpin {
+    /// Takes new parameters for the observations that follow (the translation filter's noises
+    /// included); what was observed stays.
+    pub fn set_params(&mut self, params: AntiSpinParams) {
+        if let Some(f) = &mut self.translation {
+            f.set_noise(params.process_noise, params.meas_sigma);
+        }
+        self.params = params;
+    }
+
     /// Empty state.
     pub fn new(params: AntiSpinParams) -> Self {
         AntiSpin {

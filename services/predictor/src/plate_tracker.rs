@@ -41,6 +41,13 @@ impl CvFilter {
         }
     }
 
+    /// Changes the process noise (white-acceleration density, (m/s²)²) and the position sigma
+    /// (metres) for the steps that follow; the estimate stays.
+    pub fn set_noise(&mut self, process_noise: f64, meas_sigma: f64) {
+        self.q = process_noise;
+        self.r = meas_sigma * meas_sigma;
+    }
+
     /// Propagates to time `t_s`, seconds (no-op for earlier times).
     pub fn predict(&mut self, t_s: f64) {
         let dt = t_s - self.t;
@@ -191,6 +198,14 @@ impl PlateTracker {
             tracks: Vec::new(),
             next_id: 1,
         }
+    }
+
+    /// Takes new parameters for the frames that follow, the live tracks' filters included.
+    pub fn set_params(&mut self, params: PlateTrackerParams) {
+        for t in &mut self.tracks {
+            t.filter.set_noise(params.process_noise, params.meas_sigma);
+        }
+        self.params = params;
     }
 
     /// Drops all tracks.

@@ -187,6 +187,40 @@ impl Predictor {
         }
     }
 
+    /// Takes the live keys of `cfg` ([`hawkeye_shared::config::live::LIVE`]: system delay,
+    /// tracker noises and gates, anti-spin, fire tolerances) for the lists that follow, the
+    /// tracks being followed included (their estimates stay). Keys outside that table are read
+    /// once by [`Predictor::new`] (ballistics, bullet-speed filter, mode) and keep their values.
+    /// Call it between lists, with a `cfg` that passed the file's checks.
+    pub fn set_live(&mut self, cfg: &PredictorConfig) {
+        let built = (
+            self.cfg.mode,
+            self.cfg.spin_aim,
+            self.cfg.ekf_jerk_noise,
+            self.cfg.ekf_yaw_jerk_noise,
+        );
+        self.cfg = cfg.clone();
+        (
+            self.cfg.mode,
+            self.cfg.spin_aim,
+            self.cfg.ekf_jerk_noise,
+            self.cfg.ekf_yaw_jerk_noise,
+        ) = built;
+        let c = &self.cfg;
+        self.plate_tracker.set_params(PlateTrackerParams {
+            process_noise: c.process_noise,
+            meas_sigma: c.measurement_noise_m,
+            gate: c.match_distance_m,
+            lost_timeout: c.lost_timeout_ms * 1e-3,
+            inertia: c.label_inertia,
+        });
+        let (ekf, antispin) = (self.ekf_params(), self.antispin_params());
+        for r in &mut self.robots {
+            r.ekf.set_params(ekf);
+            r.antispin.set_params(antispin);
+        }
+    }
+
     /// The live robot tracks.
     pub fn robots(&self) -> &[RobotTrack] {
         &self.robots
@@ -892,6 +926,36 @@ mod tests {
             cmd.pitch
         );
         assert!(cmd.distance > 2.9 && cmd.distance < 3.1);
+    }
+
+    #[test]
+    fn a_live_fire_tolerance_stops_and_resumes_fire_on_the_next_list_keeping_the_track() {
+        let cfg = Config::default();
+        let mut pr = Predictor::new(&cfg);
+        let target = Point3::new(3.0, 0.0, 0.0);
+        let mut cmd = AimCommand::default();
+        // The gimbal follows every command at once.
+        let mut step = |pr: &mut Predictor, k: u64, last: &AimCommand| {
+            let t = 1_000_000_000 + k * 10_000_000;
+            let att = attitude_from_yaw_pitch(f64::from(last.yaw), f64::from(last.pitch));
+            let mut list = list_with_plate(&cfg, target, k, t);
+            let cam = camera_to_gimbal(&cfg.extrinsics).inverse() * (att.inverse() * target);
+            list.attitude = quat_to_wire(&att);
+            list.armors[0].position = [cam.x as f32, cam.y as f32, cam.z as f32];
+            pr.update(&list, t + 3_000_000).0
+        };
+        for k in 0..40 {
+            cmd = step(&mut pr, k, &cmd);
+        }
+        assert_eq!((cmd.track_state, cmd.fire), (track_state::TRACKING, 1));
+        let mut wide = cfg.predictor.clone();
+        wide.dispersion_mrad = 100.0;
+        pr.set_live(&wide);
+        cmd = step(&mut pr, 40, &cmd);
+        assert_eq!((cmd.track_state, cmd.fire), (track_state::TRACKING, 0));
+        pr.set_live(&cfg.predictor);
+        cmd = step(&mut pr, 41, &cmd);
+        assert_eq!((cmd.track_state, cmd.fire), (track_state::TRACKING, 1));
     }
 
     #[test]

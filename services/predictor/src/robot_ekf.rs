@@ -152,6 +152,17 @@ pub struct RobotEkf {
 }
 
 impl RobotEkf {
+    /// Takes new noises and gates for the steps that follow (the live keys of
+    /// `[predictor]`); the state and its covariance stay. The jerk densities, which decide at
+    /// the start whether the acceleration states are used, are kept as the filter began.
+    pub fn set_params(&mut self, params: EkfParams) {
+        self.params = EkfParams {
+            jerk_noise: self.params.jerk_noise,
+            yaw_jerk_noise: self.params.yaw_jerk_noise,
+            ..params
+        };
+    }
+
     /// Starts a filter from one plate at `plate_position` (m) with outward-normal yaw
     /// `plate_yaw` (rad; the plate becomes plate 0), radius guess `radius` (m), `plates` plates,
     /// at time `t_s` (s).

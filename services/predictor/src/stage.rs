@@ -36,6 +36,10 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
             let list = *sample.payload();
             drop(sample);
             rt.count(counter::INPUTS, 1);
+            // Live parameters change between lists, never within one.
+            if rt.take_live_params() {
+                predictor.set_live(&rt.config.predictor);
+            }
             let (mut cmd, rejection) = predictor.update(&list, aim_instant(&list, start));
             if let Some(why) = rejection {
                 rt.count(counter::REJECTED, 1);

@@ -1,5 +1,6 @@
 //! `[detector]`: the armor detector.
 
+use super::{invalid, Invalid};
 use serde::{Deserialize, Serialize};
 
 string_enum! {
@@ -142,6 +143,101 @@ impl Default for DetectorConfig {
             keypoint_nms_iou: 0.45,
             keypoint_refine: true,
             keypoint_number: KeypointNumber::Classifier,
+        }
+    }
+}
+
+impl DetectorConfig {
+    /// Checks the `[detector]` values; the error is the dotted key and what is wrong and
+    /// allowed. The file's check ([`super::Config::from_toml_str`]), `hawkeye set` and the
+    /// detector's own constructor all use this one.
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        let range_ok = |r: [f64; 2]| r[0].is_finite() && r[1].is_finite() && r[0] <= r[1];
+        if !range_ok(self.light_ratio) || self.light_ratio[0] <= 0.0 {
+            return Err((
+                "detector.light_ratio",
+                format!(
+                    "{:?} must be [min, max] with 0 < min <= max",
+                    self.light_ratio
+                ),
+            ));
+        }
+        for (key, r) in [
+            ("detector.small_center_ratio", self.small_center_ratio),
+            ("detector.large_center_ratio", self.large_center_ratio),
+        ] {
+            if !range_ok(r) || r[0] < 0.0 {
+                return Err((
+                    key,
+                    format!("{r:?} must be [min, max] with 0 <= min <= max"),
+                ));
+            }
+        }
+        let unbounded = f64::MAX;
+        for (key, v, lo, hi) in [
+            ("detector.color_margin", self.color_margin, 0.0, 255.0),
+            (
+                "detector.rim_color_margin",
+                self.rim_color_margin,
+                0.0,
+                unbounded,
+            ),
+            (
+                "detector.negative_reject",
+                self.negative_reject,
+                0.0,
+                unbounded,
+            ),
+            (
+                "detector.min_light_area_px",
+                self.min_light_area_px,
+                0.0,
+                unbounded,
+            ),
+            (
+                "detector.max_light_tilt_deg",
+                self.max_light_tilt_deg,
+                0.0,
+                90.0,
+            ),
+            (
+                "detector.min_bar_length_ratio",
+                self.min_bar_length_ratio,
+                0.0,
+                1.0,
+            ),
+            (
+                "detector.max_pair_angle_deg",
+                self.max_pair_angle_deg,
+                0.0,
+                90.0,
+            ),
+            (
+                "detector.min_label_confidence",
+                self.min_label_confidence,
+                0.0,
+                1.0,
+            ),
+            (
+                "detector.keypoint_min_objectness",
+                self.keypoint_min_objectness,
+                0.0,
+                1.0,
+            ),
+            ("detector.keypoint_nms_iou", self.keypoint_nms_iou, 0.0, 1.0),
+        ] {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return Err((key, format!("{v} must be in [{lo}, {hi}]")));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks the `[detector]` values ([`DetectorConfig::check`]).
+    pub(super) fn validate(&self) -> Result<(), Invalid> {
+        match self.check() {
+            Ok(()) => Ok(()),
+            Err((key, message)) => invalid(key, message),
         }
     }
 }

@@ -90,6 +90,7 @@ macro_rules! string_enum {
 mod arena;
 mod camera;
 mod detector;
+pub mod live;
 mod predictor;
 mod serial;
 mod supervisor;
@@ -303,6 +304,7 @@ impl Config {
         self.camera.validate()?;
         self.sim.validate(self.camera.pixel_format)?;
         self.serial.validate()?;
+        self.detector.validate()?;
         self.predictor.validate()?;
         self.supervisor.validate()
     }

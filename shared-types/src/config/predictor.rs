@@ -191,20 +191,104 @@ impl PredictorConfig {
                 );
             }
         }
+        // The keys `hawkeye set` changes live (and any other number a NaN or a negative would
+        // break): finite, within these bounds.
+        let unbounded = f64::MAX;
+        for (key, v, lo, hi) in [
+            (
+                "predictor.system_delay_ms",
+                self.system_delay_ms,
+                0.0,
+                1000.0,
+            ),
+            (
+                "predictor.process_noise",
+                self.process_noise,
+                0.0,
+                unbounded,
+            ),
+            (
+                "predictor.measurement_noise_m",
+                self.measurement_noise_m,
+                1e-6,
+                unbounded,
+            ),
+            (
+                "predictor.lost_timeout_ms",
+                self.lost_timeout_ms,
+                0.0,
+                unbounded,
+            ),
+            (
+                "predictor.match_distance_m",
+                self.match_distance_m,
+                0.0,
+                unbounded,
+            ),
+            (
+                "predictor.spin_min_spacing_ms",
+                self.spin_min_spacing_ms,
+                0.0,
+                unbounded,
+            ),
+            (
+                "predictor.ekf_accel_noise",
+                self.ekf_accel_noise,
+                0.0,
+                unbounded,
+            ),
+            (
+                "predictor.ekf_yaw_accel_noise",
+                self.ekf_yaw_accel_noise,
+                0.0,
+                unbounded,
+            ),
+            (
+                "predictor.measurement_yaw_noise_deg",
+                self.measurement_yaw_noise_deg,
+                1e-6,
+                180.0,
+            ),
+            (
+                "predictor.priority_hysteresis",
+                self.priority_hysteresis,
+                0.0,
+                unbounded,
+            ),
+            (
+                "predictor.dispersion_mrad",
+                self.dispersion_mrad,
+                0.0,
+                1000.0,
+            ),
+            (
+                "predictor.fire_facing_deg",
+                self.fire_facing_deg,
+                0.0,
+                180.0,
+            ),
+        ] {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return invalid(key, format!("{v} must be in [{lo}, {hi}]"));
+            }
+        }
         if !(0.0..=1.0).contains(&self.bullet_speed_filter) {
             return invalid(
                 "predictor.bullet_speed_filter",
                 format!("{} must be within 0..=1", self.bullet_speed_filter),
             );
         }
-        if !(self.nis_gate > 0.0
-            && self.spin_window_s > 0.0
-            && self.measurement_depth_noise_m > 0.0)
-        {
-            return invalid(
-                "predictor.nis_gate",
-                "nis_gate, spin_window_s and measurement_depth_noise_m must be > 0",
-            );
+        for (key, v) in [
+            ("predictor.nis_gate", self.nis_gate),
+            ("predictor.spin_window_s", self.spin_window_s),
+            (
+                "predictor.measurement_depth_noise_m",
+                self.measurement_depth_noise_m,
+            ),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return invalid(key, format!("{v} must be > 0"));
+            }
         }
         if !(self.rune_fire_settle_ms >= 0.0 && self.rune_fire_settle_ms <= 5000.0) {
             return invalid(

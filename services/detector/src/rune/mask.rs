@@ -201,6 +201,12 @@ pub(super) struct RuneMask {
 }
 
 impl RuneMask {
+    /// Changes the thresholds (grey levels) for the frames that follow.
+    pub(super) fn set_thresholds(&mut self, threshold: u8, color_margin: u8) {
+        self.threshold = threshold;
+        self.color_margin = color_margin;
+    }
+
     /// A mask with the thresholds `threshold` and `color_margin` (grey levels).
     pub(super) fn new(threshold: u8, color_margin: u8) -> opencv::Result<Self> {
         Ok(RuneMask {

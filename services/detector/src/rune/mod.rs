@@ -165,6 +165,14 @@ impl RuneDetector {
         })
     }
 
+    /// Takes the live thresholds of `cfg` (`binary_threshold`, `color_margin`; see
+    /// [`hawkeye_shared::config::live`]) for the frames that follow, as [`RuneDetector::new`]
+    /// reads them.
+    pub fn set_live(&mut self, cfg: &DetectorConfig) {
+        self.mask
+            .set_thresholds(cfg.binary_threshold.max(1), cfg.color_margin.round() as u8);
+    }
+
     /// Sets the direction of gravity ("down", any length) in the camera frame for the frames
     /// that follow (the stage takes it from each frame's attitude), or `None` when it is unknown
     /// (the default). With it, of two pose solutions that fit equally well (within
