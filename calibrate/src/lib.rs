@@ -5,7 +5,10 @@
 //!
 //! Modules, one concept each: [`board`] (the pattern and finding it in one image), [`solve`]
 //! (the intrinsic solve and outliers), [`coverage`], [`input`] (views from a folder of images
-//! or a video), [`synth`] (views rendered from a known camera, for tests), [`config_write`] (the `[camera]` keys into a TOML file, in place), [`plot`].
+//! or a video), [`synth`] (views rendered from a known camera, for tests), [`config_write`] (the `[camera]` keys into a TOML file, in place), [`plot`];
+//! and for the camera's mount on the gimbal: [`pose`] (the board's pose in one view, PnP),
+//! [`hand_eye`] (AX = XB with OpenCV's five methods, screened and compared on held-back poses)
+//! and [`validate`] (the design document's fixed-board check of an extrinsic).
 //!
 //! ```no_run
 //! use hawkeye_calibrate::{board::{BoardKind, Pattern}, calibrate, input, Options};
@@ -17,18 +20,21 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! Not this crate's job: taking views from the live camera (a later `--live` mode), hand-eye
-//! and timing calibration.
+//! Not this crate's job: taking views from the live camera (a later `--live` mode) and timing
+//! calibration.
 
 #![warn(missing_docs)]
 
 pub mod board;
 pub mod config_write;
 pub mod coverage;
+pub mod hand_eye;
 pub mod input;
 pub mod plot;
+pub mod pose;
 pub mod solve;
 pub mod synth;
+pub mod validate;
 
 use board::{GrayImage, Pattern, PatternError};
 use coverage::Coverage;
