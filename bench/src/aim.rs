@@ -93,8 +93,8 @@ fn run_seconds(cfg: &Config, shots: u64) -> f64 {
 /// Runs `bench aim` on `scenario` (a name under `config/scenarios` or a `.toml` path), `shots`
 /// shots in each run; returns the report: {"scenario","shots","hits","hit_rate",
 /// "baseline_hit_rate","mean_miss_m","time_to_first_hit_s","oracle_hit_rate","oracle_shots",
-/// "oracle_strategy","oracle_mean_miss_m","hit_rate_of_oracle"} (the oracle fields null against
-/// the rune).
+/// "oracle_strategy","oracle_mean_miss_m","hit_rate_of_oracle"} (the oracle aims at the enemy
+/// robots, or at the rune's lit target; its fields are null when it fires no shot).
 pub fn run(
     scenario: &str,
     shots: u64,

@@ -7,7 +7,10 @@
 //!    100 Hz with that noise through [`hawkeye_predictor::rune::eval`]: fit time, parameter
 //!    errors, convergence time, 1 s-ahead angle error.
 //! 3. Closed loop: the real pipeline on the arena's rune (each trial a new seed: new `a`, `ω`,
-//!    `φ`, direction), projectiles fired by the simulated shooter: hit rate, activations.
+//!    `φ`, direction), projectiles fired by the simulated shooter: hit rate, activations; and
+//!    the oracle ([`hawkeye_sim::oracle`]) on the same trials, the same gimbal, shooter and
+//!    dispersion aimed by the rune's truth, so `hit_rate / oracle_hit_rate` says how much of
+//!    what is physically hittable hawkeye hits.
 
 use crate::scenario::scenario_path;
 use crate::{PipelineRunner, RunRequest};
@@ -27,10 +30,14 @@ use std::time::Duration;
 pub use hawkeye_predictor::rune::RuneKind;
 
 /// What `bench rune` measures.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RuneOptions {
-    /// Small rune (scenario `small-rune`) or big rune (scenario `big-rune`).
-    pub kind: RuneKind,
+    /// Small rune (scenario `small-rune`) or big rune (scenario `big-rune`); `None`: the rune
+    /// of `scenario`.
+    pub kind: Option<RuneKind>,
+    /// A rune scenario of `config/scenarios` (or a path) instead of the kind's default one,
+    /// e.g. `match-big-rune`.
+    pub scenario: Option<String>,
     /// Synthetic prediction trials (10 s each at 100 Hz, random a, ω, φ, direction).
     pub trials: usize,
     /// Closed-loop trials on the arena (each a new rune seed).
@@ -126,13 +133,14 @@ pub fn measure_angle_noise(cfg: &Config, frames: usize, seed: u64) -> Result<Ang
     })
 }
 
-/// One closed-loop trial's outcome.
+/// One closed-loop trial's outcome, and the oracle's on the same arena.
 struct Trial {
     shots: u64,
     hits: u64,
     activations: u64,
     resets: u64,
     first_hit_s: Option<f64>,
+    oracle: Option<hawkeye_sim::oracle::OracleRun>,
 }
 
 fn closed_loop(
@@ -145,6 +153,9 @@ fn closed_loop(
     let mut cfg = cfg.clone();
     cfg.sim.seed = seed;
     cfg.instance = format!("rune{}t{k}", std::process::id());
+    // The oracle flies the same seconds against the same rune (same seed: same law, same arm
+    // order), firing at the shooter's rate whenever it is sure of a hit.
+    let oracle = hawkeye_sim::oracle::run(&cfg, u64::MAX, secs);
     let (_, s) = runner.run_pipeline(
         cfg,
         RunRequest {
@@ -159,7 +170,16 @@ fn closed_loop(
         activations: s["rune_activations"].as_u64().unwrap_or(0),
         resets: s["rune_resets"].as_u64().unwrap_or(0),
         first_hit_s: s["time_to_first_hit_s"].as_f64(),
+        oracle,
     })
+}
+
+/// The JSON name of a rune kind.
+fn mode_name(k: RuneKind) -> &'static str {
+    match k {
+        RuneKind::Small => "small",
+        RuneKind::Big => "big",
+    }
 }
 
 fn round(v: f64, digits: i32) -> f64 {
@@ -167,24 +187,38 @@ fn round(v: f64, digits: i32) -> f64 {
     (v * f).round() / f
 }
 
-/// `hawkeye bench rune`: the three measurements on the rune scenario of `args.kind`; returns
-/// the report: {"mode","trials","fit_ms_p50","a_err_p95","w_err_p95","converge_s_p95",
-/// "ahead_1s_err_deg_p95","hit_rate","noise_deg","detector":{...},"prediction":{...},
-/// "closed_loop":{...}}.
+/// `hawkeye bench rune`: the three measurements on the rune scenario of `args.kind` (or
+/// `args.scenario`); returns the report: {"mode","scenario","trials","fit_ms_p50","a_err_p95",
+/// "w_err_p95","converge_s_p95","ahead_1s_err_deg_p95","hit_rate","oracle_hit_rate",
+/// "hit_rate_of_oracle","noise_deg","detector":{...},"prediction":{...},"closed_loop":{...}}.
 pub fn run(args: &RuneOptions, runner: &mut dyn PipelineRunner) -> Result<serde_json::Value> {
-    let kind = args.kind;
-    let name = match kind {
-        RuneKind::Small => "small-rune",
-        RuneKind::Big => "big-rune",
+    let name = match (&args.scenario, args.kind) {
+        (Some(s), _) => s.as_str(),
+        (None, Some(RuneKind::Small)) => "small-rune",
+        (None, Some(RuneKind::Big)) => "big-rune",
+        (None, None) => anyhow::bail!("bench rune needs --mode small|big or --scenario NAME"),
     };
     let path = scenario_path(name)?;
     let cfg = Config::load(Some(&path))
         .with_context(|| format!("loading scenario {}", path.display()))?;
-    anyhow::ensure!(
-        cfg.sim.rune != RuneMode::None,
-        "scenario {} has no rune (sim.rune = \"none\")",
-        path.display()
-    );
+    let kind = match cfg.sim.rune {
+        RuneMode::None => anyhow::bail!(
+            "scenario {} has no rune (sim.rune = \"none\"); pick a rune scenario such as \
+             small-rune, big-rune, match-small-rune or match-big-rune",
+            path.display()
+        ),
+        RuneMode::Small => RuneKind::Small,
+        RuneMode::Big => RuneKind::Big,
+    };
+    if let Some(k) = args.kind.filter(|&k| k != kind) {
+        anyhow::bail!(
+            "--mode {} does not match scenario {} (sim.rune = {:?}); drop --mode or pick the \
+             other rune",
+            mode_name(k),
+            path.display(),
+            cfg.sim.rune
+        );
+    }
     let noise = measure_angle_noise(&cfg, args.noise_frames, args.seed)?;
     tracing::info!(
         "detector angle noise: std {:.3}°, p95 {:.3}° ({} of {} frames detected)",
@@ -214,11 +248,20 @@ pub fn run(args: &RuneOptions, runner: &mut dyn PipelineRunner) -> Result<serde_
     }
     let shots: u64 = trials.iter().map(|t| t.shots).sum();
     let hits: u64 = trials.iter().map(|t| t.hits).sum();
+    let oracle_shots: u64 = trials
+        .iter()
+        .filter_map(|t| t.oracle)
+        .map(|o| o.shots)
+        .sum();
+    let oracle_hits: u64 = trials.iter().filter_map(|t| t.oracle).map(|o| o.hits).sum();
+    let oracle_rate = (oracle_shots > 0).then(|| oracle_hits as f64 / oracle_shots as f64);
+    let hit_rate = (shots > 0).then(|| hits as f64 / shots as f64);
     let mut first: Vec<f64> = trials.iter().filter_map(|t| t.first_hit_s).collect();
     first.sort_by(f64::total_cmp);
     let detection_rate = noise.detected as f64 / noise.frames.max(1) as f64;
     Ok(serde_json::json!({
-        "mode": match kind { RuneKind::Small => "small", RuneKind::Big => "big" },
+        "mode": mode_name(kind),
+        "scenario": name,
         "trials": stats.trials,
         "fit_ms_p50": round(stats.fit_ms_p50, 4),
         "a_err_p95": round(stats.a_err_p95, 5),
@@ -226,7 +269,12 @@ pub fn run(args: &RuneOptions, runner: &mut dyn PipelineRunner) -> Result<serde_
         "converge_s_p95": round(stats.converge_s_p95, 3),
         "ahead_1s_err_deg_p95": round(stats.ahead_1s_err_deg_p95, 3),
         // null when nothing was fired (e.g. `--closed-loop-trials 0`), not a 0 % that never was.
-        "hit_rate": (shots > 0).then(|| round(hits as f64 / shots as f64, 4)),
+        "hit_rate": hit_rate.map(|r| round(r, 4)),
+        // The same trials flown by the oracle (null without closed-loop trials).
+        "oracle_hit_rate": oracle_rate.map(|r| round(r, 4)),
+        "hit_rate_of_oracle": hit_rate
+            .zip(oracle_rate.filter(|&o| o > 0.0))
+            .map(|(h, o)| round(h / o, 4)),
         "noise_deg": round(noise_deg, 4),
         "detector": {
             "frames": noise.frames,
@@ -253,6 +301,59 @@ pub fn run(args: &RuneOptions, runner: &mut dyn PipelineRunner) -> Result<serde_
             "activations": trials.iter().map(|t| t.activations).sum::<u64>(),
             "resets_by_wrong_hit": trials.iter().map(|t| t.resets).sum::<u64>(),
             "time_to_first_hit_s_p50": first.get(first.len() / 2).map(|v| round(*v, 3)),
+            "oracle_shots": oracle_shots,
+            "oracle_hits": oracle_hits,
+            "oracle_activations": trials
+                .iter()
+                .filter_map(|t| t.oracle)
+                .map(|o| u64::from(o.rune_activations))
+                .sum::<u64>(),
         },
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::process::ExitCode;
+
+    fn options(kind: Option<RuneKind>, scenario: Option<&str>) -> RuneOptions {
+        RuneOptions {
+            kind,
+            scenario: scenario.map(str::to_owned),
+            trials: 1,
+            closed_loop_trials: 0,
+            closed_loop_s: 1.0,
+            noise_frames: 1,
+            noise_deg: Some(0.1),
+            seed: 1,
+        }
+    }
+
+    fn no_pipeline(_: Config, _: RunRequest) -> Result<(ExitCode, serde_json::Value)> {
+        anyhow::bail!("no pipeline in this test")
+    }
+
+    #[test]
+    fn a_scenario_must_hold_the_rune_asked_for() {
+        let err = |o: RuneOptions| run(&o, &mut no_pipeline).unwrap_err().to_string();
+        let e = err(options(Some(RuneKind::Big), Some("small-rune")));
+        assert!(e.contains("--mode big does not match"), "{e}");
+        let e = err(options(None, Some("spin-7")));
+        assert!(
+            e.contains("has no rune") && e.contains("match-big-rune"),
+            "{e}"
+        );
+        let e = err(options(None, None));
+        assert!(e.contains("--scenario"), "{e}");
+    }
+
+    #[test]
+    fn the_match_rune_scenario_is_measured_with_its_own_rune() {
+        let r = run(&options(None, Some("match-small-rune")), &mut no_pipeline).unwrap();
+        assert_eq!(r["mode"], "small");
+        assert_eq!(r["scenario"], "match-small-rune");
+        // No closed-loop trial: no hit rate and no oracle, rather than zeros that never were.
+        assert!(r["hit_rate"].is_null() && r["oracle_hit_rate"].is_null());
+    }
 }

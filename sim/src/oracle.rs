@@ -46,6 +46,9 @@ pub enum Strategy {
     TrackPlate,
     /// Aim at the point of the robot's plate ring facing the gimbal; fire as plates pass.
     RingCentre,
+    /// The power rune: aim at the active target's centre as it will be when the projectile
+    /// arrives.
+    RuneTarget,
 }
 
 impl Strategy {
@@ -54,6 +57,7 @@ impl Strategy {
         match self {
             Strategy::TrackPlate => "track_plate",
             Strategy::RingCentre => "ring_centre",
+            Strategy::RuneTarget => "rune_target",
         }
     }
 }
@@ -71,6 +75,8 @@ pub struct OracleRun {
     pub miss_sum_m: f64,
     /// Virtual seconds flown.
     pub duration_s: f64,
+    /// Times the oracle's own rune was fully activated (0 without a rune).
+    pub rune_activations: u32,
 }
 
 impl OracleRun {
@@ -220,6 +226,7 @@ fn aim_point<'a>(
 ) -> Box<dyn Fn(f64) -> Point3<f64> + 'a> {
     let r = &s.world.robots[robot];
     match strategy {
+        Strategy::RuneTarget => unreachable!("the rune is aimed at by rune_aim_point"),
         Strategy::TrackPlate => {
             let plates = r.plates(t);
             let keep = plate.filter(|&i| i < plates.len() && facing(&plates[i]) >= KEEP_FACING_COS);
@@ -244,6 +251,29 @@ fn aim_point<'a>(
     }
 }
 
+/// The rune's active target as a function of time (base frame, metres), `None` while no target
+/// is lit (the hold after an activation) or without a rune. The arm is the one active now: the
+/// oracle's real shots have already moved the rune's state to their crossing instants, so this is
+/// the arm a shot fired now must hit.
+fn rune_aim_point(s: &Shooter, t: f64) -> Option<Box<dyn Fn(f64) -> Point3<f64> + '_>> {
+    let k = {
+        let mut rune = s.world.rune()?;
+        rune.update(t);
+        rune.active()?
+    };
+    Some(Box::new(move |tt| {
+        s.world
+            .rune()
+            .map_or(Point3::origin(), |r| r.targets(tt)[k])
+    }))
+}
+
+/// Whether a shot scored `v` is a hit on what the oracle aims at: an enemy plate, or the rune's
+/// active target.
+fn is_hit(s: &Shooter, v: &crate::score::ShotScore) -> bool {
+    v.on_plate && (v.rune || s.world.robots.get(v.robot).map(|r| r.color as u8) == Some(s.enemy))
+}
+
 /// Flies `strategy` for at most `shots` shots or `duration_s` virtual seconds.
 fn fly(cfg: &Config, strategy: Strategy, shots: u64, duration_s: f64) -> OracleRun {
     let sim = &cfg.sim;
@@ -257,16 +287,20 @@ fn fly(cfg: &Config, strategy: Strategy, shots: u64, duration_s: f64) -> OracleR
         hits: 0,
         miss_sum_m: 0.0,
         duration_s: 0.0,
+        rune_activations: 0,
     };
     let (mut plate, mut flight) = (None, 0.1);
     let mut next_fire_t = 0.0;
     let mut t = 0.0;
     while t < duration_s && run.shots < shots {
         gimbal.advance_to(t);
-        if let Some(robot) = nearest_enemy(&s, t) {
+        let target = match strategy {
+            Strategy::RuneTarget => rune_aim_point(&s, t),
+            _ => nearest_enemy(&s, t).map(|robot| aim_point(&s, strategy, robot, &mut plate, t)),
+        };
+        if let Some(target) = target {
             // The command acts after the latency; a shot fired then leaves after the fire delay.
             let t_fire = t + s.latency_s + s.fire_delay_s;
-            let target = aim_point(&s, strategy, robot, &mut plate, t);
             let dt = 0.005;
             if let (Some((y0, p0, f0)), Some((y1, p1, _))) = (
                 solve_aim(&s, t_fire, flight, &*target),
@@ -277,7 +311,10 @@ fn fly(cfg: &Config, strategy: Strategy, shots: u64, duration_s: f64) -> OracleR
                 gimbal.command(y0, p0, yaw_rate, (p1 - p0) / dt);
             }
         }
-        if t >= next_fire_t {
+        // Nothing lit (the rune's hold after an activation): nothing to fire at.
+        let lit = strategy != Strategy::RuneTarget
+            || s.world.rune().is_some_and(|r| r.active().is_some());
+        if t >= next_fire_t && lit {
             let (yaw, pitch) = yaw_pitch_of(&gimbal.attitude());
             let leaves = t + s.fire_delay_s;
             let sd = s.dispersion_rad;
@@ -293,7 +330,7 @@ fn fly(cfg: &Config, strategy: Strategy, shots: u64, duration_s: f64) -> OracleR
                         &s.physics,
                         false,
                     );
-                    v.on_plate && s.world.robots[v.robot].color as u8 == s.enemy
+                    is_hit(&s, &v)
                 });
             if sure {
                 next_fire_t = t + s.fire_interval_s;
@@ -305,26 +342,32 @@ fn fly(cfg: &Config, strategy: Strategy, shots: u64, duration_s: f64) -> OracleR
                     pitch + sd * rng.gaussian(),
                     speed,
                     &s.physics,
-                    false,
+                    // A shot at the rune changes its state (the next arm lights up).
+                    strategy == Strategy::RuneTarget,
                 );
                 run.shots += 1;
-                run.hits +=
-                    (shot.on_plate && s.world.robots[shot.robot].color as u8 == s.enemy) as u64;
+                run.hits += is_hit(&s, &shot) as u64;
                 run.miss_sum_m += shot.miss_m;
             }
         }
         t += period;
     }
     run.duration_s = t;
+    run.rune_activations = s.world.rune().map_or(0, |r| r.activations());
     run
 }
 
 /// The oracle of `cfg`'s arena: every strategy flown for at most `shots` shots or `duration_s`
-/// virtual seconds, the one with the best hit rate returned. `None` in rune mode or when no
-/// enemy robot is in the arena (nothing the oracle knows how to aim at).
+/// virtual seconds, the one with the best hit rate returned. In rune mode the rune's active
+/// target is aimed at ([`Strategy::RuneTarget`]; the oracle's own rune, drawn from the same seed,
+/// advances with its hits). `None` when there is nothing to aim at (no enemy robot, no rune).
 pub fn run(cfg: &Config, shots: u64, duration_s: f64) -> Option<OracleRun> {
     let world = World::new(&cfg.sim);
-    if world.rune.is_some() || !world.robots.iter().any(|r| r.color == cfg.sim.enemy_color) {
+    if world.rune.is_some() {
+        let r = fly(cfg, Strategy::RuneTarget, shots, duration_s);
+        return (r.shots > 0).then_some(r);
+    }
+    if !world.robots.iter().any(|r| r.color == cfg.sim.enemy_color) {
         return None;
     }
     [Strategy::TrackPlate, Strategy::RingCentre]
@@ -402,9 +445,30 @@ mod tests {
     }
 
     #[test]
-    fn the_rune_has_no_oracle() {
+    fn the_rune_oracle_hits_the_lit_targets_of_either_rune() {
         let mut cfg = Config::default();
         cfg.sim.rune = RuneMode::Small;
+        let r = run(&cfg, 40, 60.0).unwrap();
+        assert_eq!(r.strategy, Strategy::RuneTarget);
+        assert!(r.shots == 40 && r.hit_rate() > 0.9, "{r:?}");
+        let mut big = cfg.clone();
+        big.sim.rune = RuneMode::Big;
+        let b = run(&big, 40, 60.0).unwrap();
+        assert!(b.shots == 40 && b.hit_rate() > 0.8, "{b:?}");
+        // A rune out of range (300 m) is never fired at.
+        cfg.sim.rune_distance_m = 300.0;
         assert!(run(&cfg, 10, 5.0).is_none());
+    }
+
+    #[test]
+    fn the_rune_oracle_activates_its_own_rune() {
+        let mut cfg = Config::default();
+        cfg.sim.rune = RuneMode::Small;
+        cfg.sim.dispersion_mrad = 0.0;
+        cfg.sim.bullet_speed_sd_m_s = 0.0;
+        let r = fly(&cfg, Strategy::RuneTarget, 10, 60.0);
+        assert_eq!((r.shots, r.hits), (10, 10), "{r:?}");
+        // Five good hits in a row light the whole rune; ten make two activations.
+        assert_eq!(r.rune_activations, 2, "{r:?}");
     }
 }

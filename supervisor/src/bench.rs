@@ -133,10 +133,11 @@ fn execute_detect(args: BenchDetectArgs) -> Result<ExitCode> {
 /// `hawkeye bench rune`.
 fn execute_rune(args: BenchRuneArgs) -> Result<ExitCode> {
     let opts = RuneOptions {
-        kind: match args.mode {
+        kind: args.mode.map(|m| match m {
             RuneBenchMode::Small => RuneKind::Small,
             RuneBenchMode::Big => RuneKind::Big,
-        },
+        }),
+        scenario: args.scenario.clone(),
         trials: args.trials,
         closed_loop_trials: args.closed_loop_trials,
         noise_frames: args.noise_frames,

@@ -371,7 +371,7 @@ pub struct BenchAimArgs {
     /// Print JSON: {"scenario","shots","hits","hit_rate","baseline_hit_rate","mean_miss_m",
     /// "time_to_first_hit_s","oracle_hit_rate","oracle_shots","oracle_strategy",
     /// "oracle_mean_miss_m","hit_rate_of_oracle"} (oracle: the same arena's gimbal, shooter and
-    /// dispersion aimed by the truth; null against the rune)
+    /// dispersion aimed by the truth, at the robots or at the rune's lit target)
     #[arg(long)]
     pub json: bool,
 }
@@ -388,9 +388,13 @@ pub enum RuneBenchMode {
 /// `hawkeye bench rune`.
 #[derive(Debug, Clone, Args)]
 pub struct BenchRuneArgs {
-    /// Small or big rune.
-    #[arg(long, value_enum)]
-    pub mode: RuneBenchMode,
+    /// Small or big rune (its default scenario `small-rune` / `big-rune`); may be left out
+    /// with --scenario.
+    #[arg(long, value_enum, required_unless_present = "scenario")]
+    pub mode: Option<RuneBenchMode>,
+    /// A rune scenario by name (`config/scenarios/NAME.toml`) or path, e.g. `match-big-rune`.
+    #[arg(long)]
+    pub scenario: Option<String>,
     /// Synthetic prediction trials (10 s each at 100 Hz, random a, ω, φ, direction).
     #[arg(long, default_value_t = 200)]
     pub trials: usize,
@@ -409,9 +413,10 @@ pub struct BenchRuneArgs {
     /// Seed of the trials.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Print JSON: {"mode","trials","fit_ms_p50","a_err_p95","w_err_p95","converge_s_p95",
-    /// "ahead_1s_err_deg_p95","hit_rate","noise_deg","detector":{...},"prediction":{...},
-    /// "closed_loop":{...}}
+    /// Print JSON: {"mode","scenario","trials","fit_ms_p50","a_err_p95","w_err_p95",
+    /// "converge_s_p95","ahead_1s_err_deg_p95","hit_rate","oracle_hit_rate",
+    /// "hit_rate_of_oracle","noise_deg","detector":{...},"prediction":{...},"closed_loop":{...}}
+    /// (oracle: the same trials' gimbal, shooter and dispersion aimed by the rune's truth)
     #[arg(long)]
     pub json: bool,
 }
