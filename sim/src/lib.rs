@@ -6,9 +6,9 @@
 //! aim commands ([`gimbal`]), a camera renderer that paints planar sprites (plates, the rune,
 //! distractor lights) straight into a caller-supplied frame buffer, with lens distortion,
 //! exposure, glow, noise, motion blur and Bayer output ([`render`], [`camera`],
-//! [`distractors`]), the ground truth of every frame ([`truth`]), and a scorer that
-//! flies a projectile for each aim command and measures how far it passes from the plate
-//! ([`score`]). All positions are in the base frame (x forward, y left, z up), metres.
+//! [`distractors`]), calibration boards ([`board`]), the ground truth of every frame
+//! ([`truth`]), and a scorer that flies a projectile for each aim command and measures how far
+//! it passes from the plate ([`score`]). All positions are in the base frame (x forward, y left, z up), metres.
 //!
 //! ```
 //! use hawkeye_shared::Config;
@@ -22,6 +22,7 @@
 
 pub mod arena;
 pub mod bloom;
+pub mod board;
 pub mod camera;
 pub mod distractors;
 pub mod gimbal;
