@@ -51,6 +51,11 @@ pub enum Command {
     Restart(RestartArgs),
     /// Lifecycle: stop a running pipeline.
     Stop(StopArgs),
+    /// Monitoring: list every parameter of a running pipeline, its value and whether it is live.
+    Params(crate::params::ParamsArgs),
+    /// Setup: change a live parameter in the running stage from its next frame; `--save`
+    /// writes the live values into the config file.
+    Set(crate::params::SetArgs),
     /// Setup: print the configuration in effect as TOML.
     Config(ConfigArgs),
     /// Monitoring: record a running instance (frames, MCU states, armor lists, aim commands,

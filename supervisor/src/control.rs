@@ -31,6 +31,21 @@ pub enum Request {
     },
     /// Stop the pipeline.
     Stop,
+    /// List the parameters with their values (`hawkeye params`).
+    Params {
+        /// Only the keys this stage reads.
+        #[serde(default)]
+        stage: Option<String>,
+    },
+    /// Change a live parameter (`hawkeye set KEY VALUE`).
+    Set {
+        /// Dotted key.
+        key: String,
+        /// The value as the config file writes it.
+        value: String,
+    },
+    /// Write the live values not yet saved into the config file (`hawkeye set --save`).
+    Save,
 }
 
 /// The supervisor's end.
@@ -213,6 +228,20 @@ mod tests {
             Request::Restart {
                 stage: "detector".into()
             }
+        );
+        let r: Request = serde_json::from_str(r#"{"cmd":"params"}"#).unwrap();
+        assert_eq!(r, Request::Params { stage: None });
+        assert_eq!(
+            serde_json::to_string(&Request::Set {
+                key: "predictor.dispersion_mrad".into(),
+                value: "3".into()
+            })
+            .unwrap(),
+            r#"{"cmd":"set","key":"predictor.dispersion_mrad","value":"3"}"#
+        );
+        assert_eq!(
+            serde_json::to_string(&Request::Save).unwrap(),
+            r#"{"cmd":"save"}"#
         );
     }
 

@@ -15,6 +15,7 @@ mod cli;
 mod control;
 mod dataset;
 mod monitor;
+mod params;
 mod paths;
 mod record;
 mod run;
@@ -37,6 +38,8 @@ fn main() -> ExitCode {
         Command::Status(a) => verbs::execute_status(a),
         Command::Restart(a) => verbs::execute_restart(a),
         Command::Stop(a) => verbs::execute_stop(a),
+        Command::Params(a) => params::execute_params(a),
+        Command::Set(a) => params::execute_set(a),
         Command::Config(a) => verbs::execute_config(a),
         Command::Record(a) => record::execute_record(a),
         Command::Replay(a) => record::execute_replay(a),

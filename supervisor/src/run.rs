@@ -5,6 +5,7 @@
 use crate::cli::RunArgs;
 use crate::control::{self, ControlServer, Request};
 use crate::monitor::{self, Monitor};
+use crate::params::{ConfigSource, LiveParams};
 use crate::paths;
 use crate::supervise::{Outcome, Supervisor};
 use crate::watchdog::{self, LOOP_WAIT};
@@ -47,13 +48,24 @@ pub fn execute_run(args: RunArgs) -> Result<ExitCode> {
             tracing::warn!("{warning}");
         }
     }
-    let (code, summary) = run_pipeline(
+    // `hawkeye restart` reads this file again, with the same overrides.
+    let source = ConfigSource {
+        path: args
+            .instance
+            .config
+            .as_ref()
+            .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone())),
+        instance: cfg.instance.clone(),
+        fps: args.fps,
+    };
+    let (code, summary) = run_pipeline_from(
         cfg,
         RunOptions {
             duration: args.duration.map(Duration::from_secs_f64),
             json: args.json,
             max_shots: None,
         },
+        Some(source),
     )?;
     if args.json {
         println!("{summary}");
@@ -72,6 +84,16 @@ fn systemd_watchdog() -> Option<Duration> {
 /// restart-intensity limit.
 /// Returns the exit code and the summary object of `run --json`.
 pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_json::Value)> {
+    run_pipeline_from(cfg, opts, None)
+}
+
+/// [`run_pipeline`] of a configuration read from `source` (`hawkeye restart STAGE` reads it
+/// again); `None`: not from a file, and a restarted stage gets `cfg` again.
+pub fn run_pipeline_from(
+    cfg: Config,
+    opts: RunOptions,
+    source: Option<ConfigSource>,
+) -> Result<(ExitCode, serde_json::Value)> {
     let instance = cfg.instance.clone();
     if control::request(&instance, &Request::Status).is_ok() {
         bail!(
@@ -91,6 +113,12 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
     monitor.score.shot_limit = opts.max_shots;
     let control = ControlServer::bind(&paths::control_socket(&instance))?;
     let mut sup = Supervisor::new(&cfg, &config_path, &node)?;
+    let source = source.unwrap_or_else(|| ConfigSource {
+        path: None,
+        instance: instance.clone(),
+        fps: None,
+    });
+    let mut live = LiveParams::new(&node, &cfg, &config_path, source)?;
     let started = Instant::now();
     sup.start_all();
 
@@ -116,21 +144,16 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
             outcome = Some(o);
             break;
         }
+        live.tick(&sup);
         monitor.poll();
-        control.poll(|req| match req {
-            Request::Status => status_json(&instance, &sup, &monitor),
-            Request::Restart { stage } => match StageId::from_name(&stage) {
-                Some(id) => {
-                    pending_restarts.push(id);
-                    serde_json::json!({"restarting": stage})
-                }
-                None => serde_json::json!({"error": format!(
-                    "unknown stage {stage:?}; use sensor, detector or predictor")}),
-            },
-            Request::Stop => {
-                stop_requested = true;
-                serde_json::json!({"stopping": instance})
+        control.poll(|req| {
+            let (reply, then) = answer(req, &instance, &sup, &monitor, &mut live);
+            match then {
+                Some(Then::Restart(id)) => pending_restarts.push(id),
+                Some(Then::Stop) => stop_requested = true,
+                None => {}
             }
+            reply
         });
         for id in pending_restarts.drain(..) {
             tracing::info!("restart of {} requested", id.name());
@@ -209,6 +232,53 @@ pub fn run_pipeline(cfg: Config, opts: RunOptions) -> Result<(ExitCode, serde_js
             Ok((ExitCode::from(EXIT_CONFIG), summary))
         }
         None => Ok((ExitCode::SUCCESS, summary)),
+    }
+}
+
+/// What the loop does after answering a control request.
+enum Then {
+    /// Restart this stage.
+    Restart(StageId),
+    /// Stop the pipeline.
+    Stop,
+}
+
+/// The reply to one control request, and what the loop does then.
+fn answer(
+    req: Request,
+    instance: &str,
+    sup: &Supervisor,
+    monitor: &Monitor,
+    live: &mut LiveParams,
+) -> (serde_json::Value, Option<Then>) {
+    match req {
+        Request::Status => (status_json(instance, sup, monitor), None),
+        // The file is read again and checked first: a bad edit leaves the stage running.
+        Request::Restart { stage } => match StageId::from_name(&stage) {
+            Some(id) => match live.reload() {
+                Ok(()) => (
+                    serde_json::json!({ "restarting": stage }),
+                    Some(Then::Restart(id)),
+                ),
+                Err(why) => (
+                    serde_json::json!({"error": format!(
+                        "{stage} not restarted, it keeps running as it is: {why}")}),
+                    None,
+                ),
+            },
+            None => (
+                serde_json::json!({"error": format!(
+                    "unknown stage {stage:?}; use sensor, detector or predictor")}),
+                None,
+            ),
+        },
+        Request::Params { stage } => (live.params_json(stage.as_deref()), None),
+        Request::Set { key, value } => (live.set(&key, &value), None),
+        Request::Save => (live.save(), None),
+        Request::Stop => (
+            serde_json::json!({ "stopping": instance }),
+            Some(Then::Stop),
+        ),
     }
 }
 

@@ -18,8 +18,9 @@ pub fn execute_config(args: ConfigArgs) -> Result<ExitCode> {
 
 /// `hawkeye status`.
 pub fn execute_status(args: StatusArgs) -> Result<ExitCode> {
-    let cfg = args.instance.load_config()?;
-    let v = control::request(&cfg.instance, &Request::Status)?;
+    // With --instance the file is not read: a pipeline can be watched while its file is edited.
+    let instance = crate::params::instance_of(&args.instance)?;
+    let v = control::request(&instance, &Request::Status)?;
     if args.json {
         println!("{v}");
     } else {
@@ -95,14 +96,14 @@ pub fn execute_restart(args: RestartArgs) -> Result<ExitCode> {
             args.stage
         );
     }
-    let cfg = args.instance.load_config()?;
+    let instance = crate::params::instance_of(&args.instance)?;
     control::request(
-        &cfg.instance,
+        &instance,
         &Request::Restart {
             stage: args.stage.clone(),
         },
     )?;
-    tracing::info!("restarting {} of instance {}", args.stage, cfg.instance);
+    tracing::info!("restarting {} of instance {instance}", args.stage);
     Ok(ExitCode::SUCCESS)
 }
 

@@ -267,14 +267,19 @@ pub fn with_value(cfg: &Config, key: &str, value: &str) -> Result<Config, SetErr
     Config::from_toml_str(&text, "hawkeye set").map_err(|e| SetError::Invalid {
         key: key.to_string(),
         value: value.to_string(),
-        reason: reason_of(&e),
+        reason: reason_of(&e, key),
     })
 }
 
-/// The part of a config error that says what is wrong (the generated document's line and
-/// column mean nothing to someone who typed one value).
-fn reason_of(e: &ConfigError) -> String {
+/// The part of a config error about `key` that says what is wrong (the generated document's
+/// line and column mean nothing to someone who typed one value).
+fn reason_of(e: &ConfigError, key: &str) -> String {
     match e {
+        ConfigError::Invalid {
+            key: named,
+            message,
+            ..
+        } if named == key => message.clone(),
         ConfigError::Parse { message, .. } => message
             .lines()
             .rev()
