@@ -935,7 +935,7 @@ mod tests {
         let target = Point3::new(3.0, 0.0, 0.0);
         let mut cmd = AimCommand::default();
         // The gimbal follows every command at once.
-        let mut step = |pr: &mut Predictor, k: u64, last: &AimCommand| {
+        let step = |pr: &mut Predictor, k: u64, last: &AimCommand| {
             let t = 1_000_000_000 + k * 10_000_000;
             let att = attitude_from_yaw_pitch(f64::from(last.yaw), f64::from(last.pitch));
             let mut list = list_with_plate(&cfg, target, k, t);
