@@ -219,6 +219,9 @@ impl Predictor {
             r.ekf.set_params(ekf);
             r.antispin.set_params(antispin);
         }
+        if let Some(rune) = &mut self.rune {
+            rune.set_fire_tolerances(c.dispersion_mrad * 1e-3, c.rune_fire_settle_ms * 1e-3);
+        }
     }
 
     /// The live robot tracks.
@@ -385,7 +388,35 @@ impl Predictor {
     /// [`frame_flags::RESET_TRACKER`] (the MCU asked) first drops every track
     /// ([`Predictor::reset_tracks`]), usable list or not. A rejection means the list was
     /// unusable: the command then holds the last aim with `track_state` lost.
+    ///
+    /// The ballistic offsets (`predictor.aim_yaw_offset_mrad`, `aim_pitch_offset_mrad`) are
+    /// added to the command last: everything before (target choice, the gimbal's tracking
+    /// error, the fire rule) works on the aim without them, the gimbal's attitude taken back
+    /// by them.
     pub fn update(&mut self, list: &ArmorList, now_ns: u64) -> (AimCommand, Option<Rejection>) {
+        let trim = self.trim();
+        let (mut cmd, rejection) = self.update_untrimmed(list, now_ns, trim);
+        cmd.yaw = wrap(f64::from(cmd.yaw) + trim.0) as f32;
+        cmd.pitch = (f64::from(cmd.pitch) + trim.1) as f32;
+        (cmd, rejection)
+    }
+
+    /// The ballistic offsets, radians (yaw, pitch).
+    fn trim(&self) -> (f64, f64) {
+        (
+            self.cfg.aim_yaw_offset_mrad * 1e-3,
+            self.cfg.aim_pitch_offset_mrad * 1e-3,
+        )
+    }
+
+    /// [`Predictor::update`] before the ballistic offsets `trim` (radians), which the gimbal's
+    /// attitude includes.
+    fn update_untrimmed(
+        &mut self,
+        list: &ArmorList,
+        now_ns: u64,
+        trim: (f64, f64),
+    ) -> (AimCommand, Option<Rejection>) {
         let mut cmd = AimCommand {
             frame_seq: list.frame_seq,
             stamps: list.stamps,
@@ -404,6 +435,7 @@ impl Predictor {
             return (cmd, Some(Rejection::BadAttitude));
         };
         let (gimbal_yaw, gimbal_pitch) = yaw_pitch_of(&attitude);
+        let (gimbal_yaw, gimbal_pitch) = (wrap(gimbal_yaw - trim.0), gimbal_pitch - trim.1);
         if self.target.is_none() {
             self.last_yaw_pitch = (gimbal_yaw, gimbal_pitch);
             cmd.yaw = gimbal_yaw as f32;
@@ -956,6 +988,43 @@ mod tests {
         pr.set_live(&cfg.predictor);
         cmd = step(&mut pr, 41, &cmd);
         assert_eq!((cmd.track_state, cmd.fire), (track_state::TRACKING, 1));
+    }
+
+    #[test]
+    fn a_live_ballistic_offset_moves_the_command_and_fire_goes_on() {
+        let cfg = Config::default();
+        let mut pr = Predictor::new(&cfg);
+        let target = Point3::new(3.0, 0.0, 0.0);
+        let mut cmd = AimCommand::default();
+        // The gimbal follows every command at once.
+        let step = |pr: &mut Predictor, k: u64, last: &AimCommand| {
+            let t = 1_000_000_000 + k * 10_000_000;
+            let att = attitude_from_yaw_pitch(f64::from(last.yaw), f64::from(last.pitch));
+            let mut list = list_with_plate(&cfg, target, k, t);
+            let cam = camera_to_gimbal(&cfg.extrinsics).inverse() * (att.inverse() * target);
+            list.attitude = quat_to_wire(&att);
+            list.armors[0].position = [cam.x as f32, cam.y as f32, cam.z as f32];
+            pr.update(&list, t + 3_000_000).0
+        };
+        for k in 0..40 {
+            cmd = step(&mut pr, k, &cmd);
+        }
+        let (yaw, pitch) = (f64::from(cmd.yaw), f64::from(cmd.pitch));
+        let mut trimmed = cfg.predictor.clone();
+        trimmed.aim_yaw_offset_mrad = 4.0;
+        trimmed.aim_pitch_offset_mrad = -2.0;
+        pr.set_live(&trimmed);
+        cmd = step(&mut pr, 40, &cmd);
+        assert!((f64::from(cmd.yaw) - (yaw + 0.004)).abs() < 5e-4, "{cmd:?}");
+        assert!(
+            (f64::from(cmd.pitch) - (pitch - 0.002)).abs() < 5e-4,
+            "{cmd:?}"
+        );
+        for k in 41..60 {
+            cmd = step(&mut pr, k, &cmd);
+        }
+        assert_eq!((cmd.track_state, cmd.fire), (track_state::TRACKING, 1));
+        assert!((f64::from(cmd.yaw) - (yaw + 0.004)).abs() < 5e-4, "{cmd:?}");
     }
 
     #[test]

@@ -128,7 +128,8 @@ live_table! {
     Detector Float detector.keypoint_min_objectness,
     Detector Float detector.keypoint_nms_iou,
     Detector Bool detector.keypoint_refine,
-    // Predictor: system delay, tracker noises and gates, anti-spin, fire tolerances.
+    // Predictor: system delay, tracker noises and gates, anti-spin, fire tolerances, ballistic
+    // offsets.
     Predictor Float predictor.system_delay_ms,
     Predictor Float predictor.process_noise,
     Predictor Float predictor.measurement_noise_m,
@@ -151,6 +152,8 @@ live_table! {
     Predictor Float predictor.dispersion_mrad,
     Predictor Float predictor.fire_facing_deg,
     Predictor Float predictor.rune_fire_settle_ms,
+    Predictor Float predictor.aim_yaw_offset_mrad,
+    Predictor Float predictor.aim_pitch_offset_mrad,
 }
 
 /// Most live keys a [`LiveUpdate`] carries.

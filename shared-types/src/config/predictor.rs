@@ -103,6 +103,12 @@ pub struct PredictorConfig {
     /// this, ms — the next target lights when the shot lands and must be seen first (a second
     /// shot into the target just hit resets the rune). Default: 120.
     pub rune_fire_settle_ms: f64,
+    /// Ballistic offset added to every commanded yaw, for a shooter whose shots land to one
+    /// side of the aim point, mrad; positive turns the barrel left. Default: 0.
+    pub aim_yaw_offset_mrad: f64,
+    /// Ballistic offset added to every commanded pitch, for shots that land high or low,
+    /// mrad; positive raises the barrel. Default: 0.
+    pub aim_pitch_offset_mrad: f64,
 }
 
 /// Predictor mode (`predictor.mode`).
@@ -162,6 +168,8 @@ impl Default for PredictorConfig {
             dispersion_mrad: 1.5,
             fire_facing_deg: 55.0,
             rune_fire_settle_ms: 120.0,
+            aim_yaw_offset_mrad: 0.0,
+            aim_pitch_offset_mrad: 0.0,
         }
     }
 }
@@ -266,6 +274,18 @@ impl PredictorConfig {
                 self.fire_facing_deg,
                 0.0,
                 180.0,
+            ),
+            (
+                "predictor.aim_yaw_offset_mrad",
+                self.aim_yaw_offset_mrad,
+                -100.0,
+                100.0,
+            ),
+            (
+                "predictor.aim_pitch_offset_mrad",
+                self.aim_pitch_offset_mrad,
+                -100.0,
+                100.0,
             ),
         ] {
             if !(v.is_finite() && v >= lo && v <= hi) {

@@ -133,6 +133,13 @@ pub struct RuneAimer {
 }
 
 impl RuneAimer {
+    /// Takes the fire tolerances of the `[predictor]` live keys (`dispersion_mrad`,
+    /// `rune_fire_settle_ms`) for the shots that follow; the fit and its history stay.
+    pub fn set_fire_tolerances(&mut self, dispersion_rad: f64, fire_settle_s: f64) {
+        self.params.dispersion_rad = dispersion_rad;
+        self.params.fire_settle_s = fire_settle_s;
+    }
+
     /// An aimer for a rune of `kind`.
     pub fn new(kind: RuneKind, params: RuneAimParams, cfg: RuneConfig) -> Self {
         Self {
