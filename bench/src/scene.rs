@@ -11,6 +11,7 @@ use hawkeye_shared::config::Config;
 use hawkeye_shared::frames::{plate_width_m, PLATE_PITCH_RAD};
 use hawkeye_shared::messages::{label, plate_size, ArmorColor, Truth};
 use hawkeye_shared::rng::SplitMix64;
+use hawkeye_shared::sticker::{Sticker, StickerStyle};
 use hawkeye_sim::bloom::{self, Bloom};
 use hawkeye_sim::camera::Distortion;
 use hawkeye_sim::camera::Pinhole;
@@ -82,6 +83,11 @@ pub struct Scene {
     pub real_look: bool,
     /// Seed of the real look's background (its own stream: the other draws stay as they were).
     pub look_seed: u64,
+    /// How the plates' stickers are drawn: the match style in four scenes of five, the 5×7
+    /// glyphs in the fifth, with a stroke weight of 0.75–1.3 (its own stream, like
+    /// `look_seed`).
+    #[serde(skip)]
+    pub sticker: Sticker,
 }
 
 /// The plate size a label is printed on: 1 and base large, 2 / outpost / sentry small, 3–5
@@ -145,6 +151,22 @@ pub fn sample_scene(i: usize, spread: &Spread, cam: &Pinhole, rng: &mut SplitMix
         other_color_plate: rng.below(4) == 0,
         real_look: i % 4 == 3,
         look_seed: i as u64,
+        sticker: scene_sticker(i),
+    }
+}
+
+/// The sticker of scene `i`, drawn from its own stream so that the other draws of a scene do not
+/// depend on it.
+fn scene_sticker(i: usize) -> Sticker {
+    let mut rng = SplitMix64(i as u64 ^ 0x571c_6e25_0000_0000);
+    let style = if rng.below(5) == 4 {
+        StickerStyle::Glyph
+    } else {
+        StickerStyle::Match
+    };
+    Sticker {
+        style,
+        weight: rng.range(0.75, 1.3),
     }
 }
 
@@ -271,6 +293,7 @@ impl SceneRenderer {
             });
         }
         let stride = self.stride();
+        self.renderer.set_sticker(scene.sticker);
         self.renderer.render(
             &mut self.clean,
             stride,
@@ -559,6 +582,7 @@ mod tests {
             other_color_plate: false,
             real_look,
             look_seed: 3,
+            sticker: Sticker::default(),
         }
     }
 

@@ -20,6 +20,7 @@ pub mod rng;
 pub mod rune;
 pub mod services;
 pub mod stage;
+pub mod sticker;
 pub mod wire;
 
 pub use config::Config;

@@ -93,7 +93,7 @@ impl Arena {
     pub fn render(&mut self, t: f64, buf: &mut [u8], stride: usize) {
         let t = t + self.exposure_offset_s;
         let (exposure_s, samples) = self.exposure;
-        let halo = self.renderer.halo();
+        let (halo, sticker) = (self.renderer.halo(), self.renderer.sticker());
         if let Some(mut r) = self.world.rune() {
             r.update(t);
         }
@@ -112,7 +112,7 @@ impl Arena {
                         .world
                         .plates(ti)
                         .iter()
-                        .map(|p| ArmorSprite::new(p, halo))
+                        .map(|p| ArmorSprite::new(p, halo, sticker))
                         .collect(),
                     rune: self.world.rune().map(|r| RuneSprite::new(&r, ti)),
                 }

@@ -23,9 +23,9 @@ use crate::camera::{Distortion, Pinhole, UndistortTable};
 use crate::robot::PlatePose;
 use hawkeye_shared::config::{CameraPixelFormat, Config};
 use hawkeye_shared::frames::{LIGHT_BAR_LENGTH_M, PLATE_HEIGHT_M};
-use hawkeye_shared::glyphs;
 use hawkeye_shared::messages::ArmorColor;
 use hawkeye_shared::rng::SplitMix64;
+use hawkeye_shared::sticker::Sticker;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Vector3};
 
 /// Exposure time at which colours are painted as the sprites shade them, microseconds.
@@ -41,8 +41,6 @@ const GLOW_EXTRA_L: f64 = 0.005;
 const MAX_GLOW_HALF_W: f64 = 0.05;
 /// Plate body overhang beyond the light-bar centre lines, metres.
 const BODY_OVERHANG: f64 = 0.01;
-/// Size of one sticker glyph cell, metres.
-const GLYPH_CELL: f64 = 0.01;
 /// Plate body colour (BGR).
 const BODY: [u8; 3] = [40, 40, 40];
 /// Sticker ink colour (BGR).
@@ -136,8 +134,8 @@ impl Halo {
     }
 }
 
-/// An armor plate as a sprite: light-bar cores and halos, the plate body and the 5×7 number
-/// sticker of [`hawkeye_shared::glyphs`].
+/// An armor plate as a sprite: light-bar cores and halos, the plate body and its number
+/// sticker ([`hawkeye_shared::sticker`]).
 #[derive(Debug, Clone, Copy)]
 pub struct ArmorSprite {
     center: Point3<f64>,
@@ -147,11 +145,12 @@ pub struct ArmorSprite {
     core: [u8; 3],
     glow: [u8; 3],
     halo: Halo,
+    sticker: Sticker,
 }
 
 impl ArmorSprite {
-    /// The sprite of a plate with the given halo.
-    pub fn new(p: &PlatePose, halo: Halo) -> Self {
+    /// The sprite of a plate with the given halo and sticker.
+    pub fn new(p: &PlatePose, halo: Halo, sticker: Sticker) -> Self {
         let (core, glow) = bar_colors(p.color);
         ArmorSprite {
             center: p.center,
@@ -161,6 +160,7 @@ impl ArmorSprite {
             core,
             glow,
             halo,
+            sticker,
         }
     }
 }
@@ -191,12 +191,8 @@ impl PlanarSprite for ArmorSprite {
             return Some(self.glow);
         }
         if x.abs() <= self.half_width + BODY_OVERHANG && y.abs() <= PLATE_HEIGHT_M / 2.0 {
-            if let Some(g) = glyphs::glyph(self.label) {
-                let gx = (x + GLYPH_CELL * glyphs::GLYPH_W as f64 / 2.0) / GLYPH_CELL;
-                let gy = (y + GLYPH_CELL * glyphs::GLYPH_H as f64 / 2.0) / GLYPH_CELL;
-                if gx >= 0.0 && gy >= 0.0 && glyphs::inked(&g, gx as usize, gy as usize) {
-                    return Some(INK);
-                }
+            if self.sticker.inked(self.label, x, y) {
+                return Some(INK);
             }
             return Some(BODY);
         }
@@ -241,6 +237,8 @@ pub struct RenderOptions {
     /// Lens bloom strength ([`crate::bloom`]; 1 = the real frames' look), 0 for none. BGR8
     /// only: a Bayer frame is rendered without it.
     pub bloom: f64,
+    /// How the plates' number stickers are drawn.
+    pub sticker: Sticker,
 }
 
 impl RenderOptions {
@@ -257,6 +255,7 @@ impl RenderOptions {
             pixel_format: CameraPixelFormat::Bgr8,
             seed: 0,
             bloom: 0.0,
+            sticker: Sticker::default(),
         }
     }
 
@@ -274,6 +273,10 @@ impl RenderOptions {
             pixel_format: cfg.camera.pixel_format,
             seed: o.seed,
             bloom: o.bloom,
+            sticker: Sticker {
+                style: o.sticker,
+                weight: o.sticker_weight,
+            },
         }
     }
 }
@@ -347,6 +350,7 @@ pub struct Renderer {
     /// Exposure gain, 1/256.
     gain_q8: u32,
     halo: Halo,
+    sticker: Sticker,
     /// Background grey level after the exposure gain.
     bg_level: u8,
     /// Fixed-pattern background (rows of `row_bytes`), when there is one.
@@ -436,6 +440,7 @@ impl Renderer {
             bayer,
             gain_q8,
             halo: Halo::for_exposure(o.exposure_us, o.glow_growth_m),
+            sticker: o.sticker,
             bg_level,
             bg_image,
             noise,
@@ -456,6 +461,16 @@ impl Renderer {
     /// The light-bar halo at the configured exposure.
     pub fn halo(&self) -> Halo {
         self.halo
+    }
+
+    /// How the plates' number stickers are drawn.
+    pub fn sticker(&self) -> Sticker {
+        self.sticker
+    }
+
+    /// Draws the plates' number stickers as `sticker` from the next frame on.
+    pub fn set_sticker(&mut self, sticker: Sticker) {
+        self.sticker = sticker;
     }
 
     /// Brightness factor of the exposure (1 at [`REFERENCE_EXPOSURE_US`]).
@@ -551,10 +566,15 @@ impl Renderer {
         subs: &[(Isometry3<f64>, Vec<PlatePose>)],
         statics: &[&dyn PlanarSprite],
     ) {
-        let halo = self.halo;
+        let (halo, sticker) = (self.halo, self.sticker);
         let armors: Vec<Vec<ArmorSprite>> = subs
             .iter()
-            .map(|(_, plates)| plates.iter().map(|p| ArmorSprite::new(p, halo)).collect())
+            .map(|(_, plates)| {
+                plates
+                    .iter()
+                    .map(|p| ArmorSprite::new(p, halo, sticker))
+                    .collect()
+            })
             .collect();
         let lists: Vec<Vec<&dyn PlanarSprite>> = armors
             .iter()

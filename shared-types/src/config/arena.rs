@@ -3,6 +3,7 @@
 
 use super::{invalid, Ammo, CameraPixelFormat, Invalid};
 use crate::messages::ArmorColor;
+use crate::sticker::StickerStyle;
 use serde::{Deserialize, Serialize};
 
 /// Motion of the simulated target robot.
@@ -335,6 +336,13 @@ pub struct OpticsConfig {
     /// a bar's ends; `hawkeye bench detect`'s real-look scenes use 1), as a strength: 0 for
     /// none, 1 for the real frames' look, at most 4. BGR8 frames only. Default: 0.0.
     pub bloom: f64,
+    /// How the number stickers are drawn: "match" (bold rounded numerals and line icons,
+    /// like match stickers) or "glyph" (the 5×7 bitmap glyphs the template classifier was
+    /// made for). Default: "match".
+    pub sticker: StickerStyle,
+    /// Stroke width of the match-style stickers relative to the nominal 1.4 cm, 0.5–1.6.
+    /// Default: 1.0.
+    pub sticker_weight: f64,
 }
 
 impl Default for OpticsConfig {
@@ -348,6 +356,8 @@ impl Default for OpticsConfig {
             glow_growth_m: 0.004,
             seed: 1,
             bloom: 0.0,
+            sticker: StickerStyle::Match,
+            sticker_weight: 1.0,
         }
     }
 }
@@ -375,6 +385,12 @@ impl OpticsConfig {
                      only); set bloom = 0.0 for Bayer frames",
                     self.bloom
                 ),
+            );
+        }
+        if !(self.sticker_weight.is_finite() && (0.5..=1.6).contains(&self.sticker_weight)) {
+            return invalid(
+                "sim.optics.sticker_weight",
+                format!("{} must be in [0.5, 1.6]", self.sticker_weight),
             );
         }
         if !(1..=64).contains(&self.motion_blur_samples) {

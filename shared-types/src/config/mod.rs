@@ -541,6 +541,11 @@ mod tests {
             ("[camera]\nexposure_us = 0.0\n", "camera.exposure_us"),
             ("[sim.optics]\nbloom = 5.0\n", "sim.optics.bloom"),
             (
+                "[sim.optics]\nsticker_weight = 3.0\n",
+                "sim.optics.sticker_weight",
+            ),
+            ("[sim.optics]\nsticker = \"comic\"\n", "sticker"),
+            (
                 "[camera]\npixel_format = \"bayer_rg8\"\n[sim.optics]\nbloom = 1.0\n",
                 "sim.optics.bloom",
             ),

@@ -1,13 +1,17 @@
 //! The template number classifier (`detector.classifier = "template"`): the sticker between the
 //! light bars is warped into a small upright patch ([`warp_sticker`]), binarised (Otsu) and
-//! compared against the glyphs of [`hawkeye_shared::glyphs`] by normalised cross-correlation.
+//! compared by normalised cross-correlation against the arena's stickers of both styles
+//! ([`hawkeye_shared::sticker`]: the match numerals and icons, and the 5×7 glyphs), each drawn
+//! over the same region.
 //!
-//! Plate frame: x right, y down, metres, origin at the plate centre; the sticker covers
-//! x ∈ [−0.025, 0.025], y ∈ [−0.035, 0.035] (5×7 cells of 1 cm).
+//! Plate frame: x right, y down, metres, origin at the plate centre; the patch covers
+//! x ∈ [−0.025, 0.025], y ∈ [−0.035, 0.035] (the glyph sticker's 5×7 cells of 1 cm; the middle
+//! of the larger match sticker).
 
 use super::classifier::{Classification, NumberClassifier};
 use super::patch::warp_plate_region;
-use hawkeye_shared::glyphs::{self, GLYPH_H, GLYPH_W};
+use hawkeye_shared::glyphs::{GLYPH_H, GLYPH_W};
+use hawkeye_shared::sticker::{Sticker, StickerStyle};
 use hawkeye_shared::messages::label;
 use opencv::core::Mat;
 use opencv::imgproc;
@@ -43,10 +47,10 @@ pub fn warp_sticker(
     )
 }
 
-/// Template classifier: Otsu-binarised patch against the rendered glyphs, normalised
+/// Template classifier: Otsu-binarised patch against the rendered stickers, normalised
 /// cross-correlation.
 pub struct TemplateClassifier {
-    /// Zero-mean, unit-norm templates of labels 1..=8.
+    /// Zero-mean, unit-norm templates of labels 1..=8, one per sticker style.
     templates: Vec<(u8, [f32; PATCH_W * PATCH_H])>,
     min_confidence: f32,
     patch: Mat,
@@ -56,8 +60,12 @@ pub struct TemplateClassifier {
 impl TemplateClassifier {
     /// A classifier accepting labels whose score reaches `min_confidence` (0..=1).
     pub fn new(min_confidence: f64) -> Self {
-        let templates = GLYPH_LABELS
-            .filter_map(|l| glyphs::glyph(l).map(|g| (l, normalised(&render_glyph(&g)))))
+        let templates = [StickerStyle::Match, StickerStyle::Glyph]
+            .into_iter()
+            .flat_map(|style| {
+                let s = Sticker { style, weight: 1.0 };
+                GLYPH_LABELS.map(move |l| (l, normalised(&render_sticker(&s, l))))
+            })
             .collect();
         TemplateClassifier {
             templates,
@@ -119,12 +127,16 @@ impl NumberClassifier for TemplateClassifier {
     }
 }
 
-/// A glyph rendered at the patch scale: 1 for inked cells, 0 elsewhere, row-major.
-fn render_glyph(g: &[u8; GLYPH_H]) -> [f32; PATCH_W * PATCH_H] {
+/// A sticker drawn at the patch scale (inked where the pixel's centre is): 1 for ink, 0
+/// elsewhere, row-major.
+fn render_sticker(s: &Sticker, label: u8) -> [f32; PATCH_W * PATCH_H] {
     let mut t = [0f32; PATCH_W * PATCH_H];
+    let px = 2.0 * STICKER_HALF_W_M / PATCH_W as f64;
     for v in 0..PATCH_H {
         for u in 0..PATCH_W {
-            if glyphs::inked(g, u / CELL_PX, v / CELL_PX) {
+            let x = -STICKER_HALF_W_M + (u as f64 + 0.5) * px;
+            let y = -STICKER_HALF_H_M + (v as f64 + 0.5) * px;
+            if s.inked(label, x, y) {
                 t[v * PATCH_W + u] = 1.0;
             }
         }
@@ -156,20 +168,42 @@ mod tests {
     use hawkeye_shared::messages::plate_size;
     use opencv::core::{self, Scalar};
 
-    fn glyph_patch(l: u8) -> Vec<u8> {
-        render_glyph(&glyphs::glyph(l).unwrap())
+    use hawkeye_shared::glyphs;
+
+    fn sticker_patch(style: StickerStyle, l: u8) -> Vec<u8> {
+        render_sticker(&Sticker { style, weight: 1.0 }, l)
             .iter()
             .map(|v| if *v > 0.5 { 255 } else { 0 })
             .collect()
     }
 
     #[test]
-    fn every_glyph_matches_itself_best() {
+    fn every_sticker_of_either_style_matches_itself_best() {
         let c = TemplateClassifier::new(0.55);
-        for l in GLYPH_LABELS {
-            let (got, score) = c.score_patch(&glyph_patch(l));
-            assert_eq!(got, l);
-            assert!((score - 1.0).abs() < 1e-4, "{l}: {score}");
+        for style in [StickerStyle::Glyph, StickerStyle::Match] {
+            for l in GLYPH_LABELS {
+                let (got, score) = c.score_patch(&sticker_patch(style, l));
+                assert_eq!(got, l, "{style:?}");
+                assert!((score - 1.0).abs() < 1e-4, "{style:?} {l}: {score}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_glyph_template_is_the_glyph_bitmap_at_four_pixels_a_cell() {
+        let t = render_sticker(
+            &Sticker {
+                style: StickerStyle::Glyph,
+                weight: 1.0,
+            },
+            4,
+        );
+        let g = glyphs::glyph(4).unwrap();
+        for v in 0..PATCH_H {
+            for u in 0..PATCH_W {
+                let want = glyphs::inked(&g, u / CELL_PX, v / CELL_PX);
+                assert_eq!(t[v * PATCH_W + u] > 0.5, want, "({u}, {v})");
+            }
         }
     }
 
