@@ -407,8 +407,9 @@ impl LiveParams {
             .iter()
             .map(|s| format!("`hawkeye restart {s}`"))
             .collect();
+        let reads = if stages.len() > 1 { "read" } else { "reads" };
         format!(
-            "`{key}` is not live: the {} reads it when it starts; {file} and run {}",
+            "`{key}` is not live: the {} {reads} it when it starts; {file} and run {}",
             stages.join(" and the "),
             restarts.join(" and ")
         )

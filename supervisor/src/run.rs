@@ -213,6 +213,7 @@ pub fn run_pipeline_from(
     sup.stop_all();
     let summary = summary_json(&cfg, started.elapsed(), &sup, &monitor, shm_peak);
     drop(control);
+    drop(live);
     drop(sup);
     drop(monitor);
     drop(node);
