@@ -160,7 +160,7 @@ fn a_live_fire_tolerance_stops_fire_and_survives_a_restart_only_when_saved() {
 fn a_bad_edit_is_refused_with_its_key_file_and_line_and_the_stage_is_left_alone() {
     let mut h = Harness::new("edit");
     let cfg = h.config("[detector]\nmin_label_confidence = 0.55\n");
-    let _run = h.spawn_run(&cfg, &["--duration", "120"]);
+    let run = h.spawn_run(&cfg, &["--duration", "120"]);
     let s = h
         .wait_status(&cfg, Duration::from_secs(30), all_running)
         .expect("pipeline up");
@@ -211,4 +211,10 @@ fn a_bad_edit_is_refused_with_its_key_file_and_line_and_the_stage_is_left_alone(
         param(&h, &cfg, "detector.min_label_confidence")["value"],
         0.7
     );
+
+    // The live-parameter service goes with the pipeline.
+    let (ok, _, err) = hawkeye(&h, &cfg, &["stop"]);
+    assert!(ok, "{err}");
+    assert!(h.wait_output(run, Duration::from_secs(20)).status.success());
+    assert!(h.shm_files().is_empty(), "left behind: {:?}", h.shm_files());
 }
