@@ -346,7 +346,22 @@ fn match_image(img: &RealImage, dets: &[Armor]) -> (Vec<Option<Armor>>, Option<u
                 }
             }
         })
-        .collect();
+        .collect::<Vec<_>>();
+    for (p, d) in img.plates.iter().zip(&hits) {
+        if let (Some(d), Some(lbl)) = (d, p.label) {
+            if d.label != lbl {
+                tracing::debug!(
+                    file = %img.file,
+                    truth = lbl,
+                    label = d.label,
+                    confidence = d.confidence,
+                    size = d.size,
+                    corners = ?d.corners,
+                    "a real plate's number not read right"
+                );
+            }
+        }
+    }
     let fps = img.fully_annotated.then(|| {
         let mut n = 0;
         for d in dets.iter().filter(|d| !img.plates.iter().any(|p| on(p, d))) {

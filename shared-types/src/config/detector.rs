@@ -60,9 +60,9 @@ pub struct DetectorConfig {
     /// arena bench or on the real frames).
     pub min_bar_length_ratio: f64,
     /// Bar-centre distance over mean bar length for small plates (2.4 head-on, 1.2 at 60° yaw,
-    /// for 55 mm bars; real small plates measure up to 3.3, their lit strips being shorter than
-    /// the bars' housings). Where it overlaps the large range, a pair is tried as both sizes and
-    /// the number decides. Default: [1.0, 3.4].
+    /// for 55 mm bars; real small plates measure up to 3.6 with the detector's own bar ends,
+    /// their lit strips being shorter than the bars' housings). Where it overlaps the large
+    /// range, a pair is tried as both sizes and the number decides. Default: [1.0, 3.8].
     pub small_center_ratio: [f64; 2],
     /// Bar-centre distance over mean bar length for large plates (4.1 head-on, 2.1 at 60° yaw,
     /// 1.4 at 70°). Default: [1.2, 5.6].
@@ -127,7 +127,7 @@ impl Default for DetectorConfig {
             light_ratio: [1.5, 20.0],
             max_light_tilt_deg: 40.0,
             min_bar_length_ratio: 0.6,
-            small_center_ratio: [1.0, 3.4],
+            small_center_ratio: [1.0, 3.8],
             large_center_ratio: [1.2, 5.6],
             max_pair_angle_deg: 35.0,
             min_label_confidence: 0.55,
