@@ -3,7 +3,8 @@
 //!
 //! Board frame: x along a row of the pattern, y down the rows, z = 0 on the board, metres.
 //! A chessboard is found with OpenCV's `findChessboardCornersSB` (the sector-based detector,
-//! already sub-pixel) and then refined with `cornerSubPix`; a circle grid with
+//! already sub-pixel; with histogram equalisation, then without it, which finds a board against
+//! a wide dark background) and then refined with `cornerSubPix`; a circle grid with
 //! `findCirclesGrid`, whose centres are blob centroids (no corner refinement applies).
 
 use opencv::calib3d;
@@ -172,8 +173,16 @@ pub fn find(image: &GrayImage, pattern: &Pattern) -> opencv::Result<Option<Vec<[
     let mut pts = Vector::<Point2f>::new();
     let found = match pattern.kind {
         BoardKind::Chessboard => {
+            // Histogram equalisation (NORMALIZE_IMAGE) helps a dim board but loses one seen
+            // against a wide dark background (the equalised board saturates): try both.
             let flags = calib3d::CALIB_CB_NORMALIZE_IMAGE | calib3d::CALIB_CB_ACCURACY;
             calib3d::find_chessboard_corners_sb(&mat, pattern.size(), &mut pts, flags)?
+                || calib3d::find_chessboard_corners_sb(
+                    &mat,
+                    pattern.size(),
+                    &mut pts,
+                    calib3d::CALIB_CB_ACCURACY,
+                )?
         }
         BoardKind::Circles | BoardKind::AsymmetricCircles => {
             let flags = if pattern.kind == BoardKind::Circles {

@@ -28,7 +28,20 @@ pub fn execute(command: BenchCommand) -> Result<ExitCode> {
         BenchCommand::Serial(a) => execute_serial(a),
         BenchCommand::Detect(a) => execute_detect(a),
         BenchCommand::Rune(a) => execute_rune(a),
+        BenchCommand::Calibrate(a) => execute_calibrate(a),
     }
+}
+
+/// `hawkeye bench calibrate`.
+fn execute_calibrate(args: crate::cli::BenchCalibrateArgs) -> Result<ExitCode> {
+    let cfg = args.instance.load_config()?;
+    let opts = hawkeye_bench::calibrate::CalibrateBenchOptions {
+        seed: args.seed,
+        dump: args.dump,
+    };
+    let report = hawkeye_bench::calibrate::run(&cfg, &opts)?;
+    print_json(&report, args.json)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 /// The supervisor's `run` as the benches' way to run the pipeline.

@@ -259,6 +259,31 @@ pub enum BenchCommand {
     /// Power rune: detector angle noise on arena frames, the predictor's fit and prediction over
     /// many synthetic trials with that noise, and closed-loop shooting at the arena's rune.
     Rune(BenchRuneArgs),
+    /// Camera and hand-eye calibration in the arena against its truth: a true camera and mount
+    /// that differ from the config, chessboards rendered through them, the gimbal swept over
+    /// the simulated MCU.
+    Calibrate(BenchCalibrateArgs),
+}
+
+/// `hawkeye bench calibrate`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchCalibrateArgs {
+    /// Instance selection (the config is what the robot believes; the arena's truth differs).
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// Seed of the IMU noise and the validation attitudes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write the rendered views there as PNG with attitudes.csv (the MCU's reported attitude of
+    /// each), to try `calibrate camera`, `hand-eye` and `validate` on.
+    #[arg(long, value_name = "DIR")]
+    pub dump: Option<PathBuf>,
+    /// Print one JSON object: {"intrinsics":{"views","rms_px","mean_px","fx_err_pct",
+    /// "fy_err_pct","cx_err_px","cy_err_px"},"hand_eye":[{"method","rot_err_deg",
+    /// "trans_err_mm"}],"best_method","validate_spread_mm_p95","time_offset_err_ms",
+    /// "aim_before","aim_after","aim_true"} (null: not measured yet)
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `hawkeye bench detect`.
