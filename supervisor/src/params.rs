@@ -34,8 +34,10 @@ pub struct ParamsArgs {
     /// Only the keys this stage reads: sensor, detector, predictor or supervisor.
     pub stage: Option<String>,
     /// Print JSON: {"params":[{"key","value","live","stage","stages","changed"}],
-    /// "config_file","generation"}; `stage` is the stage that applies the key (the first of
-    /// `stages`, every stage that reads it), `changed` a live value not yet saved.
+    /// "config_file","generation","live_stages":[{"stage","generation","applied"}]}; `stage` is
+    /// the stage that applies the key (the first of `stages`, every stage that reads it),
+    /// `changed` a live value not yet saved; `live_stages` the generation of live values sent
+    /// to each stage and the one it reports in effect.
     #[arg(long)]
     pub json: bool,
     /// Instance selection.
@@ -211,6 +213,8 @@ struct StageLive {
     changed: BTreeSet<&'static str>,
     /// When `cfg` was last sent.
     sent_at: Option<Instant>,
+    /// The generation the process last reported in effect.
+    applied: u64,
 }
 
 /// Resend an update a stage has not reported after this long.
@@ -252,6 +256,7 @@ impl LiveParams {
                 pid: None,
                 changed: BTreeSet::new(),
                 sent_at: None,
+                applied: 0,
             })
             .collect();
         Ok(LiveParams {
@@ -279,9 +284,11 @@ impl LiveParams {
                 s.generation = 0;
                 s.changed.clear();
                 s.sent_at = None;
+                s.applied = 0;
                 continue;
             }
             let reported = proc_.counters[counter::PARAMS_GENERATION];
+            s.applied = reported.min(s.generation);
             let due = s.sent_at.is_none_or(|t| t.elapsed() >= RESEND_AFTER);
             if pid.is_some() && s.generation > reported && due {
                 send(&self.publisher, s);
@@ -335,10 +342,20 @@ impl LiveParams {
                 "changed": changed,
             }));
         }
+        // Per stage with live keys: the generation sent and the one it reports in effect.
+        let live_stages: Vec<Value> = self
+            .stages
+            .iter()
+            .filter(|s| live::LIVE.iter().any(|p| p.stage == s.id))
+            .map(
+                |s| json!({"stage": s.id.name(), "generation": s.generation, "applied": s.applied}),
+            )
+            .collect();
         json!({
             "params": rows,
             "config_file": self.source.path,
             "generation": self.generation,
+            "live_stages": live_stages,
         })
     }
 
@@ -558,6 +575,17 @@ pub fn execute_params(args: ParamsArgs) -> Result<ExitCode> {
             stages.join(","),
             p["value"]
         );
+    }
+    for s in v["live_stages"].as_array().into_iter().flatten() {
+        if s["generation"] != s["applied"] {
+            println!(
+                "{}: live values of generation {} sent, {} in effect (it takes them with its \
+                 next frame)",
+                s["stage"].as_str().unwrap_or("?"),
+                s["generation"],
+                s["applied"]
+            );
+        }
     }
     println!(
         "live: `hawkeye set KEY VALUE` applies it from the stage's next frame (* changed, not \

@@ -42,11 +42,16 @@ fn hawkeye(h: &Harness, cfg: &Path, args: &[&str]) -> (bool, String, String) {
     )
 }
 
-/// The row of `key` in `hawkeye params --json`.
-fn param(h: &Harness, cfg: &Path, key: &str) -> serde_json::Value {
+/// `hawkeye params --json`.
+fn params(h: &Harness, cfg: &Path) -> serde_json::Value {
     let (ok, out, err) = hawkeye(h, cfg, &["params", "--json"]);
     assert!(ok, "{err}");
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    serde_json::from_str(&out).unwrap()
+}
+
+/// The row of `key` in `hawkeye params --json`.
+fn param(h: &Harness, cfg: &Path, key: &str) -> serde_json::Value {
+    let v = params(h, cfg);
     v["params"]
         .as_array()
         .unwrap()
@@ -96,6 +101,14 @@ fn a_live_fire_tolerance_stops_fire_and_survives_a_restart_only_when_saved() {
     assert!(ok, "{err}");
     assert!(out.contains("predictor.dispersion_mrad = 100"), "{out}");
     assert_eq!(fires(&aims, 10, 200), 0, "still firing after the change");
+    // The predictor reports the change in effect.
+    let v = params(&h, &cfg);
+    let predictor = v["live_stages"]
+        .as_array()
+        .and_then(|a| a.iter().find(|s| s["stage"] == "predictor"))
+        .unwrap_or_else(|| panic!("no predictor in {v}"));
+    assert_eq!(predictor["applied"], predictor["generation"], "{v}");
+    assert_eq!(predictor["generation"], v["generation"], "{v}");
     let row = param(&h, &cfg, "predictor.dispersion_mrad");
     assert_eq!(
         (&row["value"], &row["changed"]),
