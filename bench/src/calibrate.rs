@@ -51,9 +51,9 @@ use std::sync::{Arc, Mutex};
 pub struct CalibrateBenchOptions {
     /// Seed of the MCU's IMU noise and of the validation attitudes.
     pub seed: u64,
-    /// Write every rendered view there as PNG, with `attitudes.csv` (name, the MCU's reported
-    /// quaternion w x y z, rad/s): the offline input of `hawkeye calibrate camera / hand-eye /
-    /// validate`.
+    /// Write every rendered view there as PNG, in `intrinsics/`, `hand-eye/` and `validate/`,
+    /// each with `attitudes.csv` (name, the MCU's reported quaternion w x y z, rad/s): the
+    /// offline input of `hawkeye calibrate camera / hand-eye / validate`.
     pub dump: Option<std::path::PathBuf>,
 }
 
@@ -137,6 +137,7 @@ struct Rig {
     parser: FrameParser,
     t: f64,
     size: (u32, u32),
+    dump_root: Option<std::path::PathBuf>,
     dump: Option<std::path::PathBuf>,
     /// The frame buffer, kept: the renderer repaints only what changed in a buffer it knows.
     buf: Vec<u8>,
@@ -170,7 +171,8 @@ impl Rig {
             parser: FrameParser::new(),
             t: 0.0,
             size: (truth.camera.width, truth.camera.height),
-            dump,
+            dump_root: dump,
+            dump: None,
             buf: Vec::new(),
             csv: "name,qw,qx,qy,qz,rate_rad_s\n".into(),
         }
@@ -237,6 +239,17 @@ impl Rig {
         })
     }
 
+    /// Dumps the views that follow into `sub` of the dump folder, with their own
+    /// `attitudes.csv`.
+    fn dump_into(&mut self, sub: &str) -> Result<()> {
+        self.dump = self.dump_root.as_ref().map(|d| d.join(sub));
+        self.csv = "name,qw,qx,qy,qz,rate_rad_s\n".into();
+        if let Some(d) = &self.dump {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        }
+        Ok(())
+    }
+
     /// The true camera → base at the current attitude.
     fn camera_to_base(&self) -> Isometry3<f64> {
         let g = self.gimbal.lock().unwrap_or_else(|e| e.into_inner());
@@ -248,9 +261,6 @@ impl Rig {
 /// Runs the bench with `believed` as the robot's configuration.
 pub fn run(believed: &Config, options: &CalibrateBenchOptions) -> Result<CalibrateBenchReport> {
     let truth = truth_config(believed);
-    if let Some(dir) = &options.dump {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     let mut rig = Rig::new(&truth, options.seed, options.dump.clone());
     let (intrinsics, cam) = intrinsics(&mut rig, &truth)?;
     let pattern = Pattern {
@@ -268,6 +278,7 @@ pub fn run(believed: &Config, options: &CalibrateBenchOptions) -> Result<Calibra
         }
         stations.extend(pitches.into_iter().map(|p| (yaw, p)));
     }
+    rig.dump_into("hand-eye")?;
     let sweep = pairs(&mut rig, "sweep", &stations, &board, &pattern, &cam)?;
     let he = hand_eye::calibrate(&sweep, &HandEyeOptions::default())?;
     let (b_yaw, b_pitch) = rig.mcu.imu_bias(0.0);
@@ -299,6 +310,7 @@ pub fn run(believed: &Config, options: &CalibrateBenchOptions) -> Result<Calibra
     let shaken: Vec<(f64, f64)> = (0..20)
         .map(|_| (rng.range(-12.0, 12.0), rng.range(-8.0, 8.0)))
         .collect();
+    rig.dump_into("validate")?;
     let views = pairs(&mut rig, "shake", &shaken, &board, &pattern, &cam)?;
     let v = validate::validate(
         &he.best().camera_to_gimbal,
@@ -326,6 +338,7 @@ fn intrinsics(rig: &mut Rig, truth: &Config) -> Result<(IntrinsicsReport, Intrin
         rows: 6,
         square_m: 0.03,
     };
+    rig.dump_into("intrinsics")?;
     let mut views = Vec::new();
     for (i, (r, t)) in synth::standard_poses(&pattern).into_iter().enumerate() {
         // The synthetic poses suit fx ≈ 1000 px at 1024 × 768: for this narrower field the

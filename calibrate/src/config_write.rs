@@ -1,4 +1,5 @@
-//! The solved camera into the user's config file, in place: `camera.fx`, `camera.fy`,
+//! The solved camera (and the hand-eye mount: `extrinsics.rotation_rpy_deg`,
+//! `extrinsics.translation_m`) into the user's config file, in place: `camera.fx`, `camera.fy`,
 //! `camera.cx`, `camera.cy` and `camera.distortion` (k1 k2 p1 p2 k3) are set with `toml_edit`,
 //! so every comment, every other key and their order stay as they were (a replaced value keeps
 //! its trailing comment). The file is replaced whole: the new text goes to a temporary file in
@@ -6,6 +7,7 @@
 //! as it was, never a half-written one.
 
 use crate::solve::Intrinsics;
+use hawkeye_shared::config::ExtrinsicsConfig;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use toml_edit::{Array, DocumentMut, Item, Table, Value};
@@ -34,6 +36,14 @@ pub enum WriteConfigError {
     CameraNotATable {
         /// The file.
         path: PathBuf,
+    },
+    /// A table this module writes is there but not a table.
+    #[error("{path}: `{table}` is not a table")]
+    NotATable {
+        /// The file.
+        path: PathBuf,
+        /// The table's name.
+        table: String,
     },
     /// The new file cannot be written; the old one is untouched.
     #[error("writing {path} (the file is unchanged): {source}")]
@@ -145,6 +155,102 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteConfigError> {
     Ok(())
 }
 
+/// The `[extrinsics]` keys of a camera → gimbal mount (metres): `rotation_rpy_deg` is the
+/// mount rotation on top of "the camera looks along the barrel"
+/// (`hawkeye_shared::frames::camera_to_gimbal`, inverted), `translation_m` the optical centre
+/// in the gimbal frame.
+pub fn extrinsics_of(camera_to_gimbal: &nalgebra::Isometry3<f64>) -> ExtrinsicsConfig {
+    let axes = hawkeye_shared::frames::camera_axes_in_gimbal();
+    let mount = camera_to_gimbal.rotation.to_rotation_matrix() * axes.inverse();
+    let (r, p, y) = mount.euler_angles();
+    let t = camera_to_gimbal.translation.vector;
+    ExtrinsicsConfig {
+        rotation_rpy_deg: [r.to_degrees(), p.to_degrees(), y.to_degrees()],
+        translation_m: [t.x, t.y, t.z],
+    }
+}
+
+/// `text` with `extrinsics.rotation_rpy_deg` and `extrinsics.translation_m` set to `ext`
+/// (degrees to 4 decimals, metres to 0.1 mm); everything else as it was.
+pub fn update_extrinsics_text(
+    text: &str,
+    ext: &ExtrinsicsConfig,
+    path: &Path,
+) -> Result<String, WriteConfigError> {
+    let round = |x: f64, k: f64| (x * k).round() / k;
+    let rot: Array = ext
+        .rotation_rpy_deg
+        .iter()
+        .map(|&d| round(d, 1e4))
+        .collect();
+    let tr: Array = ext.translation_m.iter().map(|&m| round(m, 1e4)).collect();
+    set_keys(
+        text,
+        "extrinsics",
+        &[
+            ("rotation_rpy_deg", Value::Array(rot)),
+            ("translation_m", Value::Array(tr)),
+        ],
+        path,
+    )
+}
+
+/// Sets the `[extrinsics]` keys of the config file at `path` to `ext`, in place, as
+/// [`write_camera_keys`] does the camera's.
+pub fn write_extrinsics_keys(
+    path: &Path,
+    ext: &ExtrinsicsConfig,
+    check: impl FnOnce(&str) -> Result<(), String>,
+) -> Result<(), WriteConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| WriteConfigError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let new = update_extrinsics_text(&text, ext, path)?;
+    check(&new).map_err(|message| WriteConfigError::Parse {
+        path: path.to_path_buf(),
+        message: format!("after the update: {message}"),
+    })?;
+    write_atomic(path, new.as_bytes())
+}
+
+/// `text` with `table.key = value` for each of `keys` (a replaced value keeps its decor).
+fn set_keys(
+    text: &str,
+    table_name: &str,
+    keys: &[(&str, Value)],
+    path: &Path,
+) -> Result<String, WriteConfigError> {
+    let mut doc: DocumentMut =
+        text.parse()
+            .map_err(|e: toml_edit::TomlError| WriteConfigError::Parse {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
+    let item = doc
+        .entry(table_name)
+        .or_insert_with(|| Item::Table(Table::new()));
+    let table = item
+        .as_table_like_mut()
+        .ok_or_else(|| WriteConfigError::NotATable {
+            path: path.to_path_buf(),
+            table: table_name.to_string(),
+        })?;
+    for (key, value) in keys {
+        let mut value = value.clone();
+        match table.get_mut(key).and_then(Item::as_value_mut) {
+            Some(old) => {
+                *value.decor_mut() = old.decor().clone();
+                *old = value;
+            }
+            None => {
+                table.insert(key, Item::Value(value));
+            }
+        }
+    }
+    Ok(doc.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -182,6 +288,33 @@ mod tests {
         assert!((d.get(0).unwrap().as_float().unwrap() + 0.123456789).abs() < 1e-12);
         // The [detector] table is still after [camera].
         assert!(out.find("[camera]").unwrap() < out.find("[detector]").unwrap());
+    }
+
+    #[test]
+    fn a_solved_mount_goes_into_the_extrinsics_keys_and_loads_back_as_the_same_mount() {
+        let ext = ExtrinsicsConfig {
+            rotation_rpy_deg: [0.3, 0.8, -0.5],
+            translation_m: [0.087, -0.006, 0.054],
+        };
+        let x = hawkeye_shared::frames::camera_to_gimbal(&ext);
+        let back = extrinsics_of(&x);
+        for k in 0..3 {
+            assert!((back.rotation_rpy_deg[k] - ext.rotation_rpy_deg[k]).abs() < 1e-9);
+            assert!((back.translation_m[k] - ext.translation_m[k]).abs() < 1e-12);
+        }
+        let text = "[camera]\nfx = 1.0\n\n[extrinsics]\n# by hand\nrotation_rpy_deg = [0.0, 0.0, 0.0] # old\ntranslation_m = [0.08, 0.0, 0.05]\n";
+        let out = update_extrinsics_text(text, &back, Path::new("c.toml")).unwrap();
+        assert!(out.contains("# by hand"), "{out}");
+        assert!(
+            out.contains("rotation_rpy_deg = [0.3, 0.8, -0.5] # old"),
+            "{out}"
+        );
+        assert!(
+            out.contains("translation_m = [0.087, -0.006, 0.054]"),
+            "{out}"
+        );
+        let e = update_extrinsics_text("extrinsics = 1\n", &back, Path::new("c.toml")).unwrap_err();
+        assert!(e.to_string().contains("`extrinsics` is not a table"), "{e}");
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! (the intrinsic solve and outliers), [`coverage`], [`input`] (views from a folder of images
 //! or a video), [`synth`] (views rendered from a known camera, for tests), [`config_write`] (the `[camera]` keys into a TOML file, in place), [`plot`];
 //! and for the camera's mount on the gimbal: [`pose`] (the board's pose in one view, PnP),
+//! [`pairs`] (views and a CSV of gimbal attitudes paired),
 //! [`hand_eye`] (AX = XB with OpenCV's five methods, screened and compared on held-back poses)
 //! and [`validate`] (the design document's fixed-board check of an extrinsic).
 //!
@@ -30,6 +31,7 @@ pub mod config_write;
 pub mod coverage;
 pub mod hand_eye;
 pub mod input;
+pub mod pairs;
 pub mod plot;
 pub mod pose;
 pub mod solve;

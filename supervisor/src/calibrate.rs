@@ -1,11 +1,18 @@
 //! `hawkeye calibrate camera`: views from a folder or a video, the `hawkeye-calibrate` solve,
 //! a report (table or `--json`), the camera keys into `--config` in place, a `--plot` PNG.
+//! `hawkeye calibrate hand-eye` / `validate`: views of a fixed board with a CSV of gimbal
+//! attitudes, the mount solved into `extrinsics.*` or checked.
 
-use crate::cli::{CalibrateCameraArgs, CalibrateCommand, CalibrationBoard};
+use crate::cli::{
+    CalibrateCameraArgs, CalibrateCommand, CalibrateHandEyeArgs, CalibrateValidateArgs,
+    CalibrationBoard, FixedBoardViews,
+};
 use anyhow::{Context, Result};
 use hawkeye_calibrate::board::{BoardKind, Pattern};
-use hawkeye_calibrate::solve::SolveOptions;
-use hawkeye_calibrate::{calibrate, config_write, input, plot, Calibration, Options};
+use hawkeye_calibrate::hand_eye::{self, HandEyeOptions, Pair};
+use hawkeye_calibrate::solve::{Intrinsics, SolveOptions};
+use hawkeye_calibrate::validate::{self, ValidateOptions};
+use hawkeye_calibrate::{calibrate, config_write, input, pairs, plot, Calibration, Options};
 use hawkeye_shared::Config;
 use serde::Serialize;
 use std::process::ExitCode;
@@ -14,7 +21,202 @@ use std::process::ExitCode;
 pub fn execute(command: CalibrateCommand) -> Result<ExitCode> {
     match command {
         CalibrateCommand::Camera(a) => camera(a),
+        CalibrateCommand::HandEye(a) => hand_eye(a),
+        CalibrateCommand::Validate(a) => validate(a),
     }
+}
+
+fn pattern_of(board: CalibrationBoard, cols: u32, rows: u32, square_m: f64) -> Pattern {
+    Pattern {
+        kind: match board {
+            CalibrationBoard::Chessboard => BoardKind::Chessboard,
+            CalibrationBoard::Circles => BoardKind::Circles,
+            CalibrationBoard::Acircles => BoardKind::AsymmetricCircles,
+        },
+        cols,
+        rows,
+        square_m,
+    }
+}
+
+/// The config, the views paired with their attitudes, and the views without a board.
+fn fixed_board_pairs(v: &FixedBoardViews) -> Result<(Config, Vec<Pair>, Vec<String>)> {
+    let cfg = Config::load(v.config.as_deref()).context("loading --config")?;
+    let pattern = pattern_of(v.board, v.cols, v.rows, v.square_m);
+    pattern.validate()?;
+    let c = &cfg.camera;
+    let cam = Intrinsics {
+        fx: c.fx,
+        fy: c.fy,
+        cx: c.cx,
+        cy: c.cy,
+        dist: c.distortion,
+    };
+    let attitudes = pairs::read_attitudes(&v.attitudes)?;
+    if attitudes.is_empty() {
+        anyhow::bail!("{} lists no views", v.attitudes.display());
+    }
+    let views = input::images_in(&v.images)?;
+    let (pairs, not_found) = pairs::pair_views(&views, &attitudes, &pattern, &cam, &v.attitudes)?;
+    if pairs.is_empty() {
+        anyhow::bail!(
+            "no {pattern} found in any of the {} views named in {}: check --board, --cols and --rows (inner corners for a chessboard)",
+            attitudes.len(),
+            v.attitudes.display()
+        );
+    }
+    Ok((cfg, pairs, not_found))
+}
+
+/// One method in the `hand-eye --json` object.
+#[derive(Debug, Serialize)]
+struct MethodRow {
+    method: &'static str,
+    rotation_rpy_deg: [f64; 3],
+    translation_m: [f64; 3],
+    held_back_rms_mm: f64,
+    held_back_p95_mm: f64,
+    held_back_rot_deg: f64,
+}
+
+/// The `hand-eye --json` object.
+#[derive(Debug, Serialize)]
+struct HandEyeReport {
+    views: usize,
+    kept: usize,
+    rejected: Vec<hand_eye::Rejected>,
+    not_found: Vec<String>,
+    methods: Vec<MethodRow>,
+    best_method: &'static str,
+    written: Option<String>,
+}
+
+fn hand_eye(a: CalibrateHandEyeArgs) -> Result<ExitCode> {
+    let (_, pairs, not_found) = fixed_board_pairs(&a.views)?;
+    let he = hand_eye::calibrate(&pairs, &HandEyeOptions::default())?;
+    let methods: Vec<MethodRow> = he
+        .methods
+        .iter()
+        .map(|m| {
+            let e = config_write::extrinsics_of(&m.camera_to_gimbal);
+            MethodRow {
+                method: m.method.name(),
+                rotation_rpy_deg: e.rotation_rpy_deg,
+                translation_m: e.translation_m,
+                held_back_rms_mm: m.held_back.position_rms_mm,
+                held_back_p95_mm: m.held_back.position_p95_mm,
+                held_back_rot_deg: m.held_back.rotation_rms_deg,
+            }
+        })
+        .collect();
+    let mut written = None;
+    if let (Some(path), false) = (&a.views.config, a.dry_run) {
+        let ext = config_write::extrinsics_of(&he.best().camera_to_gimbal);
+        let origin = path.display().to_string();
+        config_write::write_extrinsics_keys(path, &ext, |text| {
+            Config::from_toml_str(text, &origin)
+                .map(drop)
+                .map_err(|e| e.to_string())
+        })?;
+        written = Some(origin);
+    }
+    let report = HandEyeReport {
+        views: pairs.len() + not_found.len(),
+        kept: he.kept.len(),
+        rejected: he.rejected.clone(),
+        not_found,
+        methods,
+        best_method: he.best.name(),
+        written,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    for r in &report.rejected {
+        println!("{:<32} rejected: {}", r.name, r.why);
+    }
+    for n in &report.not_found {
+        println!("{n:<32} no board");
+    }
+    println!(
+        "{:<11} {:>26} {:>24} {:>12} {:>12} {:>11}",
+        "method", "rotation_rpy_deg", "translation_mm", "held_rms_mm", "held_p95_mm", "held_deg"
+    );
+    for m in &report.methods {
+        let [r, p, y] = m.rotation_rpy_deg;
+        let [x, yy, z] = m.translation_m.map(|v| v * 1e3);
+        println!(
+            "{:<11} {r:>8.3} {p:>8.3} {y:>8.3} {x:>7.2} {yy:>7.2} {z:>7.2}  {:>12.3} {:>12.3} {:>11.4}{}",
+            m.method,
+            m.held_back_rms_mm,
+            m.held_back_p95_mm,
+            m.held_back_rot_deg,
+            if m.method == report.best_method { "  best" } else { "" }
+        );
+    }
+    println!(
+        "views {} (board in {}, kept {}), best {}",
+        report.views,
+        pairs.len(),
+        report.kept,
+        report.best_method
+    );
+    if let Some(path) = &report.written {
+        println!(
+            "wrote extrinsics.rotation_rpy_deg, translation_m ({}) into {path}",
+            report.best_method
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn validate(a: CalibrateValidateArgs) -> Result<ExitCode> {
+    let (cfg, pairs, not_found) = fixed_board_pairs(&a.views)?;
+    let x = hawkeye_shared::frames::camera_to_gimbal(&cfg.extrinsics);
+    let opts = ValidateOptions {
+        max_position_p95_mm: a.max_mm,
+        max_rotation_p95_deg: a.max_deg,
+        ..ValidateOptions::default()
+    };
+    let v = validate::validate(&x, &pairs, &opts)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&v)?);
+    } else {
+        for n in &not_found {
+            println!("{n:<32} no board");
+        }
+        println!(
+            "board {:.3} m away, seen in {} views, gimbal moved {:.1}°",
+            v.board_distance_m, v.views, v.gimbal_motion_deg
+        );
+        println!(
+            "position spread: rms {:.2} mm, p95 {:.2} mm, max {:.2} mm (sd x {:.2} y {:.2} z {:.2} mm, base frame)",
+            v.position_rms_mm,
+            v.position_p95_mm,
+            v.position_max_mm,
+            v.position_sd_mm[0],
+            v.position_sd_mm[1],
+            v.position_sd_mm[2]
+        );
+        println!(
+            "orientation spread: p95 {:.3}°, max {:.3}°",
+            v.rotation_p95_deg, v.rotation_max_deg
+        );
+        println!(
+            "{}: p95 {:.2} mm (≤ {} mm) and {:.3}° (≤ {}°)",
+            if v.pass { "PASS" } else { "FAIL" },
+            v.position_p95_mm,
+            v.threshold_position_mm,
+            v.rotation_p95_deg,
+            v.threshold_rotation_deg
+        );
+    }
+    Ok(if v.pass {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 /// The `--json` object.

@@ -476,6 +476,76 @@ pub enum CalibrateCommand {
     /// camera.fx/fy/cx/cy/distortion into --config in place (comments and other keys kept).
     /// Views from the live camera are not supported yet.
     Camera(CalibrateCameraArgs),
+    /// The camera's mount on the gimbal (AX = XB) from views of a fixed board and the gimbal
+    /// attitude of each (a CSV): all five OpenCV methods, compared on held-back views; the
+    /// best goes into extrinsics.* of --config in place. Offline only for now (no live
+    /// capture over the MCU yet).
+    HandEye(CalibrateHandEyeArgs),
+    /// The design document's check of extrinsics.* in --config: views of a fixed board while
+    /// the gimbal moves, the spread of the board's position (mm) and orientation (deg) in the
+    /// base frame, with a verdict. Exit 1 when it fails.
+    Validate(CalibrateValidateArgs),
+}
+
+/// The board and views of `calibrate hand-eye` and `calibrate validate`.
+#[derive(Debug, Clone, Args)]
+pub struct FixedBoardViews {
+    /// Folder of views of the fixed board (.png, .jpg, .jpeg, .bmp).
+    #[arg(long, value_name = "DIR")]
+    pub images: PathBuf,
+    /// CSV with a header and one line per view: name,qw,qx,qy,qz[,rate_rad_s] (the gimbal →
+    /// base attitude at the exposure; `hawkeye bench calibrate --dump` writes one).
+    #[arg(long, value_name = "FILE")]
+    pub attitudes: PathBuf,
+    /// What is printed on the board.
+    #[arg(long, value_enum, default_value = "chessboard")]
+    pub board: CalibrationBoard,
+    /// Inner corners (chessboard) or circles per row.
+    #[arg(long, value_name = "N", default_value_t = 11)]
+    pub cols: u32,
+    /// Inner corners (chessboard) or circles per column.
+    #[arg(long, value_name = "M", default_value_t = 8)]
+    pub rows: u32,
+    /// Side of a square, or the circle spacing, metres.
+    #[arg(long, value_name = "S", default_value_t = 0.04)]
+    pub square_m: f64,
+    /// Config file (TOML): its camera.* solve the board poses; extrinsics.* are written
+    /// (hand-eye) or checked (validate). The embedded default when absent.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+/// `hawkeye calibrate hand-eye`.
+#[derive(Debug, Clone, Args)]
+pub struct CalibrateHandEyeArgs {
+    /// Views, attitudes, board, config.
+    #[command(flatten)]
+    pub views: FixedBoardViews,
+    /// Solve and report, but leave --config as it is.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Print one JSON object: {"views","kept","rejected":[{"name","why"}],"not_found":[names],
+    /// "methods":[{"method","rotation_rpy_deg","translation_m","held_back_rms_mm",
+    /// "held_back_p95_mm","held_back_rot_deg"}],"best_method","written"}
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye calibrate validate`.
+#[derive(Debug, Clone, Args)]
+pub struct CalibrateValidateArgs {
+    /// Views, attitudes, board, config.
+    #[command(flatten)]
+    pub views: FixedBoardViews,
+    /// The p95 position spread that passes, mm.
+    #[arg(long, value_name = "MM", default_value_t = 3.0)]
+    pub max_mm: f64,
+    /// The p95 orientation spread that passes, degrees.
+    #[arg(long, value_name = "DEG", default_value_t = 0.2)]
+    pub max_deg: f64,
+    /// Print the result as one JSON object (hawkeye_calibrate::validate::Validation's fields).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The printed board of `hawkeye calibrate camera --board`.
