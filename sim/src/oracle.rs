@@ -252,9 +252,10 @@ fn aim_point<'a>(
 }
 
 /// The rune's active target as a function of time (base frame, metres), `None` while no target
-/// is lit (the hold after an activation) or without a rune. The arm is the one active now: the
-/// oracle's real shots have already moved the rune's state to their crossing instants, so this is
-/// the arm a shot fired now must hit.
+/// is lit (the hold after an activation) or without a rune. The arm is the one active now. A real
+/// shot moves the rune's state to its crossing instant at once, so while one is in flight this
+/// already names the arm lit after it lands; the oracle holds fire until then (see [`fly`]), as
+/// any aimer must that cannot know which arm lights next before it lights.
 fn rune_aim_point(s: &Shooter, t: f64) -> Option<Box<dyn Fn(f64) -> Point3<f64> + '_>> {
     let k = {
         let mut rune = s.world.rune()?;
@@ -291,6 +292,8 @@ fn fly(cfg: &Config, strategy: Strategy, shots: u64, duration_s: f64) -> OracleR
     };
     let (mut plate, mut flight) = (None, 0.1);
     let mut next_fire_t = 0.0;
+    // When the last shot at the rune crosses its plane: the next arm is unknown until then.
+    let mut rune_shot_lands = f64::NEG_INFINITY;
     let mut t = 0.0;
     while t < duration_s && run.shots < shots {
         gimbal.advance_to(t);
@@ -347,6 +350,9 @@ fn fly(cfg: &Config, strategy: Strategy, shots: u64, duration_s: f64) -> OracleR
                 );
                 run.shots += 1;
                 run.hits += is_hit(&s, &shot) as u64;
+                if shot.rune {
+                    rune_shot_lands = leaves + shot.flight_s;
+                }
                 run.miss_sum_m += shot.miss_m;
             }
         }

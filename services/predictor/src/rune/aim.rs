@@ -102,6 +102,17 @@ impl RunePlane {
     pub fn point_at(&self, angle: f64, radius: f64) -> Point3<f64> {
         self.center + (self.x * angle.cos() + self.y * angle.sin()) * radius
     }
+
+    /// Where the ray from `origin` along `dir` (base frame) meets the plane; `None` when it
+    /// runs (nearly) parallel to the plane or meets it behind the origin.
+    pub fn intersect_ray(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<Point3<f64>> {
+        let den = self.normal.dot(dir);
+        if den.abs() < 1e-6 * dir.norm() {
+            return None;
+        }
+        let s = self.normal.dot(&(self.center - origin)) / den;
+        (s > 0.0).then(|| origin + dir * s)
+    }
 }
 
 /// A rune aim solution.
@@ -206,6 +217,11 @@ impl RuneAimer {
         };
         self.plane = Some(plane);
         self.observations += 1;
+        // The target's direction from the camera is what the frame measures well (its pixel);
+        // its depth comes from the frame's own pose, whose normal a bloomed ring can tilt by
+        // 10° or more. So the target is taken where its line of sight meets the fused plane.
+        let eye = to_base(&Point3::origin());
+        let target = plane.intersect_ray(&eye, &(target - eye)).unwrap_or(target);
         let angle = plane.angle_of(&target);
         self.predictor.observe(t_s, angle);
         self.last = Some((t_s, angle));
@@ -308,6 +324,46 @@ impl RuneAimer {
 mod tests {
     use super::*;
     use std::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn a_target_seen_at_the_wrong_depth_is_read_on_its_line_of_sight() {
+        // The rune 7 m ahead, turned 30° away from facing the camera, the lit target at 45°.
+        // The frame's pose put the target 8 % too far along its line of sight (a normal tilted
+        // by a bloomed ring does that); its direction is right.
+        let a = std::f64::consts::FRAC_PI_4;
+        let center = Point3::new(7.0, 0.0, 0.0);
+        let turned = 30f64.to_radians();
+        let normal = Vector3::new(-turned.cos(), turned.sin(), 0.0);
+        let truth = RunePlane::new(center, normal).unwrap();
+        let p = truth.point_at(a, 0.7);
+        let to_cam = |q: Point3<f64>| [(-q.y) as f32, (-q.z) as f32, q.x as f32];
+        let det = RuneTarget {
+            valid: 1,
+            center_camera: to_cam(center),
+            target_camera: to_cam(Point3::from(p.coords * 1.08)),
+            normal_camera: [-normal.y as f32, -normal.z as f32, normal.x as f32],
+            ..Default::default()
+        };
+        let mut aimer = RuneAimer::new(
+            RuneKind::Small,
+            RuneAimParams::default(),
+            RuneConfig::default(),
+        );
+        assert!(aimer.observe(0.0, &det, cam_to_base, &cam_rotation()));
+        let aim = aimer.aim_at(0.0).unwrap();
+        assert!(!aim.predicted);
+        assert!((aim.angle - a).abs() < 1e-5, "{} vs {a}", aim.angle);
+        // Taken as the frame gave it, the same point reads degrees off.
+        let raw = truth.angle_of(&Point3::from(p.coords * 1.08));
+        assert!((raw - a).abs() > 0.03, "{raw}");
+        // A ray parallel to the plane, or meeting it behind its origin, gives no point.
+        let o = Point3::origin();
+        let along = truth.x;
+        assert!(truth.intersect_ray(&o, &along).is_none());
+        assert!(truth
+            .intersect_ray(&o, &Vector3::new(-1.0, 0.0, 0.0))
+            .is_none());
+    }
 
     #[test]
     fn the_plane_axes_follow_the_simulator_convention() {
