@@ -349,10 +349,14 @@ fn run(cfg: &Config, setup: Setup, edit: impl Fn(&mut Arena)) -> Stats {
         if out.valid == 1 {
             let n = v3(out.normal_camera);
             assert!((n.norm() - 1.0).abs() < 1e-4 && n.dot(&v3(out.center_camera)) < 0.0);
+            // Bloom bends the ring's edges: the pose fits them less well (up to ~2 px).
+            let reprojection_bound = if cfg.sim.optics.bloom > 0.0 { 3.0 } else { 1.0 };
             assert!(
-                out.reprojection_error_px.is_finite() && out.reprojection_error_px < 1.0,
+                out.reprojection_error_px.is_finite()
+                    && out.reprojection_error_px < reprojection_bound,
                 "frame {i}: {out:?}"
             );
+
             assert!(out.hit_arms <= 4);
         }
         if let Some(e) = score(&arena, cfg, &truth, &out, &mut stats) {
@@ -576,4 +580,29 @@ fn bad_geometry_is_a_typed_error_and_clears_the_output() {
     det.detect(&grey, 320, 240, 960, ArmorColor::Red, &mut out)
         .unwrap();
     assert_eq!(out, RuneTarget::default());
+}
+
+#[test]
+fn under_bloom_the_target_and_logo_pixels_stay_right_though_the_pose_tilts() {
+    // The match scenarios' bloom (sim.optics.bloom = 1): the lit strip and the hit arms glow
+    // into the 30 px ring, whose ellipse then tilts the frame's PnP normal by degrees. The
+    // predictor reads the target on its line of sight through the fused plane, which needs
+    // the pixels to stay right: they do.
+    let c = CASES[0];
+    let setup = Setup {
+        frames: 60,
+        dt: 0.15,
+        ..DEFAULT_SETUP
+    };
+    let mut cfg = config(&c);
+    cfg.sim.optics.bloom = 1.0;
+    let s = run(&cfg, setup, |_| {});
+    let summary = s.summary(&format!("bloom 1.0, {}", name(&c)));
+    println!("{summary}");
+    assert!(
+        s.in_view >= 40 && s.rate() >= 0.9 && s.wrong == 0,
+        "{summary}"
+    );
+    assert!(pct(&s.col(|e| e.target_px), 0.95) < 0.5, "{summary}");
+    assert!(pct(&s.col(|e| e.center_px), 0.95) < 0.5, "{summary}");
 }
