@@ -316,7 +316,7 @@ fn fly(cfg: &Config, strategy: Strategy, shots: u64, duration_s: f64) -> OracleR
         }
         // Nothing lit (the rune's hold after an activation): nothing to fire at.
         let lit = strategy != Strategy::RuneTarget
-            || s.world.rune().is_some_and(|r| r.active().is_some());
+            || (t >= rune_shot_lands && s.world.rune().is_some_and(|r| r.active().is_some()));
         if t >= next_fire_t && lit {
             let (yaw, pitch) = yaw_pitch_of(&gimbal.attitude());
             let leaves = t + s.fire_delay_s;
