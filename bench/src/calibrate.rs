@@ -434,3 +434,97 @@ fn pairs(
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hawkeye_sim::camera::Distortion;
+
+    /// The board corners the arena paints are where the true camera projects them (the
+    /// ground truth of the whole bench): found corners against the true projection, pixels.
+    /// Noise off. What is left, about ±0.2 px varying from corner to corner, is the renderer's
+    /// 2 × 2 supersampling of the square edges (and the detector): it bounds how well the bench
+    /// can measure a calibration.
+    fn corner_errors(centre_n: (f64, f64), tilt_deg: (f64, f64)) -> Vec<f64> {
+        let mut truth = truth_config(&Config::default());
+        truth.sim.optics.noise_sd = 0.0;
+        truth.sim.optics.shot_noise = 0.0;
+        let mut rig = Rig::new(&truth, 1, None);
+        let pattern = Pattern {
+            kind: BoardKind::Chessboard,
+            cols: 9,
+            rows: 6,
+            square_m: 0.03,
+        };
+        let half = Vector3::new(0.12, 0.075, 0.0);
+        let r = synth::rotation(tilt_deg.0.to_radians(), tilt_deg.1.to_radians(), 0.0);
+        let rot =
+            nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_fn(|a, b| r[a][b]));
+        let z = 0.9;
+        let centre = Vector3::new(centre_n.0 * z, centre_n.1 * z, z);
+        let (yaw, pitch) = (truth.sim.initial_yaw_deg, truth.sim.initial_pitch_deg);
+        // Settle at the station first, so the board is placed from where the camera is.
+        let probe = ChessboardSprite::facing_origin(9, 6, 0.03, Point3::new(5.0, 0.0, 0.0));
+        rig.capture("settle".into(), yaw, pitch, &probe).unwrap();
+        let b2c = Isometry3::from_parts(
+            Translation3::from(centre - rot * half),
+            UnitQuaternion::from_rotation_matrix(&rot),
+        );
+        let sprite = ChessboardSprite {
+            cols: 9,
+            rows: 6,
+            square_m: 0.03,
+            board_to_base: rig.camera_to_base() * b2c,
+        };
+        let c = rig.capture("view".into(), yaw, pitch, &sprite).unwrap();
+        // The camera as it was at the exposure.
+        let cam_to_base = rig.camera_to_base();
+        let found = board::find(&c.image, &pattern)
+            .unwrap()
+            .expect("board found");
+        let pinhole = Pinhole::from_config(&truth.camera);
+        let lens = Distortion::from_coefficients(truth.camera.distortion);
+        // The board's 180° symmetry: the detector may number the corners from either end.
+        let errors = |found: &[[f32; 2]]| -> Vec<f64> {
+            pattern
+                .object_points()
+                .iter()
+                .zip(found)
+                .map(|(o, f)| {
+                    let p_base = sprite.board_to_base
+                        * Point3::new(f64::from(o[0]), f64::from(o[1]), f64::from(o[2]));
+                    let p_cam = cam_to_base.inverse() * p_base;
+                    let [u, v] = pinhole.project_distorted(&lens, &p_cam).unwrap();
+                    (f64::from(f[0]) - u).hypot(f64::from(f[1]) - v)
+                })
+                .collect()
+        };
+        let reversed: Vec<[f32; 2]> = found.iter().rev().copied().collect();
+        let (a, b) = (errors(&found), errors(&reversed));
+        if a.iter().sum::<f64>() <= b.iter().sum::<f64>() {
+            a
+        } else {
+            b
+        }
+    }
+
+    #[test]
+    fn the_arena_paints_board_corners_where_the_true_camera_projects_them() {
+        for (centre, tilt) in [((0.0, 0.0), (0.0, 0.0)), ((0.25, 0.16), (16.0, -25.0))] {
+            let e = corner_errors(centre, tilt);
+            let max = e.iter().copied().fold(0.0, f64::max);
+            let mean = e.iter().sum::<f64>() / e.len() as f64;
+            eprintln!(
+                "centre {centre:?} tilt {tilt:?}: corner error mean {mean:.3} px, max {max:.3} px"
+            );
+            assert!(
+                mean < 0.25,
+                "centre {centre:?}: corners off by {mean} px on average"
+            );
+            assert!(
+                max < 0.5,
+                "centre {centre:?}: corners off by up to {max} px"
+            );
+        }
+    }
+}
