@@ -960,22 +960,26 @@ mod tests {
         assert!(cmd.distance > 2.9 && cmd.distance < 3.1);
     }
 
+    /// List `k` (10 ms apart) of a still plate 3 m ahead, seen through a gimbal that followed
+    /// the last command at once; the predictor's command for it.
+    fn still_plate_step(cfg: &Config, pr: &mut Predictor, k: u64, last: &AimCommand) -> AimCommand {
+        let target = Point3::new(3.0, 0.0, 0.0);
+        let t = 1_000_000_000 + k * 10_000_000;
+        let att = attitude_from_yaw_pitch(f64::from(last.yaw), f64::from(last.pitch));
+        let mut list = list_with_plate(cfg, target, k, t);
+        let cam = camera_to_gimbal(&cfg.extrinsics).inverse() * (att.inverse() * target);
+        list.attitude = quat_to_wire(&att);
+        list.armors[0].position = [cam.x as f32, cam.y as f32, cam.z as f32];
+        pr.update(&list, t + 3_000_000).0
+    }
+
     #[test]
     fn a_live_fire_tolerance_stops_and_resumes_fire_on_the_next_list_keeping_the_track() {
         let cfg = Config::default();
         let mut pr = Predictor::new(&cfg);
-        let target = Point3::new(3.0, 0.0, 0.0);
         let mut cmd = AimCommand::default();
-        // The gimbal follows every command at once.
-        let step = |pr: &mut Predictor, k: u64, last: &AimCommand| {
-            let t = 1_000_000_000 + k * 10_000_000;
-            let att = attitude_from_yaw_pitch(f64::from(last.yaw), f64::from(last.pitch));
-            let mut list = list_with_plate(&cfg, target, k, t);
-            let cam = camera_to_gimbal(&cfg.extrinsics).inverse() * (att.inverse() * target);
-            list.attitude = quat_to_wire(&att);
-            list.armors[0].position = [cam.x as f32, cam.y as f32, cam.z as f32];
-            pr.update(&list, t + 3_000_000).0
-        };
+        let step =
+            |pr: &mut Predictor, k: u64, last: &AimCommand| still_plate_step(&cfg, pr, k, last);
         for k in 0..40 {
             cmd = step(&mut pr, k, &cmd);
         }
@@ -994,18 +998,9 @@ mod tests {
     fn a_live_ballistic_offset_moves_the_command_and_fire_goes_on() {
         let cfg = Config::default();
         let mut pr = Predictor::new(&cfg);
-        let target = Point3::new(3.0, 0.0, 0.0);
         let mut cmd = AimCommand::default();
-        // The gimbal follows every command at once.
-        let step = |pr: &mut Predictor, k: u64, last: &AimCommand| {
-            let t = 1_000_000_000 + k * 10_000_000;
-            let att = attitude_from_yaw_pitch(f64::from(last.yaw), f64::from(last.pitch));
-            let mut list = list_with_plate(&cfg, target, k, t);
-            let cam = camera_to_gimbal(&cfg.extrinsics).inverse() * (att.inverse() * target);
-            list.attitude = quat_to_wire(&att);
-            list.armors[0].position = [cam.x as f32, cam.y as f32, cam.z as f32];
-            pr.update(&list, t + 3_000_000).0
-        };
+        let step =
+            |pr: &mut Predictor, k: u64, last: &AimCommand| still_plate_step(&cfg, pr, k, last);
         for k in 0..40 {
             cmd = step(&mut pr, k, &cmd);
         }
