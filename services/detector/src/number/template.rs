@@ -11,8 +11,8 @@
 use super::classifier::{Classification, NumberClassifier};
 use super::patch::warp_plate_region;
 use hawkeye_shared::glyphs::{GLYPH_H, GLYPH_W};
-use hawkeye_shared::sticker::{Sticker, StickerStyle};
 use hawkeye_shared::messages::label;
+use hawkeye_shared::sticker::{Sticker, StickerStyle};
 use opencv::core::Mat;
 use opencv::imgproc;
 use opencv::prelude::*;
