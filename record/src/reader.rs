@@ -85,7 +85,7 @@ pub struct Frame {
 }
 
 /// A recording, indexed.
-#[derive(Debug)]
+#[derive(Debug, Default)]
 pub struct Recording {
     /// File.
     pub path: PathBuf,
@@ -191,17 +191,7 @@ impl Recording {
         }
         let mut rec = Recording {
             path: path.to_path_buf(),
-            config_toml: String::new(),
-            config_source: String::new(),
-            frame_headers: Vec::new(),
-            raw_frames: 0,
-            jpeg_frames: 0,
-            states: Vec::new(),
-            armor_lists: Vec::new(),
-            aim_commands: Vec::new(),
-            messages: BTreeMap::new(),
-            metadata: BTreeMap::new(),
-            complete: false,
+            ..Recording::default()
         };
         let end = rec.index(FileRecords::open(path).map_err(io)?)?;
         let total: u64 = rec.messages.values().sum();

@@ -480,17 +480,9 @@ mod tests {
         };
         let rec = Recording {
             path: "x.mcap".into(),
-            config_toml: String::new(),
-            config_source: String::new(),
-            frame_headers: Vec::new(),
-            raw_frames: 0,
-            jpeg_frames: 0,
-            states: Vec::new(),
-            armor_lists: Vec::new(),
             aim_commands: vec![aim(1, 100, 130), aim(2, 200, 250), aim(3, 300, 340)],
-            messages: Default::default(),
-            metadata: Default::default(),
             complete: true,
+            ..Recording::default()
         };
         let at = predictor_instants(&rec);
         let frame = |seq: u64, captured: u64| FrameHeader {
