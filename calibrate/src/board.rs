@@ -8,7 +8,9 @@
 //! `findCirclesGrid`, whose centres are blob centroids (no corner refinement applies).
 
 use opencv::calib3d;
-use opencv::core::{Mat, Point2f, Ptr, Size, TermCriteria, TermCriteria_Type, Vector, CV_8UC1};
+use opencv::core::{
+    Mat, Point2f, Point3f, Ptr, Size, TermCriteria, TermCriteria_Type, Vector, CV_8UC1,
+};
 use opencv::features2d::{Feature2D, SimpleBlobDetector};
 use opencv::imgproc;
 use opencv::prelude::*;
@@ -118,6 +120,14 @@ impl Pattern {
             }
         }
         out
+    }
+
+    /// [`Pattern::object_points`] as OpenCV takes them.
+    pub fn object_points_cv(&self) -> Vector<Point3f> {
+        self.object_points()
+            .iter()
+            .map(|p| Point3f::new(p[0], p[1], p[2]))
+            .collect()
     }
 
     fn size(&self) -> Size {

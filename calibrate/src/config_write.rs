@@ -112,11 +112,21 @@ pub fn write_camera_keys(
     cam: &Intrinsics,
     check: impl FnOnce(&str) -> Result<(), String>,
 ) -> Result<(), WriteConfigError> {
+    rewrite(path, |text| update_camera_text(text, cam, path), check)
+}
+
+/// Reads the file at `path`, rewrites its text with `update`, lets `check` refuse the result
+/// and writes it back atomically ([`write_atomic`]); an error leaves the file unchanged.
+fn rewrite(
+    path: &Path,
+    update: impl FnOnce(&str) -> Result<String, WriteConfigError>,
+    check: impl FnOnce(&str) -> Result<(), String>,
+) -> Result<(), WriteConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| WriteConfigError::Read {
         path: path.to_path_buf(),
         source,
     })?;
-    let new = update_camera_text(&text, cam, path)?;
+    let new = update(&text)?;
     check(&new).map_err(|message| WriteConfigError::Parse {
         path: path.to_path_buf(),
         message: format!("after the update: {message}"),
@@ -202,16 +212,7 @@ pub fn write_extrinsics_keys(
     ext: &ExtrinsicsConfig,
     check: impl FnOnce(&str) -> Result<(), String>,
 ) -> Result<(), WriteConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| WriteConfigError::Read {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let new = update_extrinsics_text(&text, ext, path)?;
-    check(&new).map_err(|message| WriteConfigError::Parse {
-        path: path.to_path_buf(),
-        message: format!("after the update: {message}"),
-    })?;
-    write_atomic(path, new.as_bytes())
+    rewrite(path, |text| update_extrinsics_text(text, ext, path), check)
 }
 
 /// `text` with `table.key = value` for each of `keys` (a replaced value keeps its decor).

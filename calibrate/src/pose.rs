@@ -6,7 +6,7 @@ use crate::board::Pattern;
 use crate::solve::Intrinsics;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use opencv::calib3d;
-use opencv::core::{Mat, Point2f, Point3f, TermCriteria, TermCriteria_Type, Vector, CV_64F};
+use opencv::core::{Mat, Point2f, TermCriteria, TermCriteria_Type, Vector, CV_64F};
 use opencv::prelude::*;
 
 /// A board pose that could not be solved.
@@ -56,11 +56,7 @@ pub fn board_pose(
             expected: pattern.points(),
         });
     }
-    let object: Vector<Point3f> = pattern
-        .object_points()
-        .iter()
-        .map(|p| Point3f::new(p[0], p[1], p[2]))
-        .collect();
+    let object = pattern.object_points_cv();
     let image: Vector<Point2f> = points.iter().map(|p| Point2f::new(p[0], p[1])).collect();
     let (k, d) = camera_mats(cam)?;
     let mut rvec = Mat::default();

@@ -157,11 +157,7 @@ pub fn solve(
             });
         }
     }
-    let object: Vector<Point3f> = pattern
-        .object_points()
-        .iter()
-        .map(|p| Point3f::new(p[0], p[1], p[2]))
-        .collect();
+    let object = pattern.object_points_cv();
     let size = Size::new(image_size.0 as i32, image_size.1 as i32);
     let mut used: Vec<usize> = (0..detections.len()).collect();
     loop {
