@@ -1143,17 +1143,16 @@ mod tests {
             err.is_config() && msg.contains("camera.genicam.trigger_line") && msg.contains("Line0"),
             "{msg}"
         );
-        // The line it has is accepted; no frame comes without a pulse on it, and none is
-        // needed to tell the camera is there.
+        // The line it has is accepted and the camera connects. Whether frames then come is
+        // not a test of the trigger here: Aravis's in-process fake stream paces frames at its
+        // trigger frequency whatever the trigger source, so one may arrive at any moment.
         cam.genicam.trigger_line = "Line0".into();
         let mut src = GenicamSource::open(&cam).unwrap();
         let give_up = monotonic_ns() + 20 * S;
         while !src.health().connected {
             assert!(monotonic_ns() < give_up, "never connected");
-            assert_ne!(
-                src.wait_ready(monotonic_ns() + 10_000_000).unwrap(),
-                Readiness::Ready
-            );
+            src.wait_ready(monotonic_ns() + 10_000_000)
+                .expect("a camera set to a line it has is not refused");
         }
     }
 
