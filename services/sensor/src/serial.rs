@@ -301,6 +301,67 @@ mod tests {
         );
     }
 
+    /// The AimCommands the MCU side of a pseudo-terminal has received.
+    fn commands_at(master: &mut TTYPort) -> Vec<AimCommandPacket> {
+        std::thread::sleep(Duration::from_millis(20));
+        let mut p = FrameParser::new();
+        let mut buf = [0u8; 1024];
+        while let Ok(n @ 1..) = master.read(&mut buf) {
+            p.push(&buf[..n]);
+        }
+        p.frames()
+            .filter_map(|f| match f {
+                Frame::AimCommand { packet, .. } => Some(packet),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn commands_while_the_mcu_is_gone_are_dropped_and_never_reach_it_when_it_comes_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let dev = dir.path().join("ttyMCU");
+        let (first, name) = sim_pty().unwrap();
+        std::os::unix::fs::symlink(&name, &dev).unwrap();
+        let mut link = McuLink::new(dev.to_str().unwrap(), &SerialConfig::default());
+        let t = monotonic_ns();
+        link.poll(t, |_, _| {});
+        assert!(link.stats().connected);
+        // The MCU is unplugged: its end closes, the link notices on its next read or write.
+        drop(first);
+        let firing = AimCommandPacket {
+            yaw: 0.3,
+            fire: 1,
+            ..Default::default()
+        };
+        for _ in 0..3 {
+            link.poll(t, |_, _| {});
+            let _ = link.send(&firing, t);
+        }
+        assert!(!link.stats().connected, "the lost MCU is reported down");
+        // While it is gone every command is refused, none queued.
+        assert!(!link.send(&firing, t));
+        // It comes back (a new device behind the same path) after the backoff.
+        let (mut second, name) = sim_pty().unwrap();
+        std::fs::remove_file(&dev).unwrap();
+        std::os::unix::fs::symlink(&name, &dev).unwrap();
+        link.poll(t + 10_000_000_000, |_, _| {});
+        assert!(link.stats().connected);
+        assert_eq!(link.stats().reconnects, 1);
+        let fresh = AimCommandPacket {
+            yaw: 0.7,
+            ..Default::default()
+        };
+        assert!(link.send(&fresh, t + 10_000_000_000));
+        let got = commands_at(&mut second);
+        assert_eq!(
+            got.len(),
+            1,
+            "only the command sent after the return: {got:?}"
+        );
+        assert_eq!((got[0].yaw, got[0].fire), (0.7, 0));
+    }
+
     #[test]
     fn frames_cross_a_pseudo_terminal_and_corrupt_ones_are_counted() {
         let (mut master, name) = sim_pty().unwrap();

@@ -150,6 +150,10 @@ pub struct Sensor {
     said_ended: bool,
     /// Incomplete camera frames already counted as rejected.
     incomplete_counted: u64,
+    /// `serial.max_command_age_ms` in ns.
+    max_command_age_ns: u64,
+    /// The kind of command refusal last logged (logged again only when it changes).
+    refused_logged: Option<u8>,
 }
 
 impl Sensor {
@@ -215,6 +219,8 @@ impl Sensor {
             next_link_ns: 0,
             said_ended: false,
             incomplete_counted: 0,
+            max_command_age_ns: (cfg.serial.max_command_age_ms * 1e6) as u64,
+            refused_logged: None,
         })
     }
 
@@ -284,24 +290,27 @@ impl Sensor {
         });
     }
 
-    /// Writes the aim commands that arrived to the MCU (never a non-finite one).
+    /// Writes the aim commands that arrived to the MCU: never a non-finite or a stale one
+    /// ([`refusal`]), each refused one counted as rejected.
     fn forward_commands(&mut self, rt: &mut StageRuntime) {
         let _ = self.ports.aim_event.try_wait(|_| {});
         while let Ok(Some(sample)) = self.ports.aims.receive() {
             let cmd: AimCommand = *sample.payload();
             drop(sample);
-            if ![cmd.yaw, cmd.pitch, cmd.yaw_velocity, cmd.pitch_velocity]
-                .iter()
-                .all(|v| v.is_finite())
-            {
+            let now = monotonic_ns();
+            if let Some(why) = refusal(&cmd, now, self.max_command_age_ns) {
                 rt.count(counter::REJECTED, 1);
-                tracing::warn!(
-                    "aim command for frame {} has non-finite values; not sent",
-                    cmd.frame_seq
-                );
+                if self.refused_logged != Some(why.kind()) {
+                    tracing::warn!(
+                        "aim command for frame {} not sent: {why} (further ones are counted as \
+                         rejected)",
+                        cmd.frame_seq
+                    );
+                    self.refused_logged = Some(why.kind());
+                }
                 continue;
             }
-            let now = monotonic_ns();
+            self.refused_logged = None;
             if self.link.send(&aim_command_packet(&cmd, now), now) {
                 self.sim.command_sent(cmd.frame_seq);
                 let mut stamps = cmd.stamps;
@@ -455,6 +464,50 @@ impl Sensor {
     }
 }
 
+/// Why an aim command is not written to the MCU.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum CommandRefusal {
+    /// A yaw, pitch or rate is NaN or infinite.
+    #[error("it has non-finite values")]
+    NonFinite,
+    /// It was computed longer ago than `serial.max_command_age_ms` (the sensor stalled, or the
+    /// command waited while the link was down): the gimbal would be told a stale aim.
+    #[error("it is stale: computed {age_ms:.1} ms ago, more than serial.max_command_age_ms")]
+    Stale {
+        /// From the predictor's end stamp to now, ms.
+        age_ms: f64,
+    },
+}
+
+impl CommandRefusal {
+    /// 0 non-finite, 1 stale: which kind was last logged.
+    fn kind(&self) -> u8 {
+        match self {
+            CommandRefusal::NonFinite => 0,
+            CommandRefusal::Stale { .. } => 1,
+        }
+    }
+}
+
+/// Why `cmd` must not be written to the MCU at host time `now_ns` (CLOCK_MONOTONIC), if it must
+/// not: a non-finite value, or computed (its `stamps.predictor_end_ns`, 0 counting as never)
+/// more than `max_age_ns` ago.
+pub fn refusal(cmd: &AimCommand, now_ns: u64, max_age_ns: u64) -> Option<CommandRefusal> {
+    if ![cmd.yaw, cmd.pitch, cmd.yaw_velocity, cmd.pitch_velocity]
+        .iter()
+        .all(|v| v.is_finite())
+    {
+        return Some(CommandRefusal::NonFinite);
+    }
+    let age_ns = now_ns.saturating_sub(cmd.stamps.predictor_end_ns);
+    if cmd.stamps.predictor_end_ns == 0 || age_ns > max_age_ns {
+        return Some(CommandRefusal::Stale {
+            age_ms: age_ns as f64 * 1e-6,
+        });
+    }
+    None
+}
+
 /// Whether a frame looked up at host instant `query_ns` (its capture plus the camera-to-IMU
 /// delay) should wait at `now_ns` for more IMU samples, given the host time of the newest one:
 /// yes while the stream is live (newest within [`LIVE_STREAM_NS`]) but more than
@@ -487,6 +540,33 @@ mod tests {
     use super::*;
 
     const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_stale_or_non_finite_command_is_refused_and_a_fresh_one_is_sent() {
+        let max = 100 * MS;
+        let now = 10_000 * MS;
+        let mut cmd = AimCommand {
+            fire: 1,
+            ..Default::default()
+        };
+        cmd.stamps.predictor_end_ns = now - 2 * MS;
+        assert_eq!(refusal(&cmd, now, max), None);
+        // Computed before the sensor stalled (or while the link was down): not sent.
+        cmd.stamps.predictor_end_ns = now - 101 * MS;
+        assert!(matches!(
+            refusal(&cmd, now, max),
+            Some(CommandRefusal::Stale { age_ms }) if (age_ms - 101.0).abs() < 1e-6
+        ));
+        // A command with no predictor stamp has no known age: refused.
+        cmd.stamps.predictor_end_ns = 0;
+        assert!(matches!(
+            refusal(&cmd, now, max),
+            Some(CommandRefusal::Stale { .. })
+        ));
+        cmd.stamps.predictor_end_ns = now;
+        cmd.pitch_velocity = f32::NAN;
+        assert_eq!(refusal(&cmd, now, max), Some(CommandRefusal::NonFinite));
+    }
 
     #[test]
     fn a_frame_waits_only_for_a_live_stream_that_has_not_reached_it_and_not_for_ever() {

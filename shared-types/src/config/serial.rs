@@ -22,6 +22,11 @@ pub struct SerialConfig {
     pub reconnect_max_ms: u64,
     /// Bullet speeds outside (5, this] m/s are rejected as corrupt. Default: 40.0.
     pub max_bullet_speed_m_s: f64,
+    /// An aim command computed longer ago than this when the sensor would write it (the
+    /// predictor's end stamp to the write) is stale and is dropped, never sent: after a stall of
+    /// the sensor or a link that just came back, the gimbal gets only fresh commands, ms.
+    /// Default: 100.
+    pub max_command_age_ms: f64,
 }
 
 impl Default for SerialConfig {
@@ -33,6 +38,7 @@ impl Default for SerialConfig {
             reconnect_initial_ms: 100,
             reconnect_max_ms: 2000,
             max_bullet_speed_m_s: 40.0,
+            max_command_age_ms: 100.0,
         }
     }
 }
@@ -50,6 +56,15 @@ impl SerialConfig {
             return invalid(
                 "serial.camera_to_imu_delay_ms",
                 format!("{} must be within ±100 ms", self.camera_to_imu_delay_ms),
+            );
+        }
+        if !(self.max_command_age_ms.is_finite()
+            && self.max_command_age_ms >= 1.0
+            && self.max_command_age_ms <= 1000.0)
+        {
+            return invalid(
+                "serial.max_command_age_ms",
+                format!("{} must be within 1..=1000 ms", self.max_command_age_ms),
             );
         }
         Ok(())
