@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Installs what hawkeye needs on Debian 12 when it is missing; safe to run again.
-# Debian packages (OpenCV, clang, python3-venv, Aravis for GenICam cameras and its fake GigE camera), then the project virtual environment .venv with
+# Debian packages (OpenCV, clang, python3-venv, Aravis for GenICam cameras and its fake GigE camera,
+# Chromium and its WebDriver for the live view's browser test), then the project virtual environment .venv with
 # the pinned tools/requirements.txt (ONNX Runtime for the detector's number classifier, and the
 # training tools). A stamp file keeps reruns fast.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-pkgs=(libopencv-dev clang libclang-dev pkg-config python3 python3-venv libaravis-dev libusb-1.0-0-dev aravis-tools)
+pkgs=(libopencv-dev clang libclang-dev pkg-config python3 python3-venv libaravis-dev libusb-1.0-0-dev aravis-tools chromium chromium-driver)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

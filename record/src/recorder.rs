@@ -285,7 +285,7 @@ pub fn record(
         Some(services::frame_subscriber(&service).map_err(|e| {
             ServiceError::Port {
                 what: format!(
-                    "the camera/frame subscriber (it serves {} subscribers: the detector and one tool)",
+                    "the camera/frame subscriber (it serves {} subscribers: the detector, a recorder and a view)",
                     services::FRAME_MAX_SUBSCRIBERS
                 ),
                 reason: e.to_string(),

@@ -38,9 +38,9 @@ pub mod names {
     pub const PARAMS: &str = "hawkeye/params";
 }
 
-/// Subscribers a frame publisher serves: the detector plus one tool (recorder, viewer).
+/// Subscribers a frame publisher serves: the detector, a recorder and a live view.
 /// Each one costs `buffer + borrowed` = 2 frames of shared memory.
-pub const FRAME_MAX_SUBSCRIBERS: usize = 2;
+pub const FRAME_MAX_SUBSCRIBERS: usize = 3;
 
 /// Error opening or creating a service or port, with the service name.
 #[derive(Debug, thiserror::Error)]
@@ -136,7 +136,7 @@ pub type EventService = event::PortFactory<Ipc>;
 
 /// `camera/frame`: latest wins (buffer 1, safe overflow), no history, at most
 /// [`FRAME_MAX_SUBSCRIBERS`] subscribers borrowing one frame each, so one publisher of a
-/// 1440×1080×3 frame costs 5 chunks (23 MB) instead of iceoryx2's default 33 (147 MiB).
+/// 1440×1080×3 frame costs 7 chunks (33 MB) instead of iceoryx2's default 33 (147 MiB).
 pub fn frame_service(node: &Node<Ipc>) -> Result<FrameService, ServiceError> {
     let name = names::CAMERA_FRAME;
     node.service_builder(&service_name(name)?)
@@ -292,7 +292,7 @@ pub fn score_service(node: &Node<Ipc>) -> Result<TopicService<AimScore>, Service
         names::SIM_SCORE,
         TopicQos {
             max_publishers: 2,
-            max_subscribers: 2,
+            max_subscribers: 4,
             max_buffer: 256,
         },
     )
@@ -305,7 +305,7 @@ pub fn truth_service(node: &Node<Ipc>) -> Result<TopicService<Truth>, ServiceErr
         names::SIM_TRUTH,
         TopicQos {
             max_publishers: 2,
-            max_subscribers: 2,
+            max_subscribers: 4,
             max_buffer: 64,
         },
     )

@@ -61,6 +61,10 @@ pub enum Command {
     /// Monitoring: record a running instance (frames, MCU states, armor lists, aim commands,
     /// the config in effect) into an MCAP file, as one more subscriber.
     Record(RecordArgs),
+    /// Monitoring: serve a live view of a running instance in the browser (the camera image
+    /// with the plates, aim point and fire decision drawn over it; fps, latency per hop,
+    /// restarts, hit rate), as one more subscriber.
+    View(ViewArgs),
     /// Tools: replay a recording in place of the sensor through a detector and predictor of
     /// its own, and hash what they publish.
     Replay(ReplayArgs),
@@ -195,6 +199,31 @@ pub struct RecordArgs {
     pub max_fps: Option<f64>,
     /// Print one JSON object when the recording ends:
     /// {"file","duration_s","frames_recorded","frames_dropped","messages","bytes"}
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye view`.
+#[derive(Debug, Clone, Args)]
+pub struct ViewArgs {
+    /// Instance selection (the instance to attach to; it may start later).
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// Address to serve on, `HOST:PORT`. The default is this machine only; from a laptop use
+    /// `--bind 0.0.0.0:8080` on the robot (or an SSH tunnel: `ssh -L 8080:localhost:8080 robot`).
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8080")]
+    pub bind: String,
+    /// Most frames a second sent to the page.
+    #[arg(long, value_name = "F", default_value_t = 15.0)]
+    pub fps: f64,
+    /// Widest image sent, pixels (the frame is shrunk by a whole factor to fit).
+    #[arg(long, value_name = "PX", default_value_t = 720)]
+    pub max_width: usize,
+    /// JPEG quality 1-100 of the image sent.
+    #[arg(long, value_name = "Q", default_value_t = 70,
+          value_parser = clap::value_parser!(u8).range(1..=100))]
+    pub jpeg_quality: u8,
+    /// Print one JSON line once the page can be loaded: {"url","addr","instance"}
     #[arg(long)]
     pub json: bool,
 }

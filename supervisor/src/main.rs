@@ -6,7 +6,7 @@
 //! Modules, each depending only on those after it: `cli` (the clap structs), then the commands:
 //! `run` (supervise the pipeline: `watchdog`, `supervise`, `control`, `monitor`, `paths`), `verbs`
 //! (`status`, `restart`, `stop`, `config`), `record` (`record`, `replay`: the `hawkeye-record`
-//! crate), `sim_mcu`, `calibrate` (the `hawkeye-calibrate` crate), and `bench` / `dataset`,
+//! crate), `view` (the `hawkeye-view` crate), `sim_mcu`, `calibrate` (the `hawkeye-calibrate` crate), and `bench` / `dataset`,
 //! which call the `hawkeye-bench` crate (giving it `run` as the way to run the pipeline).
 
 mod bench;
@@ -22,6 +22,7 @@ mod run;
 mod sim_mcu;
 mod supervise;
 mod verbs;
+mod view;
 mod watchdog;
 
 use clap::Parser;
@@ -43,6 +44,7 @@ fn main() -> ExitCode {
         Command::Config(a) => verbs::execute_config(a),
         Command::Record(a) => record::execute_record(a),
         Command::Replay(a) => record::execute_replay(a),
+        Command::View(a) => view::execute_view(a),
         Command::SimMcu(a) => sim_mcu::execute(a),
         Command::Bench(c) => bench::execute(c),
         Command::Dataset(c) => dataset::execute(c),

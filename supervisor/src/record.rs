@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 /// The configuration a running supervisor wrote for its stages, once it is complete (a
 /// supervisor starting at this moment may have created the file and not yet written it).
-fn running_config(path: &std::path::Path) -> Option<String> {
+pub(crate) fn running_config(path: &std::path::Path) -> Option<String> {
     for _ in 0..20 {
         let text = std::fs::read_to_string(path).ok()?;
         if Config::from_toml_str(&text, &path.display().to_string()).is_ok() && !text.is_empty() {

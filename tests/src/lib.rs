@@ -88,7 +88,13 @@ impl Harness {
         self.children.len() - 1
     }
 
-    /// The child started by [`Harness::spawn_run`].
+    /// Takes `child` into the harness, which stops it on drop like the pipelines it starts.
+    pub fn adopt(&mut self, child: Child) -> usize {
+        self.children.push(child);
+        self.children.len() - 1
+    }
+
+    /// The child started by [`Harness::spawn_run`] or taken by [`Harness::adopt`].
     pub fn child(&mut self, i: usize) -> &mut Child {
         &mut self.children[i]
     }

@@ -1,0 +1,285 @@
+//! `hawkeye view` in a real headless Chromium (Debian's chromium and chromium-driver, which the
+//! set-up installs), driven over WebDriver: against the pipeline on the simulated arena the page
+//! loads, its image updates, and the plate boxes it draws on its canvas lie within a few pixels
+//! of where the arena's truth puts the plates. With nobody watching, the view holds no frame
+//! subscriber; a port in use is refused with the address and the pipeline runs on.
+
+use hawkeye_e2e::{all_running, Harness};
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The arena at 30 fps: the detector, the browser and the view share this machine's 2 cores.
+const ARENA: &str = "[camera]\nfps = 30.0\n";
+const CHROMIUM: &str = "/usr/bin/chromium";
+const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+
+/// `GET path` on the view; status and body.
+fn get(addr: SocketAddr, path: &str) -> (u16, String) {
+    let mut s = TcpStream::connect(addr).expect("connecting to the view");
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    write!(s, "GET {path} HTTP/1.0\r\nHost: localhost\r\n\r\n").unwrap();
+    let mut out = String::new();
+    let _ = s.read_to_string(&mut out);
+    let status = out.get(9..12).and_then(|c| c.parse().ok()).unwrap_or(0);
+    let body = out
+        .split_once("\r\n\r\n")
+        .map_or("", |(_, b)| b)
+        .to_string();
+    (status, body)
+}
+
+/// Whether the view holds a frame subscriber, from `/api/stats`.
+fn watching_frames(addr: SocketAddr) -> Option<bool> {
+    let (st, body) = get(addr, "/api/stats");
+    if st != 200 {
+        return None;
+    }
+    serde_json::from_str::<Value>(&body).ok()?["watching_frames"].as_bool()
+}
+
+fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !f() {
+        assert!(start.elapsed() < timeout, "{what} within {timeout:?}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// chromedriver on a free port, stopped on drop (it closes its browsers with it).
+struct Driver(Child, u16);
+
+impl Driver {
+    fn start() -> Self {
+        for p in [CHROMIUM, CHROMEDRIVER] {
+            assert!(
+                std::path::Path::new(p).exists(),
+                "{p} is missing: run scripts/setup.sh (it installs Debian's chromium and \
+                 chromium-driver)"
+            );
+        }
+        let port = free_port();
+        let child = Command::new(CHROMEDRIVER)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("starting chromedriver");
+        let d = Driver(child, port);
+        wait_until("chromedriver listens", Duration::from_secs(20), || {
+            TcpStream::connect(("127.0.0.1", port)).is_ok()
+        });
+        d
+    }
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// What the page drew, read from its canvas in one script (so the overlay and the pixels are
+/// of the same frame): for each visible true plate, its box in canvas pixels and the box of
+/// the plate-colour pixels around it.
+const READ_CANVAS: &str = r#"
+const v = window.hawkeyeView.last;
+if (!v) return null;
+const c = document.getElementById("picture");
+const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+const s = v.image_width / v.width;
+const plate = (x, y) => { const i = 4 * (y * c.width + x); return d[i] < 60 && d[i + 1] > 200 && d[i + 2] < 60; };
+const boxes = v.truth.filter((t) => t.visible).map((t) => {
+  const xs = t.corners.map((p) => p[0] * s), ys = t.corners.map((p) => p[1] * s);
+  const truth = [Math.min(...xs), Math.min(...ys), Math.max(...xs), Math.max(...ys)];
+  const m = 12;
+  let drawn = null;
+  for (let y = Math.max(0, Math.floor(truth[1] - m)); y < Math.min(c.height, truth[3] + m); y++) {
+    for (let x = Math.max(0, Math.floor(truth[0] - m)); x < Math.min(c.width, truth[2] + m); x++) {
+      if (!plate(x, y)) continue;
+      drawn = drawn ? [Math.min(drawn[0], x), Math.min(drawn[1], y), Math.max(drawn[2], x), Math.max(drawn[3], y)] : [x, y, x, y];
+    }
+  }
+  return { truth, drawn };
+});
+let sum = 0;
+for (let i = 0; i < d.length; i += 997) sum = (sum * 31 + d[i]) % 1000000007;
+return { seq: v.seq, frames: window.hawkeyeView.framesDrawn, plates: v.plates.length, scale: s, boxes, hash: sum };
+"#;
+
+async fn browse(driver_port: u16, url: &str, profile: &std::path::Path) -> Vec<Value> {
+    let mut caps = serde_json::Map::new();
+    caps.insert(
+        "goog:chromeOptions".into(),
+        json!({
+            "binary": CHROMIUM,
+            "args": [
+                "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                "--disable-quic", "--no-first-run", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--window-size=1280,900",
+                format!("--user-data-dir={}", profile.display()),
+            ],
+        }),
+    );
+    let connector = hyper_util::client::legacy::connect::HttpConnector::new();
+    let client = fantoccini::ClientBuilder::new(connector)
+        .capabilities(caps)
+        .connect(&format!("http://127.0.0.1:{driver_port}"))
+        .await
+        .expect("a WebDriver session in headless Chromium");
+    client.goto(url).await.expect("loading the view");
+    let title = client.title().await.expect("the page title");
+    assert_eq!(title, "hawkeye view");
+    // Read the canvas a few times, a second apart, once frames come.
+    let mut reads = Vec::new();
+    let start = Instant::now();
+    while reads.len() < 4 {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the page drew no frames: {reads:?}"
+        );
+        let r = client
+            .execute(READ_CANVAS, vec![])
+            .await
+            .expect("reading the canvas");
+        if r.is_object() && r["frames"].as_u64().unwrap_or(0) >= 2 {
+            reads.push(r);
+            tokio::time::sleep(Duration::from_secs(1)).await;
+        } else {
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    }
+    client.close().await.expect("closing the browser");
+    reads
+}
+
+#[test]
+fn the_page_shows_the_arena_with_plate_boxes_where_the_truth_puts_them() {
+    let mut h = Harness::new("view");
+    let cfg = h.config(ARENA);
+    h.spawn_run(&cfg, &["--duration", "120"]);
+    assert!(
+        h.wait_status(&cfg, Duration::from_secs(60), all_running)
+            .is_some(),
+        "the pipeline did not start"
+    );
+    let mut view = h
+        .hawkeye(&cfg, &["view", "--bind", "127.0.0.1:0", "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("spawning hawkeye view");
+    let mut line = String::new();
+    BufReader::new(view.stdout.take().unwrap())
+        .read_line(&mut line)
+        .expect("the view's first line");
+    let v = h.adopt(view);
+    let started: Value = serde_json::from_str(&line).expect("one JSON line: {url, addr}");
+    let addr: SocketAddr = started["addr"].as_str().unwrap().parse().unwrap();
+    let url = started["url"].as_str().unwrap().to_string();
+
+    // Nobody watching: no frame subscriber.
+    wait_until("the view's first figures", Duration::from_secs(10), || {
+        watching_frames(addr).is_some()
+    });
+    assert_eq!(watching_frames(addr), Some(false));
+
+    // A second view on the same port is refused, naming it; the pipeline runs on.
+    let taken = h
+        .hawkeye(&cfg, &["view", "--bind", &addr.to_string()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&taken.stderr);
+    assert!(
+        !taken.status.success() && err.contains(&addr.to_string()) && err.contains("--bind"),
+        "{err}"
+    );
+
+    let driver = Driver::start();
+    let profile = tempfile::tempdir().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let reads = rt.block_on(browse(driver.1, &url, profile.path()));
+    drop(driver);
+
+    // The image updates: newer frames, other pixels.
+    let seqs: Vec<u64> = reads.iter().map(|r| r["seq"].as_u64().unwrap()).collect();
+    assert!(
+        seqs.windows(2).all(|w| w[1] > w[0]),
+        "frames drawn: {seqs:?}"
+    );
+    let hashes: std::collections::BTreeSet<u64> =
+        reads.iter().map(|r| r["hash"].as_u64().unwrap()).collect();
+    assert!(hashes.len() > 1, "the canvas never changed: {reads:?}");
+
+    // Boxes where the truth puts the plates: every visible plate the detector drew lies within
+    // 3 canvas pixels of its true box (plus the 2-pixel line), and most visible plates were drawn.
+    let (mut visible, mut drawn) = (0, 0);
+    for r in &reads {
+        for b in r["boxes"].as_array().unwrap() {
+            visible += 1;
+            let t: Vec<f64> = serde_json::from_value(b["truth"].clone()).unwrap();
+            let Some(d) = b["drawn"].as_array() else {
+                continue;
+            };
+            drawn += 1;
+            let d: Vec<f64> = d.iter().map(|x| x.as_f64().unwrap()).collect();
+            let off = t
+                .iter()
+                .zip(&d)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                off <= 4.0,
+                "drawn box {d:?} vs truth {t:?} (canvas px): {r}"
+            );
+        }
+    }
+    assert!(visible >= 2, "the arena showed no plates: {reads:?}");
+    assert!(
+        drawn * 4 >= visible * 3,
+        "{drawn} of {visible} visible plates drawn"
+    );
+
+    // The page closed: the frame subscriber is dropped again.
+    assert_eq!(watching_frames(addr), Some(true));
+    wait_until(
+        "the view drops its frame subscriber",
+        Duration::from_secs(15),
+        || watching_frames(addr) == Some(false),
+    );
+
+    // SIGINT ends the view cleanly.
+    let pid = nix::unistd::Pid::from_raw(h.child(v).id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT).unwrap();
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = h.child(v).try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the view did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "the view exited with {status}");
+    assert!(
+        h.wait_status(&cfg, Duration::from_secs(5), all_running)
+            .is_some(),
+        "the pipeline stopped with the view"
+    );
+}
