@@ -303,8 +303,26 @@ impl StageRuntime {
     pub fn run_on_events(
         &mut self,
         listener: &Listener<Ipc>,
-        mut on_wakeup: impl FnMut(&mut StageRuntime),
+        on_wakeup: impl FnMut(&mut StageRuntime),
     ) -> Result<(), ServiceError> {
+        let tick = self.heartbeat_period() / 2;
+        self.run_on_events_ticking(listener, tick, on_wakeup, |_| {})
+    }
+
+    /// [`StageRuntime::run_on_events`], and besides calls `on_tick` every `tick` (at most
+    /// half the heartbeat period apart; a zero `tick` counts as 1 ms) whether or not
+    /// `listener` was notified: what a stage does while its input is silent (the predictor
+    /// coasting its tracks).
+    pub fn run_on_events_ticking(
+        &mut self,
+        listener: &Listener<Ipc>,
+        tick: Duration,
+        mut on_wakeup: impl FnMut(&mut StageRuntime),
+        mut on_tick: impl FnMut(&mut StageRuntime),
+    ) -> Result<(), ServiceError> {
+        let tick = tick
+            .min(self.heartbeat_period() / 2)
+            .max(Duration::from_millis(1));
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<Ipc>()
@@ -317,9 +335,7 @@ impl StageRuntime {
             reason: format!("{e:?}"),
         };
         let event_guard = waitset.attach_notification(listener).map_err(attach_err)?;
-        let tick_guard = waitset
-            .attach_interval(self.heartbeat_period() / 2)
-            .map_err(attach_err)?;
+        let tick_guard = waitset.attach_interval(tick).map_err(attach_err)?;
         loop {
             let result = waitset.wait_and_process(|id| {
                 if id.has_event_from(&event_guard) {
@@ -327,6 +343,7 @@ impl StageRuntime {
                     on_wakeup(self);
                 }
                 if id.has_event_from(&tick_guard) {
+                    on_tick(self);
                     self.beat_if_due();
                     if self.orphaned() {
                         return CallbackProgression::Stop;

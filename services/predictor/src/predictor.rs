@@ -90,7 +90,26 @@ pub struct Predictor {
     last_t: f64,
     /// The power rune being shot at (rune modes only).
     rune: Option<RuneAimer>,
+    /// The last usable live list, to coast from while none arrives ([`Predictor::coast`]);
+    /// `None` after an unusable or replayed list and once a coast has stopped.
+    coast_from: Option<CoastFrom>,
 }
+
+/// What [`Predictor::coast`] aims from: the last usable list's frame and gimbal.
+#[derive(Debug, Clone, Copy)]
+struct CoastFrom {
+    frame_seq: u64,
+    stamps: hawkeye_shared::messages::StageStamps,
+    /// The aim inputs of that list (`now` is replaced by the coast's instant).
+    inputs: AimInputs,
+    /// The list was in a rune mode: no coasting, the stop command at once.
+    rune: bool,
+}
+
+/// Silence after the last usable list's capture before [`Predictor::coast`] sends anything, ns:
+/// three frame intervals at 100 fps, so a list that is merely late (a busy host) never meets
+/// a coast command.
+pub const COAST_AFTER_NS: u64 = 30_000_000;
 
 /// A rune detection older than this stops the rune aim, s.
 const RUNE_LOST_S: f64 = 0.5;
@@ -184,6 +203,7 @@ impl Predictor {
             sent: Vec::new(),
             last_t: 0.0,
             rune: None,
+            coast_from: None,
         }
     }
 
@@ -425,6 +445,9 @@ impl Predictor {
             track_state: track_state::LOST,
             ..Default::default()
         };
+        // Only a usable live list is coasted from: after an unusable one (no or a bad attitude)
+        // silence sends nothing that aims.
+        self.coast_from = None;
         if list.frame_flags & frame_flags::RESET_TRACKER != 0 {
             self.reset_tracks();
         }
@@ -444,14 +467,22 @@ impl Predictor {
         let t = list.stamps.captured_ns as f64 * 1e-9;
         let now = now_ns as f64 * 1e-9;
         let speed = self.speed.observe(list.bullet_speed);
+        let inputs = AimInputs {
+            t_capture: t,
+            now,
+            speed,
+            gimbal_yaw,
+            gimbal_pitch,
+        };
+        if list.frame_flags & frame_flags::REPLAYED == 0 {
+            self.coast_from = Some(CoastFrom {
+                frame_seq: list.frame_seq,
+                stamps: list.stamps,
+                inputs,
+                rune: rune_kind(list.mode).is_some(),
+            });
+        }
         if let Some(kind) = rune_kind(list.mode) {
-            let inputs = AimInputs {
-                t_capture: t,
-                now,
-                speed,
-                gimbal_yaw,
-                gimbal_pitch,
-            };
             let aim = self.update_rune(kind, list, &attitude, inputs);
             return (self.command_from(now, cmd, aim, label::RUNE, 0), None);
         }
@@ -542,28 +573,71 @@ impl Predictor {
         else {
             return (cmd, rejection);
         };
+        (self.aim_at_robot(ri, inputs, cmd), rejection)
+    }
+
+    /// The command aiming at robot `ri` from `inputs` (`cmd` unchanged when there is no
+    /// solution).
+    fn aim_at_robot(&mut self, ri: usize, inputs: AimInputs, cmd: AimCommand) -> AimCommand {
+        let AimInputs {
+            t_capture: t,
+            now,
+            speed,
+            gimbal_yaw,
+            gimbal_pitch,
+        } = inputs;
         let lead = (now - t).max(0.0) + self.cfg.system_delay_ms * 1e-3;
         let aim = match self.cfg.mode {
             PredictorMode::Baseline => self.aim_baseline(ri, speed, gimbal_yaw, gimbal_pitch),
-            PredictorMode::Predict => {
-                let inputs = AimInputs {
-                    t_capture: t,
-                    now,
-                    speed,
-                    gimbal_yaw,
-                    gimbal_pitch,
-                };
-                self.aim_predict(ri, inputs, lead)
-            }
-        };
-        let Some(aim) = aim else {
-            return (cmd, rejection);
+            PredictorMode::Predict => self.aim_predict(ri, inputs, lead),
         };
         let (l, updates) = (self.robots[ri].label, self.robots[ri].updates);
-        (
-            self.command_from(now, cmd, Some(aim), l, updates),
-            rejection,
-        )
+        self.command_from(now, cmd, aim, l, updates)
+    }
+
+    /// What to send at `now_ns` (CLOCK_MONOTONIC) while no list arrives: the stage calls it
+    /// every few milliseconds between lists. Until [`COAST_AFTER_NS`] after the capture of the
+    /// last usable list, nothing. Then, while that capture is at most `predictor.coast_ms` old
+    /// and the target's track at most `predictor.lost_timeout_ms`, a command aimed at the
+    /// target's prediction for `now_ns` (fire as the fire rule allows, judged on the gimbal of
+    /// that last frame): the tracks coast through a detector restart. After that, once, a
+    /// command that stops: fire 0, track state lost, no target, the last aim held; then `None`
+    /// until a list comes back. Nothing after an unusable list (no or a bad attitude: never
+    /// aim with it), a replayed one, or before any list. The command carries the last list's
+    /// frame sequence and stamps.
+    pub fn coast(&mut self, now_ns: u64) -> Option<AimCommand> {
+        let from = self.coast_from?;
+        let since_ns = now_ns.saturating_sub(from.stamps.captured_ns);
+        if since_ns < COAST_AFTER_NS {
+            return None;
+        }
+        let trim = self.trim();
+        let now = now_ns as f64 * 1e-9;
+        let mut cmd = AimCommand {
+            frame_seq: from.frame_seq,
+            stamps: from.stamps,
+            yaw: self.last_yaw_pitch.0 as f32,
+            pitch: self.last_yaw_pitch.1 as f32,
+            track_state: track_state::LOST,
+            ..Default::default()
+        };
+        let timeout = self.cfg.lost_timeout_ms * 1e-3;
+        let target = self.target.and_then(|l| {
+            self.robots
+                .iter()
+                .position(|r| r.label == l && now - r.last_seen <= timeout)
+        });
+        let within = (since_ns as f64) * 1e-6 <= self.cfg.coast_ms;
+        match target {
+            Some(ri) if within && !from.rune => {
+                let inputs = AimInputs { now, ..from.inputs };
+                cmd = self.aim_at_robot(ri, inputs, cmd);
+            }
+            _ => self.coast_from = None,
+        }
+        cmd.yaw = wrap(f64::from(cmd.yaw) + trim.0) as f32;
+        cmd.pitch = (f64::from(cmd.pitch) + trim.1) as f32;
+        Some(cmd)
     }
 
     /// Fills `cmd` from `aim` at target `target_label` (a robot fused `updates` times; 0 for the rune,
@@ -992,6 +1066,134 @@ mod tests {
         pr.set_live(&cfg.predictor);
         cmd = step(&mut pr, 41, &cmd);
         assert_eq!((cmd.track_state, cmd.fire), (track_state::TRACKING, 1));
+    }
+
+    /// A predictor firing at a still plate after `n` lists 10 ms apart (the last captured at
+    /// `1 s + (n − 1) · 10 ms`), with its last command.
+    fn firing_at_a_still_plate(cfg: &Config, n: u64) -> (Predictor, AimCommand) {
+        let mut pr = Predictor::new(cfg);
+        let mut cmd = AimCommand::default();
+        for k in 0..n {
+            cmd = still_plate_step(cfg, &mut pr, k, &cmd);
+        }
+        assert_eq!(
+            (cmd.track_state, cmd.fire, cmd.target),
+            (track_state::TRACKING, 1, 3)
+        );
+        (pr, cmd)
+    }
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn through_a_detector_restart_the_tracks_coast_for_coast_ms_then_fire_stops_once() {
+        let mut cfg = Config::default();
+        cfg.predictor.coast_ms = 120.0;
+        let (mut pr, _) = firing_at_a_still_plate(&cfg, 40);
+        let last_capture = 1_000 * MS + 39 * 10 * MS;
+        // A list merely late is not coasted over.
+        assert!(pr.coast(last_capture + COAST_AFTER_NS - MS).is_none());
+        // The stage asks every 10 ms while no list comes.
+        let mut coasted = Vec::new();
+        let mut stop = None;
+        let mut after_stop = 0;
+        for tick in 1..=100u64 {
+            let now = last_capture + tick * 10 * MS;
+            let Some(cmd) = pr.coast(now) else { continue };
+            assert!(cmd.yaw.is_finite() && cmd.pitch.is_finite());
+            assert_eq!(
+                cmd.frame_seq, 39,
+                "a coast command names the last list's frame"
+            );
+            if stop.is_some() {
+                after_stop += 1;
+            } else if cmd.track_state == track_state::LOST {
+                stop = Some((now - last_capture, cmd));
+            } else {
+                coasted.push((now - last_capture, cmd));
+            }
+        }
+        // Coasting: from 30 ms to 120 ms after the last capture, aimed at the plate (3 m
+        // ahead, yaw 0) and firing as the fire rule allows.
+        assert_eq!(coasted.len(), 10, "{coasted:?}");
+        assert!(coasted.iter().all(|(since, c)| *since <= 120 * MS
+            && c.target == 3
+            && f64::from(c.yaw).abs() < 2e-3));
+        assert!(
+            coasted.iter().any(|(_, c)| c.fire == 1),
+            "never fired while coasting"
+        );
+        // Then one command that stops, on the first tick past coast_ms, and nothing more.
+        let (since, stop) = stop.expect("the coast never stopped");
+        assert_eq!(since, 130 * MS);
+        assert_eq!((stop.fire, stop.target), (0, 0));
+        assert_eq!(after_stop, 0);
+        // The detector is back: the track (within lost_timeout_ms) is aimed at again.
+        let mut cmd = coasted.last().unwrap().1;
+        for k in 56..70 {
+            cmd = still_plate_step(&cfg, &mut pr, k, &cmd);
+        }
+        assert_eq!((cmd.track_state, cmd.target), (track_state::TRACKING, 3));
+    }
+
+    #[test]
+    fn with_the_camera_gone_the_aim_stops_within_coast_ms_and_stays_stopped() {
+        for coast_ms in [0.0, 200.0] {
+            let mut cfg = Config::default();
+            cfg.predictor.coast_ms = coast_ms;
+            let (mut pr, _) = firing_at_a_still_plate(&cfg, 40);
+            let last_capture = 1_000 * MS + 39 * 10 * MS;
+            // Ten seconds of no frames at all, asked every 7 ms.
+            let mut last_aimed = None;
+            let mut stops = 0;
+            for tick in 1..=1500u64 {
+                let since = tick * 7 * MS;
+                match pr.coast(last_capture + since) {
+                    Some(c) if c.track_state == track_state::LOST => {
+                        assert_eq!((c.fire, c.target), (0, 0));
+                        stops += 1;
+                    }
+                    Some(_) => last_aimed = Some(since),
+                    None => {}
+                }
+            }
+            assert_eq!(stops, 1, "coast_ms {coast_ms}");
+            let bound = (coast_ms * 1e6) as u64;
+            assert!(
+                last_aimed.is_none_or(|s| s <= bound),
+                "coast_ms {coast_ms}: aimed {last_aimed:?} ns after the last frame"
+            );
+            if coast_ms == 0.0 {
+                assert_eq!(last_aimed, None);
+            }
+        }
+    }
+
+    #[test]
+    fn an_invalid_attitude_is_never_aimed_with_nor_coasted_from() {
+        let cfg = Config::default();
+        for bad in ["nan quaternion", "no imu attitude", "not unit"] {
+            let (mut pr, last) = firing_at_a_still_plate(&cfg, 40);
+            let t = 1_000 * MS + 40 * 10 * MS;
+            let mut l = list_with_plate(&cfg, Point3::new(3.0, 0.0, 0.0), 40, t);
+            match bad {
+                "nan quaternion" => l.attitude = [f32::NAN, 0.0, 0.0, 0.0],
+                "no imu attitude" => l.frame_flags &= !frame_flags::ATTITUDE_VALID,
+                _ => l.attitude = [0.9, 0.1, 0.0, 0.0],
+            }
+            let (cmd, why) = pr.update(&l, t + 3 * MS);
+            assert!(why.is_some(), "{bad}");
+            assert_eq!(
+                (cmd.fire, cmd.target, cmd.track_state),
+                (0, 0, track_state::LOST)
+            );
+            // The aim is held where it was, not moved.
+            assert_eq!((cmd.yaw, cmd.pitch), (last.yaw, last.pitch), "{bad}");
+            // And silence after it coasts nothing from the lists before.
+            for tick in 1..100u64 {
+                assert!(pr.coast(t + tick * 10 * MS).is_none(), "{bad}");
+            }
+        }
     }
 
     #[test]

@@ -3,9 +3,10 @@
 use crate::predictor::Predictor;
 use anyhow::{Context, Result};
 use hawkeye_shared::clock::monotonic_ns;
-use hawkeye_shared::messages::{counter, frame_flags, ArmorList};
+use hawkeye_shared::messages::{counter, frame_flags, track_state, AimCommand, ArmorList};
 use hawkeye_shared::services::{self, names};
 use hawkeye_shared::stage::StageRuntime;
+use std::time::Duration;
 
 /// Runs the predictor until SIGINT/SIGTERM.
 pub fn run(rt: &mut StageRuntime) -> Result<()> {
@@ -27,10 +28,22 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         .notifier_builder()
         .create()
         .context("creating the predictor/aim notifier")?;
-    let mut predictor = Predictor::new(&rt.config);
+    let predictor = std::cell::RefCell::new(Predictor::new(&rt.config));
     let mut warned = false;
+    let mut coasting = false;
+    let publish = |rt: &mut StageRuntime, cmd: AimCommand| match aims.send_copy(cmd) {
+        Ok(_) => {
+            let _ = aim_event.notify();
+            rt.count(counter::OUTPUTS, 1);
+        }
+        Err(e) => {
+            rt.count(counter::ERRORS, 1);
+            tracing::warn!("cannot publish aim command: {e}");
+        }
+    };
     tracing::info!("predictor ready");
-    rt.run_on_events(&list_event, |rt| {
+    let on_lists = |rt: &mut StageRuntime| {
+        let mut predictor = predictor.borrow_mut();
         while let Ok(Some(sample)) = lists.receive() {
             let start = monotonic_ns();
             let list = *sample.payload();
@@ -53,20 +66,39 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
             }
             cmd.stamps.predictor_start_ns = start;
             cmd.stamps.predictor_end_ns = monotonic_ns();
-            match aims.send_copy(cmd) {
-                Ok(_) => {
-                    let _ = aim_event.notify();
-                    rt.count(counter::OUTPUTS, 1);
-                }
-                Err(e) => {
-                    rt.count(counter::ERRORS, 1);
-                    tracing::warn!("cannot publish aim command: {e}");
-                }
-            }
+            publish(rt, cmd);
         }
-    })?;
+    };
+    // Between lists: coast the tracks through a silent input, then stop (Predictor::coast).
+    let on_tick = |rt: &mut StageRuntime| {
+        let start = monotonic_ns();
+        let Some(mut cmd) = predictor.borrow_mut().coast(start) else {
+            return;
+        };
+        let stop = cmd.track_state == track_state::LOST;
+        if !coasting || stop {
+            tracing::warn!(
+                "no armor list since frame {}: {}",
+                cmd.frame_seq,
+                if stop {
+                    "aim stopped (fire 0, track lost) until lists return"
+                } else {
+                    "coasting the tracks (predictor.coast_ms)"
+                }
+            );
+        }
+        coasting = !stop;
+        cmd.stamps.predictor_start_ns = start;
+        cmd.stamps.predictor_end_ns = monotonic_ns();
+        publish(rt, cmd);
+    };
+    rt.run_on_events_ticking(&list_event, COAST_TICK, on_lists, on_tick)?;
     Ok(())
 }
+
+/// How often the predictor looks at a silent input (no armor list) to coast or stop, the
+/// rate of coast commands: one frame interval at 100 fps.
+pub const COAST_TICK: Duration = Duration::from_millis(10);
 
 /// The instant to aim from: the clock (`now_ns`), except for a replayed frame that carries the
 /// instant the robot's predictor took its list ([`frame_flags::REPLAYED`]).

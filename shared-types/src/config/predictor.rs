@@ -20,6 +20,12 @@ pub struct PredictorConfig {
     pub measurement_noise_m: f64,
     /// A track not seen for this long is dropped, ms. Default: 300.
     pub lost_timeout_ms: f64,
+    /// How long the predictor keeps aiming (and may fire) at its tracks' prediction when no
+    /// armor list arrives (the detector restarting, the camera gone), counted from the capture
+    /// of the last usable list, ms; past it (or once the target's track is older than
+    /// `lost_timeout_ms`) it sends one command with fire 0 and track state lost, then nothing
+    /// until lists come back. 0 stops at once. Default: 200.
+    pub coast_ms: f64,
     /// Maximum distance between a measurement and a track's prediction to match, metres.
     /// Default: 0.35.
     pub match_distance_m: f64,
@@ -141,6 +147,7 @@ impl Default for PredictorConfig {
             process_noise: 4.0,
             measurement_noise_m: 0.02,
             lost_timeout_ms: 300.0,
+            coast_ms: 200.0,
             match_distance_m: 0.35,
             fire_min_updates: 8,
             label_inertia: 10,
@@ -227,6 +234,7 @@ impl PredictorConfig {
                 0.0,
                 unbounded,
             ),
+            ("predictor.coast_ms", self.coast_ms, 0.0, 5000.0),
             (
                 "predictor.match_distance_m",
                 self.match_distance_m,
