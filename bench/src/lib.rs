@@ -38,6 +38,7 @@ pub mod scene;
 pub mod score;
 pub mod serial;
 pub mod transport;
+pub mod view;
 
 use anyhow::Result;
 use hawkeye_shared::Config;

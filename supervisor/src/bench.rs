@@ -24,6 +24,7 @@ pub fn execute(command: BenchCommand) -> Result<ExitCode> {
     match command {
         BenchCommand::Transport(a) => execute_transport(a),
         BenchCommand::Pipeline(a) => execute_pipeline(a),
+        BenchCommand::View(a) => execute_view(a),
         BenchCommand::Aim(a) => execute_aim(a),
         BenchCommand::Serial(a) => execute_serial(a),
         BenchCommand::Detect(a) => execute_detect(a),
@@ -40,6 +41,21 @@ fn execute_calibrate(args: crate::cli::BenchCalibrateArgs) -> Result<ExitCode> {
         dump: args.dump,
     };
     let report = hawkeye_bench::calibrate::run(&cfg, &opts)?;
+    print_json(&report, args.json)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `hawkeye bench view`.
+fn execute_view(args: crate::cli::BenchViewArgs) -> Result<ExitCode> {
+    let cfg = args.instance.load_config()?;
+    let exe = std::env::current_exe().context("locating the hawkeye executable")?;
+    let opts = hawkeye_bench::view::ViewBenchOptions {
+        fps: args.fps,
+        window_s: args.window,
+        rounds: args.rounds.max(1),
+        view_fps: args.view_fps,
+    };
+    let report = hawkeye_bench::view::run(cfg, &opts, &exe)?;
     print_json(&report, args.json)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -276,6 +276,9 @@ pub enum BenchCommand {
     Transport(BenchTransportArgs),
     /// The real pipeline for a while; prints the same summary as `run --json`.
     Pipeline(BenchPipelineArgs),
+    /// What the live view costs the pipeline: capture→MCU latency and lost frames with no view,
+    /// an idle view and a watched one, in alternating windows of one run.
+    View(BenchViewArgs),
     /// Closed-loop hit rate on one arena scenario, with the aim-where-it-is-now baseline.
     Aim(BenchAimArgs),
     /// MCU serial parser: throughput, and frames recovered / falsely accepted from a corrupted
@@ -476,6 +479,31 @@ pub struct BenchRuneArgs {
     /// "converge_s_p95","ahead_1s_err_deg_p95","hit_rate","oracle_hit_rate",
     /// "hit_rate_of_oracle","noise_deg","detector":{...},"prediction":{...},"closed_loop":{...}}
     /// (oracle: the same trials' gimbal, shooter and dispersion aimed by the rune's truth)
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye bench view`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchViewArgs {
+    /// Instance selection (the config's arena; the bench runs its own instance).
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// Arena frame rate.
+    #[arg(long, default_value_t = 100.0)]
+    pub fps: f64,
+    /// Seconds measured per window.
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    pub window: f64,
+    /// Rounds of the three windows (none, idle, watched).
+    #[arg(long, default_value_t = 3)]
+    pub rounds: usize,
+    /// Most frames a second the view serves.
+    #[arg(long, value_name = "F", default_value_t = 15.0)]
+    pub view_fps: f64,
+    /// Print one JSON object: {"fps","window_s","rounds","view_fps","modes":{"none"|"idle"|
+    /// "watched":{"commands","p50_us","p99_us","max_us","frames","sensor_frames_lost",
+    /// "frames_served"}},"p99_ratio_idle","p99_ratio_watched","p50_ratio_watched","served_fps"}
     #[arg(long)]
     pub json: bool,
 }
