@@ -1,9 +1,11 @@
 //! Supervision: crashes, hangs and crash loops of single stages.
 
 use hawkeye_e2e::{all_running, frames_the_sensor_lost, stage, Harness};
+use hawkeye_shared::messages::{track_state, AimCommand};
+use hawkeye_shared::services;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 fn pid_of(status: &serde_json::Value, name: &str) -> i32 {
     stage(status, name)["pid"].as_i64().expect("pid") as i32
@@ -75,6 +77,91 @@ fn stopped_predictor_is_killed_and_restarted_on_its_missed_heartbeat() {
         "old predictor {old} still exists"
     );
     assert_eq!(stage(&s, "detector")["restarts"], 0);
+}
+
+/// A detector that hangs (SIGSTOP) until the supervisor restarts it leaves the predictor
+/// without lists: after the last list's own command it coasts its tracks for
+/// `predictor.coast_ms` (100 here: at most one command per 10 ms), then sends exactly one
+/// command with fire 0 and track lost, and nothing more until the restarted detector's
+/// lists arrive. Counted in commands and frame sequences, not timed.
+#[test]
+fn a_hung_detector_leaves_the_predictor_coasting_then_stopped_until_it_is_back() {
+    let mut h = Harness::new("coast");
+    let cfg =
+        h.config("[supervisor]\nheartbeat_deadline_ms = 2000\n[predictor]\ncoast_ms = 100.0\n");
+    let _run = h.spawn_run(&cfg, &["--duration", "60"]);
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("pipeline came up");
+    let node = services::create_node(&h.instance, "coast-test-probe").unwrap();
+    let aims = services::aim_service(&node)
+        .unwrap()
+        .subscriber_builder()
+        .buffer_size(64)
+        .create()
+        .unwrap();
+    let next = |until: Instant| -> Option<AimCommand> {
+        while Instant::now() < until {
+            match aims.receive() {
+                Ok(Some(c)) => return Some(*c.payload()),
+                _ => std::thread::sleep(Duration::from_millis(1)),
+            }
+        }
+        None
+    };
+    // Firing at the arena's robot first.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while next(deadline).expect("the pipeline never fires").fire == 0 {}
+    while let Ok(Some(_)) = aims.receive() {}
+    kill(Pid::from_raw(pid_of(&s, "detector")), Signal::SIGSTOP).unwrap();
+    // One second of commands, well inside the 2 s heartbeat deadline: the detector is still
+    // stopped throughout.
+    let window = Instant::now() + Duration::from_secs(1);
+    let mut cmds = Vec::new();
+    while let Some(c) = next(window) {
+        cmds.push(c);
+    }
+    let last_seq = cmds
+        .iter()
+        .map(|c| c.frame_seq)
+        .max()
+        .expect("no command at all");
+    let after: Vec<&AimCommand> = cmds.iter().filter(|c| c.frame_seq == last_seq).collect();
+    // The last list's own command, then the coast, then the stop, and nothing after it.
+    let (stop, coast) = after[1..]
+        .split_last()
+        .expect("no coast and no stop command");
+    assert_eq!(
+        (stop.track_state, stop.fire, stop.target),
+        (track_state::LOST, 0, 0),
+        "{after:?}"
+    );
+    assert!(
+        coast.iter().all(|c| c.track_state != track_state::LOST),
+        "{after:?}"
+    );
+    assert!(
+        coast.len() <= 12,
+        "{} coast commands for 100 ms",
+        coast.len()
+    );
+    assert_eq!(
+        cmds.last().map(|c| c.frame_seq),
+        Some(last_seq),
+        "a command for a newer frame while the detector was stopped"
+    );
+    // The supervisor kills and restarts the hung detector: lists, and aim, come back.
+    let back = Instant::now() + Duration::from_secs(20);
+    loop {
+        let c = next(back).expect("no command after the detector's restart");
+        if c.frame_seq > last_seq {
+            break;
+        }
+        assert_eq!(
+            c.fire, 0,
+            "fired after the stop, before the detector was back"
+        );
+    }
 }
 
 /// A stage that dies at start-up is restarted with backoff until the intensity limit stops the
