@@ -8,7 +8,7 @@
 
 use crate::msgs::{self, topic, Recorded};
 use hawkeye_shared::messages::{AimCommand, ArmorList, FrameHeader, GimbalState};
-use mcap::records::Record;
+use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::{BTreeMap, HashMap};
 use std::io::Read;
@@ -129,34 +129,103 @@ struct FileRecords {
     reader: LinearReader,
 }
 
+/// The longest record the reader accepts, bytes: a raw frame of a 4K BGR camera is 25 MB. A
+/// longer length field is a corrupt file, refused as an unreadable record instead of being
+/// allocated (a fuzzed length reached 2^64 and aborted the process).
+const MAX_RECORD_BYTES: usize = 64 << 20;
+
+/// The most [`FileRecords`] reads from the file in one go, bytes.
+const READ_CHUNK_BYTES: usize = 1 << 20;
+
 impl FileRecords {
     fn open(path: &Path) -> std::io::Result<Self> {
         Ok(FileRecords {
-            file: std::io::BufReader::with_capacity(1 << 20, std::fs::File::open(path)?),
+            file: std::io::BufReader::with_capacity(READ_CHUNK_BYTES, std::fs::File::open(path)?),
             reader: LinearReader::new_with_options(
-                LinearReaderOptions::default().with_skip_end_magic(true),
+                LinearReaderOptions::default()
+                    .with_skip_end_magic(true)
+                    .with_record_length_limit(MAX_RECORD_BYTES),
             ),
         })
     }
 }
 
+/// Whether the length-prefixed fields of a Channel or Metadata record (MCAP strings: u32
+/// length + bytes; maps: u32 byte length + key/value strings) fit in its `data`. The mcap
+/// crate allocates a field's stated length before it reads the bytes, so a corrupt length
+/// inside a small record asked for gigabytes (found by fuzzing); such a record is refused
+/// before it is parsed.
+fn fields_fit(opcode: u8, data: &[u8]) -> bool {
+    fn take<'a>(rest: &mut &'a [u8], n: usize) -> Option<&'a [u8]> {
+        if rest.len() < n {
+            return None;
+        }
+        let (head, tail) = rest.split_at(n);
+        *rest = tail;
+        Some(head)
+    }
+    fn prefixed<'a>(rest: &mut &'a [u8]) -> Option<&'a [u8]> {
+        let len = u32::from_le_bytes(take(rest, 4)?.try_into().ok()?);
+        take(rest, usize::try_from(len).ok()?)
+    }
+    fn string_map(rest: &mut &[u8]) -> Option<()> {
+        let mut map = prefixed(rest)?;
+        while !map.is_empty() {
+            prefixed(&mut map)?;
+            prefixed(&mut map)?;
+        }
+        Some(())
+    }
+    let mut rest = data;
+    let fits = match opcode {
+        // id u16, schema id u16, topic, message encoding, metadata.
+        op::CHANNEL => take(&mut rest, 4)
+            .and_then(|_| prefixed(&mut rest))
+            .and_then(|_| prefixed(&mut rest))
+            .and_then(|_| string_map(&mut rest)),
+        // name, metadata.
+        op::METADATA => prefixed(&mut rest).and_then(|_| string_map(&mut rest)),
+        _ => Some(()),
+    };
+    fits.is_some()
+}
+
 impl Iterator for FileRecords {
-    type Item = mcap::McapResult<Record<'static>>;
+    type Item = Result<Record<'static>, String>;
 
     fn next(&mut self) -> Option<Self::Item> {
         while let Some(event) = self.reader.next_event() {
             match event {
                 Ok(LinearReadEvent::ReadRequest(need)) => {
-                    let buf = self.reader.insert(need);
+                    // `need` comes from a length field of the file: a corrupt one asks for
+                    // exabytes. Read at most a buffer's worth at a time, so memory only grows
+                    // with bytes the file really has (at its end the reader reports the
+                    // record cut short).
+                    let buf = self.reader.insert(need.min(READ_CHUNK_BYTES));
                     match self.file.read(buf) {
                         Ok(n) => self.reader.notify_read(n),
-                        Err(e) => return Some(Err(e.into())),
+                        Err(e) => return Some(Err(e.to_string())),
                     }
                 }
-                Ok(LinearReadEvent::Record { data, opcode }) => {
-                    return Some(mcap::parse_record(opcode, data).map(|r| r.into_owned()))
-                }
-                Err(e) => return Some(Err(e)),
+                // Only the records the reader uses are parsed (fixed-size ones, and those whose
+                // fields were checked to fit); the rest (schemas, indexes, attachments,
+                // statistics) are skipped unparsed.
+                Ok(LinearReadEvent::Record { data, opcode }) => match opcode {
+                    op::CHANNEL | op::METADATA if !fields_fit(opcode, data) => {
+                        return Some(Err(format!(
+                            "a record (opcode {opcode:#04x}) whose field lengths overrun it"
+                        )))
+                    }
+                    op::CHANNEL | op::METADATA | op::MESSAGE | op::FOOTER => {
+                        return Some(
+                            mcap::parse_record(opcode, data)
+                                .map(|r| r.into_owned())
+                                .map_err(|e| e.to_string()),
+                        )
+                    }
+                    _ => {}
+                },
+                Err(e) => return Some(Err(e.to_string())),
             }
         }
         None
