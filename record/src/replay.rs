@@ -192,17 +192,24 @@ pub fn same_command(a: &AimCommand, b: &AimCommand) -> bool {
 /// that frame, else the frame's capture plus the median recorded capture → predictor delay
 /// (2 ms when no command was recorded).
 pub fn predictor_instants(rec: &Recording) -> impl Fn(&FrameHeader) -> u64 {
-    let by_seq: HashMap<u64, u64> = rec
+    // The first command of a frame is its list's; any later one with the same frame is the
+    // predictor coasting while no list came (`Predictor::coast`), taken later.
+    let mut first: HashMap<u64, &AimCommand> = HashMap::new();
+    for a in rec
         .aim_commands
         .iter()
         .filter(|a| a.stamps.predictor_start_ns != 0)
-        .map(|a| (a.frame_seq, a.stamps.predictor_start_ns))
-        .collect();
-    let mut delays: Vec<u64> = rec
-        .aim_commands
-        .iter()
+    {
+        first.entry(a.frame_seq).or_insert(a);
+    }
+    let mut delays: Vec<u64> = first
+        .values()
         .filter(|a| a.stamps.predictor_start_ns >= a.stamps.captured_ns)
         .map(|a| a.stamps.predictor_start_ns - a.stamps.captured_ns)
+        .collect();
+    let by_seq: HashMap<u64, u64> = first
+        .into_iter()
+        .map(|(seq, a)| (seq, a.stamps.predictor_start_ns))
         .collect();
     delays.sort_unstable();
     let median = delays.get(delays.len() / 2).copied().unwrap_or(2_000_000);
@@ -312,8 +319,11 @@ pub fn replay(
     };
     let recorded: HashMap<u64, ArmorList> =
         rec.armor_lists.iter().map(|l| (l.frame_seq, *l)).collect();
-    let recorded_aims: HashMap<u64, AimCommand> =
-        rec.aim_commands.iter().map(|a| (a.frame_seq, *a)).collect();
+    // The list's own command of each frame: the first (later ones are coast commands).
+    let mut recorded_aims: HashMap<u64, AimCommand> = HashMap::new();
+    for a in &rec.aim_commands {
+        recorded_aims.entry(a.frame_seq).or_insert(*a);
+    }
     let instant = predictor_instants(rec);
     let mut gimbal = rec.states.clone();
     gimbal.sort_by_key(|s| s.host_time_ns);
@@ -480,7 +490,13 @@ mod tests {
         };
         let rec = Recording {
             path: "x.mcap".into(),
-            aim_commands: vec![aim(1, 100, 130), aim(2, 200, 250), aim(3, 300, 340)],
+            // Frame 2's list, then a coast command for it (no list came for a while).
+            aim_commands: vec![
+                aim(1, 100, 130),
+                aim(2, 200, 250),
+                aim(2, 200, 290),
+                aim(3, 300, 340),
+            ],
             complete: true,
             ..Recording::default()
         };
@@ -493,7 +509,11 @@ mod tests {
             },
             ..Default::default()
         };
-        assert_eq!(at(&frame(2, 200)), 250, "the recorded instant");
+        assert_eq!(
+            at(&frame(2, 200)),
+            250,
+            "the recorded instant of the list's own command"
+        );
         assert_eq!(at(&frame(9, 900)), 940, "capture + the median delay (40)");
     }
 
