@@ -4,11 +4,13 @@
 //! dispersion aimed by the truth, so `hit_rate / oracle_hit_rate` says how much of what is
 //! physically hittable hawkeye hits.
 
+use crate::plot::{self, AimRates};
 use crate::scenario::scenario_path;
 use crate::{PipelineRunner, RunRequest};
 use anyhow::{Context, Result};
 use hawkeye_shared::config::PredictorMode;
 use hawkeye_shared::Config;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// One closed-loop run of `bench aim`: shots, hits, summed miss, first hit.
@@ -133,6 +135,51 @@ pub fn run(
     }))
 }
 
+/// `bench aim --plot DIR`: keeps `report` (the object [`run`] returns) as
+/// `DIR/aim-SCENARIO.json` and draws every report kept in `DIR` into `DIR/aim.png`, one group
+/// of bars per scenario in name order, so `bench aim` run on several scenarios into one folder
+/// collects them in one picture. Returns the PNG's path.
+pub fn plot(dir: &Path, report: &serde_json::Value) -> Result<PathBuf> {
+    let name = report["scenario"].as_str().unwrap_or("scenario");
+    let kept = dir.join(format!("aim-{name}.json"));
+    std::fs::write(&kept, format!("{report}\n"))
+        .with_context(|| format!("writing {}", kept.display()))?;
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("aim-") && n.ends_with(".json"))
+        })
+        .collect();
+    files.sort();
+    let mut rows = Vec::new();
+    for f in &files {
+        let parsed = std::fs::read_to_string(f)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+        let row = parsed.as_ref().and_then(|r| {
+            Some(AimRates {
+                scenario: r["scenario"].as_str()?.to_string(),
+                hit_rate: r["hit_rate"].as_f64()?,
+                baseline_hit_rate: r["baseline_hit_rate"].as_f64()?,
+                oracle_hit_rate: r["oracle_hit_rate"].as_f64(),
+            })
+        });
+        match row {
+            Some(row) => rows.push(row),
+            None => tracing::warn!(
+                "{} is no bench aim report; left out of the plot",
+                f.display()
+            ),
+        }
+    }
+    let png = dir.join("aim.png");
+    plot::aim_hit_rates(&png, &rows)?;
+    Ok(png)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,5 +211,29 @@ mod tests {
             answering(serde_json::json!({"shots": 4, "hits": 3, "shot_miss_sum_m": 0.2}));
         let run = aim_run(&cfg, PredictorMode::Baseline, 10, "t", &mut some).unwrap();
         assert_eq!((run.shots, run.hits), (4, 3));
+    }
+
+    #[test]
+    fn plot_collects_every_scenario_kept_in_the_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("aim-broken.json"), "{").unwrap();
+        let report = |name: &str, rate: f64| {
+            serde_json::json!({"scenario": name, "hit_rate": rate, "baseline_hit_rate": 0.2,
+                               "oracle_hit_rate": null})
+        };
+        plot(dir.path(), &report("spin-7", 0.9)).unwrap();
+        let png = plot(dir.path(), &report("static-3m", 1.0)).unwrap();
+        assert!(dir.path().join("aim-spin-7.json").exists());
+        let img = image::open(&png).unwrap();
+        let two = vec![
+            AimRates {
+                scenario: "spin-7".into(),
+                hit_rate: 0.9,
+                baseline_hit_rate: 0.2,
+                oracle_hit_rate: None,
+            };
+            2
+        ];
+        assert_eq!((img.width(), img.height()), plot::aim_size(&two));
     }
 }

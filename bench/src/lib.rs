@@ -20,6 +20,8 @@
 //!   number models of [`number_folds`] when given).
 //! - [`rune`]: the power-rune detector, predictor and closed loop (`bench rune`).
 //! - [`dataset`]: number patches and keypoint frames (`dataset patches`, `dataset keypoints`).
+//! - [`plot`]: the PNG plots of `--plot DIR` (latency per hop, detection by distance and view
+//!   angle, hit rate per scenario, the rune's speed).
 //! - [`score`], [`hist`]: the monitor's scoring of detections and shots against the arena's
 //!   truth, and the latency histograms it summarises.
 
@@ -30,6 +32,7 @@ pub mod detect;
 pub mod hist;
 pub mod number_folds;
 pub mod pipeline;
+pub mod plot;
 pub mod real;
 pub mod real_score;
 pub mod rune;

@@ -12,18 +12,22 @@
 //!    dispersion aimed by the rune's truth, so `hit_rate / oracle_hit_rate` says how much of
 //!    what is physically hittable hawkeye hits.
 
+use crate::plot::{self, RuneTrace};
 use crate::scenario::scenario_path;
 use crate::{PipelineRunner, RunRequest};
 use anyhow::{Context, Result};
 use hawkeye_detector::rune::RuneDetector;
 use hawkeye_predictor::rune::aim::RunePlane;
-use hawkeye_predictor::rune::{eval, EvalConfig};
+use hawkeye_predictor::rune::{
+    eval, EvalConfig, RuneConfig, RunePredictor, BIG_SPEED_SUM, SMALL_SPEED_RAD_S,
+};
 use hawkeye_shared::config::RuneMode;
 use hawkeye_shared::rng::SplitMix64;
 use hawkeye_shared::Config;
 use hawkeye_sim::Arena;
 use nalgebra::{Point3, Vector3};
 use std::f64::consts::TAU;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// Small or big rune (the predictor's own name for it).
@@ -69,6 +73,33 @@ fn wrap(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI
 }
 
+/// The lit target's angle in the rune plane (base frame, radians, the arena truth's convention)
+/// as the detector measures it in the frame `buf` (BGR, `w` × `h`) rendered at `t`, given gravity from the
+/// camera's attitude as the stage gives it; `None` when the detector finds no rune or no plane.
+fn lit_angle(
+    arena: &mut Arena,
+    det: &mut RuneDetector,
+    (buf, w, h): (&[u8], u32, u32),
+    t: f64,
+    own: hawkeye_shared::messages::ArmorColor,
+) -> Result<Option<f64>> {
+    let cam_to_base = arena.camera_to_base_at(t);
+    // The stage gives the detector gravity from the frame's IMU attitude; so does this.
+    let down = cam_to_base.rotation.inverse() * -Vector3::z();
+    det.set_gravity(Some([down.x, down.y, down.z]));
+    let mut out = Default::default();
+    det.detect(buf, w, h, w * 3, own, &mut out)
+        .context("rune detection on an arena frame")?;
+    if out.valid != 1 {
+        return Ok(None);
+    }
+    let p = |v: [f32; 3]| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+    let c = cam_to_base * p(out.center_camera);
+    let tg = cam_to_base * p(out.target_camera);
+    let n = cam_to_base.rotation * Vector3::from(p(out.normal_camera).coords);
+    Ok(RunePlane::new(c, n).map(|plane| plane.angle_of(&tg)))
+}
+
 /// Renders `frames` arena frames of the rune scenario `cfg` at random instants (seeded) and
 /// measures the angle error of the detected lit target in the rune plane.
 pub fn measure_angle_noise(cfg: &Config, frames: usize, seed: u64) -> Result<AngleNoise> {
@@ -95,24 +126,9 @@ pub fn measure_angle_noise(cfg: &Config, frames: usize, seed: u64) -> Result<Ang
             continue;
         }
         seen += 1;
-        let cam_to_base = arena.camera_to_base_at(t);
-        // The stage gives the detector gravity from the frame's IMU attitude; so does this.
-        let down = cam_to_base.rotation.inverse() * -Vector3::z();
-        det.set_gravity(Some([down.x, down.y, down.z]));
-        let mut out = Default::default();
-        det.detect(&buf, w, h, stride as u32, own, &mut out)
-            .context("rune detection on an arena frame")?;
-        if out.valid != 1 {
-            continue;
-        }
-        let p = |v: [f32; 3]| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64);
-        let c = cam_to_base * p(out.center_camera);
-        let tg = cam_to_base * p(out.target_camera);
-        let n = cam_to_base.rotation * Vector3::from(p(out.normal_camera).coords);
-        let Some(plane) = RunePlane::new(c, n) else {
+        let Some(measured) = lit_angle(&mut arena, &mut det, (&buf, w, h), t, own)? else {
             continue;
         };
-        let measured = plane.angle_of(&tg);
         let truth_angle = truth.rune_angle_rad as f64 + truth.rune_active as f64 * TAU / 5.0;
         errs.push(wrap(measured - truth_angle).to_degrees());
     }
@@ -187,11 +203,9 @@ fn round(v: f64, digits: i32) -> f64 {
     (v * f).round() / f
 }
 
-/// `hawkeye bench rune`: the three measurements on the rune scenario of `args.kind` (or
-/// `args.scenario`); returns the report: {"mode","scenario","trials","fit_ms_p50","a_err_p95",
-/// "w_err_p95","converge_s_p95","ahead_1s_err_deg_p95","hit_rate","oracle_hit_rate",
-/// "hit_rate_of_oracle","noise_deg","detector":{...},"prediction":{...},"closed_loop":{...}}.
-pub fn run(args: &RuneOptions, runner: &mut dyn PipelineRunner) -> Result<serde_json::Value> {
+/// The rune scenario `args` names (its name as given, its configuration and its rune), checked
+/// against `--mode`.
+fn rune_scenario(args: &RuneOptions) -> Result<(&str, Config, RuneKind)> {
     let name = match (&args.scenario, args.kind) {
         (Some(s), _) => s.as_str(),
         (None, Some(RuneKind::Small)) => "small-rune",
@@ -219,6 +233,15 @@ pub fn run(args: &RuneOptions, runner: &mut dyn PipelineRunner) -> Result<serde_
             cfg.sim.rune
         );
     }
+    Ok((name, cfg, kind))
+}
+
+/// `hawkeye bench rune`: the three measurements on the rune scenario of `args.kind` (or
+/// `args.scenario`); returns the report: {"mode","scenario","trials","fit_ms_p50","a_err_p95",
+/// "w_err_p95","converge_s_p95","ahead_1s_err_deg_p95","hit_rate","oracle_hit_rate",
+/// "hit_rate_of_oracle","noise_deg","detector":{...},"prediction":{...},"closed_loop":{...}}.
+pub fn run(args: &RuneOptions, runner: &mut dyn PipelineRunner) -> Result<serde_json::Value> {
+    let (name, cfg, kind) = rune_scenario(args)?;
     let noise = measure_angle_noise(&cfg, args.noise_frames, args.seed)?;
     tracing::info!(
         "detector angle noise: std {:.3}°, p95 {:.3}° ({} of {} frames detected)",
@@ -312,6 +335,153 @@ pub fn run(args: &RuneOptions, runner: &mut dyn PipelineRunner) -> Result<serde_
     }))
 }
 
+/// The rune predictor's law of motion at the end of a trace.
+#[derive(Debug, Clone, Copy)]
+enum Law {
+    /// The big rune's fitted parameters.
+    Big(hawkeye_predictor::rune::BigRuneParams),
+    /// The small rune's constant speed.
+    Small,
+}
+
+impl Law {
+    /// Unsigned speed at time `t` (s), rad/s.
+    fn speed(&self, t: f64) -> f64 {
+        match self {
+            Law::Big(p) => p.speed(t),
+            Law::Small => SMALL_SPEED_RAD_S,
+        }
+    }
+
+    /// The unsigned angle turned by time `t` (s), radians, up to a constant.
+    fn angle(&self, t: f64) -> f64 {
+        match self {
+            Law::Big(p) => (BIG_SPEED_SUM - p.a) * t - p.a / p.omega * (p.omega * t + p.phi).cos(),
+            Law::Small => SMALL_SPEED_RAD_S * t,
+        }
+    }
+}
+
+/// Seconds of consecutive arena frames `bench rune --plot` traces (a big rune's speed has a
+/// period of 3.1–3.3 s).
+pub const TRACE_S: f64 = 8.0;
+
+/// Traces the rune of scenario `cfg` (`kind`; named `scenario` in the plot) over `seconds` of
+/// consecutive arena frames at the camera's frame rate: each frame rendered, the lit target's
+/// angle measured by the detector and given to the rune predictor as the stage gives it (raw,
+/// wrapped; the predictor follows target switches itself). The trace has, per frame with a
+/// detection, the speed of the measured angles (the lit arm's offset, k·72°, taken out with the
+/// arena's truth of which arm is lit, then a central difference over ±2 frames), the speed of
+/// the predictor's law at the end of the trace, the arena's true speed, and the measured
+/// angles' residual from that law (its constant offset fitted as the mean).
+pub fn speed_trace(
+    cfg: &Config,
+    scenario: &str,
+    kind: RuneKind,
+    seconds: f64,
+) -> Result<RuneTrace> {
+    let mut arena = Arena::new(cfg);
+    let mut det =
+        RuneDetector::new(&cfg.detector, &cfg.camera).context("creating the rune detector")?;
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
+    let stride = w as usize * 3;
+    let mut buf = vec![0u8; stride * h as usize];
+    let own = cfg.sim.enemy_color.other();
+    let mut predictor = RunePredictor::new(kind, RuneConfig::default());
+    let dt = 1.0 / cfg.camera.fps.max(1.0);
+    let (mut t_abs, mut rotor, mut true_speed) = (Vec::new(), Vec::new(), Vec::new());
+    let mut ready_at = None;
+    for i in 1..=(seconds / dt).round() as usize {
+        let t = i as f64 * dt;
+        arena.render(t, &mut buf, stride);
+        let truth = arena.truth(t);
+        if truth.rune_active as usize >= 5 {
+            continue;
+        }
+        let Some(measured) = lit_angle(&mut arena, &mut det, (&buf, w, h), t, own)? else {
+            continue;
+        };
+        predictor.observe(t, wrap(measured));
+        if ready_at.is_none() && predictor.ready() {
+            ready_at = Some(t);
+        }
+        // Arm 0's angle, continuous from the previous frame's.
+        let r = measured - f64::from(truth.rune_active) * TAU / 5.0;
+        let r = rotor.last().map_or(r, |&prev: &f64| prev + wrap(r - prev));
+        t_abs.push(t);
+        rotor.push(r);
+        true_speed.push(f64::from(truth.rune_speed_rad_s).abs());
+    }
+    let n = t_abs.len();
+    let measured_speed: Vec<f64> = (0..n)
+        .map(|i| {
+            if i < 2 || i + 2 >= n || t_abs[i + 2] - t_abs[i - 2] > 5.5 * dt {
+                return f64::NAN;
+            }
+            ((rotor[i + 2] - rotor[i - 2]) / (t_abs[i + 2] - t_abs[i - 2])).abs()
+        })
+        .collect();
+    let params = predictor.params();
+    let law = match (kind, params) {
+        (RuneKind::Big, Some(p)) => Some(Law::Big(p)),
+        (RuneKind::Small, _) if predictor.direction().is_some() => Some(Law::Small),
+        _ => None,
+    };
+    let sign = predictor.direction().unwrap_or(1.0);
+    let (fitted_speed, residual_deg) = match law {
+        Some(law) if n > 0 => {
+            let offset = t_abs
+                .iter()
+                .zip(&rotor)
+                .map(|(&t, &r)| r - sign * law.angle(t))
+                .sum::<f64>()
+                / n as f64;
+            (
+                t_abs.iter().map(|&t| law.speed(t)).collect(),
+                t_abs
+                    .iter()
+                    .zip(&rotor)
+                    .map(|(&t, &r)| (r - sign * law.angle(t) - offset).to_degrees())
+                    .collect(),
+            )
+        }
+        _ => (vec![f64::NAN; n], vec![f64::NAN; n]),
+    };
+    let t0 = t_abs.first().copied().unwrap_or(0.0);
+    let truth = arena
+        .world
+        .rune()
+        .filter(|_| kind == RuneKind::Big)
+        .map(|r| (r.motion().a, r.motion().omega));
+    Ok(RuneTrace {
+        scenario: scenario.to_string(),
+        kind: mode_name(kind).to_string(),
+        t_s: t_abs.iter().map(|t| t - t0).collect(),
+        measured_speed_rad_s: measured_speed,
+        fitted_speed_rad_s: fitted_speed,
+        true_speed_rad_s: true_speed,
+        residual_deg,
+        ready_s: ready_at.map(|t| t - t0),
+        fit: params
+            .filter(|_| kind == RuneKind::Big)
+            .map(|p| (p.a, p.omega)),
+        truth,
+    })
+}
+
+/// `bench rune --plot DIR`: traces [`TRACE_S`] seconds of the scenario `args` names
+/// ([`speed_trace`]) and draws it into `DIR/rune-SCENARIO.png`; returns that path.
+pub fn plot(args: &RuneOptions, dir: &Path) -> Result<PathBuf> {
+    let (name, cfg, kind) = rune_scenario(args)?;
+    let stem = Path::new(name)
+        .file_stem()
+        .map_or(name.to_string(), |s| s.to_string_lossy().into_owned());
+    let trace = speed_trace(&cfg, &stem, kind, TRACE_S)?;
+    let png = dir.join(format!("rune-{stem}.png"));
+    plot::rune_speed(&png, &trace)?;
+    Ok(png)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -355,5 +525,37 @@ mod tests {
         assert_eq!(r["scenario"], "match-small-rune");
         // No closed-loop trial: no hit rate and no oracle, rather than zeros that never were.
         assert!(r["hit_rate"].is_null() && r["oracle_hit_rate"].is_null());
+    }
+
+    #[test]
+    fn plot_trace_of_the_small_rune_measures_its_constant_speed() {
+        let args = options(None, Some("small-rune"));
+        let (name, cfg, kind) = rune_scenario(&args).unwrap();
+        let trace = speed_trace(&cfg, name, kind, 1.0).unwrap();
+        let n = trace.t_s.len();
+        assert!(n > 50, "{n} frames with a detection in 1 s");
+        let mut speeds: Vec<f64> = trace
+            .measured_speed_rad_s
+            .iter()
+            .copied()
+            .filter(|s| s.is_finite())
+            .collect();
+        speeds.sort_by(f64::total_cmp);
+        let median = speeds[speeds.len() / 2];
+        assert!((median - SMALL_SPEED_RAD_S).abs() < 0.05, "{median}");
+        assert!(trace
+            .true_speed_rad_s
+            .iter()
+            .all(|s| (s - SMALL_SPEED_RAD_S).abs() < 1e-4));
+        assert!(trace
+            .fitted_speed_rad_s
+            .iter()
+            .all(|s| *s == SMALL_SPEED_RAD_S));
+        assert!(
+            trace.residual_deg.iter().all(|r| r.abs() < 2.0),
+            "{:?}",
+            trace.residual_deg
+        );
+        assert_eq!(trace.fit, None);
     }
 }
