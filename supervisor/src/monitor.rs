@@ -65,8 +65,13 @@ pub struct Monitor {
     pub frames_published: u64,
     /// Armor lists the detector published.
     pub frames_detected: u64,
-    /// Aim commands the predictor published.
+    /// Aim commands the predictor published for its lists (one per list).
     pub aim_commands: u64,
+    /// Commands the predictor sent while no list came (coasting, then the stop; they repeat
+    /// the last list's frame): counted apart, kept out of the latency figures.
+    pub coast_commands: u64,
+    /// Frame of the last aim command seen.
+    last_aim_frame: Option<u64>,
     /// Sensor sequence.
     pub sensor_seq: SeqCounter,
     /// Detector sequence (gaps = frames skipped by the detector).
@@ -110,6 +115,8 @@ impl Monitor {
             frames_published: 0,
             frames_detected: 0,
             aim_commands: 0,
+            coast_commands: 0,
+            last_aim_frame: None,
             sensor_seq: SeqCounter::default(),
             detector_seq: SeqCounter::default(),
             hops: Hops {
@@ -175,6 +182,11 @@ impl Monitor {
             );
         }
         while let Ok(Some(s)) = self.aims.receive() {
+            let frame = s.payload().frame_seq;
+            if self.last_aim_frame.replace(frame) == Some(frame) {
+                self.coast_commands += 1;
+                continue;
+            }
             self.aim_commands += 1;
             let st = s.payload().stamps;
             record(
