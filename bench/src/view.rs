@@ -294,6 +294,9 @@ pub fn run(mut cfg: Config, opts: &ViewBenchOptions, exe: &Path) -> Result<ViewB
         drop(view.take());
     }
     drop(pipeline);
+    drop((sent, meta, node));
+    let _ = services::clean_dead_nodes(&cfg.instance);
+    services::remove_shm_if_unused(&cfg.instance);
     let _ = std::fs::remove_dir_all(&dir);
 
     let modes: BTreeMap<String, ModeFigures> = MODES

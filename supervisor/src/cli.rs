@@ -223,7 +223,13 @@ pub struct ViewArgs {
     #[arg(long, value_name = "Q", default_value_t = 70,
           value_parser = clap::value_parser!(u8).range(1..=100))]
     pub jpeg_quality: u8,
-    /// Print one JSON line once the page can be loaded: {"url","addr","instance"}
+    /// Also serve the live data as a Foxglove WebSocket server on `HOST:PORT` (Foxglove's
+    /// default is 127.0.0.1:8765; port 0 picks a free one): the image, what is drawn over it
+    /// and the figures, on /hawkeye/image, /hawkeye/annotations and /hawkeye/stats.
+    #[arg(long, value_name = "ADDR")]
+    pub foxglove: Option<String>,
+    /// Print one JSON line once the page can be loaded:
+    /// {"url","addr","instance","foxglove_port"}
     #[arg(long)]
     pub json: bool,
 }

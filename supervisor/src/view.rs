@@ -48,16 +48,23 @@ pub fn execute_view(args: ViewArgs) -> Result<ExitCode> {
     hawkeye_view::serve(
         &instance,
         &args.bind,
+        args.foxglove.as_deref(),
         &projector,
         &opts,
         Some(status),
-        |addr| {
-            let url = format!("http://{addr}/");
+        |s| {
+            let url = format!("http://{}/", s.http);
             tracing::info!("serving the view of instance {instance} on {url}");
+            if let Some(p) = s.foxglove_port {
+                tracing::info!(
+                    "Foxglove WebSocket server on port {p}: open ws://<this host>:{p} in Foxglove"
+                );
+            }
             if json {
                 println!(
                     "{}",
-                    serde_json::json!({"url": url, "addr": addr.to_string(), "instance": instance})
+                    serde_json::json!({"url": url, "addr": s.http.to_string(),
+                                       "instance": instance, "foxglove_port": s.foxglove_port})
                 );
                 let _ = std::io::stdout().flush();
             }

@@ -283,3 +283,159 @@ fn the_page_shows_the_arena_with_plate_boxes_where_the_truth_puts_them() {
         "the pipeline stopped with the view"
     );
 }
+
+/// Reads WebSocket messages until `done` says so or `timeout` passes.
+fn read_ws(
+    ws: &mut tungstenite::WebSocket<tungstenite::stream::MaybeTlsStream<TcpStream>>,
+    timeout: Duration,
+    mut done: impl FnMut(tungstenite::Message) -> bool,
+) {
+    let start = Instant::now();
+    loop {
+        assert!(start.elapsed() < timeout, "the Foxglove server went quiet");
+        match ws.read() {
+            Ok(m) => {
+                if done(m) {
+                    return;
+                }
+            }
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(e) => panic!("reading the Foxglove server: {e}"),
+        }
+    }
+}
+
+#[test]
+fn a_foxglove_client_gets_the_image_and_its_annotations_at_the_same_stamps() {
+    use tungstenite::client::IntoClientRequest;
+    let mut h = Harness::new("fox");
+    let cfg = h.config(ARENA);
+    h.spawn_run(&cfg, &["--duration", "120"]);
+    assert!(
+        h.wait_status(&cfg, Duration::from_secs(60), all_running)
+            .is_some(),
+        "the pipeline did not start"
+    );
+    let mut view = h
+        .hawkeye(
+            &cfg,
+            &[
+                "view",
+                "--bind",
+                "127.0.0.1:0",
+                "--foxglove",
+                "127.0.0.1:0",
+                "--json",
+            ],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("spawning hawkeye view");
+    let mut line = String::new();
+    BufReader::new(view.stdout.take().unwrap())
+        .read_line(&mut line)
+        .expect("the view's first line");
+    h.adopt(view);
+    let started: Value = serde_json::from_str(&line).expect("one JSON line");
+    let addr: SocketAddr = started["addr"].as_str().unwrap().parse().unwrap();
+    let port = started["foxglove_port"].as_u64().expect("a Foxglove port");
+    wait_until("the view's first figures", Duration::from_secs(10), || {
+        watching_frames(addr).is_some()
+    });
+    assert_eq!(watching_frames(addr), Some(false), "nobody connected yet");
+
+    let mut req = format!("ws://127.0.0.1:{port}/")
+        .into_client_request()
+        .unwrap();
+    req.headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut ws, _) = tungstenite::connect(req).expect("a Foxglove WebSocket connection");
+    if let tungstenite::stream::MaybeTlsStream::Plain(s) = ws.get_mut() {
+        s.set_read_timeout(Some(Duration::from_millis(500)))
+            .unwrap();
+    }
+    // The advertised channels: the image and its annotations as Foxglove's schemas.
+    let mut channels: std::collections::BTreeMap<String, (u64, String)> = Default::default();
+    read_ws(&mut ws, Duration::from_secs(20), |m| {
+        if let tungstenite::Message::Text(t) = m {
+            let v: Value = serde_json::from_str(t.as_str()).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    channels.insert(
+                        c["topic"].as_str().unwrap().to_string(),
+                        (
+                            c["id"].as_u64().unwrap(),
+                            c["schemaName"].as_str().unwrap_or("").to_string(),
+                        ),
+                    );
+                }
+            }
+        }
+        channels.contains_key("/hawkeye/image") && channels.contains_key("/hawkeye/annotations")
+    });
+    assert_eq!(channels["/hawkeye/image"].1, "foxglove.CompressedImage");
+    assert_eq!(
+        channels["/hawkeye/annotations"].1,
+        "foxglove.ImageAnnotations"
+    );
+    let sub = json!({"op": "subscribe", "subscriptions": [
+        {"id": 1, "channelId": channels["/hawkeye/image"].0},
+        {"id": 2, "channelId": channels["/hawkeye/annotations"].0},
+    ]});
+    ws.send(tungstenite::Message::text(sub.to_string()))
+        .unwrap();
+
+    // Message data: opcode 1, subscription id (u32 LE), log time (u64 LE), the payload.
+    let (mut images, mut notes) = (Vec::new(), Vec::new());
+    read_ws(&mut ws, Duration::from_secs(30), |m| {
+        if let tungstenite::Message::Binary(b) = m {
+            if b.len() > 13 && b[0] == 1 {
+                let id = u32::from_le_bytes(b[1..5].try_into().unwrap());
+                let t = u64::from_le_bytes(b[5..13].try_into().unwrap());
+                let payload = b[13..].to_vec();
+                match id {
+                    1 => images.push((t, payload)),
+                    2 => notes.push((t, payload)),
+                    _ => {}
+                }
+            }
+        }
+        images.len() >= 5 && notes.len() >= 5
+    });
+    assert_eq!(
+        watching_frames(addr),
+        Some(true),
+        "a connected client watches"
+    );
+    for (_, p) in &images {
+        assert!(
+            p.windows(3).any(|w| w == [0xFF, 0xD8, 0xFF]) && p.windows(4).any(|w| w == b"jpeg"),
+            "an image message without a JPEG"
+        );
+    }
+    let image_times: std::collections::BTreeSet<u64> = images.iter().map(|x| x.0).collect();
+    let paired = notes.iter().filter(|n| image_times.contains(&n.0)).count();
+    assert!(
+        paired >= 3,
+        "annotations at the images' stamps: {paired} of {}",
+        notes.len()
+    );
+    // Wall-clock stamps (Foxglove shows wall time): within a minute of now.
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    assert!(images.iter().all(|(t, _)| t.abs_diff(now) < 60_000_000_000));
+    let _ = ws.close(None);
+    drop(ws);
+    wait_until(
+        "the view drops its frame subscriber after the client left",
+        Duration::from_secs(15),
+        || watching_frames(addr) == Some(false),
+    );
+}

@@ -6,8 +6,10 @@
 //! While watched, it takes at most [`ViewOptions::fps`] frames a second: each is shrunk straight
 //! out of the shared sample (held for that one pass) and kept until the detector's list and the
 //! predictor's command for it have arrived (or [`WAIT_FOR_LISTS`] passed), then encoded with
-//! what is drawn over it, so the page never shows plates of one frame on another.
+//! what is drawn over it, so the page never shows plates of one frame on another. A Foxglove
+//! client connected to the [`FoxgloveLive`] server counts as someone watching.
 
+use crate::foxglove_live::FoxgloveLive;
 use crate::overlay::{self, FrameView, Projector};
 use crate::picture::{self, Shrunk};
 use crate::stats::{Stats, StatsView};
@@ -222,6 +224,7 @@ pub fn watch(
     projector: &Projector,
     opts: &ViewOptions,
     shared: &Shared,
+    foxglove: Option<&FoxgloveLive>,
 ) -> Result<(), ServiceError> {
     let node = services::create_node(instance, &format!("hawkeye-view-{}", std::process::id()))?;
     let meta = sub(services::meta_service(&node), "frame headers", 256);
@@ -265,7 +268,8 @@ pub fn watch(
         drain(&truths, |t: &Truth| truth.put(t.frame_seq, Box::new(*t)));
 
         let watched = now.saturating_sub(shared.last_watch_ns.load(Ordering::Relaxed))
-            < opts.idle.as_nanos() as u64;
+            < opts.idle.as_nanos() as u64
+            || foxglove.is_some_and(FoxgloveLive::watched);
         if watched && frames.is_none() {
             match services::frame_subscriber(&frame_service) {
                 Ok(s) => {
@@ -310,7 +314,12 @@ pub fn watch(
                     projector,
                     opts,
                 ) {
-                    Ok(s) => shared.publish(s),
+                    Ok(s) => {
+                        if let Some(f) = foxglove {
+                            f.frame(&s);
+                        }
+                        shared.publish(s);
+                    }
                     Err(e) => tracing::warn!("the view skips a frame: {e}"),
                 }
             } else {
@@ -320,9 +329,14 @@ pub fn watch(
         if now.saturating_sub(last_stats_ns) >= 250_000_000 {
             last_stats_ns = now;
             let v = stats.view(now);
-            let mut b = shared.lock();
-            b.stats = Some(v);
-            b.watching_frames = frames.is_some();
+            {
+                let mut b = shared.lock();
+                b.stats = Some(v);
+                b.watching_frames = frames.is_some();
+            }
+            if let Some(f) = foxglove.filter(|f| f.watched()) {
+                f.stats(&shared.stats_json());
+            }
         }
     }
     Ok(())
