@@ -17,6 +17,7 @@ use hawkeye_bench::{aim, detect, pipeline, rune, serial, transport, RunRequest};
 use hawkeye_shared::stage::EXIT_CONFIG;
 use hawkeye_shared::Config;
 use serde::Serialize;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Runs one `hawkeye bench` subcommand.
@@ -62,14 +63,33 @@ fn execute_view(args: crate::cli::BenchViewArgs) -> Result<ExitCode> {
 
 /// The supervisor's `run` as the benches' way to run the pipeline.
 fn run_pipeline(cfg: Config, req: RunRequest) -> Result<(ExitCode, serde_json::Value)> {
+    run_pipeline_plotting(cfg, req, None)
+}
+
+/// [`run_pipeline`], writing the run's latency.png into `plot` at its end.
+fn run_pipeline_plotting(
+    cfg: Config,
+    req: RunRequest,
+    plot: Option<PathBuf>,
+) -> Result<(ExitCode, serde_json::Value)> {
     run::run_pipeline(
         cfg,
         RunOptions {
             duration: Some(req.duration),
             json: req.json,
             max_shots: req.max_shots,
+            plot,
         },
     )
+}
+
+/// Makes the `--plot` folder (before the bench runs, so a bad one fails at once).
+fn plot_dir(dir: Option<&Path>) -> Result<()> {
+    if let Some(d) = dir {
+        std::fs::create_dir_all(d)
+            .with_context(|| format!("creating the plot folder {}", d.display()))?;
+    }
+    Ok(())
 }
 
 /// Prints `report`: one line of JSON with `--json`, else pretty-printed.
@@ -115,15 +135,22 @@ fn execute_pipeline(args: BenchPipelineArgs) -> Result<ExitCode> {
         duration_s: args.duration,
         json: args.json,
     };
-    let (code, summary) = pipeline::run(cfg, opts, &mut run_pipeline)?;
+    let plot = args.plot;
+    let mut runner = |cfg, req| run_pipeline_plotting(cfg, req, plot.clone());
+    let (code, summary) = pipeline::run(cfg, opts, &mut runner)?;
     print_json(&summary, args.json)?;
     Ok(code)
 }
 
 /// `hawkeye bench aim`.
 fn execute_aim(args: BenchAimArgs) -> Result<ExitCode> {
+    plot_dir(args.plot.as_deref())?;
     let report = aim::run(&args.scenario, args.shots, &mut run_pipeline)?;
     print_json(&report, args.json)?;
+    if let Some(dir) = &args.plot {
+        let png = aim::plot(dir, &report)?;
+        tracing::info!("wrote {}", png.display());
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -154,8 +181,14 @@ fn execute_detect(args: BenchDetectArgs) -> Result<ExitCode> {
         seed: args.seed,
         number_folds: args.number_folds,
     };
+    plot_dir(args.plot.as_deref())?;
     let report = detect::run(cfg, &opts)?;
     print_json(&report, args.json)?;
+    if let Some(dir) = &args.plot {
+        let png = dir.join("detect.png");
+        hawkeye_bench::plot::detection(&png, &report.by_distance, &report.by_view_angle)?;
+        tracing::info!("wrote {}", png.display());
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -174,7 +207,12 @@ fn execute_rune(args: BenchRuneArgs) -> Result<ExitCode> {
         noise_deg: args.noise_deg,
         seed: args.seed,
     };
+    plot_dir(args.plot.as_deref())?;
     let report = rune::run(&opts, &mut run_pipeline)?;
     print_json(&report, args.json)?;
+    if let Some(dir) = &args.plot {
+        let png = rune::plot(&opts, dir)?;
+        tracing::info!("wrote {}", png.display());
+    }
     Ok(ExitCode::SUCCESS)
 }

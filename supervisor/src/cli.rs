@@ -124,6 +124,10 @@ pub struct RunArgs {
     /// Override `camera.fps`.
     #[arg(long, value_name = "F")]
     pub fps: Option<f64>,
+    /// Write PNG plots into this folder (made if missing) when the run ends: latency.png, the
+    /// monitor's latency histogram of each hop with p50 and p99.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
 }
 
 /// `hawkeye status`.
@@ -344,6 +348,10 @@ pub struct BenchDetectArgs {
     /// Without it the shipped model, trained on every real recording, reads them all.
     #[arg(long, value_name = "DIR")]
     pub number_folds: Option<std::path::PathBuf>,
+    /// Write DIR/detect.png (folder made if missing): recall and distance error p95 by
+    /// distance and by view angle, with the targets.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Print one JSON object: {"backend","frames","recall","precision","label_accuracy",
     /// "corner_rms_px","distance_err_pct_p95","yaw_err_deg_p95","ms_per_frame_p50",
     /// "ms_per_frame_p99","by_distance":[{"m","recall",...}],"real":{"plates","recall",
@@ -436,6 +444,10 @@ pub struct BenchAimArgs {
     /// Shots to fire in each run (main and baseline).
     #[arg(long, default_value_t = 200)]
     pub shots: u64,
+    /// Keep the report as DIR/aim-SCENARIO.json (folder made if missing) and draw every
+    /// report kept there into DIR/aim.png: hit rate, baseline and oracle per scenario.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Print JSON: {"scenario","shots","hits","hit_rate","baseline_hit_rate","mean_miss_m",
     /// "time_to_first_hit_s","oracle_hit_rate","oracle_shots","oracle_strategy",
     /// "oracle_mean_miss_m","hit_rate_of_oracle"} (oracle: the same arena's gimbal, shooter and
@@ -481,6 +493,11 @@ pub struct BenchRuneArgs {
     /// Seed of the trials.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Write DIR/rune-SCENARIO.png (folder made if missing): 8 s of consecutive arena frames,
+    /// the predictor's fitted speed curve against the speed of the measured angles and the
+    /// truth, and the measured angles' residual from the fitted law.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Print JSON: {"mode","scenario","trials","fit_ms_p50","a_err_p95","w_err_p95",
     /// "converge_s_p95","ahead_1s_err_deg_p95","hit_rate","oracle_hit_rate",
     /// "hit_rate_of_oracle","noise_deg","detector":{...},"prediction":{...},"closed_loop":{...}}
@@ -526,6 +543,9 @@ pub struct BenchPipelineArgs {
     /// Seconds to run.
     #[arg(long, default_value_t = 10.0)]
     pub duration: f64,
+    /// Write DIR/latency.png (folder made if missing) when the run ends, as `run --plot`.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Print the JSON summary (same shape as `run --json`).
     #[arg(long)]
     pub json: bool,
@@ -730,6 +750,28 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn plot_takes_a_folder_on_run_and_on_the_benches_that_draw() {
+        let dir = |line: &str| {
+            let words = line.split_whitespace();
+            match Cli::try_parse_from(words).unwrap().command {
+                Command::Run(a) => a.plot,
+                Command::Bench(BenchCommand::Pipeline(a)) => a.plot,
+                Command::Bench(BenchCommand::Aim(a)) => a.plot,
+                Command::Bench(BenchCommand::Detect(a)) => a.plot,
+                Command::Bench(BenchCommand::Rune(a)) => a.plot,
+                other => panic!("{other:?}"),
+            }
+        };
+        let p = Some(PathBuf::from("target/plots"));
+        assert_eq!(dir("hawkeye run --plot target/plots"), p);
+        assert_eq!(dir("hawkeye bench pipeline --plot target/plots"), p);
+        assert_eq!(dir("hawkeye bench aim --scenario s --plot target/plots"), p);
+        assert_eq!(dir("hawkeye bench detect --plot target/plots"), p);
+        assert_eq!(dir("hawkeye bench rune --mode big --plot target/plots"), p);
+        assert_eq!(dir("hawkeye run"), None);
     }
 
     #[test]

@@ -222,6 +222,21 @@ impl Monitor {
         percentiles(&self.hops.e2e)
     }
 
+    /// Every histogram with its name, in the pipeline's order (capture→aim and capture→sent
+    /// last), as `--plot`'s latency.png draws them; values in µs.
+    pub fn hops_named(&self) -> [(&'static str, &Histogram<u64>); 7] {
+        let h = &self.hops;
+        [
+            ("capture→publish", &h.capture_to_publish),
+            ("capture→detector", &h.capture_to_detector),
+            ("detector", &h.detector),
+            ("detector→predictor", &h.detector_to_predictor),
+            ("predictor", &h.predictor),
+            ("capture→aim", &h.e2e),
+            ("capture→sent to the MCU", &h.capture_to_sent),
+        ]
+    }
+
     /// Summary of the hops, µs.
     pub fn hops_json(&self) -> serde_json::Value {
         serde_json::json!({

@@ -9,12 +9,13 @@ use crate::params::{ConfigSource, LiveParams};
 use crate::paths;
 use crate::supervise::{Outcome, Supervisor};
 use crate::watchdog::{self, LOOP_WAIT};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use hawkeye_shared::messages::StageId;
 use hawkeye_shared::services;
 use hawkeye_shared::stage::EXIT_CONFIG;
 use hawkeye_shared::Config;
 use std::io::IsTerminal;
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -30,6 +31,9 @@ pub struct RunOptions {
     /// Stop once the simulated shooter has fired this many projectiles (later ones are not
     /// counted); `duration` still bounds the run.
     pub max_shots: Option<u64>,
+    /// Write `latency.png` (the monitor's histogram of each hop) into this folder at the end;
+    /// it is made before the pipeline starts, so a folder that cannot be is an error up front.
+    pub plot: Option<PathBuf>,
 }
 
 /// `hawkeye run`.
@@ -64,6 +68,7 @@ pub fn execute_run(args: RunArgs) -> Result<ExitCode> {
             duration: args.duration.map(Duration::from_secs_f64),
             json: args.json,
             max_shots: None,
+            plot: args.plot.clone(),
         },
         Some(source),
     )?;
@@ -95,6 +100,10 @@ pub fn run_pipeline_from(
     source: Option<ConfigSource>,
 ) -> Result<(ExitCode, serde_json::Value)> {
     let instance = cfg.instance.clone();
+    if let Some(dir) = &opts.plot {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the plot folder {}", dir.display()))?;
+    }
     if control::request(&instance, &Request::Status).is_ok() {
         bail!(
             "instance {instance:?} is already running; stop it with `hawkeye stop --instance {instance}` or use another --instance"
@@ -212,6 +221,26 @@ pub fn run_pipeline_from(
     monitor.poll();
     sup.stop_all();
     let summary = summary_json(&cfg, started.elapsed(), &sup, &monitor, shm_peak);
+    // A plot that cannot be written is said and makes the exit code 1; the run's summary stands.
+    let plotted = match &opts.plot {
+        Some(dir) => {
+            match hawkeye_bench::plot::latency_histograms(
+                &dir.join("latency.png"),
+                &monitor.hops_named(),
+            ) {
+                Ok(p) => {
+                    tracing::info!("wrote {}", p.path.display());
+                    true
+                }
+                Err(e) => {
+                    tracing::error!("{e}");
+                    eprintln!("hawkeye: {e}");
+                    false
+                }
+            }
+        }
+        None => true,
+    };
     drop(control);
     drop(live);
     drop(sup);
@@ -232,6 +261,7 @@ pub fn run_pipeline_from(
             eprintln!("hawkeye: {why}");
             Ok((ExitCode::from(EXIT_CONFIG), summary))
         }
+        None if !plotted => Ok((ExitCode::FAILURE, summary)),
         None => Ok((ExitCode::SUCCESS, summary)),
     }
 }
