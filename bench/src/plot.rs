@@ -556,15 +556,17 @@ fn bars(
     Ok(())
 }
 
-/// A dashed horizontal target line at `y`, labelled at its right end.
+/// A dashed horizontal target line at `y`, labelled above the panel's right end.
 fn target_line(c: &Canvas, p: &Panel, y: f64, label: &str) -> Result<(), PlotError> {
     if !p.holds_y(y) {
         return Ok(());
     }
     let py = p.py(y);
     c.dashed((p.left, py), (p.right, py), RED)?;
-    let x = p.right - 4 - font::width(label, 1);
-    c.text_boxed(x, py - 10, label, 1, RED)
+    // Named above the panel's top right corner, where no bar reaches.
+    let x = p.right - font::width(label, 1);
+    c.text(x, p.top - 13, label, 1, RED)?;
+    c.dashed((x - 26, p.top - 10), (x - 6, p.top - 10), RED)
 }
 
 /// Draws `bench detect`'s recall and distance error p95 (percent) by distance (1–8 m; recall
@@ -842,7 +844,7 @@ fn rune_panels(trace: &RuneTrace) -> [Panel; 2] {
 }
 
 /// Draws `bench rune`'s trace: on top the speed from the measured angles (grey dots), the
-/// predictor's fitted law (blue) and the arena's truth (green), rad/s over seconds, the moment
+/// predictor's fitted law (wide, blue) and the arena's truth (thin, green), rad/s over seconds, the moment
 /// the predictor was first ready dashed; below the measured angles' residual from the fitted
 /// law, degrees. Writes a PNG of [`RUNE_SIZE`] to `path`.
 pub fn rune_speed(path: &Path, trace: &RuneTrace) -> Result<Plot, PlotError> {
@@ -898,9 +900,10 @@ pub fn rune_speed(path: &Path, trace: &RuneTrace) -> Result<Plot, PlotError> {
         }
         c.line(run, colour, width)
     };
-    dots(&sp, &trace.measured_speed_rad_s, ORACLE)?;
+    // Widest first, so that all three show where they agree.
+    curve(&trace.fitted_speed_rad_s, MAIN, 3)?;
     curve(&trace.true_speed_rad_s, GREEN, 1)?;
-    curve(&trace.fitted_speed_rad_s, MAIN, 2)?;
+    dots(&sp, &trace.measured_speed_rad_s, MUTED)?;
     let zero = rp.py(0.0);
     c.line(vec![(rp.left, zero), (rp.right, zero)], MUTED, 1)?;
     dots(&rp, &trace.residual_deg, MAIN)?;
@@ -913,7 +916,7 @@ pub fn rune_speed(path: &Path, trace: &RuneTrace) -> Result<Plot, PlotError> {
     }
     let mut x = sp.left;
     for (colour, name) in [
-        (ORACLE, "from the measured angles"),
+        (MUTED, "from the measured angles"),
         (MAIN, "fitted law"),
         (GREEN, "truth"),
     ] {
@@ -1089,9 +1092,9 @@ mod tests {
         let trace = RuneTrace {
             scenario: "big-rune".into(),
             kind: "big".into(),
-            measured_speed_rad_s: speed.iter().map(|s| s + 0.05).collect(),
+            measured_speed_rad_s: speed.iter().map(|s| s + 0.3).collect(),
             fitted_speed_rad_s: speed.clone(),
-            true_speed_rad_s: speed.clone(),
+            true_speed_rad_s: speed.iter().map(|s| s - 0.3).collect(),
             residual_deg: t.iter().map(|t| 0.05 * (7.0 * t).sin()).collect(),
             t_s: t,
             ready_s: Some(1.2),
@@ -1101,9 +1104,11 @@ mod tests {
         let plot = rune_speed(&path, &trace).unwrap();
         assert_eq!(plot.size, RUNE_SIZE);
         let [sp, rp] = rune_panels(&trace);
-        // The fitted curve is 2 px wide and drawn over the truth.
+        // The fitted curve, the truth over it and the measured speeds over both.
         let x = 3.0;
         assert_eq!(pixel(&path, plot.size, sp.at(x, speed[300])), MAIN);
+        assert_eq!(pixel(&path, plot.size, sp.at(x, speed[300] - 0.3)), GREEN);
+        assert_eq!(pixel(&path, plot.size, sp.at(x, speed[300] + 0.3)), MUTED);
         // Residual dots lie around zero, none at the top of the residual panel.
         assert!(rp.holds_y(0.05) && !rp.holds_y(1.0));
         let empty = RuneTrace {

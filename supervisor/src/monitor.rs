@@ -233,7 +233,7 @@ impl Monitor {
             ("detector→predictor", &h.detector_to_predictor),
             ("predictor", &h.predictor),
             ("capture→aim", &h.e2e),
-            ("capture→sent to the MCU", &h.capture_to_sent),
+            ("capture→sent", &h.capture_to_sent),
         ]
     }
 
