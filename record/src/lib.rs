@@ -21,6 +21,7 @@
 #![warn(missing_docs)]
 
 pub mod cdr;
+pub mod compare;
 pub mod foxglove;
 pub mod msgs;
 pub mod reader;

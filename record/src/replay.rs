@@ -108,6 +108,9 @@ pub struct ReplaySummary {
     pub digest: String,
     /// The replay's lists against the recorded ones.
     pub recorded: Comparison,
+    /// How the replay's plates and commands differ from the recorded ones (what
+    /// `--compare` prints; most telling with `--config`).
+    pub changes: crate::compare::Changes,
 }
 
 /// FNV-1a, 64 bits.
@@ -340,10 +343,13 @@ pub fn replay(
         aim_commands: 0,
         digest: String::new(),
         recorded: Comparison::default(),
+        changes: crate::compare::Changes::default(),
     };
+    let mut comparer = crate::compare::Comparer::default();
     let take = |summary: &mut ReplaySummary,
                 digest: &mut Digest,
-                aim_stream: &mut Vec<u8>|
+                aim_stream: &mut Vec<u8>,
+                comparer: &mut crate::compare::Comparer|
      -> (Option<u64>, Option<u64>) {
         let (mut last_list, mut last_aim) = (None, None);
         while let Ok(Some(s)) = lists.receive() {
@@ -352,6 +358,7 @@ pub fn replay(
             summary.armor_lists += 1;
             if let Some(r) = recorded.get(&l.frame_seq) {
                 summary.recorded.armor_lists_compared += 1;
+                comparer.lists(r, &l);
                 if same_detections(r, &l) {
                     summary.recorded.armor_lists_equal += 1;
                 }
@@ -364,6 +371,7 @@ pub fn replay(
             summary.aim_commands += 1;
             if let Some(r) = recorded_aims.get(&a.frame_seq) {
                 summary.recorded.aim_commands_compared += 1;
+                comparer.commands(r, &a);
                 if same_command(r, &a) {
                     summary.recorded.aim_commands_equal += 1;
                 }
@@ -388,7 +396,7 @@ pub fn replay(
                 if node.wait(Duration::from_micros(500)).is_err() {
                     return Err(ReplayError::Interrupted);
                 }
-                take(&mut summary, &mut digest, &mut aim_stream);
+                take(&mut summary, &mut digest, &mut aim_stream, &mut comparer);
             }
         }
         while next_state < gimbal.len() && gimbal[next_state].host_time_ns <= t {
@@ -416,7 +424,7 @@ pub fn replay(
             let asked = Instant::now();
             let (mut got_list, mut got_aim) = (false, false);
             while !(got_list && got_aim) {
-                let (l, a) = take(&mut summary, &mut digest, &mut aim_stream);
+                let (l, a) = take(&mut summary, &mut digest, &mut aim_stream, &mut comparer);
                 got_list |= l == Some(seq);
                 got_aim |= a == Some(seq);
                 if asked.elapsed() > opts.answer_timeout {
@@ -438,11 +446,12 @@ pub fn replay(
     // At the recorded pace the last outputs may still be on their way.
     let quiet_since = Instant::now();
     while !opts.fast && quiet_since.elapsed() < Duration::from_millis(500) {
-        take(&mut summary, &mut digest, &mut aim_stream);
+        take(&mut summary, &mut digest, &mut aim_stream, &mut comparer);
         std::thread::sleep(Duration::from_millis(5));
     }
     digest.update(&aim_stream);
     summary.digest = digest.hex();
+    summary.changes = comparer.changes();
     Ok(summary)
 }
 

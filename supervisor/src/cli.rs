@@ -261,6 +261,11 @@ pub struct ReplayArgs {
     /// chunk instead of refusing it.
     #[arg(long)]
     pub partial: bool,
+    /// Print how the replay's plates and aim commands differ from the recorded ones, frame by
+    /// frame (with --config: what the new configuration changes on this footage). The same
+    /// figures are in the --json object under "changes".
+    #[arg(long)]
+    pub compare: bool,
     /// Print one JSON object: {"file","frames","armor_lists","aim_commands","digest",
     /// "recorded":{"armor_lists_compared","armor_lists_equal","aim_commands_compared",
     /// "aim_commands_equal"}} (the replay's outputs against the recorded ones of the same frames)

@@ -215,8 +215,89 @@ pub fn execute_replay(args: ReplayArgs) -> Result<ExitCode> {
         summary.recorded.aim_commands_compared,
         summary.digest
     );
+    if args.compare {
+        // With --json stdout holds the one JSON object; the report goes to stderr.
+        let text = changes_report(&summary.changes, args.instance.config.as_deref());
+        if args.json {
+            eprint!("{text}");
+        } else {
+            print!("{text}");
+        }
+    }
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `replay --compare`'s report: what changed against the recording, in the terms a tuner
+/// reads (found, lost, relabelled plates; fire decisions started and stopped; aim moved).
+fn changes_report(
+    c: &hawkeye_record::compare::Changes,
+    config: Option<&std::path::Path>,
+) -> String {
+    use std::fmt::Write;
+    let under = config.map_or_else(
+        || "the recording's own configuration".to_string(),
+        |p| p.display().to_string(),
+    );
+    let (p, a) = (&c.plates, &c.aim);
+    let pct = |n: u64, of: u64| {
+        if of == 0 {
+            0.0
+        } else {
+            100.0 * n as f64 / of as f64
+        }
+    };
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "replayed under {under}, against the recorded outputs of the same frames:"
+    );
+    let _ = writeln!(
+        s,
+        "  plates   {} frames compared, {} changed ({:.1} %): {} recorded, {} now; kept {}, \
+         lost {}, new {}, relabelled {}; kept ones moved {:.2} px (median)",
+        p.frames,
+        p.frames_changed,
+        pct(p.frames_changed, p.frames),
+        p.plates_recorded,
+        p.plates_replayed,
+        p.plates_kept,
+        p.plates_lost,
+        p.plates_new,
+        p.labels_changed,
+        p.center_shift_px_p50
+    );
+    let _ = writeln!(
+        s,
+        "  fire     {} commands compared: fired {} then, {} now; started {}, stopped {}",
+        a.commands, a.fire_recorded, a.fire_replayed, a.fire_started, a.fire_stopped
+    );
+    let _ = writeln!(
+        s,
+        "  aim      target changed {}, tracking changed {}; yaw moved {:.2} / {:.2} mrad \
+         (p50 / p95), pitch {:.2} / {:.2} mrad",
+        a.target_changed,
+        a.tracking_changed,
+        a.yaw_diff_mrad_p50,
+        a.yaw_diff_mrad_p95,
+        a.pitch_diff_mrad_p50,
+        a.pitch_diff_mrad_p95
+    );
+    if !c.frames_with_plate_changes.is_empty() {
+        let _ = writeln!(
+            s,
+            "  frames whose plates changed: {:?}",
+            c.frames_with_plate_changes
+        );
+    }
+    if !c.frames_with_fire_changes.is_empty() {
+        let _ = writeln!(
+            s,
+            "  frames whose fire decision changed: {:?}",
+            c.frames_with_fire_changes
+        );
+    }
+    s
 }

@@ -197,10 +197,48 @@ fn a_recording_of_the_arena_replays_fast_twice_to_the_same_digest_and_the_record
                 "{out}"
             );
         }
+        // Under its own configuration nothing changed.
+        let p = &out["changes"]["plates"];
+        assert_eq!(p["frames"].as_u64(), Some(compared), "{out}");
+        assert!(p["plates_kept"].as_u64().unwrap() > 0, "{out}");
+        assert_eq!(
+            (p["plates_lost"].as_u64(), p["plates_new"].as_u64()),
+            (Some(0), Some(0))
+        );
         digests.push(out["digest"].as_str().unwrap().to_string());
         drop(r);
     }
     assert_eq!(digests[0], digests[1]);
+
+    // --config --compare: a binarisation threshold no light bar passes loses every plate, and
+    // the fire decisions with them; the report says so.
+    let r = Harness::new("rpl");
+    let blind = h.dir.path().join("blind.toml");
+    std::fs::write(
+        &blind,
+        format!("{ARENA}[detector]\nbinary_threshold = 255\n"),
+    )
+    .unwrap();
+    let out = replay(
+        &r,
+        &file,
+        &["--config", blind.to_str().unwrap(), "--compare"],
+    );
+    let text = String::from_utf8_lossy(&out.stderr).to_string();
+    let out = json(&out, "hawkeye replay --compare");
+    let p = &out["changes"]["plates"];
+    let recorded = p["plates_recorded"].as_u64().unwrap();
+    assert!(recorded > 0, "{out}");
+    assert_eq!(p["plates_lost"].as_u64(), Some(recorded), "{out}");
+    assert_eq!(p["plates_replayed"].as_u64(), Some(0), "{out}");
+    let a = &out["changes"]["aim"];
+    assert_eq!(a["fire_replayed"].as_u64(), Some(0), "{out}");
+    assert_eq!(a["fire_stopped"], a["fire_recorded"], "{out}");
+    assert!(
+        text.contains("plates") && text.contains(&format!("lost {recorded}")),
+        "the printed report: {text}"
+    );
+    drop(r);
 
     // A time range replays the frames within it only.
     let r = Harness::new("rpl");
