@@ -29,6 +29,7 @@ pub mod aim;
 pub mod calibrate;
 pub mod dataset;
 pub mod detect;
+pub mod from_recording;
 pub mod hist;
 pub mod number_folds;
 pub mod pipeline;

@@ -23,6 +23,7 @@
 pub mod cdr;
 pub mod compare;
 pub mod foxglove;
+pub mod labels;
 pub mod msgs;
 pub mod reader;
 pub mod recorder;

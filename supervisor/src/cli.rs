@@ -374,6 +374,56 @@ pub enum DatasetCommand {
     /// Letterboxed frames (the keypoint backend's network input) with every plate's light-bar
     /// end points, colour, size and number, from arena renders and the real frames.
     Keypoints(DatasetKeypointsArgs),
+    /// A recording becomes a data set to label: its frames as JPEGs, the detector's recorded
+    /// plates as draft labels, exported as labels.csv/images.csv (the layout tools/ and the
+    /// benches read) and LabelRoboMaster four-point labels.
+    FromRecording(DatasetFromRecordingArgs),
+    /// Accept, correct or reject each draft plate of a data set in the browser; every change
+    /// is saved and exported at once.
+    Review(DatasetReviewArgs),
+}
+
+/// `hawkeye dataset from-recording`.
+#[derive(Debug, Clone, Args)]
+pub struct DatasetFromRecordingArgs {
+    /// The recording (MCAP from `hawkeye record --frames raw`).
+    pub file: PathBuf,
+    /// The data set directory (made if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Take every Nth frame that has plates (consecutive frames are nearly the same picture).
+    #[arg(long, value_name = "N", default_value_t = 10)]
+    pub every: usize,
+    /// Take frames with at least this many detected plates (0: empty frames too).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub min_plates: usize,
+    /// Stop after this many frames.
+    #[arg(long, value_name = "N")]
+    pub max_frames: Option<usize>,
+    /// JPEG quality of the images.
+    #[arg(long, value_name = "Q", default_value_t = 95,
+          value_parser = clap::value_parser!(u8).range(1..=100))]
+    pub jpeg_quality: u8,
+    /// Read a truncated recording up to its last complete chunk.
+    #[arg(long)]
+    pub partial: bool,
+    /// Print one JSON object: {"file","out","recorded_frames","frames","plates","unread",
+    /// "export":{"frames","plates","draft","reviewed","rejected","complete_frames","lrm_lines"}}
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye dataset review`.
+#[derive(Debug, Clone, Args)]
+pub struct DatasetReviewArgs {
+    /// The data set directory (from `hawkeye dataset from-recording`).
+    pub dir: PathBuf,
+    /// Address to serve the review page on, `HOST:PORT`.
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8081")]
+    pub bind: String,
+    /// Print one JSON line once the page can be loaded: {"url","addr","dir"}
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `hawkeye dataset keypoints`: writes `images.u8` (N × 288 × 384 × 3 RGB bytes), `images.csv`,

@@ -4,7 +4,7 @@
 //! of where the arena's truth puts the plates. With nobody watching, the view holds no frame
 //! subscriber; a port in use is refused with the address and the pipeline runs on.
 
-use hawkeye_e2e::{all_running, Harness};
+use hawkeye_e2e::{all_running, binary, Harness};
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -438,4 +438,182 @@ fn a_foxglove_client_gets_the_image_and_its_annotations_at_the_same_stamps() {
         Duration::from_secs(15),
         || watching_frames(addr) == Some(false),
     );
+}
+
+/// Drives the review page: accept every draft of the first frame and mark it complete, reject
+/// the first plate of the second; what the page posted is read back from the set on disk.
+async fn review_in_browser(driver_port: u16, url: &str, profile: &std::path::Path) -> Value {
+    use fantoccini::key::Key;
+    use fantoccini::Locator;
+    let mut caps = serde_json::Map::new();
+    caps.insert(
+        "goog:chromeOptions".into(),
+        json!({
+            "binary": CHROMIUM,
+            "args": [
+                "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                "--disable-quic", "--no-first-run", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--window-size=1400,900",
+                format!("--user-data-dir={}", profile.display()),
+            ],
+        }),
+    );
+    let connector = hyper_util::client::legacy::connect::HttpConnector::new();
+    let client = fantoccini::ClientBuilder::new(connector)
+        .capabilities(caps)
+        .connect(&format!("http://127.0.0.1:{driver_port}"))
+        .await
+        .expect("a WebDriver session in headless Chromium");
+    client.goto(url).await.expect("loading the review page");
+    let wait = |script: &'static str| {
+        let client = client.clone();
+        async move {
+            let start = Instant::now();
+            loop {
+                let v = client.execute(script, vec![]).await.expect("a script");
+                if v.as_bool() == Some(true) {
+                    return;
+                }
+                assert!(
+                    start.elapsed() < Duration::from_secs(30),
+                    "waited for {script}"
+                );
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        }
+    };
+    wait("return window.hawkeyeReview.img !== null && window.hawkeyeReview.frames.length > 1")
+        .await;
+    let body = client.find(Locator::Css("body")).await.unwrap();
+    body.send_keys("A").await.unwrap();
+    wait("return window.hawkeyeReview.saves >= 1").await;
+    body.send_keys("c").await.unwrap();
+    wait("return window.hawkeyeReview.saves >= 2").await;
+    body.send_keys(&String::from(char::from(Key::Right)))
+        .await
+        .unwrap();
+    wait("return window.hawkeyeReview.index === 1 && window.hawkeyeReview.img !== null").await;
+    body.send_keys("x").await.unwrap();
+    wait("return window.hawkeyeReview.saves >= 3").await;
+    let error = client
+        .execute("return window.hawkeyeReview.error", vec![])
+        .await
+        .unwrap();
+    client.close().await.expect("closing the browser");
+    error
+}
+
+#[test]
+fn a_recording_becomes_a_data_set_whose_drafts_are_reviewed_in_the_browser() {
+    let mut h = Harness::new("set");
+    let cfg = h.config("[camera]\nfps = 30.0\npixel_format = \"bayer_rg8\"\n");
+    let file = h.dir.path().join("match.mcap");
+    let recorder = h
+        .hawkeye(
+            &cfg,
+            &["record", "--out", file.to_str().unwrap(), "--duration", "5"],
+        )
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawning hawkeye record");
+    let run = h.spawn_run(&cfg, &["--duration", "6"]);
+    assert!(recorder.wait_with_output().unwrap().status.success());
+    assert!(h.wait_output(run, Duration::from_secs(60)).status.success());
+
+    let set = h.dir.path().join("set");
+    let out = Command::new(binary("hawkeye"))
+        .args([
+            "dataset",
+            "from-recording",
+            file.to_str().unwrap(),
+            "--out",
+            set.to_str().unwrap(),
+            "--every",
+            "10",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let made: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let frames = made["frames"].as_u64().unwrap();
+    assert!(
+        frames >= 2 && made["plates"].as_u64().unwrap() >= frames,
+        "{made}"
+    );
+    // The images are the frames, debayered, at full size; the drafts open in LabelRoboMaster.
+    let drafts: Value =
+        serde_json::from_slice(&std::fs::read(set.join("drafts.json")).unwrap()).unwrap();
+    let first = &drafts["frames"][0];
+    let jpeg = std::fs::read(set.join(first["file"].as_str().unwrap())).unwrap();
+    assert!(jpeg.starts_with(&[0xFF, 0xD8]));
+    assert_eq!(
+        (first["width"].as_u64(), first["height"].as_u64()),
+        (Some(1440), Some(1080))
+    );
+    let stem = std::path::Path::new(first["file"].as_str().unwrap())
+        .file_stem()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
+    let lrm = std::fs::read_to_string(set.join("labels").join(format!("{stem}.txt"))).unwrap();
+    for line in lrm.lines() {
+        let v: Vec<f64> = line.split(' ').map(|x| x.parse().unwrap()).collect();
+        assert!(v.len() == 13 && (0.0..16.0).contains(&v[0]), "{line}");
+        assert!(v[1..].iter().all(|x| (0.0..=1.0).contains(x)), "{line}");
+    }
+    let csv = std::fs::read_to_string(set.join("labels.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1, "nothing reviewed yet: {csv}");
+
+    // The review page, in headless Chromium.
+    let mut review = Command::new(binary("hawkeye"))
+        .args([
+            "dataset",
+            "review",
+            set.to_str().unwrap(),
+            "--bind",
+            "127.0.0.1:0",
+            "--json",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("spawning hawkeye dataset review");
+    let mut line = String::new();
+    BufReader::new(review.stdout.take().unwrap())
+        .read_line(&mut line)
+        .expect("the review's first line");
+    h.adopt(review);
+    let started: Value = serde_json::from_str(&line).expect("one JSON line");
+    let url = started["url"].as_str().unwrap().to_string();
+    let driver = Driver::start();
+    let profile = tempfile::tempdir().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let error = rt.block_on(review_in_browser(driver.1, &url, profile.path()));
+    drop(driver);
+    assert_eq!(error, Value::Null, "the page reported a failed save");
+
+    let after: Value =
+        serde_json::from_slice(&std::fs::read(set.join("drafts.json")).unwrap()).unwrap();
+    let f0 = &after["frames"][0];
+    let n0 = f0["plates"].as_array().unwrap().len();
+    assert!(f0["plates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|p| p["status"] == "accepted"));
+    assert_eq!(f0["complete"], true);
+    assert_eq!(after["frames"][1]["plates"][0]["status"], "rejected");
+    let csv = std::fs::read_to_string(set.join("labels.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + n0, "the accepted plates: {csv}");
+    let images = std::fs::read_to_string(set.join("images.csv")).unwrap();
+    assert!(images.lines().nth(1).unwrap().contains(",yes,"), "{images}");
 }

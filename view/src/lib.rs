@@ -8,10 +8,12 @@
 //! - [`stats`]: frame rate, per-hop latency histograms, hit rate, the live plots' series.
 //! - [`server`]: the page and its JSON over HTTP.
 //! - [`foxglove_live`]: the same as a Foxglove WebSocket server.
+//! - [`review`]: `hawkeye dataset review`, the page that turns draft labels into reviewed ones.
 
 pub mod foxglove_live;
 pub mod overlay;
 pub mod picture;
+pub mod review;
 pub mod server;
 pub mod stats;
 pub mod watch;
