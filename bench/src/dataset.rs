@@ -44,6 +44,18 @@ pub struct DatasetOptions {
     pub seed: u64,
     /// Leave out the real frames of `../shared/data/armor_real`.
     pub no_real: bool,
+    /// A team's own labelled sets (`hawkeye dataset from-recording`, reviewed), in the
+    /// `armor_real` layout; only their reviewed plates are in their `labels.csv`.
+    pub sets: Vec<PathBuf>,
+}
+
+/// The recording prefix of a team's set: `sets/DIRNAME`.
+fn set_prefix(dir: &std::path::Path) -> String {
+    format!(
+        "sets/{}",
+        dir.file_name()
+            .map_or_else(|| "set".into(), |n| n.to_string_lossy().into_owned())
+    )
 }
 
 /// Plates seen more obliquely than this are neither positives nor negatives (unreadable).
@@ -267,6 +279,11 @@ pub fn patches(args: &DatasetOptions) -> Result<()> {
                 real_count += real_patches(&dir, &real::load_boxes(&dir)?, &cfg, &mut w)?;
             }
         }
+    }
+    for dir in &args.sets {
+        let images = real::load_set(dir, &set_prefix(dir))
+            .with_context(|| format!("reading the set {}", dir.display()))?;
+        real_count += real_patches(dir, &images, &cfg, &mut w)?;
     }
     w.bin.flush()?;
     w.csv.flush()?;
@@ -565,8 +582,13 @@ pub fn keypoints(args: &DatasetOptions) -> Result<()> {
                 "hawkeye: ../shared/data/armor_real not found (set {}); no real images",
                 real::ARMOR_REAL_ENV
             ),
-            Some(dir) => real_keypoint_images(&dir, &mut w)?,
+            Some(dir) => real_keypoint_images(&dir, &real::load(&dir)?, &mut w)?,
         }
+    }
+    for dir in &args.sets {
+        let images = real::load_set(dir, &set_prefix(dir))
+            .with_context(|| format!("reading the set {}", dir.display()))?;
+        real_keypoint_images(dir, &images, &mut w)?;
     }
     w.images.flush()?;
     w.images_csv.flush()?;
@@ -603,9 +625,13 @@ pub fn keypoints(args: &DatasetOptions) -> Result<()> {
 
 /// Adds every real frame of the data set at `dir` with its plates: those with light-bar points,
 /// colour and label to learn, the others (boxes only, unknown colour or label) to ignore.
-fn real_keypoint_images(dir: &std::path::Path, w: &mut KeypointWriter) -> Result<()> {
+fn real_keypoint_images(
+    dir: &std::path::Path,
+    images: &[real::RealImage],
+    w: &mut KeypointWriter,
+) -> Result<()> {
     let mut plates = Vec::new();
-    for img in real::load(dir)? {
+    for img in images {
         let (bgr, iw, ih) = real::decode_bgr(&dir.join(&img.file))?;
         // Every plate is listed only when each has a place (points or a box).
         let placed = img
@@ -623,7 +649,7 @@ fn real_keypoint_images(dir: &std::path::Path, w: &mut KeypointWriter) -> Result
             plates.push(KeypointPlate {
                 color: p.color.map_or("", color_name),
                 label: p.label.unwrap_or(0),
-                size: real::plate_size_of(&img, p),
+                size: real::plate_size_of(img, p),
                 corners_px: corners,
                 distance_m: -1.0,
                 view_angle_deg: -1.0,

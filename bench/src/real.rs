@@ -121,6 +121,13 @@ pub fn parse_label(s: &str) -> Option<u8> {
 
 /// Loads the data set at `dir`.
 pub fn load(dir: &Path) -> Result<Vec<RealImage>> {
+    load_set(dir, "armor_real")
+}
+
+/// Loads a data set in the `armor_real` layout at `dir` (`images.csv`, `labels.csv`, and
+/// `labels_bbox.csv` when there is one), naming each frame's recording `PREFIX/recording`:
+/// `armor_real` itself, or a team's own set from `hawkeye dataset from-recording`.
+pub fn load_set(dir: &Path, prefix: &str) -> Result<Vec<RealImage>> {
     let images_csv = dir.join("images.csv");
     let (h, rows) = read_csv(&images_csv)?;
     let (f, full, size) = (
@@ -132,7 +139,7 @@ pub fn load(dir: &Path) -> Result<Vec<RealImage>> {
         .iter()
         .map(|r| RealImage {
             file: r[f].clone(),
-            recording: format!("armor_real/{}", recording_of(&r[f])),
+            recording: format!("{prefix}/{}", recording_of(&r[f])),
             fully_annotated: r.get(full).is_some_and(|v| v.starts_with("yes")),
             plate_size: match r.get(size).map(String::as_str) {
                 Some("small") => Some(plate_size::SMALL),
@@ -151,7 +158,11 @@ pub fn load(dir: &Path) -> Result<Vec<RealImage>> {
     );
     let x1 = column(&h, "x1", &labels_csv)?;
     let bbox_csv = dir.join("labels_bbox.csv");
-    let (bh, brows) = read_csv(&bbox_csv)?;
+    let (bh, brows) = if bbox_csv.exists() {
+        read_csv(&bbox_csv)?
+    } else {
+        (vec!["file".to_string(), "x_min".to_string()], Vec::new())
+    };
     let bf = column(&bh, "file", &bbox_csv)?;
     let bx = column(&bh, "x_min", &bbox_csv)?;
     let mut boxes: Vec<(String, [f32; 4], bool)> = brows
@@ -348,6 +359,43 @@ pub fn held_out(file: &str) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_set_exported_by_dataset_review_reads_back_with_its_reviewed_plates_only() {
+        use hawkeye_record::labels::{Drafts, Frame, Plate, Status};
+        let dir = tempfile::tempdir().unwrap();
+        let plate = |label: &str, status| Plate {
+            corners: [[10.0, 20.0], [10.0, 40.0], [60.0, 41.0], [60.0, 19.0]],
+            color: "blue".into(),
+            label: label.into(),
+            size: "small".into(),
+            confidence: 0.9,
+            status,
+        };
+        Drafts {
+            recording: "robot/match.mcap".into(),
+            frames: vec![Frame {
+                file: "images/match_000042.jpg".into(),
+                seq: 42,
+                width: 640,
+                height: 480,
+                plates: vec![plate("4", Status::Accepted), plate("2", Status::Draft)],
+                complete: true,
+            }],
+        }
+        .save(dir.path())
+        .unwrap();
+        let images = load_set(dir.path(), "sets/robot").unwrap();
+        assert_eq!(images.len(), 1);
+        let img = &images[0];
+        assert_eq!(img.recording, "sets/robot/match");
+        assert!(img.fully_annotated);
+        assert_eq!(img.plate_size, Some(plate_size::SMALL));
+        assert_eq!(img.plates.len(), 1, "the draft is not a label yet");
+        let p = &img.plates[0];
+        assert_eq!((p.color, p.label), (Some(ArmorColor::Blue), Some(4)));
+        assert_eq!(p.points.unwrap()[3], [60.0, 19.0]);
+    }
 
     #[test]
     fn quoted_csv_fields_keep_their_commas() {

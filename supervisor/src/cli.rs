@@ -443,6 +443,10 @@ pub struct DatasetKeypointsArgs {
     /// Leave out the real frames of ../shared/data/armor_real.
     #[arg(long)]
     pub no_real: bool,
+    /// Also a team's own set (from `hawkeye dataset from-recording`, reviewed with `hawkeye
+    /// dataset review`): its reviewed plates. Repeat for several.
+    #[arg(long = "set", value_name = "DIR")]
+    pub sets: Vec<PathBuf>,
 }
 
 /// `hawkeye dataset patches`.
@@ -460,6 +464,10 @@ pub struct DatasetPatchesArgs {
     /// Leave out the real patches of ../shared/data/armor_real.
     #[arg(long)]
     pub no_real: bool,
+    /// Also a team's own set (from `hawkeye dataset from-recording`, reviewed with `hawkeye
+    /// dataset review`): its reviewed plates. Repeat for several.
+    #[arg(long = "set", value_name = "DIR")]
+    pub sets: Vec<PathBuf>,
 }
 
 /// `hawkeye bench serial`.

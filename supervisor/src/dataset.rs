@@ -68,6 +68,7 @@ fn patches_options(a: DatasetPatchesArgs) -> DatasetOptions {
         count: a.count,
         seed: a.seed,
         no_real: a.no_real,
+        sets: a.sets,
     }
 }
 
@@ -77,5 +78,6 @@ fn keypoints_options(a: DatasetKeypointsArgs) -> DatasetOptions {
         count: a.count,
         seed: a.seed,
         no_real: a.no_real,
+        sets: a.sets,
     }
 }

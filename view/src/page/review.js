@@ -15,7 +15,8 @@ function draw() {
   const f = frame();
   const c = $("picture");
   if (!f || !state.img) return;
-  scale = Math.min(1, 1280 / f.width);
+  // Fit beside the side panel; at least 480 px wide.
+  scale = Math.min(1, Math.max(480, window.innerWidth - 380) / f.width);
   c.width = Math.round(f.width * scale);
   c.height = Math.round(f.height * scale);
   const ctx = c.getContext("2d");
