@@ -80,10 +80,12 @@ def log(msg):
 # ---------------------------------------------------------------------------------------------
 # Data
 
-def dump_patches(exe, out, frames, seed, real=True):
+def dump_patches(exe, out, frames, seed, real=True, sets=()):
     cmd = [exe, "dataset", "patches", "--out", out, "--count", str(frames), "--seed", str(seed)]
     if not real:
         cmd.append("--no-real")
+    for s in sets:
+        cmd += ["--set", s]
     log(" ".join(cmd))
     subprocess.run(cmd, check=True)
 
@@ -698,6 +700,9 @@ def main():
     ap.add_argument("--hawkeye", default=os.path.join(ROOT, "target", "release", "hawkeye"),
                     help="hawkeye binary for `dataset patches` (default: target/release/hawkeye)")
     ap.add_argument("--data", help="existing `hawkeye dataset patches` output (default: dump anew)")
+    ap.add_argument("--set", action="append", default=[], metavar="DIR",
+                    help="a team's reviewed set (hawkeye dataset from-recording + review) to train on too; "
+                         "repeat for several")
     ap.add_argument("--val-data", help="existing calibration dump (sim only; default: dump anew)")
     ap.add_argument("--frames", type=int, default=4000, help="arena frames to render")
     ap.add_argument("--val-frames", type=int, default=800, help="arena frames of the calibration set")
@@ -747,7 +752,7 @@ def main():
     data, val_data = args.data, args.val_data
     if data is None:
         data = os.path.join(tmp.name, "train")
-        dump_patches(exe, data, args.frames, args.seed)
+        dump_patches(exe, data, args.frames, args.seed, sets=args.set)
     if val_data is None:
         val_data = os.path.join(tmp.name, "calibration")
         dump_patches(exe, val_data, args.val_frames, args.seed + 1000, real=False)
