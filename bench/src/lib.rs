@@ -26,6 +26,7 @@
 //!   truth, and the latency histograms it summarises.
 
 pub mod aim;
+pub mod attach;
 pub mod calibrate;
 pub mod dataset;
 pub mod detect;
@@ -36,6 +37,7 @@ pub mod pipeline;
 pub mod plot;
 pub mod real;
 pub mod real_score;
+pub mod record;
 pub mod rune;
 pub mod scenario;
 pub mod scene;

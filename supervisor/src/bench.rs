@@ -26,6 +26,7 @@ pub fn execute(command: BenchCommand) -> Result<ExitCode> {
         BenchCommand::Transport(a) => execute_transport(a),
         BenchCommand::Pipeline(a) => execute_pipeline(a),
         BenchCommand::View(a) => execute_view(a),
+        BenchCommand::Record(a) => execute_record(a),
         BenchCommand::Aim(a) => execute_aim(a),
         BenchCommand::Serial(a) => execute_serial(a),
         BenchCommand::Detect(a) => execute_detect(a),
@@ -42,6 +43,23 @@ fn execute_calibrate(args: crate::cli::BenchCalibrateArgs) -> Result<ExitCode> {
         dump: args.dump,
     };
     let report = hawkeye_bench::calibrate::run(&cfg, &opts)?;
+    print_json(&report, args.json)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `hawkeye bench record`.
+fn execute_record(args: crate::cli::BenchRecordArgs) -> Result<ExitCode> {
+    let mut cfg = args.instance.load_config()?;
+    if !args.configured_format {
+        cfg.camera.pixel_format = hawkeye_shared::config::CameraPixelFormat::BayerRg8;
+    }
+    let exe = std::env::current_exe().context("locating the hawkeye executable")?;
+    let opts = hawkeye_bench::attach::AttachOptions {
+        fps: args.fps,
+        window_s: args.window,
+        rounds: args.rounds.max(1),
+    };
+    let report = hawkeye_bench::record::run(cfg, &opts, &exe)?;
     print_json(&report, args.json)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -294,6 +294,9 @@ pub enum BenchCommand {
     /// What the live view costs the pipeline: capture→MCU latency and lost frames with no view,
     /// an idle view and a watched one, in alternating windows of one run.
     View(BenchViewArgs),
+    /// What recording costs the pipeline: capture→MCU latency and lost frames without and with
+    /// `hawkeye record --frames raw`, in alternating windows of one run.
+    Record(BenchRecordArgs),
     /// Closed-loop hit rate on one arena scenario, with the aim-where-it-is-now baseline.
     Aim(BenchAimArgs),
     /// MCU serial parser: throughput, and frames recovered / falsely accepted from a corrupted
@@ -565,6 +568,34 @@ pub struct BenchRuneArgs {
     /// "converge_s_p95","ahead_1s_err_deg_p95","hit_rate","oracle_hit_rate",
     /// "hit_rate_of_oracle","noise_deg","detector":{...},"prediction":{...},"closed_loop":{...}}
     /// (oracle: the same trials' gimbal, shooter and dispersion aimed by the rune's truth)
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye bench record`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchRecordArgs {
+    /// Instance selection (the config's arena and pixel format; the bench runs its own
+    /// instance).
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// Arena frame rate.
+    #[arg(long, default_value_t = 100.0)]
+    pub fps: f64,
+    /// Seconds measured per window.
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    pub window: f64,
+    /// Rounds of the two windows (none, recording).
+    #[arg(long, default_value_t = 3)]
+    pub rounds: usize,
+    /// Record the configured pixel format (e.g. BGR, 3 bytes a pixel) instead of the Bayer
+    /// mosaic an industrial camera sends (1 byte a pixel, the default).
+    #[arg(long)]
+    pub configured_format: bool,
+    /// Print one JSON object: {"fps","window_s","rounds","pixel_format","modes":{"none"|
+    /// "recording":{"commands","p50_us","p99_us","max_us","frames","sensor_frames_lost",
+    /// "frames_recorded","frames_dropped",...}},"p99_ratio","p50_ratio",
+    /// "sensor_frames_lost_to_recording","recorder_drop_share"}
     #[arg(long)]
     pub json: bool,
 }

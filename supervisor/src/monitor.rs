@@ -72,6 +72,7 @@ pub struct Monitor {
     pub coast_commands: u64,
     /// Frame of the last aim command seen.
     last_aim_frame: Option<u64>,
+    last_sent_capture: Option<u64>,
     /// Sensor sequence.
     pub sensor_seq: SeqCounter,
     /// Detector sequence (gaps = frames skipped by the detector).
@@ -117,6 +118,7 @@ impl Monitor {
             aim_commands: 0,
             coast_commands: 0,
             last_aim_frame: None,
+            last_sent_capture: None,
             sensor_seq: SeqCounter::default(),
             detector_seq: SeqCounter::default(),
             hops: Hops {
@@ -203,7 +205,10 @@ impl Monitor {
         }
         while let Ok(Some(s)) = self.sent.receive() {
             let st = s.payload();
-            record(&mut self.hops.capture_to_sent, st.captured_ns, st.sent_ns);
+            // A coast command repeats its last list's stamps: no frame's journey.
+            if self.last_sent_capture.replace(st.captured_ns) != Some(st.captured_ns) {
+                record(&mut self.hops.capture_to_sent, st.captured_ns, st.sent_ns);
+            }
             self.score.sent(st.captured_ns, st.sent_ns);
         }
         while let Ok(Some(s)) = self.scores.receive() {

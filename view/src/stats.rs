@@ -131,6 +131,7 @@ pub struct Stats {
     second_lat: Vec<u64>,
     second_point: SeriesPoint,
     started_ns: u64,
+    last_captured: Option<u64>,
 }
 
 /// What `/api/stats` serves.
@@ -185,6 +186,7 @@ impl Stats {
                 hits: 0,
             },
             started_ns: now_ns,
+            last_captured: None,
         }
     }
 
@@ -248,9 +250,14 @@ impl Stats {
         self.fired += u64::from(fire);
     }
 
-    /// The full stamp chain of a command written to the MCU (`mcu/sent`), seen at `now_ns`.
+    /// The full stamp chain of a command written to the MCU (`mcu/sent`), seen at `now_ns`. A
+    /// coast command (the predictor's while no list comes) repeats its last list's stamps and
+    /// is not counted: it measures no frame's journey.
     pub fn sent(&mut self, stamps: &StageStamps, now_ns: u64) {
         self.roll(now_ns);
+        if self.last_captured.replace(stamps.captured_ns) == Some(stamps.captured_ns) {
+            return;
+        }
         let d = hop_durations_us(stamps);
         for (w, x) in self.hops.iter_mut().zip(d) {
             if let Some(x) = x {
@@ -397,6 +404,14 @@ mod tests {
         }
         let v = st.view(MS);
         assert_eq!(v.hops[2].samples, HOP_WINDOW);
+        // A coast command repeats the last stamps: not a new sample.
+        let mut st = Stats::new(0);
+        let a = chain(MS, [1, 1, 1_000, 1, 1, 1]);
+        st.sent(&a, MS);
+        st.sent(&a, 2 * MS);
+        assert_eq!(st.view(2 * MS).hops[6].samples, 1);
+        st.sent(&chain(2 * MS, [1, 1, 1_000, 1, 1, 1]), 3 * MS);
+        assert_eq!(st.view(3 * MS).hops[6].samples, 2);
         assert_eq!(v.hops[2].max_us, 1_000, "the slow commands left the window");
         assert!(v.hit_rate.is_none());
     }
