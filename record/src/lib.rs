@@ -28,4 +28,5 @@ pub mod msgs;
 pub mod reader;
 pub mod recorder;
 pub mod replay;
+pub mod ring;
 pub mod writer;

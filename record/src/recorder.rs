@@ -13,19 +13,20 @@
 
 use crate::foxglove as fox;
 use crate::msgs::topic;
+use crate::ring::{request_count, DumpSummary, RestartWatch, Ring, RingOptions};
 use crate::writer::{FrameMode, RecordingWriter, WriteError, WriterOptions};
 use hawkeye_shared::clock::monotonic_ns;
 use hawkeye_shared::messages::{
-    AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, StageStamps, Truth,
+    AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, StageId, StageStamps, Truth,
 };
 use hawkeye_shared::services::{self, Ipc, ServiceError, TopicService};
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2::prelude::{Node, ZeroCopySend};
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::{self, Receiver, TrySendError};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -75,6 +76,9 @@ pub struct RecordOptions {
     pub config_toml: String,
     /// Where that configuration was read.
     pub config_source: String,
+    /// Keep the last seconds in memory and write them only on a trigger, instead of writing
+    /// everything into `out`.
+    pub ring: Option<RingOptions>,
 }
 
 /// What `hawkeye record --json` prints.
@@ -91,8 +95,10 @@ pub struct RecordSummary {
     pub frames_dropped: u64,
     /// MCAP messages written (images, headers and every other message).
     pub messages: u64,
-    /// Size of the file.
+    /// Size of the file (in ring mode: of every dump).
     pub bytes: u64,
+    /// Ring mode: the dumps written.
+    pub dumps: Vec<DumpSummary>,
 }
 
 enum Item {
@@ -263,43 +269,92 @@ impl LossCounter {
     }
 }
 
-/// Records instance `instance` into `out` until the duration passes or SIGINT/SIGTERM.
-///
-/// # Errors
-/// The instance's services cannot be opened, the file cannot be created, or writing failed
-/// (the file is then readable up to its last flushed chunk).
-pub fn record(
-    instance: &str,
-    out: &Path,
-    opts: &RecordOptions,
-) -> Result<RecordSummary, RecordError> {
-    // SAFETY: setpriority on this process only; a failure (not permitted) leaves the priority.
-    if unsafe { nix::libc::setpriority(nix::libc::PRIO_PROCESS, 0, RECORDER_NICE) } != 0 {
-        tracing::warn!("cannot lower the recorder's priority to nice {RECORDER_NICE}");
-    }
-    let node = services::create_node(instance, &format!("hawkeye-record-{}", std::process::id()))?;
-    let frames = if opts.writer.frames == FrameMode::None {
-        None
-    } else {
-        let service = services::frame_service(&node)?;
-        Some(services::frame_subscriber(&service).map_err(|e| {
-            ServiceError::Port {
+/// The instance's topics, as the recorder subscribes to them.
+struct Subscribers {
+    frames: Option<Subscriber<Ipc, [u8], FrameHeader>>,
+    meta: Option<Subscriber<Ipc, FrameHeader, ()>>,
+    state: Option<Subscriber<Ipc, GimbalState, ()>>,
+    armors: Option<Subscriber<Ipc, ArmorList, ()>>,
+    aim: Option<Subscriber<Ipc, AimCommand, ()>>,
+    sent: Option<Subscriber<Ipc, StageStamps, ()>>,
+    truth: Option<Subscriber<Ipc, Truth, ()>>,
+    score: Option<Subscriber<Ipc, AimScore, ()>>,
+}
+
+impl Subscribers {
+    fn open(node: &Node<Ipc>, frames: FrameMode) -> Result<Self, RecordError> {
+        let frames = if frames == FrameMode::None {
+            None
+        } else {
+            let service = services::frame_service(node)?;
+            Some(services::frame_subscriber(&service).map_err(|e| ServiceError::Port {
                 what: format!(
                     "the camera/frame subscriber (it serves {} subscribers: the detector, a recorder and a view)",
                     services::FRAME_MAX_SUBSCRIBERS
                 ),
                 reason: e.to_string(),
-            }
-        })?)
-    };
-    let meta = subscriber(services::meta_service(&node), topic::META, 256);
-    let state = subscriber(services::state_service(&node), topic::MCU_STATE, 32);
-    let armors = subscriber(services::armors_service(&node), topic::ARMORS, 64);
-    let aim = subscriber(services::aim_service(&node), topic::AIM, 64);
-    let sent = subscriber(services::sent_service(&node), topic::SENT, 256);
-    let truth = subscriber(services::truth_service(&node), topic::TRUTH, 64);
-    let score = subscriber(services::score_service(&node), topic::SCORE, 256);
+            })?)
+        };
+        Ok(Subscribers {
+            frames,
+            meta: subscriber(services::meta_service(node), topic::META, 256),
+            state: subscriber(services::state_service(node), topic::MCU_STATE, 32),
+            armors: subscriber(services::armors_service(node), topic::ARMORS, 64),
+            aim: subscriber(services::aim_service(node), topic::AIM, 64),
+            sent: subscriber(services::sent_service(node), topic::SENT, 256),
+            truth: subscriber(services::truth_service(node), topic::TRUTH, 64),
+            score: subscriber(services::score_service(node), topic::SCORE, 256),
+        })
+    }
 
+    /// Takes every waiting message: frames through `frame` (given the header and the pixels,
+    /// while the sample is held), the rest through `item`.
+    fn drain(
+        &self,
+        loss: &mut LossCounter,
+        mut frame: impl FnMut(FrameHeader, &[u8], u64),
+        mut item: impl FnMut(Item),
+    ) {
+        if let Some(sub) = &self.frames {
+            while let Ok(Some(sample)) = sub.receive() {
+                let h = *sample.user_header();
+                loss.received(h.seq);
+                frame(h, sample.payload(), monotonic_ns());
+            }
+        }
+        let now = monotonic_ns();
+        each(&self.meta, |h: FrameHeader| {
+            loss.announced(h.seq);
+            item(Item::Meta(h, now));
+        });
+        each(&self.state, |s| item(Item::State(s, now)));
+        each(&self.armors, |l| item(Item::Armors(Box::new(l), now)));
+        each(&self.aim, |a| item(Item::Aim(a, now)));
+        each(&self.sent, |s| item(Item::Sent(s, now)));
+        each(&self.truth, |t| item(Item::Truth(Box::new(t), now)));
+        each(&self.score, |s| item(Item::Score(s, now)));
+    }
+}
+
+/// Every waiting message of `s`, to `f`.
+fn each<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    s: &Option<Subscriber<Ipc, T, ()>>,
+    mut f: impl FnMut(T),
+) {
+    if let Some(sub) = s {
+        while let Ok(Some(m)) = sub.receive() {
+            f(*m);
+        }
+    }
+}
+
+/// A writer with the records every file starts with: the configuration in effect, the camera
+/// scene, the recording's metadata.
+fn open_writer(
+    out: &Path,
+    opts: &RecordOptions,
+    instance: &str,
+) -> Result<RecordingWriter<BufWriter<std::fs::File>>, RecordError> {
     let file = std::fs::File::create(out).map_err(|source| RecordError::Create {
         path: out.to_path_buf(),
         source,
@@ -319,6 +374,36 @@ pub fn record(
         ]),
     )?;
     w.flush()?;
+    Ok(w)
+}
+
+/// Lowers this process's priority to [`RECORDER_NICE`].
+fn lower_priority() {
+    // SAFETY: setpriority on this process only; a failure (not permitted) leaves the priority.
+    if unsafe { nix::libc::setpriority(nix::libc::PRIO_PROCESS, 0, RECORDER_NICE) } != 0 {
+        tracing::warn!("cannot lower the recorder's priority to nice {RECORDER_NICE}");
+    }
+}
+
+/// Records instance `instance` into `out` until the duration passes or SIGINT/SIGTERM; with
+/// [`RecordOptions::ring`], keeps the last seconds in memory and writes them only when a dump
+/// is triggered ([`crate::ring`]).
+///
+/// # Errors
+/// The instance's services cannot be opened, the file cannot be created, or writing failed
+/// (the file is then readable up to its last flushed chunk).
+pub fn record(
+    instance: &str,
+    out: &Path,
+    opts: &RecordOptions,
+) -> Result<RecordSummary, RecordError> {
+    lower_priority();
+    let node = services::create_node(instance, &format!("hawkeye-record-{}", std::process::id()))?;
+    let subs = Subscribers::open(&node, opts.writer.frames)?;
+    if let Some(ring) = &opts.ring {
+        return record_ring(instance, &node, &subs, opts, ring);
+    }
+    let w = open_writer(out, opts, instance)?;
 
     let (tx, rx) = mpsc::sync_channel::<Item>(QUEUE_LEN);
     let queued = Arc::new(AtomicUsize::new(0));
@@ -337,14 +422,8 @@ pub fn record(
     let mut dropped_queue = 0u64;
     let mut dropped_small = 0u64;
     let mut loss = LossCounter::default();
-    let min_period_ns = opts.max_fps.filter(|f| *f > 0.0).map(|f| (1e9 / f) as u64);
-    let mut last_kept: Option<u64> = None;
+    let mut pace = Pace::new(opts.max_fps);
     let started = Instant::now();
-    let send = |tx: &SyncSender<Item>, item: Item, dropped: &mut u64| {
-        if let Err(TrySendError::Full(_)) = tx.try_send(item) {
-            *dropped += 1;
-        }
-    };
     tracing::info!("recording instance {instance} into {}", out.display());
     loop {
         if node.wait(Duration::from_millis(1)).is_err() {
@@ -359,69 +438,30 @@ pub fn record(
         if failed.load(Ordering::Relaxed) {
             break;
         }
-        if let Some(sub) = &frames {
-            while let Ok(Some(sample)) = sub.receive() {
-                let now = monotonic_ns();
-                let h = *sample.user_header();
-                loss.received(h.seq);
-                let t = h.stamps.captured_ns;
-                if let (Some(p), Some(last)) = (min_period_ns, last_kept) {
-                    if t.saturating_sub(last) < p {
-                        continue;
-                    }
+        subs.drain(
+            &mut loss,
+            |h, px, now| {
+                if !pace.keep(h.stamps.captured_ns) {
+                    return;
                 }
                 if queued.load(Ordering::Relaxed) >= MAX_QUEUED_FRAMES {
                     dropped_queue += 1;
-                    continue;
+                    return;
                 }
-                let pixels = sample.payload().to_vec();
-                drop(sample);
                 queued.fetch_add(1, Ordering::Relaxed);
-                if tx.try_send(Item::Frame(h, pixels, now)).is_err() {
+                if tx.try_send(Item::Frame(h, px.to_vec(), now)).is_err() {
                     queued.fetch_sub(1, Ordering::Relaxed);
                     dropped_queue += 1;
-                    continue;
+                    return;
                 }
-                last_kept = Some(t);
-            }
-        }
-        let now = monotonic_ns();
-        if let Some(sub) = &meta {
-            while let Ok(Some(s)) = sub.receive() {
-                loss.announced(s.seq);
-                send(&tx, Item::Meta(*s, now), &mut dropped_small);
-            }
-        }
-        if let Some(sub) = &state {
-            while let Ok(Some(s)) = sub.receive() {
-                send(&tx, Item::State(*s, now), &mut dropped_small);
-            }
-        }
-        if let Some(sub) = &armors {
-            while let Ok(Some(s)) = sub.receive() {
-                send(&tx, Item::Armors(Box::new(*s), now), &mut dropped_small);
-            }
-        }
-        if let Some(sub) = &aim {
-            while let Ok(Some(s)) = sub.receive() {
-                send(&tx, Item::Aim(*s, now), &mut dropped_small);
-            }
-        }
-        if let Some(sub) = &sent {
-            while let Ok(Some(s)) = sub.receive() {
-                send(&tx, Item::Sent(*s, now), &mut dropped_small);
-            }
-        }
-        if let Some(sub) = &truth {
-            while let Ok(Some(s)) = sub.receive() {
-                send(&tx, Item::Truth(Box::new(*s), now), &mut dropped_small);
-            }
-        }
-        if let Some(sub) = &score {
-            while let Ok(Some(s)) = sub.receive() {
-                send(&tx, Item::Score(*s, now), &mut dropped_small);
-            }
-        }
+                pace.kept(h.stamps.captured_ns);
+            },
+            |item| {
+                if let Err(TrySendError::Full(_)) = tx.try_send(item) {
+                    dropped_small += 1;
+                }
+            },
+        );
     }
     let duration = started.elapsed();
     drop(tx);
@@ -445,6 +485,208 @@ pub fn record(
         frames_dropped: loss.lost() + dropped_queue + result.lost_frames,
         messages: result.messages,
         bytes,
+        dumps: Vec::new(),
+    })
+}
+
+/// The frame-rate cap: which frames (by capture time) are kept.
+struct Pace {
+    min_period_ns: Option<u64>,
+    last_kept: Option<u64>,
+}
+
+impl Pace {
+    fn new(max_fps: Option<f64>) -> Self {
+        Pace {
+            min_period_ns: max_fps.filter(|f| *f > 0.0).map(|f| (1e9 / f) as u64),
+            last_kept: None,
+        }
+    }
+    fn keep(&self, t: u64) -> bool {
+        match (self.min_period_ns, self.last_kept) {
+            (Some(p), Some(last)) => t.saturating_sub(last) >= p,
+            _ => true,
+        }
+    }
+    fn kept(&mut self, t: u64) {
+        self.last_kept = Some(t);
+    }
+}
+
+/// Bytes an item holds, for the ring's budget.
+fn item_bytes(item: &Item) -> usize {
+    std::mem::size_of::<Item>()
+        + match item {
+            Item::Frame(_, px, _) => px.len(),
+            Item::Armors(..) => std::mem::size_of::<ArmorList>(),
+            Item::Truth(..) => std::mem::size_of::<Truth>(),
+            _ => 0,
+        }
+}
+
+/// Writes a ring's snapshot into `path`.
+fn write_dump(
+    path: &Path,
+    items: &[Arc<Item>],
+    opts: &RecordOptions,
+    instance: &str,
+    reason: &str,
+    seconds: f64,
+) -> Result<DumpSummary, RecordError> {
+    let mut w = open_writer(path, opts, instance)?;
+    for item in items {
+        write_item(&mut w, item)?;
+    }
+    let (frames, messages) = (w.frames, w.messages);
+    w.finish()?;
+    Ok(DumpSummary {
+        file: path.display().to_string(),
+        reason: reason.to_string(),
+        seconds: (seconds * 1000.0).round() / 1000.0,
+        frames,
+        messages,
+        bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+    })
+}
+
+/// Ring mode of [`record`]: the last seconds in memory, a file per trigger.
+fn record_ring(
+    instance: &str,
+    node: &Node<Ipc>,
+    subs: &Subscribers,
+    opts: &RecordOptions,
+    ring_opts: &RingOptions,
+) -> Result<RecordSummary, RecordError> {
+    let mut ring: Ring<Item> = Ring::new(ring_opts.seconds, ring_opts.max_bytes);
+    let health = if ring_opts.on_restart {
+        subscriber(services::health_service(node), "hawkeye/health", 64)
+    } else {
+        None
+    };
+    let mut restarts = RestartWatch::default();
+    let mut requests = request_count(&ring_opts.request_file);
+    let mut last_check = Instant::now();
+    let mut loss = LossCounter::default();
+    let mut pace = Pace::new(opts.max_fps);
+    let mut dumps: Vec<DumpSummary> = Vec::new();
+    let mut writing: Option<std::thread::JoinHandle<Result<DumpSummary, RecordError>>> = None;
+    let mut pending: Option<String> = None;
+    let started = Instant::now();
+    tracing::info!(
+        "recording instance {instance} into a ring of {} s (at most {} MB); dumps go to {}",
+        ring_opts.seconds,
+        ring_opts.max_bytes >> 20,
+        ring_opts.out_dir.display()
+    );
+    let collect = |h: std::thread::JoinHandle<Result<DumpSummary, RecordError>>,
+                   dumps: &mut Vec<DumpSummary>| match h.join() {
+        Ok(Ok(d)) => {
+            tracing::info!(
+                "dump ({}): {} s, {} frames into {}",
+                d.reason,
+                d.seconds,
+                d.frames,
+                d.file
+            );
+            dumps.push(d);
+        }
+        Ok(Err(e)) => tracing::error!("a dump failed: {}", chain(&e)),
+        Err(_) => tracing::error!("a dump's writer panicked"),
+    };
+    loop {
+        if node.wait(Duration::from_millis(1)).is_err() {
+            tracing::info!("signal received; the ring is not written (ask for a dump first)");
+            break;
+        }
+        if opts.duration.is_some_and(|d| started.elapsed() >= d) {
+            break;
+        }
+        let mut frames = Vec::new();
+        let mut items = Vec::new();
+        subs.drain(
+            &mut loss,
+            |h, px, now| {
+                if pace.keep(h.stamps.captured_ns) {
+                    pace.kept(h.stamps.captured_ns);
+                    frames.push((now, Item::Frame(h, px.to_vec(), now)));
+                }
+            },
+            |item| items.push(item),
+        );
+        let now = monotonic_ns();
+        for (t, f) in frames {
+            ring.push(t, item_bytes(&f), f);
+        }
+        for item in items {
+            if ring_opts.on_miss {
+                if let Item::Score(s, _) = &item {
+                    if s.fired != 0 && s.on_plate == 0 && s.rune_event == 0 {
+                        pending.get_or_insert_with(|| "miss".into());
+                    }
+                }
+            }
+            ring.push(now, item_bytes(&item), item);
+        }
+        if let Some(h) = &health {
+            while let Ok(Some(b)) = h.receive() {
+                if restarts.beat(b.stage, b.pid) {
+                    let name = StageId::from_u8(b.stage).map_or("stage", |s| s.name());
+                    pending.get_or_insert_with(|| format!("restart-{name}"));
+                }
+            }
+        }
+        if last_check.elapsed() >= Duration::from_millis(100) {
+            last_check = Instant::now();
+            // Any new number is a request (the supervisor may have removed the file since).
+            let n = request_count(&ring_opts.request_file);
+            if n != requests {
+                requests = n;
+                if n > 0 {
+                    pending.get_or_insert_with(|| "request".into());
+                }
+            }
+        }
+        if writing.as_ref().is_some_and(|h| h.is_finished()) {
+            if let Some(h) = writing.take() {
+                collect(h, &mut dumps);
+            }
+        }
+        if writing.is_none() {
+            if let Some(reason) = pending.take() {
+                let unix_s = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs());
+                let path = ring_opts
+                    .out_dir
+                    .join(format!("{}-{unix_s}-{reason}.mcap", ring_opts.stem));
+                let items = ring.snapshot();
+                let seconds = ring.span_s();
+                let (opts, instance) = (opts.clone(), instance.to_string());
+                tracing::info!(
+                    "dumping the last {seconds:.1} s ({reason}) into {}",
+                    path.display()
+                );
+                writing = Some(std::thread::spawn(move || {
+                    write_dump(&path, &items, &opts, &instance, &reason, seconds)
+                }));
+            }
+        }
+    }
+    if let Some(h) = writing.take() {
+        collect(h, &mut dumps);
+    }
+    Ok(RecordSummary {
+        file: ring_opts
+            .out_dir
+            .join(&ring_opts.stem)
+            .display()
+            .to_string(),
+        duration_s: (started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0,
+        frames_recorded: dumps.iter().map(|d| d.frames).sum(),
+        frames_dropped: loss.lost(),
+        messages: dumps.iter().map(|d| d.messages).sum(),
+        bytes: dumps.iter().map(|d| d.bytes).sum(),
+        dumps,
     })
 }
 

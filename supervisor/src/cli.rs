@@ -185,9 +185,29 @@ pub struct RecordArgs {
     /// Instance selection (the instance to attach to; it may start later).
     #[command(flatten)]
     pub instance: InstanceArgs,
-    /// The MCAP file to write.
-    #[arg(long, value_name = "FILE")]
-    pub out: PathBuf,
+    /// The MCAP file to write (with --ring: the dumps are named after it,
+    /// FILE-STEM-<unix s>-<reason>.mcap beside it).
+    #[arg(long, value_name = "FILE", required_unless_present = "dump")]
+    pub out: Option<PathBuf>,
+    /// Keep the last S seconds in memory and write them only when a dump is triggered:
+    /// `hawkeye record --dump`, a stage restart, a missed shot (see --dump-on).
+    #[arg(long, value_name = "S")]
+    pub ring: Option<f64>,
+    /// Memory the ring may hold, MB (the oldest frames go first).
+    #[arg(long, value_name = "MB", default_value_t = 2048)]
+    pub ring_mb: usize,
+    /// What else dumps the ring, comma-separated: `restart` (a stage's process changed),
+    /// `miss` (a fired shot missed; the arena's score only), `none`.
+    #[arg(
+        long,
+        value_name = "LIST",
+        default_value = "restart",
+        value_delimiter = ','
+    )]
+    pub dump_on: Vec<String>,
+    /// Ask the instance's ring recorders to write their last seconds now, then exit.
+    #[arg(long)]
+    pub dump: bool,
     /// Stop after this many seconds (default: until SIGINT/SIGTERM).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
@@ -202,7 +222,8 @@ pub struct RecordArgs {
     #[arg(long, value_name = "F")]
     pub max_fps: Option<f64>,
     /// Print one JSON object when the recording ends:
-    /// {"file","duration_s","frames_recorded","frames_dropped","messages","bytes"}
+    /// {"file","duration_s","frames_recorded","frames_dropped","messages","bytes","dumps":[
+    /// {"file","reason","seconds","frames","messages","bytes"}]} (dumps: ring mode)
     #[arg(long)]
     pub json: bool,
 }

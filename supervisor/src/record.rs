@@ -11,6 +11,7 @@ use anyhow::{Context, Result};
 use hawkeye_record::reader::Recording;
 use hawkeye_record::recorder::{self, RecordOptions};
 use hawkeye_record::replay::{self, ReplayOptions};
+use hawkeye_record::ring::RingOptions;
 use hawkeye_record::writer::{FrameMode, WriterOptions};
 use hawkeye_shared::messages::StageId;
 use hawkeye_shared::services;
@@ -18,6 +19,9 @@ use hawkeye_shared::stage::SUPERVISED_ENV;
 use hawkeye_shared::Config;
 use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
+
+/// The file in the instance directory a `hawkeye record --dump` raises and ring recorders watch.
+const DUMP_REQUEST: &str = "dump.request";
 
 /// The configuration a running supervisor wrote for its stages, once it is complete (a
 /// supervisor starting at this moment may have created the file and not yet written it).
@@ -35,6 +39,18 @@ pub(crate) fn running_config(path: &std::path::Path) -> Option<String> {
 /// `hawkeye record`.
 pub fn execute_record(args: RecordArgs) -> Result<ExitCode> {
     let cfg = args.instance.load_config()?;
+    let request_file = paths::instance_dir(&cfg.instance).join(DUMP_REQUEST);
+    if args.dump {
+        paths::create_instance_dir(&cfg.instance)?;
+        let n = hawkeye_record::ring::request_dump(&request_file)
+            .with_context(|| format!("writing {}", request_file.display()))?;
+        tracing::info!(
+            "asked the ring recorders of instance {:?} for a dump (request {n})",
+            cfg.instance
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let out = args.out.clone().context("--out FILE is needed to record")?;
     let running = paths::instance_dir(&cfg.instance).join("config.toml");
     let (config_toml, config_source) = match running_config(&running) {
         Some(text) => (text, running.display().to_string()),
@@ -64,8 +80,37 @@ pub fn execute_record(args: RecordArgs) -> Result<ExitCode> {
         duration: args.duration.map(Duration::from_secs_f64),
         config_toml,
         config_source,
+        ring: match args.ring {
+            None => None,
+            Some(seconds) => {
+                if !(seconds > 0.0 && seconds.is_finite()) {
+                    anyhow::bail!("--ring {seconds}: give the seconds to keep, e.g. --ring 10");
+                }
+                for d in &args.dump_on {
+                    if !matches!(d.as_str(), "restart" | "miss" | "none") {
+                        anyhow::bail!("--dump-on {d}: use restart, miss or none");
+                    }
+                }
+                paths::create_instance_dir(&cfg.instance)?;
+                let dir = out
+                    .parent()
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .map_or_else(|| std::path::PathBuf::from("."), |p| p.to_path_buf());
+                Some(RingOptions {
+                    seconds,
+                    max_bytes: args.ring_mb.saturating_mul(1 << 20),
+                    on_restart: args.dump_on.iter().any(|d| d == "restart"),
+                    on_miss: args.dump_on.iter().any(|d| d == "miss"),
+                    out_dir: dir,
+                    stem: out
+                        .file_stem()
+                        .map_or_else(|| "ring".into(), |s| s.to_string_lossy().into_owned()),
+                    request_file,
+                })
+            }
+        },
     };
-    let summary = recorder::record(&cfg.instance, &args.out, &opts)
+    let summary = recorder::record(&cfg.instance, &out, &opts)
         .with_context(|| format!("recording instance {:?}", cfg.instance))?;
     tracing::info!(
         "recorded {} frames ({} dropped), {} messages, {} bytes into {}",

@@ -317,3 +317,108 @@ fn a_recorder_killed_mid_recording_leaves_a_file_readable_up_to_its_last_chunk()
     assert!(err.contains("MCAP magic"), "{err}");
     assert!(r.shm_files().is_empty(), "replay left {:?}", r.shm_files());
 }
+
+/// The file of `dir` whose name ends with `suffix`, once one is complete (readable to its
+/// footer), within `timeout`.
+fn wait_for_dump(dir: &Path, suffix: &str, timeout: Duration) -> std::path::PathBuf {
+    let start = Instant::now();
+    loop {
+        let found = std::fs::read_dir(dir).unwrap().flatten().find(|e| {
+            e.file_name().to_string_lossy().ends_with(suffix)
+                && Recording::open(&e.path(), false).is_ok()
+        });
+        if let Some(e) = found {
+            return e.path();
+        }
+        assert!(
+            start.elapsed() < timeout,
+            "no complete *{suffix} in {}",
+            dir.display()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+/// A ring recorder keeps the last seconds in memory and writes them when asked
+/// (`hawkeye record --dump`) and when a stage restarts; each dump is a complete recording of
+/// about the ring's length, ending at the trigger.
+#[test]
+fn a_ring_recorder_writes_its_last_seconds_when_asked_and_when_a_stage_restarts() {
+    let mut h = Harness::new("ring");
+    let cfg = h.config(ARENA);
+    h.spawn_run(&cfg, &["--duration", "90"]);
+    assert!(
+        h.wait_status(&cfg, Duration::from_secs(30), all_running)
+            .is_some(),
+        "the pipeline did not come up"
+    );
+    let dir = h.dir.path().join("dumps");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("ring.mcap");
+    let recorder = h
+        .hawkeye(
+            &cfg,
+            &[
+                "record",
+                "--out",
+                out.to_str().unwrap(),
+                "--ring",
+                "2",
+                "--dump-on",
+                "restart",
+                "--json",
+            ],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawning hawkeye record --ring");
+    // Fill the ring, then ask.
+    std::thread::sleep(Duration::from_secs(4));
+    assert!(!out.exists(), "a ring recorder writes nothing unasked");
+    let asked = h.hawkeye(&cfg, &["record", "--dump"]).output().unwrap();
+    assert!(
+        asked.status.success(),
+        "{}",
+        String::from_utf8_lossy(&asked.stderr)
+    );
+    let requested = wait_for_dump(&dir, "-request.mcap", Duration::from_secs(20));
+    // A restart of the detector dumps too.
+    let restarted = h.hawkeye(&cfg, &["restart", "detector"]).output().unwrap();
+    assert!(restarted.status.success());
+    let crashed = wait_for_dump(&dir, "-restart-detector.mcap", Duration::from_secs(30));
+
+    let pid = nix::unistd::Pid::from_raw(recorder.id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT).unwrap();
+    let summary = json(
+        &recorder.wait_with_output().unwrap(),
+        "hawkeye record --ring",
+    );
+    let dumps = summary["dumps"].as_array().expect("dumps");
+    assert_eq!(dumps.len(), 2, "{summary}");
+    for (d, path) in dumps.iter().zip([&requested, &crashed]) {
+        assert_eq!(
+            d["file"].as_str(),
+            Some(path.to_str().unwrap()),
+            "{summary}"
+        );
+        let rec = Recording::open(path, false).expect("a complete recording");
+        rec.require_raw_frames().unwrap();
+        // About two seconds of frames at 50 fps: more than one second's, no more than the ring.
+        let frames = rec.raw_frames;
+        assert_eq!(d["frames"].as_u64(), Some(frames));
+        assert!(
+            (50..=105).contains(&frames),
+            "{frames} frames in {}",
+            path.display()
+        );
+        let t: Vec<u64> = rec
+            .frame_headers
+            .iter()
+            .map(|h| h.stamps.captured_ns)
+            .collect();
+        let span_s = (t.last().unwrap() - t[0]) as f64 / 1e9;
+        assert!(span_s <= 2.1, "{span_s} s in a ring of 2 s");
+        assert!(!rec.armor_lists.is_empty() && !rec.states.is_empty());
+    }
+}
