@@ -216,16 +216,7 @@ fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     name: &str,
     buffer: usize,
 ) -> Option<Subscriber<Ipc, T, ()>> {
-    let made = service.and_then(|s| {
-        s.subscriber_builder()
-            .buffer_size(buffer)
-            .create()
-            .map_err(|e| ServiceError::Port {
-                what: format!("{name} subscriber"),
-                reason: e.to_string(),
-            })
-    });
-    match made {
+    match services::topic_subscriber(service, name, buffer) {
         Ok(s) => Some(s),
         Err(e) => {
             tracing::warn!("not recording {name}: {e}");

@@ -207,6 +207,28 @@ fn topic<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         .map_err(|e| open_err(name, e))
 }
 
+/// A subscriber of `service` with a buffer of `buffer` samples, for a tool that can go on
+/// without it (a recorder, a view): an error opening it is the caller's `Err` to log, with
+/// the port named `what`.
+///
+/// # Errors
+/// The service or the port cannot be opened.
+pub fn topic_subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    service: Result<TopicService<T>, ServiceError>,
+    what: &str,
+    buffer: usize,
+) -> Result<iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>, ServiceError> {
+    service.and_then(|s| {
+        s.subscriber_builder()
+            .buffer_size(buffer)
+            .create()
+            .map_err(|e| ServiceError::Port {
+                what: format!("{what} subscriber"),
+                reason: e.to_string(),
+            })
+    })
+}
+
 /// `camera/meta`: every frame header, deep buffer, for the latency monitor and gap counter.
 pub fn meta_service(node: &Node<Ipc>) -> Result<TopicService<FrameHeader>, ServiceError> {
     topic(

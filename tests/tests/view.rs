@@ -118,7 +118,9 @@ for (let i = 0; i < d.length; i += 997) sum = (sum * 31 + d[i]) % 1000000007;
 return { seq: v.seq, frames: window.hawkeyeView.framesDrawn, plates: v.plates.length, scale: s, boxes, hash: sum };
 "#;
 
-async fn browse(driver_port: u16, url: &str, profile: &std::path::Path) -> Vec<Value> {
+/// A WebDriver session in headless Chromium through chromedriver on `driver_port`, with the
+/// flags this closed network needs (no background networking, a fresh profile in `profile`).
+async fn chromium(driver_port: u16, profile: &std::path::Path, window: &str) -> fantoccini::Client {
     let mut caps = serde_json::Map::new();
     caps.insert(
         "goog:chromeOptions".into(),
@@ -127,17 +129,22 @@ async fn browse(driver_port: u16, url: &str, profile: &std::path::Path) -> Vec<V
             "args": [
                 "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
                 "--disable-quic", "--no-first-run", "--disable-background-networking",
-                "--disable-component-update", "--disable-sync", "--window-size=1280,900",
+                "--disable-component-update", "--disable-sync",
+                format!("--window-size={window}"),
                 format!("--user-data-dir={}", profile.display()),
             ],
         }),
     );
     let connector = hyper_util::client::legacy::connect::HttpConnector::new();
-    let client = fantoccini::ClientBuilder::new(connector)
+    fantoccini::ClientBuilder::new(connector)
         .capabilities(caps)
         .connect(&format!("http://127.0.0.1:{driver_port}"))
         .await
-        .expect("a WebDriver session in headless Chromium");
+        .expect("a WebDriver session in headless Chromium")
+}
+
+async fn browse(driver_port: u16, url: &str, profile: &std::path::Path) -> Vec<Value> {
+    let client = chromium(driver_port, profile, "1280,900").await;
     client.goto(url).await.expect("loading the view");
     let title = client.title().await.expect("the page title");
     assert_eq!(title, "hawkeye view");
@@ -445,25 +452,7 @@ fn a_foxglove_client_gets_the_image_and_its_annotations_at_the_same_stamps() {
 async fn review_in_browser(driver_port: u16, url: &str, profile: &std::path::Path) -> Value {
     use fantoccini::key::Key;
     use fantoccini::Locator;
-    let mut caps = serde_json::Map::new();
-    caps.insert(
-        "goog:chromeOptions".into(),
-        json!({
-            "binary": CHROMIUM,
-            "args": [
-                "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                "--disable-quic", "--no-first-run", "--disable-background-networking",
-                "--disable-component-update", "--disable-sync", "--window-size=1400,900",
-                format!("--user-data-dir={}", profile.display()),
-            ],
-        }),
-    );
-    let connector = hyper_util::client::legacy::connect::HttpConnector::new();
-    let client = fantoccini::ClientBuilder::new(connector)
-        .capabilities(caps)
-        .connect(&format!("http://127.0.0.1:{driver_port}"))
-        .await
-        .expect("a WebDriver session in headless Chromium");
+    let client = chromium(driver_port, profile, "1400,900").await;
     client.goto(url).await.expect("loading the review page");
     let wait = |script: &'static str| {
         let client = client.clone();

@@ -8,6 +8,7 @@
 //! image of the set, `POST /api/frame?i=N` one frame's new state (JSON), answered with what
 //! the exports now hold.
 
+use crate::server::reply;
 use hawkeye_record::labels::{Drafts, ExportSummary, Frame, LabelError};
 use std::io::Read;
 use std::net::SocketAddr;
@@ -15,7 +16,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use tiny_http::{Header, Method, Request, Response, Server};
+use tiny_http::{Method, Request, Server};
 
 const PAGE: &str = include_str!("page/review.html");
 const SCRIPT: &str = include_str!("page/review.js");
@@ -37,19 +38,6 @@ pub enum ReviewError {
 struct Review {
     dir: PathBuf,
     drafts: Mutex<Drafts>,
-}
-
-fn header(name: &str, value: &str) -> Header {
-    Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("ASCII header")
-}
-
-fn reply(req: Request, status: u16, kind: &str, body: Vec<u8>) -> std::io::Result<()> {
-    req.respond(
-        Response::from_data(body)
-            .with_status_code(status)
-            .with_header(header("Content-Type", kind))
-            .with_header(header("Cache-Control", "no-store")),
-    )
 }
 
 /// Whether `name` is a plain file name of the set's images (no path, no `..`).

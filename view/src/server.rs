@@ -102,11 +102,13 @@ fn worker(server: &Server, shared: &Shared) {
     }
 }
 
-fn header(name: &str, value: &str) -> Header {
+/// A response header (ASCII name and value).
+pub(crate) fn header(name: &str, value: &str) -> Header {
     Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("ASCII header")
 }
 
-fn reply(req: Request, status: u16, kind: &str, body: Vec<u8>) -> std::io::Result<()> {
+/// Answers `req` with `body` of content type `kind`, never cached.
+pub(crate) fn reply(req: Request, status: u16, kind: &str, body: Vec<u8>) -> std::io::Result<()> {
     req.respond(
         Response::from_data(body)
             .with_status_code(status)

@@ -191,16 +191,8 @@ fn sub<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     what: &str,
     buffer: usize,
 ) -> Option<Subscriber<Ipc, T, ()>> {
-    let made = service.and_then(|s| {
-        s.subscriber_builder()
-            .buffer_size(buffer)
-            .create()
-            .map_err(|e| ServiceError::Port {
-                what: format!("{what} subscriber"),
-                reason: e.to_string(),
-            })
-    });
-    made.map_err(|e| tracing::warn!("the view goes without {what}: {e}"))
+    services::topic_subscriber(service, what, buffer)
+        .map_err(|e| tracing::warn!("the view goes without {what}: {e}"))
         .ok()
 }
 
