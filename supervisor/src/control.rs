@@ -172,6 +172,19 @@ fn read_line_by(mut stream: &UnixStream, deadline: Instant) -> std::io::Result<S
     Ok(String::from_utf8_lossy(&bytes).into_owned())
 }
 
+/// The supervisor refused a request because the configuration file it read is not valid:
+/// `hawkeye` exits 2 (a configuration error), as when it reads a bad file itself.
+#[derive(Debug)]
+pub struct ConfigRefused(pub String);
+
+impl std::fmt::Display for ConfigRefused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ConfigRefused {}
+
 /// Sends one request to the supervisor of `instance` and returns its reply.
 pub fn request(instance: &str, req: &Request) -> Result<serde_json::Value> {
     let path = crate::paths::control_socket(instance);
@@ -207,6 +220,9 @@ pub fn request(instance: &str, req: &Request) -> Result<serde_json::Value> {
     let v: serde_json::Value =
         serde_json::from_str(line.trim()).with_context(|| format!("malformed reply {line:?}"))?;
     if let Some(err) = v.get("error").and_then(|e| e.as_str()) {
+        if v.get("config_error").and_then(|c| c.as_bool()) == Some(true) {
+            return Err(ConfigRefused(err.to_string()).into());
+        }
         bail!("{err}");
     }
     Ok(v)

@@ -293,7 +293,8 @@ fn answer(
                 ),
                 Err(why) => (
                     serde_json::json!({"error": format!(
-                        "{stage} not restarted, it keeps running as it is: {why}")}),
+                        "{stage} not restarted, it keeps running as it is: {why}"),
+                        "config_error": true}),
                     None,
                 ),
             },

@@ -185,8 +185,9 @@ fn a_bad_edit_is_refused_with_its_key_file_and_line_and_the_stage_is_left_alone(
         format!("{instance}[detector]\nmin_label_confidence = 1.5\n"),
     )
     .unwrap();
-    let (ok, _, err) = hawkeye(&h, &cfg, &["restart", "detector"]);
-    assert!(!ok);
+    let out = h.hawkeye(&cfg, &["restart", "detector"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "a configuration error: {err}");
     for says in [
         "detector.min_label_confidence",
         "line 3",
