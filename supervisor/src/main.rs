@@ -19,6 +19,7 @@ mod params;
 mod paths;
 mod record;
 mod run;
+mod sidecar;
 mod sim_mcu;
 mod supervise;
 mod verbs;

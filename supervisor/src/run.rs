@@ -130,6 +130,15 @@ pub fn run_pipeline_from(
     let mut live = LiveParams::new(&node, &cfg, &config_path, source)?;
     let started = Instant::now();
     sup.start_all();
+    let mut recorder = match cfg.record.enabled {
+        true => Some(crate::sidecar::Recorder::new(
+            &std::env::current_exe().context("locating the hawkeye executable for the recorder")?,
+            &cfg.record,
+            &config_path,
+            &instance,
+        )),
+        false => None,
+    };
 
     let tty = std::io::stderr().is_terminal() && !opts.json;
     let mut ready_sent = false;
@@ -154,9 +163,17 @@ pub fn run_pipeline_from(
             break;
         }
         live.tick(&sup);
+        if let Some(r) = &mut recorder {
+            r.tick();
+        }
         monitor.poll();
         control.poll(|req| {
-            let (reply, then) = answer(req, &instance, &sup, &monitor, &mut live);
+            let (mut reply, then) = answer(req, &instance, &sup, &monitor, &mut live);
+            if let (Some(r), Some(obj)) = (&recorder, reply.as_object_mut()) {
+                if obj.contains_key("stages") {
+                    obj.insert("recorder".into(), r.status());
+                }
+            }
             match then {
                 Some(Then::Restart(id)) => pending_restarts.push(id),
                 Some(Then::Stop) => stop_requested = true,
@@ -219,6 +236,10 @@ pub fn run_pipeline_from(
     let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
     shm_peak = shm_peak.max(monitor::shm_bytes(&instance));
     monitor.poll();
+    // The recorder first: it finishes its file while the stages still publish.
+    if let Some(r) = &mut recorder {
+        r.stop();
+    }
     sup.stop_all();
     let summary = summary_json(&cfg, started.elapsed(), &sup, &monitor, shm_peak);
     // A plot that cannot be written is said and makes the exit code 1; the run's summary stands.
@@ -249,6 +270,7 @@ pub fn run_pipeline_from(
     let _ = services::clean_dead_nodes(&instance);
     services::remove_shm_if_unused(&instance);
     let _ = std::fs::remove_file(&config_path);
+    let _ = std::fs::remove_file(dir.join("dump.request"));
     let _ = std::fs::remove_dir(&dir);
     match outcome {
         Some(Outcome::IntensityExceeded(why)) => {

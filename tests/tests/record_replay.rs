@@ -422,3 +422,58 @@ fn a_ring_recorder_writes_its_last_seconds_when_asked_and_when_a_stage_restarts(
         assert!(!rec.armor_lists.is_empty() && !rec.states.is_empty());
     }
 }
+
+/// `[record] enabled = true`: the supervisor runs the recorder beside the stages (here a ring
+/// of 2 s), shows it in `status`, starts it again when it dies without touching the stages,
+/// and stops it with the pipeline.
+#[test]
+fn the_supervisor_runs_the_configured_recorder_and_starts_it_again_when_it_dies() {
+    let mut h = Harness::new("side");
+    let dir = h.dir.path().join("side");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("match.mcap");
+    let cfg = h.config(&format!(
+        "{ARENA}[record]\nenabled = true\nout = \"{}\"\nring_s = 2.0\n",
+        out.display()
+    ));
+    let run = h.spawn_run(&cfg, &["--duration", "90"]);
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(30), |s| {
+            all_running(s) && s["recorder"]["pid"].is_u64()
+        })
+        .expect("the pipeline and its recorder");
+    let pid = s["recorder"]["pid"].as_u64().unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    let asked = h.hawkeye(&cfg, &["record", "--dump"]).output().unwrap();
+    assert!(asked.status.success());
+    let dump = wait_for_dump(&dir, "-request.mcap", Duration::from_secs(20));
+    assert!(Recording::open(&dump, false).unwrap().raw_frames > 0);
+
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(pid as i32),
+        nix::sys::signal::Signal::SIGKILL,
+    )
+    .unwrap();
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), |s| {
+            s["recorder"]["restarts"] == 1
+                && s["recorder"]["pid"].as_u64().is_some_and(|p| p != pid)
+        })
+        .expect("the recorder started again");
+    for name in ["sensor", "detector", "predictor"] {
+        assert_eq!(hawkeye_e2e::stage(&s, name)["restarts"], 0, "{s}");
+    }
+    let again = s["recorder"]["pid"].as_u64().unwrap() as i32;
+    assert!(h
+        .hawkeye(&cfg, &["stop"])
+        .output()
+        .unwrap()
+        .status
+        .success());
+    let out = h.wait_output(run, Duration::from_secs(60));
+    assert!(out.status.success());
+    assert!(
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(again), None).is_err(),
+        "the recorder outlived the pipeline"
+    );
+}

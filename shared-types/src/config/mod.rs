@@ -92,6 +92,7 @@ mod camera;
 mod detector;
 pub mod live;
 mod predictor;
+mod record;
 mod serial;
 mod supervisor;
 
@@ -99,6 +100,7 @@ pub use arena::*;
 pub use camera::*;
 pub use detector::*;
 pub use predictor::*;
+pub use record::*;
 pub use serial::*;
 pub use supervisor::*;
 
@@ -162,6 +164,8 @@ pub struct Config {
     pub supervisor: SupervisorConfig,
     /// Per-stage process settings.
     pub stages: StagesConfig,
+    /// A recorder run beside the stages.
+    pub record: RecordConfig,
 }
 
 impl Default for Config {
@@ -176,6 +180,7 @@ impl Default for Config {
             serial: SerialConfig::default(),
             supervisor: SupervisorConfig::default(),
             stages: StagesConfig::default(),
+            record: RecordConfig::default(),
         }
     }
 }
@@ -306,6 +311,7 @@ impl Config {
         self.serial.validate()?;
         self.detector.validate()?;
         self.predictor.validate()?;
+        self.record.validate()?;
         self.supervisor.validate()
     }
 
