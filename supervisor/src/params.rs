@@ -356,6 +356,7 @@ impl LiveParams {
             "config_file": self.source.path,
             "generation": self.generation,
             "live_stages": live_stages,
+            "running": true,
         })
     }
 
@@ -544,13 +545,68 @@ pub fn instance_of(args: &InstanceArgs) -> Result<String> {
     }
 }
 
+/// `hawkeye params` with no pipeline running: every key of `cfg` with its value and whether it
+/// would be live, in the running pipeline's shape (`changed` false, no generations) plus
+/// `"running": false`.
+pub fn file_params_json(
+    cfg: &Config,
+    stage: Option<&str>,
+    file: Option<&std::path::Path>,
+) -> Value {
+    let rows: Vec<Value> = live::flatten(cfg)
+        .into_iter()
+        .filter_map(|(key, value)| {
+            let stages = stages_of(&key);
+            if stage.is_some_and(|n| !stages.contains(&n)) {
+                return None;
+            }
+            Some(json!({
+                "key": key,
+                "value": serde_json::to_value(value).ok()?,
+                "live": live::live(&key).is_some(),
+                "stage": stages[0],
+                "stages": stages,
+                "changed": false,
+            }))
+        })
+        .collect();
+    json!({
+        "params": rows,
+        "config_file": file,
+        "generation": 0,
+        "live_stages": [],
+        "running": false,
+    })
+}
+
 /// `hawkeye params`.
 pub fn execute_params(args: ParamsArgs) -> Result<ExitCode> {
     if let Some(s) = args.stage.as_deref().filter(|s| !STAGE_NAMES.contains(s)) {
         bail!("unknown stage {s:?}; use sensor, detector, predictor or supervisor");
     }
     let instance = instance_of(&args.instance)?;
-    let v = control::request(&instance, &Request::Params { stage: args.stage })?;
+    let v = match control::request(
+        &instance,
+        &Request::Params {
+            stage: args.stage.clone(),
+        },
+    ) {
+        Ok(v) => v,
+        // No pipeline: what the configuration would run with, read from the file.
+        Err(_) if !crate::paths::control_socket(&instance).exists() => {
+            let cfg = args.instance.load_config()?;
+            tracing::warn!(
+                "no pipeline is running as instance {instance:?}: these are the values it would \
+                 start with, from {}",
+                args.instance
+                    .config
+                    .as_ref()
+                    .map_or("the embedded default".into(), |p| p.display().to_string())
+            );
+            file_params_json(&cfg, args.stage.as_deref(), args.instance.config.as_deref())
+        }
+        Err(e) => return Err(e),
+    };
     if args.json {
         println!("{v}");
         return Ok(ExitCode::SUCCESS);
@@ -629,6 +685,30 @@ pub fn execute_set(args: SetArgs) -> Result<ExitCode> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn without_a_pipeline_the_file_s_values_are_listed_with_what_would_be_live() {
+        let mut cfg = Config::default();
+        cfg.predictor.dispersion_mrad = 2.5;
+        let v = file_params_json(&cfg, Some("predictor"), None);
+        assert_eq!(v["running"], false);
+        let rows = v["params"].as_array().unwrap();
+        let row = |k: &str| rows.iter().find(|r| r["key"] == k).cloned();
+        let d = row("predictor.dispersion_mrad").expect("a predictor key");
+        assert_eq!(
+            (d["value"].as_f64(), d["live"].as_bool()),
+            (Some(2.5), Some(true))
+        );
+        assert!(rows.iter().all(|r| r["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s == "predictor")));
+        assert!(row("camera.fps").is_none(), "not the predictor's");
+        let all = file_params_json(&cfg, None, None);
+        let n = all["params"].as_array().unwrap().len();
+        assert_eq!(n, live::flatten(&cfg).len(), "every key");
+    }
 
     #[test]
     fn a_saved_value_replaces_the_old_one_in_place_keeping_comments_and_other_keys() {
