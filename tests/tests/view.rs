@@ -56,6 +56,24 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// Starts `cmd` (a tool that prints one JSON line once it serves), hands the process to `h`
+/// and returns its index there and that line; `what` names it in failures.
+fn start_serving(h: &mut Harness, mut cmd: Command, what: &str) -> (usize, Value) {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap_or_else(|e| panic!("spawning {what}: {e}"));
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap_or_else(|e| panic!("the first line of {what}: {e}"));
+    let i = h.adopt(child);
+    let started = serde_json::from_str(&line)
+        .unwrap_or_else(|e| panic!("{what} printed {line:?}, not one JSON line: {e}"));
+    (i, started)
+}
+
 /// chromedriver on a free port, stopped on drop (it closes its browsers with it).
 struct Driver(Child, u16);
 
@@ -181,18 +199,8 @@ fn the_page_shows_the_arena_with_plate_boxes_where_the_truth_puts_them() {
             .is_some(),
         "the pipeline did not start"
     );
-    let mut view = h
-        .hawkeye(&cfg, &["view", "--bind", "127.0.0.1:0", "--json"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawning hawkeye view");
-    let mut line = String::new();
-    BufReader::new(view.stdout.take().unwrap())
-        .read_line(&mut line)
-        .expect("the view's first line");
-    let v = h.adopt(view);
-    let started: Value = serde_json::from_str(&line).expect("one JSON line: {url, addr}");
+    let view = h.hawkeye(&cfg, &["view", "--bind", "127.0.0.1:0", "--json"]);
+    let (v, started) = start_serving(&mut h, view, "hawkeye view");
     let addr: SocketAddr = started["addr"].as_str().unwrap().parse().unwrap();
     let url = started["url"].as_str().unwrap().to_string();
 
@@ -327,28 +335,18 @@ fn a_foxglove_client_gets_the_image_and_its_annotations_at_the_same_stamps() {
             .is_some(),
         "the pipeline did not start"
     );
-    let mut view = h
-        .hawkeye(
-            &cfg,
-            &[
-                "view",
-                "--bind",
-                "127.0.0.1:0",
-                "--foxglove",
-                "127.0.0.1:0",
-                "--json",
-            ],
-        )
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawning hawkeye view");
-    let mut line = String::new();
-    BufReader::new(view.stdout.take().unwrap())
-        .read_line(&mut line)
-        .expect("the view's first line");
-    h.adopt(view);
-    let started: Value = serde_json::from_str(&line).expect("one JSON line");
+    let view = h.hawkeye(
+        &cfg,
+        &[
+            "view",
+            "--bind",
+            "127.0.0.1:0",
+            "--foxglove",
+            "127.0.0.1:0",
+            "--json",
+        ],
+    );
+    let (_, started) = start_serving(&mut h, view, "hawkeye view");
     let addr: SocketAddr = started["addr"].as_str().unwrap().parse().unwrap();
     let port = started["foxglove_port"].as_u64().expect("a Foxglove port");
     wait_until("the view's first figures", Duration::from_secs(10), || {
@@ -560,25 +558,16 @@ fn a_recording_becomes_a_data_set_whose_drafts_are_reviewed_in_the_browser() {
     assert_eq!(csv.lines().count(), 1, "nothing reviewed yet: {csv}");
 
     // The review page, in headless Chromium.
-    let mut review = Command::new(binary("hawkeye"))
-        .args([
-            "dataset",
-            "review",
-            set.to_str().unwrap(),
-            "--bind",
-            "127.0.0.1:0",
-            "--json",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawning hawkeye dataset review");
-    let mut line = String::new();
-    BufReader::new(review.stdout.take().unwrap())
-        .read_line(&mut line)
-        .expect("the review's first line");
-    h.adopt(review);
-    let started: Value = serde_json::from_str(&line).expect("one JSON line");
+    let mut review = Command::new(binary("hawkeye"));
+    review.args([
+        "dataset",
+        "review",
+        set.to_str().unwrap(),
+        "--bind",
+        "127.0.0.1:0",
+        "--json",
+    ]);
+    let (_, started) = start_serving(&mut h, review, "hawkeye dataset review");
     let url = started["url"].as_str().unwrap().to_string();
     let driver = Driver::start();
     let profile = tempfile::tempdir().unwrap();
