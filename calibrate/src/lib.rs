@@ -9,7 +9,9 @@
 //! and for the camera's mount on the gimbal: [`pose`] (the board's pose in one view, PnP),
 //! [`pairs`] (views and a CSV of gimbal attitudes paired),
 //! [`hand_eye`] (AX = XB with OpenCV's five methods, screened and compared on held-back poses)
-//! and [`validate`] (the design document's fixed-board check of an extrinsic).
+//! and [`validate`] (the design document's fixed-board check of an extrinsic); and for the
+//! camera's clock against the IMU's: [`timing`] (`serial.camera_to_imu_delay_ms` from a gimbal
+//! sweep, cross-correlated rates refined by the fixed-board spread).
 //!
 //! ```no_run
 //! use hawkeye_calibrate::{board::{BoardKind, Pattern}, calibrate, input, Options};
@@ -21,8 +23,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! Not this crate's job: taking views from the live camera (a later `--live` mode) and timing
-//! calibration.
+//! Not this crate's job: taking views from the live camera (a later `--live` mode).
 
 #![warn(missing_docs)]
 
@@ -36,6 +37,7 @@ pub mod plot;
 pub mod pose;
 pub mod solve;
 pub mod synth;
+pub mod timing;
 pub mod validate;
 
 use board::{GrayImage, Pattern, PatternError};
