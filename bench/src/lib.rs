@@ -32,6 +32,7 @@ pub mod dataset;
 pub mod detect;
 pub mod from_recording;
 pub mod hist;
+pub mod load;
 pub mod number_folds;
 pub mod pipeline;
 pub mod plot;

@@ -41,8 +41,11 @@ fn execute_calibrate(args: crate::cli::BenchCalibrateArgs) -> Result<ExitCode> {
     let opts = hawkeye_bench::calibrate::CalibrateBenchOptions {
         seed: args.seed,
         dump: args.dump,
+        aim_shots: args.aim_shots,
+        aim_scenario: args.aim_scenario,
     };
-    let report = hawkeye_bench::calibrate::run(&cfg, &opts)?;
+    let mut runner = run_pipeline;
+    let report = hawkeye_bench::calibrate::run(&cfg, &opts, Some(&mut runner))?;
     print_json(&report, args.json)?;
     Ok(ExitCode::SUCCESS)
 }
@@ -152,6 +155,8 @@ fn execute_pipeline(args: BenchPipelineArgs) -> Result<ExitCode> {
         fps: args.fps,
         duration_s: args.duration,
         json: args.json,
+        load: args.load,
+        compare_placement: args.compare_placement,
     };
     let plot = args.plot;
     let mut runner = |cfg, req| run_pipeline_plotting(cfg, req, plot.clone());

@@ -346,13 +346,24 @@ pub struct BenchCalibrateArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Write the rendered views there as PNG with attitudes.csv (the MCU's reported attitude of
-    /// each), to try `calibrate camera`, `hand-eye` and `validate` on.
+    /// each), to try `calibrate camera`, `hand-eye` and `validate` on; and timing/ with
+    /// frames.csv and imu.csv, to try `calibrate timing` on.
     #[arg(long, value_name = "DIR")]
     pub dump: Option<PathBuf>,
+    /// Shots in each closed-loop aim run (believed config, calibrated, true); 0: no aim runs
+    /// (aim_* null).
+    #[arg(long, value_name = "N", default_value_t = 200)]
+    pub aim_shots: u64,
+    /// The scenario of the aim runs (a name under config/scenarios or a .toml path).
+    #[arg(long, value_name = "NAME", default_value = "translate-4m")]
+    pub aim_scenario: String,
     /// Print one JSON object: {"intrinsics":{"views","rms_px","mean_px","fx_err_pct",
     /// "fy_err_pct","cx_err_px","cy_err_px"},"hand_eye":[{"method","rot_err_deg",
     /// "trans_err_mm"}],"best_method","validate_spread_mm_p95","time_offset_err_ms",
-    /// "aim_before","aim_after","aim_true"} (null: not measured yet)
+    /// "aim_before","aim_after","aim_true","timing":{"delay_ms","xcorr_delay_ms",
+    /// "true_delay_ms","believed_delay_ms","views","spread_mm_p95_before",
+    /// "spread_mm_p95_after"},"aim_shots":[before,after,true]} (aim_*: hit rates, null with
+    /// --aim-shots 0)
     #[arg(long)]
     pub json: bool,
 }
@@ -661,6 +672,16 @@ pub struct BenchPipelineArgs {
     /// Write DIR/latency.png (folder made if missing) when the run ends, as `run --plot`.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
+    /// Run N CPU hogs (spinning threads, time-shared) beside the pipeline; the summary gains
+    /// "load".
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub load: usize,
+    /// Run twice under the same --load: every stage time-shared, then with the CPU placement
+    /// of stages.* (every stage SCHED_FIFO, sensor 60 / predictor 55 / detector 50, where
+    /// the config sets none). The summary is the placed run's, plus "placement_compare":
+    /// {"load","suggested","without","with","e2e_p99_ratio","e2e_p50_ratio"}.
+    #[arg(long)]
+    pub compare_placement: bool,
     /// Print the JSON summary (same shape as `run --json`).
     #[arg(long)]
     pub json: bool,
@@ -683,6 +704,55 @@ pub enum CalibrateCommand {
     /// the gimbal moves, the spread of the board's position (mm) and orientation (deg) in the
     /// base frame, with a verdict. Exit 1 when it fails.
     Validate(CalibrateValidateArgs),
+    /// serial.camera_to_imu_delay_ms from a recorded gimbal sweep before a fixed board (views
+    /// with their capture stamps, the IMU's attitude stream): the board's rate from PnP
+    /// cross-correlated with the IMU's, refined by minimising the fixed-board spread; written
+    /// into --config in place. Calibrate the camera and the mount first.
+    Timing(CalibrateTimingArgs),
+}
+
+/// `hawkeye calibrate timing`.
+#[derive(Debug, Clone, Args)]
+pub struct CalibrateTimingArgs {
+    /// Folder of the sweep's views of the fixed board (.png, .jpg, .jpeg, .bmp).
+    #[arg(long, value_name = "DIR")]
+    pub images: PathBuf,
+    /// CSV with a header and one line per view: name,t_s (its capture stamp, seconds, on the
+    /// clock of the IMU's stamps). `hawkeye bench calibrate --dump` writes timing/frames.csv.
+    #[arg(long, value_name = "FILE")]
+    pub frames: PathBuf,
+    /// CSV with a header and one line per IMU sample, at the IMU's rate: t_s,qw,qx,qy,qz (its
+    /// stamp, seconds, and the gimbal → base quaternion).
+    #[arg(long, value_name = "FILE")]
+    pub imu: PathBuf,
+    /// What is printed on the board.
+    #[arg(long, value_enum, default_value = "chessboard")]
+    pub board: CalibrationBoard,
+    /// Inner corners (chessboard) or circles per row.
+    #[arg(long, value_name = "N", default_value_t = 11)]
+    pub cols: u32,
+    /// Inner corners (chessboard) or circles per column.
+    #[arg(long, value_name = "M", default_value_t = 8)]
+    pub rows: u32,
+    /// Side of a square, or the circle spacing, metres.
+    #[arg(long, value_name = "S", default_value_t = 0.04)]
+    pub square_m: f64,
+    /// The delay is searched within ± this, ms.
+    #[arg(long, value_name = "MS", default_value_t = 50.0)]
+    pub max_delay_ms: f64,
+    /// Config file (TOML): its camera.* and extrinsics.* solve the poses and rates;
+    /// serial.camera_to_imu_delay_ms is written (the embedded default when absent: nothing
+    /// written).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Estimate and report, but leave --config as it is.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Print one JSON object: {"delay_ms","xcorr_delay_ms","refined_delay_ms","correlation",
+    /// "believed_delay_ms","views","not_found":[names],"yaw_rate_rms_rad_s",
+    /// "pitch_rate_rms_rad_s","spread_mm_p95_before","spread_mm_p95_after","written"}
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The board and views of `calibrate hand-eye` and `calibrate validate`.

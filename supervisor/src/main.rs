@@ -17,6 +17,7 @@ mod dataset;
 mod monitor;
 mod params;
 mod paths;
+mod placement;
 mod record;
 mod run;
 mod sidecar;

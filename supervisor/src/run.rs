@@ -391,7 +391,9 @@ fn summary_json(
         "hops_us": m.hops_json(),
         "stages": sup.stages.iter().map(|s| serde_json::json!({
             "name": s.id.name(), "restarts": s.restarts,
-            "last_downtime_ms": s.last_downtime_ms})).collect::<Vec<_>>(),
+            "last_downtime_ms": s.last_downtime_ms,
+            "placement": s.placement.json(),
+            "placement_refused": s.probed.refused})).collect::<Vec<_>>(),
         "shm_bytes": shm,
         "shots": m.score.shots,
         "hits": m.score.hits,

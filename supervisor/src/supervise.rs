@@ -2,6 +2,7 @@
 //! once, liveness by heartbeat deadline, per-stage restart policy with exponential backoff, and a
 //! restart-intensity limit that stops everything.
 
+use crate::placement::{self, Placement, Probed};
 use anyhow::{Context, Result};
 use hawkeye_shared::config::{RestartPolicy, SupervisorConfig};
 use hawkeye_shared::messages::{counter, Heartbeat, StageId, HEARTBEAT_COUNTERS};
@@ -77,6 +78,10 @@ pub struct StageProc {
     pub last_downtime_ms: Option<f64>,
     /// Counters of the last heartbeat.
     pub counters: [u64; HEARTBEAT_COUNTERS],
+    /// The CPU placement the configuration asks for.
+    pub placement: Placement,
+    /// The wrapper that applies it, and what the kernel refused.
+    pub probed: Probed,
 }
 
 impl StageProc {
@@ -129,7 +134,18 @@ impl Supervisor {
             } else {
                 PathBuf::from(&sc.program)
             };
+            let placement = Placement::of(sc);
+            let probed = if placement.is_default() {
+                Probed::default()
+            } else {
+                placement.probe(id.name())
+            };
+            for why in &probed.refused {
+                tracing::warn!("{why}");
+            }
             stages.push(StageProc {
+                placement,
+                probed,
                 id,
                 policy: sc.restart,
                 program,
@@ -180,7 +196,15 @@ impl Supervisor {
         s.first_beat_at = None;
         s.last_beat = None;
         s.restart_at = None;
-        let spawned = Command::new(&s.program)
+        let mut command = match s.probed.prefix.split_first() {
+            Some((wrapper, wrapper_args)) => {
+                let mut c = Command::new(wrapper);
+                c.args(wrapper_args).arg(&s.program);
+                c
+            }
+            None => Command::new(&s.program),
+        };
+        let spawned = command
             .arg("--config")
             .arg(&config_path)
             .arg("--instance")
@@ -470,6 +494,11 @@ impl Supervisor {
                         .map(|t| now.duration_since(s.spawned_at.min(t)).as_secs_f64()),
                     "heartbeat_age_ms": s.last_beat.filter(|_| s.child.is_some())
                         .map(|t| now.duration_since(t).as_secs_f64() * 1e3),
+                    "placement": {
+                        "requested": s.placement.json(),
+                        "applied": s.pid().and_then(placement::read_back),
+                        "refused": s.probed.refused,
+                    },
                     "counters": {
                         "inputs": s.counters[0], "outputs": s.counters[1],
                         "rejected": s.counters[2], "errors": s.counters[3],

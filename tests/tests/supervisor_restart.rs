@@ -220,3 +220,94 @@ fn after_the_supervisor_is_sigkilled_the_next_run_starts_clean() {
     assert!(v["aim_commands"].as_u64().unwrap() > 50, "{v}");
     assert!(h.shm_files().is_empty(), "{:?}", h.shm_files());
 }
+
+/// The first CPU this process may run on, and whether it holds CAP_SYS_NICE (bit 23 of CapEff).
+fn first_cpu_and_cap_sys_nice() -> (u32, bool) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let field = |k: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(k))
+            .unwrap()
+            .trim()
+            .to_string()
+    };
+    let list = field("Cpus_allowed_list:");
+    let first = list
+        .split([',', '-'])
+        .next()
+        .unwrap()
+        .parse::<u32>()
+        .unwrap();
+    let cap_eff = u64::from_str_radix(&field("CapEff:"), 16).unwrap();
+    (first, cap_eff & (1 << 23) != 0)
+}
+
+/// `stages.*.cpus / scheduler / rt_priority / nice` are what the stage processes really have
+/// (status reads them back from /proc), and a supervisor without CAP_SYS_NICE names the refused
+/// real-time key and the privilege, and runs the stage time-shared with the rest of its
+/// placement.
+#[test]
+fn stage_placement_is_applied_or_refused_naming_the_key_and_the_privilege() {
+    let (cpu, privileged) = first_cpu_and_cap_sys_nice();
+    let extra = format!(
+        "[stages.detector]\ncpus = [{cpu}]\nscheduler = \"fifo\"\nrt_priority = 40\n\
+         [stages.predictor]\nnice = 4\n"
+    );
+    let placement_of = |s: &serde_json::Value, name: &str| stage(s, name)["placement"].clone();
+
+    let mut h = Harness::new("place");
+    let cfg = h.config(&extra);
+    h.spawn_run(&cfg, &["--duration", "20"]);
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("pipeline came up");
+    let det = placement_of(&s, "detector");
+    assert_eq!(det["requested"]["scheduler"], "fifo", "{det}");
+    assert_eq!(det["applied"]["cpus"], serde_json::json!([cpu]), "{det}");
+    if privileged {
+        assert_eq!(det["applied"]["scheduler"], "fifo", "{det}");
+        assert_eq!(det["applied"]["rt_priority"], 40, "{det}");
+        assert_eq!(det["refused"], serde_json::json!([]), "{det}");
+    } else {
+        assert_eq!(det["applied"]["scheduler"], "other", "{det}");
+    }
+    let pred = placement_of(&s, "predictor");
+    assert_eq!(pred["applied"]["nice"], 4, "{pred}");
+    assert_eq!(
+        placement_of(&s, "sensor")["applied"]["scheduler"],
+        "other",
+        "a stage without placement keys runs as started"
+    );
+    drop(h);
+
+    // The same configuration without the privilege: no CAP_SYS_NICE, RLIMIT_RTPRIO 0.
+    let mut h = Harness::new("noplace");
+    let cfg = h.config(&extra);
+    let inner = h.hawkeye(&cfg, &["run", "--duration", "20"]);
+    let child = std::process::Command::new("setpriv")
+        .args(["--bounding-set=-sys_nice", "--inh-caps=-sys_nice", "--"])
+        .args(["prlimit", "--rtprio=0", "--"])
+        .arg(inner.get_program())
+        .args(inner.get_args())
+        .env("HAWKEYE_LOG", "info")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("setpriv and prlimit (util-linux) start hawkeye run");
+    h.adopt(child);
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("pipeline came up without the privilege");
+    let det = placement_of(&s, "detector");
+    let refused = det["refused"][0].as_str().unwrap_or_default();
+    assert!(
+        refused.starts_with("stages.detector.scheduler = \"fifo\"")
+            && refused.contains("CAP_SYS_NICE")
+            && refused.contains("LimitRTPRIO=40"),
+        "{det}"
+    );
+    assert_eq!(det["applied"]["scheduler"], "other", "{det}");
+    assert_eq!(det["applied"]["cpus"], serde_json::json!([cpu]), "{det}");
+    assert_eq!(placement_of(&s, "predictor")["applied"]["nice"], 4);
+}

@@ -312,6 +312,7 @@ impl Config {
         self.detector.validate()?;
         self.predictor.validate()?;
         self.record.validate()?;
+        self.stages.validate()?;
         self.supervisor.validate()
     }
 
@@ -366,6 +367,41 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("`instance`"), "{err}");
+    }
+
+    #[test]
+    fn stage_placement_is_checked_key_by_key() {
+        let err_of = |t: &str| Config::from_toml_str(t, "p.toml").unwrap_err().to_string();
+        let e = err_of("[stages.detector]\nscheduler = \"fifo\"\n");
+        assert!(
+            e.contains("stages.detector.rt_priority") && e.contains("1-99"),
+            "{e}"
+        );
+        let e = err_of("[stages.sensor]\nrt_priority = 50\n");
+        assert!(
+            e.contains("stages.sensor.rt_priority") && e.contains("fifo"),
+            "{e}"
+        );
+        let e = err_of("[stages.predictor]\nnice = 25\n");
+        assert!(e.contains("stages.predictor.nice"), "{e}");
+        let e = err_of("[stages.predictor]\nscheduler = \"rr\"\nrt_priority = 5\nnice = -3\n");
+        assert!(
+            e.contains("stages.predictor.nice") && e.contains("no effect"),
+            "{e}"
+        );
+        let e = err_of("[stages.sensor]\ncpus = [1, 1]\n");
+        assert!(
+            e.contains("stages.sensor.cpus") && e.contains("twice"),
+            "{e}"
+        );
+        let e = err_of("[stages.sensor]\nscheduler = \"deadline\"\n");
+        assert!(e.contains("scheduler") && e.contains("line 2"), "{e}");
+        let ok = Config::from_toml_str(
+            "[stages.detector]\ncpus = [1]\nscheduler = \"fifo\"\nrt_priority = 50\n",
+            "p.toml",
+        )
+        .unwrap();
+        assert!(ok.stages.detector.has_placement() && !ok.stages.sensor.has_placement());
     }
 
     #[test]

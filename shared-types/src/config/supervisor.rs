@@ -86,6 +86,21 @@ pub struct StageConfig {
     pub program: String,
     /// Extra arguments. Default: [].
     pub args: Vec<String>,
+    /// CPUs the stage's process (every thread) may run on, as `sched_setaffinity` takes them,
+    /// e.g. `[1]`. Default: [] (any CPU).
+    pub cpus: Vec<u32>,
+    /// Scheduling policy of the process: "other" (the kernel's time sharing, with `nice`), or
+    /// "fifo" / "rr" (real time, with `rt_priority`), which run before every time-shared
+    /// process such as a CPU hog. Real time needs CAP_SYS_NICE or an RLIMIT_RTPRIO of at
+    /// least `rt_priority`; without it the stage runs time-shared and `status` says why.
+    /// Default: "other".
+    pub scheduler: SchedPolicy,
+    /// Real-time priority 1–99 under "fifo" / "rr" (higher runs first). Default: 0 (the
+    /// policy "other").
+    pub rt_priority: u8,
+    /// Nice value −20 (most CPU) … 19 under "other"; below 0 needs CAP_SYS_NICE or
+    /// RLIMIT_NICE. Default: 0.
+    pub nice: i8,
 }
 
 impl Default for StageConfig {
@@ -94,6 +109,87 @@ impl Default for StageConfig {
             restart: RestartPolicy::Always,
             program: String::new(),
             args: Vec::new(),
+            cpus: Vec::new(),
+            scheduler: SchedPolicy::Other,
+            rt_priority: 0,
+            nice: 0,
+        }
+    }
+}
+
+impl StageConfig {
+    /// True when the stage asks for any CPU placement (affinity, policy or nice).
+    pub fn has_placement(&self) -> bool {
+        !self.cpus.is_empty() || self.scheduler != SchedPolicy::Other || self.nice != 0
+    }
+
+    fn validate(&self, stage: &str) -> Result<(), Invalid> {
+        let key = |k: &str| format!("stages.{stage}.{k}");
+        let real_time = self.scheduler != SchedPolicy::Other;
+        if real_time && !(1..=99).contains(&self.rt_priority) {
+            return invalid(
+                key("rt_priority"),
+                format!(
+                    "{} with scheduler {:?}: give a real-time priority 1-99",
+                    self.rt_priority,
+                    self.scheduler.name()
+                ),
+            );
+        }
+        if !real_time && self.rt_priority != 0 {
+            return invalid(
+                key("rt_priority"),
+                format!(
+                    "{} needs scheduler = \"fifo\" or \"rr\"; under \"other\" use nice",
+                    self.rt_priority
+                ),
+            );
+        }
+        if !(-20..=19).contains(&self.nice) {
+            return invalid(key("nice"), format!("{}: use -20..19", self.nice));
+        }
+        if real_time && self.nice != 0 {
+            return invalid(
+                key("nice"),
+                format!(
+                    "{} has no effect under scheduler {:?}: remove it or use \"other\"",
+                    self.nice,
+                    self.scheduler.name()
+                ),
+            );
+        }
+        let mut seen = self.cpus.clone();
+        seen.sort_unstable();
+        seen.dedup();
+        if seen.len() != self.cpus.len() {
+            return invalid(key("cpus"), format!("{:?} names a CPU twice", self.cpus));
+        }
+        if let Some(c) = self.cpus.iter().find(|&&c| c >= 1024) {
+            return invalid(key("cpus"), format!("CPU {c}: CPUs are numbered 0-1023"));
+        }
+        Ok(())
+    }
+}
+
+/// A process scheduling policy (sched(7)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SchedPolicy {
+    /// SCHED_OTHER: time sharing.
+    Other,
+    /// SCHED_FIFO: real time, runs until it blocks or a higher priority wakes.
+    Fifo,
+    /// SCHED_RR: real time, round robin among equal priorities.
+    Rr,
+}
+
+impl SchedPolicy {
+    /// The name used in the configuration and in `status`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SchedPolicy::Other => "other",
+            SchedPolicy::Fifo => "fifo",
+            SchedPolicy::Rr => "rr",
         }
     }
 }
@@ -108,4 +204,13 @@ pub struct StagesConfig {
     pub detector: StageConfig,
     /// Predictor stage.
     pub predictor: StageConfig,
+}
+
+impl StagesConfig {
+    /// Checks every stage's placement keys.
+    pub(super) fn validate(&self) -> Result<(), Invalid> {
+        self.sensor.validate("sensor")?;
+        self.detector.validate("detector")?;
+        self.predictor.validate("predictor")
+    }
 }
