@@ -44,6 +44,7 @@ pub mod scenario;
 pub mod scene;
 pub mod score;
 pub mod serial;
+pub mod soak;
 pub mod transport;
 pub mod view;
 

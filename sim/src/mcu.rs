@@ -342,6 +342,20 @@ pub fn sim_pty() -> serialport::Result<(serialport::TTYPort, String)> {
     use std::time::Duration;
     let (mut master, slave) = TTYPort::pair()?;
     master.set_timeout(Duration::ZERO)?;
+    // Processes started later (a supervisor's stages) must not inherit the master: while any
+    // of them holds it, closing it here would not hang the line up, and a pulled cable could
+    // never be simulated.
+    use std::os::fd::AsRawFd;
+    nix::fcntl::fcntl(
+        master.as_raw_fd(),
+        nix::fcntl::FcntlArg::F_SETFD(nix::fcntl::FdFlag::FD_CLOEXEC),
+    )
+    .map_err(|e| {
+        serialport::Error::new(
+            serialport::ErrorKind::Io(std::io::ErrorKind::Other),
+            e.to_string(),
+        )
+    })?;
     let name = slave.name().ok_or_else(|| {
         serialport::Error::new(
             serialport::ErrorKind::Unknown,
@@ -356,6 +370,16 @@ pub fn sim_pty() -> serialport::Result<(serialport::TTYPort, String)> {
 mod tests {
     use super::*;
     use hawkeye_shared::protocol::AimCommandPacket;
+
+    #[test]
+    fn the_pty_master_is_not_inherited_by_children() {
+        use std::os::fd::AsRawFd;
+        let (master, _) = sim_pty().unwrap();
+        let flags = nix::fcntl::fcntl(master.as_raw_fd(), nix::fcntl::FcntlArg::F_GETFD).unwrap();
+        assert!(
+            nix::fcntl::FdFlag::from_bits_truncate(flags).contains(nix::fcntl::FdFlag::FD_CLOEXEC)
+        );
+    }
 
     fn mcu() -> (SimMcu, Arc<Mutex<SimGimbal>>) {
         let cfg = Config::default();

@@ -65,6 +65,11 @@ pub enum Command {
     /// with the plates, aim point and fire decision drawn over it; fps, latency per hop,
     /// restarts, hit rate), as one more subscriber.
     View(ViewArgs),
+    /// Tools: run the pipeline in the arena for a long while with faults injected on a seeded
+    /// schedule (stages killed and hung, a crash loop, the supervisor killed, the MCU link
+    /// pulled, garbage and NaN on it, CPU hogs) and report detection and recovery per fault,
+    /// commands with NaN or fired while a stage was down, leaks. Exit 1 when a target is missed.
+    Soak(SoakArgs),
     /// Tools: replay a recording in place of the sensor through a detector and predictor of
     /// its own, and hash what they publish.
     Replay(ReplayArgs),
@@ -224,6 +229,28 @@ pub struct RecordArgs {
     /// Print one JSON object when the recording ends:
     /// {"file","duration_s","frames_recorded","frames_dropped","messages","bytes","dumps":[
     /// {"file","reason","seconds","frames","messages","bytes"}]} (dumps: ring mode)
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hawkeye soak`.
+#[derive(Debug, Clone, Args)]
+pub struct SoakArgs {
+    /// The configuration to soak (its instance is replaced by soak<pid>, its serial.device
+    /// by the soak's own simulated MCU, supervisor.max_restarts lifted).
+    #[command(flatten)]
+    pub instance: InstanceArgs,
+    /// Minutes of faults (at least 100 kills and 100 stops of random stages in 30).
+    #[arg(long, value_name = "M", default_value_t = 30.0)]
+    pub minutes: f64,
+    /// Seed of the fault schedule.
+    #[arg(long, value_name = "S", default_value_t = 1)]
+    pub seed: u64,
+    /// Print one JSON object: {"minutes","seed","faults":[{"kind","count","recovered",
+    /// "detect_ms":{"p50","p99","max"},"recover_ms":{..},"sensor_frames_lost"}],
+    /// "sensor_frames_lost_outside_sensor_faults","nan_commands","fire_while_upstream_down",
+    /// "shm_leaked","rss_slope_mb_per_h":{"<process>":..},"fd_slope_per_h":{..},"elapsed_s",
+    /// "commands","orphans_left","clean_stop","passed","failures","log"}
     #[arg(long)]
     pub json: bool,
 }

@@ -22,6 +22,7 @@ mod record;
 mod run;
 mod sidecar;
 mod sim_mcu;
+mod soak;
 mod supervise;
 mod verbs;
 mod view;
@@ -48,6 +49,7 @@ fn main() -> ExitCode {
         Command::Replay(a) => record::execute_replay(a),
         Command::View(a) => view::execute_view(a),
         Command::SimMcu(a) => sim_mcu::execute(a),
+        Command::Soak(a) => soak::execute(a),
         Command::Bench(c) => bench::execute(c),
         Command::Dataset(c) => dataset::execute(c),
         Command::Calibrate(c) => calibrate::execute(c),

@@ -1,0 +1,173 @@
+//! Memory and file descriptors of every hawkeye process over a soak: samples of each process
+//! lifetime (one pid), and the slope of a least-squares line through each long enough one.
+//! A leak shows as a slope; a restart starts a new lifetime instead of a drop in the line.
+
+use std::collections::BTreeMap;
+
+/// Lifetimes shorter than this, after their warm-up, give no slope, seconds.
+pub const MIN_SPAN_S: f64 = 60.0;
+/// The first seconds of a lifetime (start-up allocations) are not part of its line.
+pub const WARM_UP_S: f64 = 10.0;
+
+/// One sample of one process.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Seconds since the soak started.
+    pub t_s: f64,
+    /// Resident set, MB.
+    pub rss_mb: f64,
+    /// Open file descriptors.
+    pub fds: f64,
+}
+
+/// Samples per process name and pid.
+#[derive(Debug, Default)]
+pub struct Resources {
+    lives: BTreeMap<(String, u32), Vec<Sample>>,
+}
+
+impl Resources {
+    /// Samples process `pid` (named `name`: supervisor, sensor, ...) at `t_s`; nothing when it
+    /// is gone.
+    pub fn sample(&mut self, name: &str, pid: u32, t_s: f64) {
+        let Some((rss_mb, fds)) = read_proc(pid) else {
+            return;
+        };
+        self.lives
+            .entry((name.to_string(), pid))
+            .or_default()
+            .push(Sample { t_s, rss_mb, fds });
+    }
+
+    /// Adds a sample directly (tests).
+    pub fn push(&mut self, name: &str, pid: u32, s: Sample) {
+        self.lives
+            .entry((name.to_string(), pid))
+            .or_default()
+            .push(s);
+    }
+
+    /// Per process name: (RSS MB per hour, fds per hour), each the span-weighted mean of the
+    /// slopes of its lifetimes of at least [`MIN_SPAN_S`] after [`WARM_UP_S`]; None when no
+    /// lifetime was that long.
+    pub fn slopes(&self) -> BTreeMap<String, Option<(f64, f64)>> {
+        let mut sums: BTreeMap<String, (f64, f64, f64)> = BTreeMap::new();
+        let mut names: BTreeMap<String, Option<(f64, f64)>> = BTreeMap::new();
+        for ((name, _), samples) in &self.lives {
+            names.entry(name.clone()).or_insert(None);
+            let Some(t0) = samples.first().map(|s| s.t_s) else {
+                continue;
+            };
+            let kept: Vec<&Sample> = samples.iter().filter(|s| s.t_s >= t0 + WARM_UP_S).collect();
+            let span = match (kept.first(), kept.last()) {
+                (Some(a), Some(b)) => b.t_s - a.t_s,
+                _ => 0.0,
+            };
+            if span < MIN_SPAN_S || kept.len() < 3 {
+                continue;
+            }
+            let rss = slope(kept.iter().map(|s| (s.t_s, s.rss_mb)));
+            let fds = slope(kept.iter().map(|s| (s.t_s, s.fds)));
+            let e = sums.entry(name.clone()).or_default();
+            e.0 += rss * span;
+            e.1 += fds * span;
+            e.2 += span;
+        }
+        for (name, (rss, fds, span)) in sums {
+            names.insert(name, Some((rss / span * 3600.0, fds / span * 3600.0)));
+        }
+        names
+    }
+}
+
+/// Least-squares slope of y over x.
+fn slope(points: impl Iterator<Item = (f64, f64)> + Clone) -> f64 {
+    let n = points.clone().count() as f64;
+    let (sx, sy) = points
+        .clone()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+    let (mx, my) = (sx / n, sy / n);
+    let (num, den) = points.fold((0.0, 0.0), |(num, den), (x, y)| {
+        (num + (x - mx) * (y - my), den + (x - mx) * (x - mx))
+    });
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}
+
+/// VmRSS (MB) and the count of open descriptors of `pid`.
+fn read_proc(pid: u32) -> Option<(f64, f64)> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kb: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    let fds = std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count();
+    Some((kb / 1024.0, fds as f64))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_leak_shows_as_a_slope_and_restarts_do_not() {
+        let mut r = Resources::default();
+        // The detector leaks 2 MB a minute in its first life (120 s) and not in its second,
+        // which starts lower; the predictor lives 30 s only.
+        for i in 0..=24 {
+            let t = f64::from(i) * 5.0;
+            r.push(
+                "detector",
+                10,
+                Sample {
+                    t_s: t,
+                    rss_mb: 100.0 + t / 30.0,
+                    fds: 20.0,
+                },
+            );
+            r.push(
+                "detector",
+                11,
+                Sample {
+                    t_s: 200.0 + t,
+                    rss_mb: 80.0,
+                    fds: 20.0,
+                },
+            );
+            if t <= 30.0 {
+                r.push(
+                    "predictor",
+                    12,
+                    Sample {
+                        t_s: t,
+                        rss_mb: 50.0 + t,
+                        fds: 9.0 + t,
+                    },
+                );
+            }
+        }
+        let s = r.slopes();
+        let (rss, fds) = s["detector"].unwrap();
+        // 120 MB/h over the first life's 110 s, 0 over the second's: weighted by span.
+        assert!((rss - 60.0).abs() < 1e-6, "{rss}");
+        assert!(fds.abs() < 1e-9);
+        assert_eq!(s["predictor"], None, "30 s is too short to judge");
+    }
+
+    #[test]
+    fn this_process_can_be_sampled() {
+        let mut r = Resources::default();
+        r.sample("me", std::process::id(), 0.0);
+        r.sample("gone", u32::MAX - 1, 0.0);
+        let me = &r.lives[&("me".to_string(), std::process::id())][0];
+        assert!(me.rss_mb > 1.0 && me.fds >= 3.0, "{me:?}");
+        assert_eq!(r.lives.len(), 1);
+    }
+}

@@ -1,0 +1,82 @@
+//! `hawkeye soak`: the flags become [`hawkeye_bench::soak::SoakOptions`]; the supervisor's
+//! status reaches the soak through the control socket; the report is printed as one JSON
+//! object (`--json`) or a table.
+
+use crate::cli::SoakArgs;
+use crate::control::{self, Request};
+use anyhow::{Context, Result};
+use hawkeye_bench::soak::{self, SoakOptions, SoakReport};
+use std::process::ExitCode;
+use std::sync::Arc;
+
+/// Runs the soak; exit 1 when a target is missed.
+pub fn execute(args: SoakArgs) -> Result<ExitCode> {
+    let cfg = args.instance.load_config()?;
+    let opts = SoakOptions {
+        minutes: args.minutes,
+        seed: args.seed,
+        exe: std::env::current_exe().context("locating the hawkeye executable")?,
+    };
+    let status: soak::tree::StatusFn =
+        Arc::new(|instance: &str| control::request(instance, &Request::Status).ok());
+    let report = soak::run(&cfg, &opts, status)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print_table(&report);
+    }
+    Ok(if report.passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn print_table(r: &SoakReport) {
+    let ms = |m: Option<soak::Ms>| {
+        m.map_or("-".to_string(), |m| {
+            format!("{:.0}/{:.0}/{:.0}", m.p50, m.p99, m.max)
+        })
+    };
+    println!(
+        "soak: {} min (seed {}), {:.0} s, {} commands",
+        r.minutes, r.seed, r.elapsed_s, r.commands
+    );
+    println!(
+        "{:<18} {:>5} {:>9} {:>18} {:>18} {:>6}",
+        "fault", "count", "recovered", "detect ms p50/p99/max", "recover ms", "lost"
+    );
+    for k in &r.faults {
+        println!(
+            "{:<18} {:>5} {:>9} {:>18} {:>18} {:>6}",
+            k.kind,
+            k.count,
+            k.recovered,
+            ms(k.detect_ms),
+            ms(k.recover_ms),
+            k.sensor_frames_lost
+        );
+    }
+    println!(
+        "NaN commands {}, fired while upstream down {}, /dev/shm files leaked {}, orphans {}, frames lost outside sensor faults {}",
+        r.nan_commands, r.fire_while_upstream_down, r.shm_leaked, r.orphans_left, r.sensor_frames_lost_outside_sensor_faults
+    );
+    for (p, s) in &r.rss_slope_mb_per_h {
+        let fd = r.fd_slope_per_h.get(p).copied().flatten();
+        println!(
+            "{p:<11} RSS {} MB/h, fds {} /h",
+            s.map_or("-".into(), |s| format!("{s:+.2}")),
+            fd.map_or("-".into(), |s| format!("{s:+.2}"))
+        );
+    }
+    if r.passed {
+        println!("passed");
+    } else {
+        for f in &r.failures {
+            println!("FAILED {f}");
+        }
+    }
+    if let Some(log) = &r.log {
+        println!("log: {}", log.display());
+    }
+}
