@@ -1,5 +1,5 @@
 //! The solved camera (and the hand-eye mount: `extrinsics.rotation_rpy_deg`,
-//! `extrinsics.translation_m`) into the user's config file, in place: `camera.fx`, `camera.fy`,
+//! `extrinsics.translation_m`; the timing: `serial.camera_to_imu_delay_ms`) into the user's config file, in place: `camera.fx`, `camera.fy`,
 //! `camera.cx`, `camera.cy` and `camera.distortion` (k1 k2 p1 p2 k3) are set with `toml_edit`,
 //! so every comment, every other key and their order stay as they were (a replaced value keeps
 //! its trailing comment). The file is replaced whole: the new text goes to a temporary file in
@@ -215,6 +215,30 @@ pub fn write_extrinsics_keys(
     rewrite(path, |text| update_extrinsics_text(text, ext, path), check)
 }
 
+/// The key the timing calibration writes: `serial.camera_to_imu_delay_ms`.
+pub const DELAY_KEY: &str = "camera_to_imu_delay_ms";
+
+/// `text` with `serial.camera_to_imu_delay_ms` set to `delay_ms` (to 1 µs); everything else
+/// as it was.
+pub fn update_delay_text(
+    text: &str,
+    delay_ms: f64,
+    path: &Path,
+) -> Result<String, WriteConfigError> {
+    let v = (delay_ms * 1e3).round() / 1e3;
+    set_keys(text, "serial", &[(DELAY_KEY, Value::from(v))], path)
+}
+
+/// Sets `serial.camera_to_imu_delay_ms` of the config file at `path` to `delay_ms`, in place,
+/// as [`write_camera_keys`] does the camera's.
+pub fn write_delay_key(
+    path: &Path,
+    delay_ms: f64,
+    check: impl FnOnce(&str) -> Result<(), String>,
+) -> Result<(), WriteConfigError> {
+    rewrite(path, |text| update_delay_text(text, delay_ms, path), check)
+}
+
 /// `text` with `table.key = value` for each of `keys` (a replaced value keeps its decor).
 fn set_keys(
     text: &str,
@@ -316,6 +340,23 @@ mod tests {
         );
         let e = update_extrinsics_text("extrinsics = 1\n", &back, Path::new("c.toml")).unwrap_err();
         assert!(e.to_string().contains("`extrinsics` is not a table"), "{e}");
+    }
+
+    #[test]
+    fn the_delay_goes_into_the_serial_table_keeping_its_comment_and_the_other_keys() {
+        let text = "[serial]\ndevice = \"/dev/ttyACM0\"\ncamera_to_imu_delay_ms = 0.0 # by hand\n";
+        let out = update_delay_text(text, 4.03456, Path::new("c.toml")).unwrap();
+        assert!(out.contains("device = \"/dev/ttyACM0\""), "{out}");
+        assert!(
+            out.contains("camera_to_imu_delay_ms = 4.035 # by hand"),
+            "{out}"
+        );
+        let out = update_delay_text("instance = \"a\"\n", -1.5, Path::new("c.toml")).unwrap();
+        let doc: toml_edit::DocumentMut = out.parse().unwrap();
+        assert_eq!(
+            doc["serial"]["camera_to_imu_delay_ms"].as_float(),
+            Some(-1.5)
+        );
     }
 
     #[test]

@@ -41,7 +41,7 @@
 //! [`TimingOptions::min_correlation`]: a board that moved, stamps from different clocks) are
 //! refused with a [`TimingError`] that says what to change.
 
-use crate::board::{self, Pattern};
+use crate::board::{self, GrayImage, Pattern};
 use crate::hand_eye::percentile;
 use crate::pose::{self, PoseError};
 use crate::solve::Intrinsics;
@@ -748,8 +748,76 @@ pub fn parse_imu(text: &str, path: &Path, max_gap_s: f64) -> Result<ImuTrack, Ti
     Ok(ImuTrack::new(samples, max_gap_s))
 }
 
-/// The board's pose in each view `frames` names (found and solved through `cam`), with its
-/// stamp; and the names of the views without the board. `csv` only names the frames file in
+/// The board in `image` ([`board::find`]), searched first in a crop around `near` (its
+/// points in the previous view of the sweep: the board moves little from one view to the
+/// next), then in the whole image. The search's cost grows with the pixels searched.
+fn find_near(
+    image: &GrayImage,
+    pattern: &Pattern,
+    near: Option<&[[f32; 2]]>,
+) -> opencv::Result<Option<Vec<[f32; 2]>>> {
+    if let Some(crop) = near.and_then(|n| crop_around(image, n)) {
+        if let Some(mut points) = board::find(&crop.image, pattern)? {
+            for p in &mut points {
+                p[0] += crop.x0 as f32;
+                p[1] += crop.y0 as f32;
+            }
+            return Ok(Some(points));
+        }
+    }
+    board::find(image, pattern)
+}
+
+/// A part of an image and where its top-left pixel was.
+struct Crop {
+    image: GrayImage,
+    x0: u32,
+    y0: u32,
+}
+
+/// The part of `image` around `points` (their bounding box grown by 35 % of its larger side and
+/// 48 px, which holds the board's outer squares and a view's motion); `None` when that is most
+/// of the image anyway.
+fn crop_around(image: &GrayImage, points: &[[f32; 2]]) -> Option<Crop> {
+    let (mut lo, mut hi) = ([f32::MAX; 2], [f32::MIN; 2]);
+    for p in points {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let grow = 0.35 * (hi[0] - lo[0]).max(hi[1] - lo[1]) + 48.0;
+    let (w, h) = (image.width as f32, image.height as f32);
+    let x0 = (lo[0] - grow).clamp(0.0, w) as u32;
+    let y0 = (lo[1] - grow).clamp(0.0, h) as u32;
+    let x1 = (hi[0] + grow).clamp(0.0, w) as u32;
+    let y1 = (hi[1] + grow).clamp(0.0, h) as u32;
+    let (cw, ch) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
+    if u64::from(cw) * u64::from(ch) * 10 > u64::from(image.width) * u64::from(image.height) * 7
+        || cw < 16
+        || ch < 16
+    {
+        return None;
+    }
+    let mut data = Vec::with_capacity((cw * ch) as usize);
+    for y in y0..y1 {
+        let row = (y * image.width) as usize;
+        data.extend_from_slice(&image.data[row + x0 as usize..row + x1 as usize]);
+    }
+    Some(Crop {
+        image: GrayImage {
+            width: cw,
+            height: ch,
+            data,
+        },
+        x0,
+        y0,
+    })
+}
+
+/// The board's pose in each view `frames` names (found and solved through `cam`; the views in
+/// the order given, each searched first near the board of the one before), with its stamp;
+/// and the names of the views without the board. `csv` only names the frames file in
 /// errors.
 pub fn poses_of(
     views: &[View],
@@ -760,6 +828,7 @@ pub fn poses_of(
 ) -> Result<(Vec<TimedPose>, Vec<String>), TimingInputError> {
     let mut poses = Vec::new();
     let mut not_found = Vec::new();
+    let mut last: Option<Vec<[f32; 2]>> = None;
     for (name, t_s) in frames {
         let view = views.iter().find(|v| &v.name == name).ok_or_else(|| {
             TimingInputError::MissingView {
@@ -767,11 +836,13 @@ pub fn poses_of(
                 name: name.clone(),
             }
         })?;
-        let Some(points) = board::find(&view.image, pattern)? else {
+        let Some(points) = find_near(&view.image, pattern, last.as_deref())? else {
             tracing::info!("view {name}: no board");
             not_found.push(name.clone());
+            last = None;
             continue;
         };
+        last = Some(points.clone());
         let (board_to_camera, _) =
             pose::board_pose(&points, pattern, cam).map_err(|source| TimingInputError::Pose {
                 name: name.clone(),
@@ -950,6 +1021,41 @@ mod tests {
         }
         let e = estimate(&poses, &imu, &x, 0.0, &TimingOptions::default()).unwrap_err();
         assert!(matches!(e, TimingError::NoMatch { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_board_searched_near_the_previous_view_is_found_at_the_same_points() {
+        let pattern = Pattern {
+            kind: crate::board::BoardKind::Chessboard,
+            cols: 9,
+            rows: 6,
+            square_m: 0.025,
+        };
+        let r = crate::synth::rotation(0.2, -0.15, 0.05);
+        let img = crate::synth::render(
+            &crate::synth::SynthCamera::TEST,
+            &pattern,
+            &r,
+            [-0.05, -0.04, 0.9],
+            3,
+        );
+        let full = board::find(&img, &pattern).unwrap().expect("board");
+        // The previous view's board 25 px to the left and up.
+        let before: Vec<[f32; 2]> = full.iter().map(|p| [p[0] - 25.0, p[1] - 25.0]).collect();
+        let crop = crop_around(&img, &before).expect("a crop smaller than the image");
+        assert!(crop.image.width < img.width && crop.image.height < img.height);
+        let near = find_near(&img, &pattern, Some(&before))
+            .unwrap()
+            .expect("board");
+        for (a, b) in full.iter().zip(&near) {
+            assert!(
+                (a[0] - b[0]).abs() < 0.01 && (a[1] - b[1]).abs() < 0.01,
+                "{a:?} {b:?}"
+            );
+        }
+        // Nothing near the previous place: the whole image is searched.
+        let far = vec![[10.0, 10.0], [30.0, 30.0]];
+        assert!(find_near(&img, &pattern, Some(&far)).unwrap().is_some());
     }
 
     #[test]
