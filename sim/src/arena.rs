@@ -33,8 +33,11 @@ pub struct Arena {
 }
 
 impl Arena {
-    /// An arena as configured, at time 0.
+    /// An arena as configured, at time 0: rendered through the true camera and mount
+    /// (`sim.truth` over `camera.*` and `extrinsics.*`).
     pub fn new(cfg: &Config) -> Self {
+        let truth = cfg.sim.truth.applied_to(cfg);
+        let cfg = &truth;
         let s = &cfg.sim;
         let renderer = Renderer::with_options(
             Pinhole::from_config(&cfg.camera),
@@ -176,6 +179,38 @@ mod tests {
             same_truth.plates[0].corners_px
         );
         assert!((late_truth.exposure_time_s - 0.508).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_arena_renders_through_sim_truth_not_the_believed_camera_and_mount() {
+        let cfg: Config = Config::from_toml_str(
+            "[sim]\nscenario = \"static\"\n[sim.truth]\nfx = 1812.0\ncy = 533.0\nrotation_rpy_deg = [0.0, 1.0, 0.0]\n",
+            "truth.toml",
+        )
+        .unwrap();
+        let believed = Config::default();
+        let (truth, _) = frame(&cfg, 0.2);
+        let (belief, _) = frame(&believed, 0.2);
+        assert!(
+            truth != belief,
+            "a pitched mount and another camera see another image"
+        );
+        let mut by_hand = believed.clone();
+        by_hand.camera.fx = 1812.0;
+        by_hand.camera.cy = 533.0;
+        by_hand.extrinsics.rotation_rpy_deg = [0.0, 1.0, 0.0];
+        let (same, _) = frame(&by_hand, 0.2);
+        assert!(
+            truth == same,
+            "sim.truth renders as that camera and mount would"
+        );
+        let arena = Arena::new(&cfg);
+        assert_eq!(arena.pinhole.fx, 1812.0);
+        assert_eq!(arena.pinhole.fy, believed.camera.fy);
+        let e = Config::from_toml_str("[sim.truth]\nfocal = 1.0\n", "bad.toml").unwrap_err();
+        assert!(format!("{e:#}").contains("focal"), "{e:#}");
+        let e = Config::from_toml_str("[sim.truth]\nfx = -3.0\n", "bad.toml").unwrap_err();
+        assert!(format!("{e:#}").contains("sim.truth.fx"), "{e:#}");
     }
 
     #[test]

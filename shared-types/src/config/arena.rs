@@ -220,6 +220,87 @@ pub struct SimConfig {
     pub rune_height_m: f64,
     /// Camera realism of the simulated image: noise, motion blur, glow, distractor lights.
     pub optics: OpticsConfig,
+    /// The arena's true camera and mount where they differ from what the robot believes
+    /// (`[sim.truth]`); unset keys: the config's own `camera.*` / `extrinsics.*`.
+    pub truth: SimTruth,
+}
+
+/// `[sim.truth]`: the camera and mount the arena really renders through, where they differ
+/// from the `camera.*` and `extrinsics.*` the pipeline believes (what calibration measures:
+/// `hawkeye bench calibrate` runs the closed loop with a wrong belief, a calibrated one and
+/// the truth). Each key unset (the default): the config's own value. The true exposure offset
+/// is `sim.exposure_offset_ms`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimTruth {
+    /// True focal length along x, pixels. Default: unset (`camera.fx`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fx: Option<f64>,
+    /// True focal length along y, pixels. Default: unset (`camera.fy`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fy: Option<f64>,
+    /// True principal point x, pixels. Default: unset (`camera.cx`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cx: Option<f64>,
+    /// True principal point y, pixels. Default: unset (`camera.cy`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cy: Option<f64>,
+    /// True lens distortion k1 k2 p1 p2 k3. Default: unset (`camera.distortion`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub distortion: Option<[f64; 5]>,
+    /// True mount rotation, roll/pitch/yaw degrees. Default: unset
+    /// (`extrinsics.rotation_rpy_deg`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotation_rpy_deg: Option<[f64; 3]>,
+    /// True optical centre in the gimbal frame, metres. Default: unset
+    /// (`extrinsics.translation_m`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub translation_m: Option<[f64; 3]>,
+}
+
+impl SimTruth {
+    /// `cfg` with its camera intrinsics and mount replaced by the set truth keys: the
+    /// configuration the arena renders through.
+    pub fn applied_to(&self, cfg: &super::Config) -> super::Config {
+        let mut t = cfg.clone();
+        let c = &mut t.camera;
+        c.fx = self.fx.unwrap_or(c.fx);
+        c.fy = self.fy.unwrap_or(c.fy);
+        c.cx = self.cx.unwrap_or(c.cx);
+        c.cy = self.cy.unwrap_or(c.cy);
+        c.distortion = self.distortion.unwrap_or(c.distortion);
+        let e = &mut t.extrinsics;
+        e.rotation_rpy_deg = self.rotation_rpy_deg.unwrap_or(e.rotation_rpy_deg);
+        e.translation_m = self.translation_m.unwrap_or(e.translation_m);
+        t
+    }
+
+    fn validate(&self) -> Result<(), Invalid> {
+        for (key, v) in [("fx", self.fx), ("fy", self.fy)] {
+            if let Some(f) = v {
+                if !(f.is_finite() && f > 1.0) {
+                    return invalid(format!("sim.truth.{key}"), format!("{f} must be > 1 px"));
+                }
+            }
+        }
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let arrays: [(&str, Option<&[f64]>); 5] = [
+            ("cx", self.cx.as_ref().map(std::slice::from_ref)),
+            ("cy", self.cy.as_ref().map(std::slice::from_ref)),
+            ("distortion", self.distortion.as_ref().map(|d| &d[..])),
+            (
+                "rotation_rpy_deg",
+                self.rotation_rpy_deg.as_ref().map(|d| &d[..]),
+            ),
+            ("translation_m", self.translation_m.as_ref().map(|d| &d[..])),
+        ];
+        for (key, v) in arrays {
+            if v.is_some_and(|v| !finite(v)) {
+                return invalid(format!("sim.truth.{key}"), "must be finite");
+            }
+        }
+        Ok(())
+    }
 }
 
 impl SimConfig {
@@ -300,6 +381,7 @@ impl SimConfig {
                 format!("{} must be in [50, 5000]", self.imu_rate_hz),
             );
         }
+        self.truth.validate()?;
         self.optics.validate(pixel_format)
     }
 }
@@ -456,6 +538,7 @@ impl Default for SimConfig {
             rune_distance_m: 7.0,
             rune_height_m: 1.0,
             optics: OpticsConfig::default(),
+            truth: SimTruth::default(),
         }
     }
 }
