@@ -246,6 +246,11 @@ pub struct SoakArgs {
     /// Seed of the fault schedule.
     #[arg(long, value_name = "S", default_value_t = 1)]
     pub seed: u64,
+    /// Soak the GenICam path: Aravis's GigE Vision simulator (arv-fake-gv-camera-0.8) on
+    /// 127.0.0.1 as a 640x480 camera, stalled and killed among the faults. Its image is a test
+    /// pattern: nothing is aimed at, commands still flow.
+    #[arg(long)]
+    pub gige: bool,
     /// Print one JSON object: {"minutes","seed","faults":[{"kind","count","recovered",
     /// "detect_ms":{"p50","p99","max"},"recover_ms":{..},"sensor_frames_lost"}],
     /// "sensor_frames_lost_outside_sensor_faults","nan_commands","fire_while_upstream_down",

@@ -16,6 +16,7 @@ pub fn execute(args: SoakArgs) -> Result<ExitCode> {
         minutes: args.minutes,
         seed: args.seed,
         exe: std::env::current_exe().context("locating the hawkeye executable")?,
+        gige: args.gige,
     };
     let status: soak::tree::StatusFn =
         Arc::new(|instance: &str| control::request(instance, &Request::Status).ok());

@@ -4,7 +4,9 @@
 
 use super::mcu_tap::{Corruption, McuLink};
 use super::plan::{Fault, CRASH_LOOP_KILLS};
-use super::tree::{alive, all_running, running_pid, stage_row, SequenceHandle, Snapshot, Tree};
+use super::tree::{
+    alive, all_running, running_pid, stage_row, FakeCamera, SequenceHandle, Snapshot, Tree,
+};
 use crate::load::CpuHogs;
 use hawkeye_shared::clock::monotonic_ns;
 use nix::sys::signal::{kill, Signal};
@@ -21,6 +23,8 @@ pub const IMU_BURST: u32 = 50;
 pub const GARBAGE_BYTES: u32 = 4096;
 /// How long the link stays closed.
 pub const LINK_DOWN: Duration = Duration::from_millis(300);
+/// How long a camera fault lasts.
+pub const CAMERA_DOWN: Duration = Duration::from_secs(1);
 /// Hogs of one CPU-hog fault, and how long they run.
 pub const HOGS: usize = 2;
 /// How long the hogs run.
@@ -56,6 +60,8 @@ pub struct Injector<'a> {
     pub sequence: SequenceHandle,
     /// `predictor.coast_ms` plus a command's way to the MCU, ns.
     pub coast_ns: u64,
+    /// The GenICam camera, when the soak runs one.
+    pub camera: Option<FakeCamera>,
 }
 
 impl Injector<'_> {
@@ -135,6 +141,9 @@ impl Injector<'_> {
             Fault::SerialGarbage => self.corrupt(Corruption::Garbage(GARBAGE_BYTES), t0),
             Fault::ImuNan => self.corrupt(Corruption::Nan(IMU_BURST), t0),
             Fault::ImuAbsurd => self.corrupt(Corruption::Absurd(IMU_BURST), t0),
+            Fault::CameraStall | Fault::CameraGone => {
+                self.camera_fault(fault == Fault::CameraGone, t0)
+            }
             Fault::CpuHog => {
                 // Timed from the hogs' end: what is left to recover once the load is gone.
                 let r = self.cpu_hog();
@@ -284,6 +293,47 @@ impl Injector<'_> {
             self.wait_status(t, |s| frames_rx(s) > rx)
         });
         (detected, back.and_then(|b| self.wait_command(b)))
+    }
+
+    /// The camera frozen, or killed, for [`CAMERA_DOWN`]: noticed when the sensor reports it
+    /// disconnected (a freeze may end before it does); whole when it is connected again and a
+    /// command from a new frame arrives.
+    fn camera_fault(&mut self, gone: bool, t0: u64) -> (Option<u64>, Option<u64>) {
+        let Some(camera) = self.camera.as_mut() else {
+            return (None, None);
+        };
+        if gone {
+            camera.kill();
+        } else {
+            camera.freeze(true);
+        }
+        let connected =
+            |s: &Value| stage_row(s, "sensor").is_some_and(|r| r["camera"]["connected"] == true);
+        let limit = t0 + CAMERA_DOWN.as_nanos() as u64;
+        let mut detected = None;
+        while monotonic_ns() < limit {
+            if detected.is_none() {
+                detected = self
+                    .status_after(t0)
+                    .filter(|s| !connected(s))
+                    .map(|_| monotonic_ns());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let camera = self.camera.as_mut().expect("checked above");
+        if gone {
+            if camera.restart().is_err() {
+                return (detected, None);
+            }
+        } else {
+            camera.freeze(false);
+        }
+        let back_at = monotonic_ns();
+        if gone && detected.is_none() {
+            detected = self.wait_status(t0, |s| !connected(s));
+        }
+        let up = self.wait_status(back_at, connected);
+        (detected, up.and_then(|u| self.wait_command(u)))
     }
 
     /// [`HOGS`] CPU hogs for [`HOG_TIME`]: whole when no stage was restarted meanwhile and a

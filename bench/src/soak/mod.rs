@@ -35,7 +35,16 @@ pub struct SoakOptions {
     pub seed: u64,
     /// The `hawkeye` executable.
     pub exe: PathBuf,
+    /// Soak the GenICam path: Aravis's GigE Vision simulator on 127.0.0.1 as the camera, with
+    /// camera stalls and disappearances among the faults (else the arena's camera).
+    pub gige: bool,
 }
+
+/// The camera keys of a GigE soak: a 640×480 BayerRG8 camera at 50 fps, the simulator named
+/// by its address (found by discovery, Aravis would stream to another interface).
+const GIGE_CAMERA: &str = "[camera]\nsource = \"genicam\"\nwidth = 640\nheight = 480\nfps = 50.0\n\
+    exposure_us = 2000.0\npixel_format = \"bayer_rg8\"\ncx = 320.0\ncy = 240.0\n\
+    [camera.genicam]\ndevice = \"127.0.0.1\"\n";
 
 /// Target: p99 recovery of a killed detector or predictor, ms.
 pub const KILL_RECOVERY_P99_MS: f64 = 300.0;
@@ -129,8 +138,12 @@ pub struct SoakReport {
 
 /// The configuration the soak runs: `cfg` on instance `instance`, the MCU at `link`, and a
 /// restart-intensity limit no soak reaches (it measures recovery, not the limit).
-fn soak_config(cfg: &Config, instance: &str, link: &Path) -> Result<Config> {
+fn soak_config(cfg: &Config, instance: &str, link: &Path, gige: bool) -> Result<Config> {
     let mut c = cfg.clone();
+    if gige {
+        let camera = Config::from_toml_str(GIGE_CAMERA, "the soak's GigE camera")?;
+        c.camera = camera.camera;
+    }
     c.instance = instance.to_string();
     c.serial.device = link.display().to_string();
     c.supervisor.max_restarts = 1_000_000;
@@ -150,15 +163,23 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
     let dir = std::env::temp_dir().join(format!("hawkeye-{instance}"));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let link = dir.join("mcu");
-    let cfg = soak_config(cfg, &instance, &link)?;
+    let cfg = soak_config(cfg, &instance, &link, opts.gige)?;
     let config = dir.join("config.toml");
     std::fs::write(&config, cfg.to_toml()).context("writing the soak's configuration")?;
     let log = dir.join("run.log");
+    let camera = if opts.gige {
+        Some(tree::FakeCamera::start(&format!(
+            "SOAK{}",
+            std::process::id()
+        ))?)
+    } else {
+        None
+    };
     let mut mcu = mcu_tap::McuLink::open(&cfg, &link, opts.seed)?;
     let mut tree = Tree::start(&opts.exe, &config, &log)?;
     let watchers = Watchers::start(&instance, status);
     let sampler = Sampler::start(&watchers, tree.pid());
-    let plan = plan::schedule(opts.minutes, opts.seed);
+    let plan = plan::schedule(opts.minutes, opts.seed, opts.gige);
     let coast_ns = ((cfg.predictor.coast_ms + 50.0) * 1e6) as u64;
     let started = Instant::now();
     let mut inj = Injector {
@@ -167,6 +188,7 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
         snapshot: watchers.snapshot.clone(),
         sequence: watchers.sequence.clone(),
         coast_ns,
+        camera,
     };
     let up = inj.wait_status(0, all_running);
     if up.and_then(|t| inj.wait_command(t)).is_none() {

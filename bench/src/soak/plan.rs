@@ -24,6 +24,10 @@ pub enum Fault {
     ImuAbsurd,
     /// CPU hogs beside the pipeline for a few seconds.
     CpuHog,
+    /// The GenICam camera frozen (SIGSTOP of the simulator) for a second.
+    CameraStall,
+    /// The GenICam camera gone (the simulator killed) and back a second later.
+    CameraGone,
 }
 
 /// Kills of one crash loop.
@@ -42,6 +46,8 @@ impl Fault {
             Fault::ImuNan => "imu_nan".into(),
             Fault::ImuAbsurd => "imu_absurd".into(),
             Fault::CpuHog => "cpu_hog".into(),
+            Fault::CameraStall => "camera_stall".into(),
+            Fault::CameraGone => "camera_gone".into(),
         }
     }
 
@@ -62,6 +68,8 @@ impl Fault {
                 | Fault::Stop(StageId::Sensor)
                 | Fault::CrashLoop(StageId::Sensor)
                 | Fault::SupervisorKill
+                | Fault::CameraStall
+                | Fault::CameraGone
         )
     }
 }
@@ -82,16 +90,23 @@ const PER_30_MIN: [(u32, Draw); 9] = [
     (6, |_| Fault::CpuHog),
 ];
 
+/// Camera faults per 30 minutes, with a GenICam camera.
+const CAMERA_PER_30_MIN: [(u32, Draw); 2] =
+    [(10, |_| Fault::CameraStall), (10, |_| Fault::CameraGone)];
+
 fn random_stage(r: &mut SplitMix64) -> StageId {
     StageId::ALL[r.below(3) as usize]
 }
 
 /// The faults of a soak of `minutes`, in a seeded random order: the 30-minute counts scaled,
-/// at least one of each kind.
-pub fn schedule(minutes: f64, seed: u64) -> Vec<Fault> {
+/// at least one of each kind; the camera's only with a camera to fault (`camera`).
+pub fn schedule(minutes: f64, seed: u64, camera: bool) -> Vec<Fault> {
     let mut r = SplitMix64(seed);
     let mut faults = Vec::new();
-    for (count, make) in PER_30_MIN {
+    let kinds = PER_30_MIN
+        .iter()
+        .chain(CAMERA_PER_30_MIN.iter().filter(|_| camera));
+    for &(count, make) in kinds {
         let n = ((f64::from(count) * minutes / 30.0).round() as u32).max(1);
         faults.extend((0..n).map(|_| make(&mut r)));
     }
@@ -109,14 +124,14 @@ mod tests {
 
     #[test]
     fn a_default_soak_has_a_hundred_kills_and_stops_and_every_kind() {
-        let plan = schedule(30.0, 1);
+        let plan = schedule(30.0, 1, false);
         let kills = plan.iter().filter(|f| matches!(f, Fault::Kill(_))).count();
         let stops = plan.iter().filter(|f| matches!(f, Fault::Stop(_))).count();
         assert!(kills >= 100 && stops >= 100, "{kills} kills, {stops} stops");
         for s in StageId::ALL {
             assert!(plan.contains(&Fault::Kill(s)), "no kill of {}", s.name());
         }
-        let short = schedule(1.0, 1);
+        let short = schedule(1.0, 1, false);
         let kinds: std::collections::BTreeSet<String> = short
             .iter()
             .map(|f| match f {
@@ -126,11 +141,16 @@ mod tests {
             })
             .collect();
         assert_eq!(kinds.len(), 9, "{kinds:?}");
+        let with_camera = schedule(1.0, 1, true);
+        assert!(
+            with_camera.contains(&Fault::CameraStall) && with_camera.contains(&Fault::CameraGone)
+        );
+        assert!(!short.contains(&Fault::CameraGone));
     }
 
     #[test]
     fn the_schedule_is_the_seeds() {
-        assert_eq!(schedule(5.0, 42), schedule(5.0, 42));
-        assert_ne!(schedule(5.0, 42), schedule(5.0, 43));
+        assert_eq!(schedule(5.0, 42, true), schedule(5.0, 42, true));
+        assert_ne!(schedule(5.0, 42, false), schedule(5.0, 43, false));
     }
 }

@@ -126,6 +126,68 @@ impl SequenceHandle {
     }
 }
 
+/// Aravis's GigE Vision simulator (`arv-fake-gv-camera-0.8`, aravis-tools) on 127.0.0.1: the
+/// soak's camera when it soaks the GenICam path. Killed on drop.
+pub struct FakeCamera {
+    child: Option<Child>,
+    serial: String,
+}
+
+impl FakeCamera {
+    /// Starts the simulator with serial number `serial`.
+    pub fn start(serial: &str) -> Result<FakeCamera> {
+        let mut c = FakeCamera {
+            child: None,
+            serial: serial.to_string(),
+        };
+        c.restart()?;
+        Ok(c)
+    }
+
+    /// Starts it again after [`FakeCamera::kill`].
+    pub fn restart(&mut self) -> Result<()> {
+        self.kill();
+        let child = Command::new("arv-fake-gv-camera-0.8")
+            .args(["-i", "127.0.0.1", "-s", &self.serial])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context(
+                "starting arv-fake-gv-camera-0.8 (aravis-tools; scripts/setup.sh installs it)",
+            )?;
+        self.child = Some(child);
+        Ok(())
+    }
+
+    /// SIGKILL: the camera vanishes.
+    pub fn kill(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+
+    /// SIGSTOP (`true`) or SIGCONT (`false`): the camera freezes or goes on.
+    pub fn freeze(&self, stop: bool) {
+        if let Some(c) = &self.child {
+            let sig = if stop {
+                nix::sys::signal::Signal::SIGSTOP
+            } else {
+                nix::sys::signal::Signal::SIGCONT
+            };
+            let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(c.id() as i32), sig);
+        }
+    }
+}
+
+impl Drop for FakeCamera {
+    fn drop(&mut self) {
+        self.freeze(false);
+        self.kill();
+    }
+}
+
 /// Threads that watch the pipeline until dropped.
 pub struct Watchers {
     stop: Arc<AtomicBool>,

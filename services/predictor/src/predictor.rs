@@ -93,6 +93,9 @@ pub struct Predictor {
     /// The last usable live list, to coast from while none arrives ([`Predictor::coast`]);
     /// `None` after an unusable or replayed list and once a coast has stopped.
     coast_from: Option<CoastFrom>,
+    /// Silence after the last usable list's capture before coasting, ns: [`COAST_AFTER_NS`], or
+    /// three frame intervals of `camera.fps` where that is longer.
+    coast_after_ns: u64,
 }
 
 /// What [`Predictor::coast`] aims from: the last usable list's frame and gimbal.
@@ -106,10 +109,18 @@ struct CoastFrom {
     rune: bool,
 }
 
-/// Silence after the last usable list's capture before [`Predictor::coast`] sends anything, ns:
-/// three frame intervals at 100 fps, so a list that is merely late (a busy host) never meets
-/// a coast command.
+/// Shortest silence after the last usable list's capture before [`Predictor::coast`] sends
+/// anything, ns: three frame intervals at 100 fps, so a list that is merely late (a busy host)
+/// never meets a coast command. A slower camera waits three of its own intervals
+/// ([`coast_after_ns`]): at 50 fps the next list is due 20 ms after the capture plus the
+/// detector's time, which would otherwise put a coast (or a stop) between every two lists.
 pub const COAST_AFTER_NS: u64 = 30_000_000;
+
+/// The silence before coasting at `fps` frames a second, ns.
+pub fn coast_after_ns(fps: f64) -> u64 {
+    let three_frames = if fps > 0.0 { 3e9 / fps } else { 0.0 };
+    COAST_AFTER_NS.max(three_frames as u64)
+}
 
 /// A rune detection older than this stops the rune aim, s.
 const RUNE_LOST_S: f64 = 0.5;
@@ -204,6 +215,7 @@ impl Predictor {
             last_t: 0.0,
             rune: None,
             coast_from: None,
+            coast_after_ns: coast_after_ns(cfg.camera.fps),
         }
     }
 
@@ -596,7 +608,7 @@ impl Predictor {
     }
 
     /// What to send at `now_ns` (CLOCK_MONOTONIC) while no list arrives: the stage calls it
-    /// every few milliseconds between lists. Until [`COAST_AFTER_NS`] after the capture of the
+    /// every few milliseconds between lists. Until [`coast_after_ns`] after the capture of the
     /// last usable list, nothing. Then, while that capture is at most `predictor.coast_ms` old
     /// and the target's track at most `predictor.lost_timeout_ms`, a command aimed at the
     /// target's prediction for `now_ns` (fire as the fire rule allows, judged on the gimbal of
@@ -608,7 +620,7 @@ impl Predictor {
     pub fn coast(&mut self, now_ns: u64) -> Option<AimCommand> {
         let from = self.coast_from?;
         let since_ns = now_ns.saturating_sub(from.stamps.captured_ns);
-        if since_ns < COAST_AFTER_NS {
+        if since_ns < self.coast_after_ns {
             return None;
         }
         let trim = self.trim();
@@ -1093,6 +1105,10 @@ mod tests {
         let last_capture = 1_000 * MS + 39 * 10 * MS;
         // A list merely late is not coasted over.
         assert!(pr.coast(last_capture + COAST_AFTER_NS - MS).is_none());
+        // A slower camera's lists are further apart: three of its intervals.
+        assert_eq!(coast_after_ns(100.0), COAST_AFTER_NS);
+        assert_eq!(coast_after_ns(50.0), 60_000_000);
+        assert_eq!(coast_after_ns(0.0), COAST_AFTER_NS);
         // The stage asks every 10 ms while no list comes.
         let mut coasted = Vec::new();
         let mut stop = None;
