@@ -1,16 +1,18 @@
 //! `hawkeye calibrate camera`: views from a folder or a video, the `hawkeye-calibrate` solve,
 //! a report (table or `--json`), the camera keys into `--config` in place, a `--plot` PNG.
 //! `hawkeye calibrate hand-eye` / `validate`: views of a fixed board with a CSV of gimbal
-//! attitudes, the mount solved into `extrinsics.*` or checked.
+//! attitudes, the mount solved into `extrinsics.*` or checked. `hawkeye calibrate timing`: a
+//! sweep's views with their stamps and the IMU stream, `serial.camera_to_imu_delay_ms` solved.
 
 use crate::cli::{
-    CalibrateCameraArgs, CalibrateCommand, CalibrateHandEyeArgs, CalibrateValidateArgs,
-    CalibrationBoard, FixedBoardViews,
+    CalibrateCameraArgs, CalibrateCommand, CalibrateHandEyeArgs, CalibrateTimingArgs,
+    CalibrateValidateArgs, CalibrationBoard, FixedBoardViews,
 };
 use anyhow::{Context, Result};
 use hawkeye_calibrate::board::{BoardKind, Pattern};
 use hawkeye_calibrate::hand_eye::{self, HandEyeOptions, Pair};
 use hawkeye_calibrate::solve::{Intrinsics, SolveOptions};
+use hawkeye_calibrate::timing::{self, TimingOptions};
 use hawkeye_calibrate::validate::{self, ValidateOptions};
 use hawkeye_calibrate::{calibrate, config_write, input, pairs, plot, Calibration, Options};
 use hawkeye_shared::Config;
@@ -23,6 +25,7 @@ pub fn execute(command: CalibrateCommand) -> Result<ExitCode> {
         CalibrateCommand::Camera(a) => camera(a),
         CalibrateCommand::HandEye(a) => hand_eye(a),
         CalibrateCommand::Validate(a) => validate(a),
+        CalibrateCommand::Timing(a) => timing(a),
     }
 }
 
@@ -217,6 +220,112 @@ fn validate(a: CalibrateValidateArgs) -> Result<ExitCode> {
     } else {
         ExitCode::FAILURE
     })
+}
+
+/// The `timing --json` object.
+#[derive(Debug, Serialize)]
+struct TimingReport {
+    delay_ms: f64,
+    xcorr_delay_ms: f64,
+    refined_delay_ms: f64,
+    correlation: f64,
+    believed_delay_ms: f64,
+    views: usize,
+    not_found: Vec<String>,
+    yaw_rate_rms_rad_s: f64,
+    pitch_rate_rms_rad_s: f64,
+    spread_mm_p95_before: f64,
+    spread_mm_p95_after: f64,
+    written: Option<String>,
+}
+
+fn timing(a: CalibrateTimingArgs) -> Result<ExitCode> {
+    let cfg = Config::load(a.config.as_deref()).context("loading --config")?;
+    let pattern = pattern_of(a.board, a.cols, a.rows, a.square_m);
+    pattern.validate()?;
+    let c = &cfg.camera;
+    let cam = Intrinsics {
+        fx: c.fx,
+        fy: c.fy,
+        cx: c.cx,
+        cy: c.cy,
+        dist: c.distortion,
+    };
+    let frames = timing::read_frames(&a.frames)?;
+    if frames.is_empty() {
+        anyhow::bail!("{} lists no views", a.frames.display());
+    }
+    // An IMU sample gap longer than 20 ms is a dropout: no attitude is made up across it.
+    let imu = timing::read_imu(&a.imu, 0.02)?;
+    let views = input::images_in(&a.images)?;
+    let (poses, not_found) = timing::poses_of(&views, &frames, &pattern, &cam, &a.frames)?;
+    if poses.is_empty() {
+        anyhow::bail!(
+            "no {pattern} found in any of the {} views named in {}: check --board, --cols and --rows (inner corners for a chessboard)",
+            frames.len(),
+            a.frames.display()
+        );
+    }
+    let mount = hawkeye_shared::frames::camera_to_gimbal(&cfg.extrinsics);
+    let options = TimingOptions {
+        max_delay_ms: a.max_delay_ms,
+        ..TimingOptions::default()
+    };
+    let believed = cfg.serial.camera_to_imu_delay_ms;
+    let t = timing::estimate(&poses, &imu, &mount, believed, &options)?;
+    let mut written = None;
+    if let (Some(path), false) = (&a.config, a.dry_run) {
+        let origin = path.display().to_string();
+        config_write::write_delay_key(path, t.delay_ms, |text| {
+            Config::from_toml_str(text, &origin)
+                .map(drop)
+                .map_err(|e| e.to_string())
+        })?;
+        written = Some(origin);
+    }
+    let report = TimingReport {
+        delay_ms: t.delay_ms,
+        xcorr_delay_ms: t.xcorr_delay_ms,
+        refined_delay_ms: t.refined_delay_ms,
+        correlation: t.correlation,
+        believed_delay_ms: believed,
+        views: t.views,
+        not_found,
+        yaw_rate_rms_rad_s: t.yaw_rate_rms_rad_s,
+        pitch_rate_rms_rad_s: t.pitch_rate_rms_rad_s,
+        spread_mm_p95_before: t.before.p95_mm,
+        spread_mm_p95_after: t.after.p95_mm,
+        written,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    for n in &report.not_found {
+        println!("{n:<32} no board");
+    }
+    println!(
+        "views {} (board in {}), sweep {:.2} rad/s RMS in yaw, {:.2} in pitch",
+        report.views + report.not_found.len(),
+        report.views,
+        report.yaw_rate_rms_rad_s,
+        report.pitch_rate_rms_rad_s
+    );
+    println!(
+        "cross-correlation: {:.3} ms (r {:.4}); refined on the fixed-board spread: {:.3} ms",
+        report.xcorr_delay_ms, report.correlation, report.refined_delay_ms
+    );
+    println!(
+        "spread p95: {:.2} mm at the config's {} ms, {:.2} mm at {:.3} ms",
+        report.spread_mm_p95_before, believed, report.spread_mm_p95_after, report.delay_ms
+    );
+    if let Some(path) = &report.written {
+        println!(
+            "wrote serial.camera_to_imu_delay_ms = {:.3} into {path}",
+            report.delay_ms
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// The `--json` object.
