@@ -14,15 +14,19 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// One closed-loop run of `bench aim`: shots, hits, summed miss, first hit.
-struct AimRun {
-    shots: u64,
-    hits: u64,
+pub(crate) struct AimRun {
+    /// Projectiles fired.
+    pub(crate) shots: u64,
+    /// Of them, hits.
+    pub(crate) hits: u64,
     miss_sum_m: f64,
     /// Seconds from the first frame with a target in view to the first hit.
     first_hit_s: Option<f64>,
 }
 
-fn aim_run(
+/// Runs the pipeline on `cfg` in `mode` until `shots` are fired (or the time bound); `tag`
+/// makes the instance name unique.
+pub(crate) fn aim_run(
     cfg: &Config,
     mode: PredictorMode,
     shots: u64,

@@ -23,16 +23,30 @@
 //! the gimbal and the camera, and the aim needs it there (the MCU servos on the same biased
 //! IMU). The IMU's yaw drift is not folded in: it corrupts the pairs as it would on a robot.
 //!
-//! Not measured yet (null in the report): the camera-to-IMU time offset (the stations are
-//! still, so the offset does not enter; `hawkeye calibrate timing` is still to come) and the
-//! translate-4 m hit rates before and after calibrating and with the truth.
+//! 4. **Timing.** The arena's frames are exposed `sim.exposure_offset_ms` after their stamps,
+//!    4 ms more than the believed `serial.camera_to_imu_delay_ms`. The gimbal is swept
+//!    continuously (yaw 10° at 0.9 Hz, pitch 6° at 1.3 Hz, commanded over AimCommands every
+//!    2 ms with their velocity feed-forward) before the same fixed board; frames are rendered
+//!    at 50 fps for 3 s at their true exposure instants, the MCU's GimbalState stream is
+//!    kept at its rate (stamped with the instant each sample describes: the bench's clock
+//!    mapping is exact), and `hawkeye_calibrate::timing` estimates the delay through the
+//!    calibrated camera and the best hand-eye mount.
+//! 5. **Aim.** The translate-4 m scenario in the closed loop (the real pipeline, through the
+//!    [`PipelineRunner`]), the arena rendering through the truth (`sim.truth`,
+//!    `sim.exposure_offset_ms`) while the pipeline believes, in turn: the config as given
+//!    (`aim_before`), the calibration written into it by `hawkeye_calibrate::config_write`
+//!    (`aim_after`), and the truth itself (`aim_true`, the mount with the IMU's pitch bias
+//!    folded in as above). The hit rates are fractions of the shots fired.
 
+use crate::PipelineRunner;
 use anyhow::{bail, Context, Result};
 use hawkeye_calibrate::board::{self, BoardKind, GrayImage, Pattern};
 use hawkeye_calibrate::hand_eye::{self, HandEyeOptions, Pair};
 use hawkeye_calibrate::solve::Intrinsics;
+use hawkeye_calibrate::timing::{self, ImuSample, ImuTrack, TimingOptions};
 use hawkeye_calibrate::validate::{self, ValidateOptions};
-use hawkeye_calibrate::{calibrate, pose, synth, Options, View};
+use hawkeye_calibrate::{calibrate, config_write, pose, synth, Options, View};
+use hawkeye_shared::config::{ExtrinsicsConfig, PredictorMode, SimTruth};
 use hawkeye_shared::frames::{camera_to_gimbal, quat_from_wire};
 use hawkeye_shared::protocol::{AimCommandPacket, Frame, FrameParser};
 use hawkeye_shared::rng::SplitMix64;
@@ -53,8 +67,33 @@ pub struct CalibrateBenchOptions {
     pub seed: u64,
     /// Write every rendered view there as PNG, in `intrinsics/`, `hand-eye/` and `validate/`,
     /// each with `attitudes.csv` (name, the MCU's reported quaternion w x y z, rad/s): the
-    /// offline input of `hawkeye calibrate camera / hand-eye / validate`.
+    /// offline input of `hawkeye calibrate camera / hand-eye / validate`; and the timing
+    /// sweep in `timing/` with `frames.csv` (name, capture stamp s) and `imu.csv` (stamp s,
+    /// the MCU's quaternion w x y z at its rate), the input of `hawkeye calibrate timing`.
     pub dump: Option<std::path::PathBuf>,
+    /// Shots in each of the three closed-loop runs (0: no aim runs, their rates null).
+    pub aim_shots: u64,
+    /// The scenario of the aim runs (a name under `config/scenarios` or a `.toml` path).
+    pub aim_scenario: String,
+}
+
+/// The timing against the truth.
+#[derive(Debug, Clone, Serialize)]
+pub struct TimingReport {
+    /// The estimate written, ms.
+    pub delay_ms: f64,
+    /// The cross-correlation's estimate, ms.
+    pub xcorr_delay_ms: f64,
+    /// The truth (`sim.exposure_offset_ms`), ms.
+    pub true_delay_ms: f64,
+    /// What the config believed, ms.
+    pub believed_delay_ms: f64,
+    /// Views used.
+    pub views: usize,
+    /// Fixed-board spread p95 at the believed delay, mm.
+    pub spread_mm_p95_before: f64,
+    /// ... at the estimate, mm.
+    pub spread_mm_p95_after: f64,
 }
 
 /// The intrinsics against the truth.
@@ -98,21 +137,28 @@ pub struct CalibrateBenchReport {
     pub best_method: String,
     /// p95 spread of the fixed board's position in the base frame with the best mount, mm.
     pub validate_spread_mm_p95: f64,
-    /// Camera-to-IMU time offset error, ms: not measured yet (null).
+    /// Camera-to-IMU time offset error (estimated − true), ms.
     pub time_offset_err_ms: Option<f64>,
-    /// Translate-4 m hit rate with the believed config: not measured yet (null).
+    /// Translate-4 m hit rate with the believed config (null: no aim runs).
     pub aim_before: Option<f64>,
-    /// ... after calibrating: not measured yet (null).
+    /// ... with the calibration written into it.
     pub aim_after: Option<f64>,
-    /// ... with the true values: not measured yet (null).
+    /// ... with the true values.
     pub aim_true: Option<f64>,
+    /// The timing step in full.
+    pub timing: TimingReport,
+    /// Shots fired in the aim runs (before, after, true).
+    pub aim_shots: Option<[u64; 3]>,
 }
 
 /// The arena's truth for `believed`: the camera 0.6–0.7 % longer in focal length, its
-/// principal point 7 px right and 6 px up, a barrel lens (k1 −0.11, k2 0.08) and a mount 1°
-/// (0.3°, 0.8°, −0.5°) and 10 mm (+7, −6, +4 mm) off what `believed` says.
+/// principal point 7 px right and 6 px up, a barrel lens (k1 −0.11, k2 0.08), a mount 1°
+/// (0.3°, 0.8°, −0.5°) and 10 mm (+7, −6, +4 mm) off what `believed` says, and frames exposed
+/// 4 ms later than `believed`'s `serial.camera_to_imu_delay_ms` (its delay set to match).
 pub fn truth_config(believed: &Config) -> Config {
     let mut t = believed.clone();
+    t.sim.exposure_offset_ms = believed.serial.camera_to_imu_delay_ms + TRUE_DELAY_ERROR_MS;
+    t.serial.camera_to_imu_delay_ms = t.sim.exposure_offset_ms;
     let c = &mut t.camera;
     c.fx = believed.camera.fx * 1.0068;
     c.fy = believed.camera.fy * 1.0061;
@@ -127,6 +173,9 @@ pub fn truth_config(believed: &Config) -> Config {
     t
 }
 
+/// How much later than the believed delay the arena's frames are exposed, ms.
+pub const TRUE_DELAY_ERROR_MS: f64 = 4.0;
+
 /// The arena's camera on its gimbal, driven through the simulated MCU.
 struct Rig {
     renderer: Renderer,
@@ -134,6 +183,7 @@ struct Rig {
     gimbal: Arc<Mutex<SimGimbal>>,
     camera_to_gimbal: Isometry3<f64>,
     exposure_offset_s: f64,
+    imu_rate_hz: f64,
     parser: FrameParser,
     t: f64,
     size: (u32, u32),
@@ -157,6 +207,41 @@ struct Capture {
 
 /// Seconds the gimbal is given to settle at a station.
 const SETTLE_S: f64 = 0.5;
+/// Frame rate of the timing sweep, per second.
+const SWEEP_FPS: f64 = 50.0;
+/// Length of the timing sweep, seconds.
+const SWEEP_S: f64 = 3.0;
+
+/// The timing sweep's recording.
+#[derive(Default)]
+struct Sweep {
+    views: Vec<View>,
+    /// (view name, capture stamp s).
+    stamps: Vec<(String, f64)>,
+    imu: Vec<ImuSample>,
+}
+
+/// Writes the sweep's views (already PNG by name), `frames.csv` and `imu.csv` into `dir`.
+fn dump_sweep(dir: &std::path::Path, sweep: &Sweep) -> Result<()> {
+    for v in &sweep.views {
+        let path = dir.join(&v.name);
+        synth::save_png(&v.image, &path).with_context(|| format!("writing {}", path.display()))?;
+    }
+    let mut frames = String::from("name,t_s\n");
+    for (name, t) in &sweep.stamps {
+        frames += &format!("{name},{t:.9}\n");
+    }
+    let mut imu = String::from("t_s,qw,qx,qy,qz\n");
+    for s in &sweep.imu {
+        let q = s.gimbal_to_base.coords;
+        imu += &format!("{:.9},{},{},{},{}\n", s.t_s, q.w, q.x, q.y, q.z);
+    }
+    for (file, text) in [("frames.csv", frames), ("imu.csv", imu)] {
+        let path = dir.join(file);
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
 
 impl Rig {
     fn new(truth: &Config, seed: u64, dump: Option<std::path::PathBuf>) -> Self {
@@ -168,6 +253,7 @@ impl Rig {
             gimbal,
             camera_to_gimbal: camera_to_gimbal(&truth.extrinsics),
             exposure_offset_s: truth.sim.exposure_offset_ms * 1e-3,
+            imu_rate_hz: truth.sim.imu_rate_hz,
             parser: FrameParser::new(),
             t: 0.0,
             size: (truth.camera.width, truth.camera.height),
@@ -205,22 +291,7 @@ impl Rig {
         let attitude = quat_from_wire([packet.q_w, packet.q_x, packet.q_y, packet.q_z])
             .context("the simulated MCU sent a bad quaternion")?;
         let rate = f64::from(packet.yaw_rate).hypot(f64::from(packet.pitch_rate));
-        let exposed = self.t + self.exposure_offset_s;
-        let true_att = {
-            let mut g = self.gimbal.lock().unwrap_or_else(|e| e.into_inner());
-            g.advance_to(exposed);
-            g.attitude_at(exposed)
-        };
-        let world_to_camera = (Isometry3::from_parts(Translation3::identity(), true_att)
-            * self.camera_to_gimbal)
-            .inverse();
-        let (w, h) = self.size;
-        let stride = w as usize * 3;
-        self.buf.resize(stride * h as usize, 0);
-        let sprites: [&dyn PlanarSprite; 1] = [board];
-        self.renderer
-            .render_sprites(&mut self.buf, stride, &world_to_camera, &sprites);
-        let image = GrayImage::from_bgr(w, h, &self.buf);
+        let image = self.render(self.t + self.exposure_offset_s, board);
         if let Some(dir) = &self.dump {
             let path = dir.join(format!("{name}.png"));
             synth::save_png(&image, &path)
@@ -237,6 +308,114 @@ impl Rig {
             attitude,
             rate,
         })
+    }
+
+    /// Renders `board` as the true camera sees it at arena time `exposed` (the gimbal advanced
+    /// to it first).
+    fn render(&mut self, exposed: f64, board: &ChessboardSprite) -> GrayImage {
+        let true_att = {
+            let mut g = self.gimbal.lock().unwrap_or_else(|e| e.into_inner());
+            g.advance_to(exposed);
+            g.attitude_at(exposed)
+        };
+        let world_to_camera = (Isometry3::from_parts(Translation3::identity(), true_att)
+            * self.camera_to_gimbal)
+            .inverse();
+        let (w, h) = self.size;
+        let stride = w as usize * 3;
+        self.buf.resize(stride * h as usize, 0);
+        let sprites: [&dyn PlanarSprite; 1] = [board];
+        self.renderer
+            .render_sprites(&mut self.buf, stride, &world_to_camera, &sprites);
+        GrayImage::from_bgr(w, h, &self.buf)
+    }
+
+    /// Sends the AimCommand for (yaw, pitch) in radians with velocity feed-forward (rad/s) at
+    /// arena time `t`.
+    fn command(&mut self, t: f64, yaw: f64, pitch: f64, yaw_rate: f64, pitch_rate: f64) {
+        let cmd = AimCommandPacket {
+            yaw: yaw as f32,
+            pitch: pitch as f32,
+            yaw_velocity: yaw_rate as f32,
+            pitch_velocity: pitch_rate as f32,
+            ..AimCommandPacket::default()
+        };
+        let mut bytes = Vec::new();
+        cmd.encode_into(0, &mut bytes);
+        self.mcu.receive(&bytes, t);
+    }
+
+    /// The MCU's GimbalState for arena time `t`: its reported attitude (gimbal → base).
+    fn imu_sample(&mut self, t: f64) -> Result<UnitQuaternion<f64>> {
+        let mut state = Vec::new();
+        self.mcu.state_frame(t, &mut state);
+        self.parser.push(&state);
+        let Some(Frame::GimbalState { packet, .. }) = self.parser.next_frame() else {
+            bail!("the simulated MCU sent no GimbalState");
+        };
+        quat_from_wire([packet.q_w, packet.q_x, packet.q_y, packet.q_z])
+            .context("the simulated MCU sent a bad quaternion")
+    }
+
+    /// The timing sweep (module doc, step 4): views of `board` stamped at `SWEEP_FPS` for
+    /// `SWEEP_S` seconds, rendered at their true exposure instants, and the MCU's attitude
+    /// stream at its rate around them. Dumped into `timing/` with `frames.csv` and `imu.csv`.
+    fn sweep(&mut self, board: &ChessboardSprite) -> Result<Sweep> {
+        let (ay, ap) = (10f64.to_radians(), 6f64.to_radians());
+        let (wy, wp) = (std::f64::consts::TAU * 0.9, std::f64::consts::TAU * 1.3);
+        let phase: f64 = 0.7;
+        // Settle where the sweep starts, then sweep from t0.
+        self.command(self.t, 0.0, ap * phase.sin(), 0.0, 0.0);
+        self.t += SETTLE_S;
+        let t0 = self.t;
+        let lead = 0.15;
+        let stamps: Vec<f64> = (0..(SWEEP_S * SWEEP_FPS) as usize)
+            .map(|k| t0 + lead + k as f64 / SWEEP_FPS)
+            .collect();
+        let end = stamps.last().copied().unwrap_or(t0) + lead;
+        let imu_dt = 1.0 / self.imu_rate_hz;
+        let mut out = Sweep::default();
+        let mut next = 0usize;
+        let mut next_cmd = t0;
+        let mut j = 0u64;
+        loop {
+            let t = t0 + j as f64 * imu_dt;
+            if t > end {
+                break;
+            }
+            while next_cmd <= t {
+                let u = next_cmd - t0;
+                self.command(
+                    next_cmd,
+                    ay * (wy * u).sin(),
+                    ap * (wp * u + phase).sin(),
+                    ay * wy * (wy * u).cos(),
+                    ap * wp * (wp * u + phase).cos(),
+                );
+                next_cmd += 0.002;
+            }
+            out.imu.push(ImuSample {
+                t_s: t,
+                gimbal_to_base: self.imu_sample(t)?,
+            });
+            // Every frame whose exposure the gimbal has now passed.
+            while next < stamps.len() && stamps[next] + self.exposure_offset_s <= t {
+                let stamp = stamps[next];
+                let image = self.render(stamp + self.exposure_offset_s, board);
+                out.views.push(View {
+                    name: format!("sweep-{next:03}.png"),
+                    image,
+                });
+                out.stamps.push((format!("sweep-{next:03}.png"), stamp));
+                next += 1;
+            }
+            j += 1;
+        }
+        self.t = end;
+        if let Some(dir) = &self.dump {
+            dump_sweep(dir, &out)?;
+        }
+        Ok(out)
     }
 
     /// Dumps the views that follow into `sub` of the dump folder, with their own
@@ -258,8 +437,13 @@ impl Rig {
     }
 }
 
-/// Runs the bench with `believed` as the robot's configuration.
-pub fn run(believed: &Config, options: &CalibrateBenchOptions) -> Result<CalibrateBenchReport> {
+/// Runs the bench with `believed` as the robot's configuration; `runner` runs the closed-loop
+/// aim runs (none, or `options.aim_shots` 0: the aim rates are null).
+pub fn run(
+    believed: &Config,
+    options: &CalibrateBenchOptions,
+    runner: Option<&mut dyn PipelineRunner>,
+) -> Result<CalibrateBenchReport> {
     let truth = truth_config(believed);
     let mut rig = Rig::new(&truth, options.seed, options.dump.clone());
     let (intrinsics, cam) = intrinsics(&mut rig, &truth)?;
@@ -287,10 +471,7 @@ pub fn run(believed: &Config, options: &CalibrateBenchOptions) -> Result<Calibra
         b_yaw.to_degrees(),
         b_pitch.to_degrees()
     );
-    let true_mount = Isometry3::from_parts(
-        Translation3::identity(),
-        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), b_pitch),
-    ) * camera_to_gimbal(&truth.extrinsics);
+    let true_mount = folded_mount(&truth.extrinsics, b_pitch);
     let hand_eye: Vec<MethodError> = he
         .methods
         .iter()
@@ -312,22 +493,176 @@ pub fn run(believed: &Config, options: &CalibrateBenchOptions) -> Result<Calibra
         .collect();
     rig.dump_into("validate")?;
     let views = pairs(&mut rig, "shake", &shaken, &board, &pattern, &cam)?;
-    let v = validate::validate(
-        &he.best().camera_to_gimbal,
-        &views,
-        &ValidateOptions::default(),
-    )?;
+    let mount = he.best().camera_to_gimbal;
+    let v = validate::validate(&mount, &views, &ValidateOptions::default())?;
     tracing::info!("validation: {v:?}");
+    rig.dump_into("timing")?;
+    let timing = timing_step(&mut rig, &board, &pattern, &cam, &mount, believed, &truth)?;
+    let calibrated = Belief {
+        camera: cam,
+        extrinsics: config_write::extrinsics_of(&mount),
+        delay_ms: timing.delay_ms,
+    };
+    let aim = match runner {
+        Some(runner) if options.aim_shots > 0 => {
+            Some(aim_rates(believed, &truth, &calibrated, options, runner)?)
+        }
+        _ => None,
+    };
     Ok(CalibrateBenchReport {
         intrinsics,
         hand_eye,
         best_method: he.best.name().to_string(),
         validate_spread_mm_p95: v.position_p95_mm,
-        time_offset_err_ms: None,
-        aim_before: None,
-        aim_after: None,
-        aim_true: None,
+        time_offset_err_ms: Some(timing.delay_ms - timing.true_delay_ms),
+        aim_before: aim.map(|a| a[0].0),
+        aim_after: aim.map(|a| a[1].0),
+        aim_true: aim.map(|a| a[2].0),
+        timing,
+        aim_shots: aim.map(|a| a.map(|r| r.1)),
     })
+}
+
+/// The true mount with the IMU's constant pitch bias (radians) folded in, `Ry(bias) · X`
+/// (module doc): what the hand-eye solves for and what the aim needs.
+fn folded_mount(truth: &ExtrinsicsConfig, pitch_bias_rad: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::identity(),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), pitch_bias_rad),
+    ) * camera_to_gimbal(truth)
+}
+
+/// Step 4: the sweep, the board's poses through the calibrated camera `cam`, the delay
+/// estimated through the calibrated `mount`, against the truth.
+fn timing_step(
+    rig: &mut Rig,
+    board: &ChessboardSprite,
+    pattern: &Pattern,
+    cam: &Intrinsics,
+    mount: &Isometry3<f64>,
+    believed: &Config,
+    truth: &Config,
+) -> Result<TimingReport> {
+    let sweep = rig.sweep(board)?;
+    let here = std::path::Path::new("timing sweep");
+    let (poses, not_found) = timing::poses_of(&sweep.views, &sweep.stamps, pattern, cam, here)?;
+    if !not_found.is_empty() {
+        tracing::warn!(
+            "timing sweep: no board in {} of {} views",
+            not_found.len(),
+            sweep.views.len()
+        );
+    }
+    let imu = ImuTrack::new(sweep.imu, 0.02);
+    let believed_ms = believed.serial.camera_to_imu_delay_ms;
+    let t = timing::estimate(&poses, &imu, mount, believed_ms, &TimingOptions::default())?;
+    tracing::info!("timing: {t:?}");
+    Ok(TimingReport {
+        delay_ms: t.delay_ms,
+        xcorr_delay_ms: t.xcorr_delay_ms,
+        true_delay_ms: truth.sim.exposure_offset_ms,
+        believed_delay_ms: believed_ms,
+        views: t.views,
+        spread_mm_p95_before: t.before.p95_mm,
+        spread_mm_p95_after: t.after.p95_mm,
+    })
+}
+
+/// What the pipeline believes about its camera: intrinsics, mount, delay.
+#[derive(Debug, Clone)]
+struct Belief {
+    camera: Intrinsics,
+    extrinsics: ExtrinsicsConfig,
+    delay_ms: f64,
+}
+
+impl Belief {
+    /// `cfg`'s own belief.
+    fn of(cfg: &Config) -> Belief {
+        let c = &cfg.camera;
+        Belief {
+            camera: Intrinsics {
+                fx: c.fx,
+                fy: c.fy,
+                cx: c.cx,
+                cy: c.cy,
+                dist: c.distortion,
+            },
+            extrinsics: cfg.extrinsics.clone(),
+            delay_ms: cfg.serial.camera_to_imu_delay_ms,
+        }
+    }
+}
+
+/// The aim scenario believing `belief`, written into a copy of its file the way `hawkeye
+/// calibrate camera / hand-eye / timing --config` write a robot's (`config_write`), loaded
+/// back, and its arena rendering through `truth` (`sim.truth`, `sim.exposure_offset_ms`).
+fn aim_config(scenario: &std::path::Path, belief: &Belief, truth: &Config) -> Result<Config> {
+    let text = std::fs::read_to_string(scenario)
+        .with_context(|| format!("reading scenario {}", scenario.display()))?;
+    let dir = tempfile::tempdir().context("a temporary folder for the aim config")?;
+    let path = dir.path().join("robot.toml");
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    let ok = |_: &str| Ok(());
+    config_write::write_camera_keys(&path, &belief.camera, ok)?;
+    config_write::write_extrinsics_keys(&path, &belief.extrinsics, ok)?;
+    config_write::write_delay_key(&path, belief.delay_ms, ok)?;
+    let mut cfg = Config::load(Some(&path)).context("loading the written aim config")?;
+    let (c, e) = (&truth.camera, &truth.extrinsics);
+    cfg.sim.truth = SimTruth {
+        fx: Some(c.fx),
+        fy: Some(c.fy),
+        cx: Some(c.cx),
+        cy: Some(c.cy),
+        distortion: Some(c.distortion),
+        rotation_rpy_deg: Some(e.rotation_rpy_deg),
+        translation_m: Some(e.translation_m),
+    };
+    cfg.sim.exposure_offset_ms = truth.sim.exposure_offset_ms;
+    Ok(cfg)
+}
+
+/// Step 5: the aim scenario's hit rate and shots believing the config as given, the
+/// calibration, and the truth.
+fn aim_rates(
+    believed: &Config,
+    truth: &Config,
+    calibrated: &Belief,
+    options: &CalibrateBenchOptions,
+    runner: &mut dyn PipelineRunner,
+) -> Result<[(f64, u64); 3]> {
+    let scenario = crate::scenario::scenario_path(&options.aim_scenario)?;
+    let pitch_bias = Config::load(Some(&scenario))
+        .with_context(|| format!("loading scenario {}", scenario.display()))?
+        .sim
+        .imu_bias_deg[1]
+        .to_radians();
+    let right = Belief {
+        extrinsics: config_write::extrinsics_of(&folded_mount(&truth.extrinsics, pitch_bias)),
+        ..Belief::of(truth)
+    };
+    let mut out = [(0.0, 0); 3];
+    for (i, (tag, belief)) in [
+        ("before", Belief::of(believed)),
+        ("after", calibrated.clone()),
+        ("true", right),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let cfg = aim_config(&scenario, &belief, truth)?;
+        let run = crate::aim::aim_run(
+            &cfg,
+            PredictorMode::Predict,
+            options.aim_shots,
+            &format!("cal{i}"),
+            runner,
+        )?;
+        let rate = run.hits as f64 / run.shots.max(1) as f64;
+        tracing::info!("aim {tag}: {} of {} hits ({belief:?})", run.hits, run.shots);
+        out[i] = ((rate * 1e4).round() / 1e4, run.shots);
+    }
+    Ok(out)
 }
 
 /// Step 1: the board at 15 poses before the still camera, calibrated, compared with the truth.
@@ -506,6 +841,42 @@ mod tests {
         } else {
             b
         }
+    }
+
+    #[test]
+    fn an_aim_run_believes_what_was_written_while_the_arena_renders_the_truth() {
+        let believed = Config::default();
+        let truth = truth_config(&believed);
+        let belief = Belief {
+            camera: Intrinsics {
+                fx: 1811.5,
+                fy: 1810.25,
+                cx: 727.0,
+                cy: 534.5,
+                dist: [-0.1, 0.05, 0.0, 0.0, 0.01],
+            },
+            extrinsics: ExtrinsicsConfig {
+                rotation_rpy_deg: [0.3, 0.9, -0.5],
+                translation_m: [0.087, -0.006, 0.054],
+            },
+            delay_ms: 3.998,
+        };
+        let scenario = crate::scenario::scenario_path("translate-4m").unwrap();
+        let cfg = aim_config(&scenario, &belief, &truth).unwrap();
+        assert_eq!(cfg.sim.distance_m, 4.0, "the scenario's arena");
+        assert_eq!(
+            (cfg.camera.fx, cfg.camera.cy, cfg.camera.distortion[4]),
+            (1811.5, 534.5, 0.01)
+        );
+        assert_eq!(cfg.extrinsics.rotation_rpy_deg, [0.3, 0.9, -0.5]);
+        assert_eq!(cfg.serial.camera_to_imu_delay_ms, 3.998);
+        assert_eq!(cfg.sim.truth.fx, Some(truth.camera.fx));
+        assert_eq!(
+            cfg.sim.truth.translation_m,
+            Some(truth.extrinsics.translation_m)
+        );
+        assert_eq!(cfg.sim.exposure_offset_ms, TRUE_DELAY_ERROR_MS);
+        assert_eq!(truth.serial.camera_to_imu_delay_ms, TRUE_DELAY_ERROR_MS);
     }
 
     #[test]
