@@ -13,8 +13,8 @@
 //! - [`pipeline`]: the real pipeline for a while (`bench pipeline`).
 //! - [`aim`]: closed-loop hit rate against the baseline predictor (`bench aim`).
 //! - [`serial`]: the MCU frame parser (`bench serial`).
-//! - [`calibrate`]: camera and hand-eye calibration against the arena's truth
-//!   (`bench calibrate`).
+//! - [`calibrate`]: camera, hand-eye and camera-to-IMU timing calibration against the arena's
+//!   truth, and the closed-loop hit rates before and after (`bench calibrate`).
 //! - [`detect`]: the detector against rendered and real frames (`bench detect`), on the scenes
 //!   of [`scene`] and the real frames of [`real`] (scored by [`real_score`], with the held-out
 //!   number models of [`number_folds`] when given).

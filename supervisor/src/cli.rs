@@ -362,9 +362,10 @@ pub enum BenchCommand {
     /// Power rune: detector angle noise on arena frames, the predictor's fit and prediction over
     /// many synthetic trials with that noise, and closed-loop shooting at the arena's rune.
     Rune(BenchRuneArgs),
-    /// Camera and hand-eye calibration in the arena against its truth: a true camera and mount
-    /// that differ from the config, chessboards rendered through them, the gimbal swept over
-    /// the simulated MCU.
+    /// Camera, hand-eye and timing calibration in the arena against its truth: a true camera,
+    /// mount and exposure offset that differ from the config, chessboards rendered through
+    /// them, the gimbal swept over the simulated MCU; then the closed-loop hit rate believing
+    /// the config, the calibration and the truth.
     Calibrate(BenchCalibrateArgs),
 }
 
