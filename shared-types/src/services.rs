@@ -361,6 +361,56 @@ pub fn wakeup_event(node: &Node<Ipc>, topic_name: &str) -> Result<EventService, 
         .map_err(|e| open_err(topic_name, e))
 }
 
+/// Every service of an instance, held open by one node (the supervisor's) for as long as the
+/// pipeline runs.
+///
+/// A service lives while some node has it open. Without a holder, a service only one stage
+/// uses (or one stage and a stage that is down) vanishes when that stage dies, and the next
+/// process of the stage creates it again; a process killed in the middle of that creation
+/// leaves its static configuration locked, and every later open of the service waits for a
+/// creation that never ends (iceoryx2 0.10 does not reclaim it): the stage then hangs at
+/// start-up after its first heartbeat, restart after restart. `hawkeye soak`'s crash loop
+/// found it. Held by the supervisor from before the stages start, every service is created
+/// once, and a stage only ever opens them.
+pub struct HeldServices {
+    _frame: FrameService,
+    _meta: TopicService<FrameHeader>,
+    _state: TopicService<GimbalState>,
+    _armors: TopicService<ArmorList>,
+    _aim: TopicService<AimCommand>,
+    _health: TopicService<Heartbeat>,
+    _sent: TopicService<StageStamps>,
+    _score: TopicService<AimScore>,
+    _truth: TopicService<Truth>,
+    _params: TopicService<crate::config::live::LiveUpdate>,
+    _events: Vec<EventService>,
+}
+
+/// Opens (or creates) every topic and wake-up event of the pipeline on `node` and holds them.
+pub fn hold_services(node: &Node<Ipc>) -> Result<HeldServices, ServiceError> {
+    let events = [
+        names::CAMERA_FRAME,
+        names::DETECTOR_ARMORS,
+        names::PREDICTOR_AIM,
+    ]
+    .iter()
+    .map(|t| wakeup_event(node, t))
+    .collect::<Result<Vec<_>, _>>()?;
+    Ok(HeldServices {
+        _frame: frame_service(node)?,
+        _meta: meta_service(node)?,
+        _state: state_service(node)?,
+        _armors: armors_service(node)?,
+        _aim: aim_service(node)?,
+        _health: health_service(node)?,
+        _sent: sent_service(node)?,
+        _score: score_service(node)?,
+        _truth: truth_service(node)?,
+        _params: params_service(node)?,
+        _events: events,
+    })
+}
+
 /// Removes the resources of every dead node of an instance (processes that died without
 /// cleaning up). Returns how many were removed.
 pub fn clean_dead_nodes(instance: &str) -> Result<usize, ServiceError> {

@@ -118,6 +118,9 @@ pub fn run_pipeline_from(
     }
     let config_path = paths::write_instance_config(&dir, &cfg)?;
     let node = services::create_node(&instance, "hawkeye-supervisor")?;
+    // Every service outlives every stage: a stage dying never removes one, so none is ever
+    // created by a process that may be killed half-way (services::HeldServices).
+    let held = services::hold_services(&node).context("opening the pipeline's services")?;
     let mut monitor = Monitor::new(&node)?;
     monitor.score.shot_limit = opts.max_shots;
     let control = ControlServer::bind(&paths::control_socket(&instance))?;
@@ -266,6 +269,7 @@ pub fn run_pipeline_from(
     drop(live);
     drop(sup);
     drop(monitor);
+    drop(held);
     drop(node);
     let _ = services::clean_dead_nodes(&instance);
     services::remove_shm_if_unused(&instance);

@@ -311,3 +311,55 @@ fn stage_placement_is_applied_or_refused_naming_the_key_and_the_privilege() {
     assert_eq!(det["applied"]["cpus"], serde_json::json!([cpu]), "{det}");
     assert_eq!(placement_of(&s, "predictor")["applied"]["nice"], 4);
 }
+
+/// The static configurations of this instance's iceoryx2 services (iceoryx2's default layout,
+/// /tmp/iceoryx2/services) with their modification times.
+fn service_files(instance: &str) -> Vec<(String, std::time::SystemTime)> {
+    let prefix = services::instance_prefix(instance);
+    let mut files: Vec<(String, std::time::SystemTime)> =
+        std::fs::read_dir("/tmp/iceoryx2/services")
+            .map(|it| {
+                it.flatten()
+                    .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+                    .filter_map(|e| {
+                        let modified = e.metadata().ok()?.modified().ok()?;
+                        Some((e.file_name().to_string_lossy().into_owned(), modified))
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+    files.sort();
+    files
+}
+
+/// The supervisor holds every service from before the stages start, so a stage that dies
+/// never takes a service with it and its next process creates none: a process killed while
+/// creating a service would leave it locked, and every later one would hang opening it (what
+/// `hawkeye soak`'s crash loop of the sensor found).
+#[test]
+fn a_killed_stage_leaves_every_service_in_place_and_its_successor_creates_none() {
+    let mut h = Harness::new("held");
+    let cfg = h.config("");
+    h.spawn_run(&cfg, &["--duration", "20"]);
+    let s = h
+        .wait_status(&cfg, Duration::from_secs(20), all_running)
+        .expect("pipeline came up");
+    let before = service_files(&h.instance);
+    assert!(before.len() >= 10, "the instance's services: {before:?}");
+    for name in ["sensor", "detector", "predictor"] {
+        let s = h
+            .wait_status(&cfg, Duration::from_secs(20), all_running)
+            .expect("all running");
+        kill(Pid::from_raw(pid_of(&s, name)), Signal::SIGKILL).unwrap();
+        h.wait_status(&cfg, Duration::from_secs(20), |t| {
+            all_running(t) && pid_of(t, name) != pid_of(&s, name)
+        })
+        .unwrap_or_else(|| panic!("{name} restarted"));
+    }
+    drop(s);
+    assert_eq!(
+        service_files(&h.instance),
+        before,
+        "a service was removed or created again"
+    );
+}
