@@ -36,7 +36,9 @@
 //!    `sim.exposure_offset_ms`) while the pipeline believes, in turn: the config as given
 //!    (`aim_before`), the calibration written into it by `hawkeye_calibrate::config_write`
 //!    (`aim_after`), and the truth itself (`aim_true`, the mount with the IMU's pitch bias
-//!    folded in as above). The hit rates are fractions of the shots fired.
+//!    folded in as above). The hit rates are fractions of the shots fired. With the aim runs
+//!    on, steps 2–4 run with the scenario's IMU (noise, bias, drift, rate), as a robot is
+//!    calibrated with the IMU it aims with.
 
 use crate::PipelineRunner;
 use anyhow::{bail, Context, Result};
@@ -444,7 +446,22 @@ pub fn run(
     options: &CalibrateBenchOptions,
     runner: Option<&mut dyn PipelineRunner>,
 ) -> Result<CalibrateBenchReport> {
-    let truth = truth_config(believed);
+    let mut truth = truth_config(believed);
+    let aiming = runner.is_some() && options.aim_shots > 0;
+    if aiming {
+        // The robot is calibrated with the IMU it aims with: the scenario's (its pitch bias
+        // goes into the mount the hand-eye solves).
+        let scenario = crate::scenario::scenario_path(&options.aim_scenario)?;
+        let s = Config::load(Some(&scenario))
+            .with_context(|| format!("loading scenario {}", scenario.display()))?
+            .sim;
+        let t = &mut truth.sim;
+        t.imu_bias_deg = s.imu_bias_deg;
+        t.imu_noise_deg = s.imu_noise_deg;
+        t.imu_yaw_drift_deg_s = s.imu_yaw_drift_deg_s;
+        t.mcu_clock_drift_ppm = s.mcu_clock_drift_ppm;
+        t.imu_rate_hz = s.imu_rate_hz;
+    }
     let mut rig = Rig::new(&truth, options.seed, options.dump.clone());
     let (intrinsics, cam) = intrinsics(&mut rig, &truth)?;
     let pattern = Pattern {
@@ -504,9 +521,7 @@ pub fn run(
         delay_ms: timing.delay_ms,
     };
     let aim = match runner {
-        Some(runner) if options.aim_shots > 0 => {
-            Some(aim_rates(believed, &truth, &calibrated, options, runner)?)
-        }
+        Some(runner) if aiming => Some(aim_rates(believed, &truth, &calibrated, options, runner)?),
         _ => None,
     };
     Ok(CalibrateBenchReport {
