@@ -251,10 +251,15 @@ pub struct SoakArgs {
     /// pattern: nothing is aimed at, commands still flow.
     #[arg(long)]
     pub gige: bool,
+    /// Only faults of these kinds (prefixes, comma-separated: kill, stop_sensor, imu_nan, ...),
+    /// to find which fault a figure comes with.
+    #[arg(long, value_name = "KINDS", value_delimiter = ',')]
+    pub only: Vec<String>,
     /// Print one JSON object: {"minutes","seed","faults":[{"kind","count","recovered",
     /// "detect_ms":{"p50","p99","max"},"recover_ms":{..},"sensor_frames_lost"}],
     /// "sensor_frames_lost_outside_sensor_faults","nan_commands","fire_while_upstream_down",
-    /// "shm_leaked","rss_slope_mb_per_h":{"<process>":..},"fd_slope_per_h":{..},"elapsed_s",
+    /// "shm_leaked","rss_slope_mb_per_h":{"<process>":..},"fd_slope_per_h":{..},
+    /// "mem_slope_mb_per_h":{..} (RssAnon + RssShmem, what the memory target judges),"elapsed_s",
     /// "commands","orphans_left","clean_stop","passed","failures","log"}
     #[arg(long)]
     pub json: bool,

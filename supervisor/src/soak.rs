@@ -17,6 +17,7 @@ pub fn execute(args: SoakArgs) -> Result<ExitCode> {
         seed: args.seed,
         exe: std::env::current_exe().context("locating the hawkeye executable")?,
         gige: args.gige,
+        only: args.only,
     };
     let status: soak::tree::StatusFn =
         Arc::new(|instance: &str| control::request(instance, &Request::Status).ok());
@@ -64,10 +65,13 @@ fn print_table(r: &SoakReport) {
     );
     for (p, s) in &r.rss_slope_mb_per_h {
         let fd = r.fd_slope_per_h.get(p).copied().flatten();
+        let mem = r.mem_slope_mb_per_h.get(p).copied().flatten();
+        let show = |v: Option<f64>| v.map_or("-".to_string(), |s| format!("{s:+.2}"));
         println!(
-            "{p:<11} RSS {} MB/h, fds {} /h",
-            s.map_or("-".into(), |s| format!("{s:+.2}")),
-            fd.map_or("-".into(), |s| format!("{s:+.2}"))
+            "{p:<11} RSS {} MB/h (private+shared {} MB/h), fds {} /h",
+            show(*s),
+            show(mem),
+            show(fd)
         );
     }
     if r.passed {

@@ -38,6 +38,9 @@ pub struct SoakOptions {
     /// Soak the GenICam path: Aravis's GigE Vision simulator on 127.0.0.1 as the camera, with
     /// camera stalls and disappearances among the faults (else the arena's camera).
     pub gige: bool,
+    /// Only the faults whose kind starts with one of these (`kill`, `stop_detector`,
+    /// `imu_nan`, ...); empty: all.
+    pub only: Vec<String>,
 }
 
 /// The camera keys of a GigE soak: a 640×480 BayerRG8 camera at 50 fps, the simulator named
@@ -119,6 +122,10 @@ pub struct SoakReport {
     pub rss_slope_mb_per_h: BTreeMap<String, Option<f64>>,
     /// Open-descriptor slope per process, per hour.
     pub fd_slope_per_h: BTreeMap<String, Option<f64>>,
+    /// Slope of the resident private and shared memory (RssAnon + RssShmem) per process, MB
+    /// per hour: the resident set less mapped files' pages (bounded by the mappings). The
+    /// memory target is judged on this.
+    pub mem_slope_mb_per_h: BTreeMap<String, Option<f64>>,
     /// Seconds the soak ran.
     pub elapsed_s: f64,
     /// AimCommands the MCU received.
@@ -179,7 +186,16 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
     let mut tree = Tree::start(&opts.exe, &config, &log)?;
     let watchers = Watchers::start(&instance, status);
     let sampler = Sampler::start(&watchers, tree.pid());
-    let plan = plan::schedule(opts.minutes, opts.seed, opts.gige);
+    let mut plan = plan::schedule(opts.minutes, opts.seed, opts.gige);
+    if !opts.only.is_empty() {
+        plan.retain(|f| opts.only.iter().any(|k| f.kind().starts_with(k.as_str())));
+        if plan.is_empty() {
+            bail!(
+                "--only {}: no fault of the schedule is of that kind (kinds: kill_<stage>, stop_<stage>, crash_loop, supervisor_kill, serial_reopen, serial_garbage, imu_nan, imu_absurd, cpu_hog, and with --gige camera_stall, camera_gone)",
+                opts.only.join(",")
+            );
+        }
+    }
     let coast_ns = ((cfg.predictor.coast_ms + 50.0) * 1e6) as u64;
     let started = Instant::now();
     let mut inj = Injector {
@@ -239,6 +255,7 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
         shm_leaked_files,
         rss_slope_mb_per_h: BTreeMap::new(),
         fd_slope_per_h: BTreeMap::new(),
+        mem_slope_mb_per_h: BTreeMap::new(),
         elapsed_s: (elapsed_s * 10.0).round() / 10.0,
         commands: wire.commands,
         orphans_left: outcomes.iter().map(|o| o.orphans).sum::<u64>() + left,
@@ -250,10 +267,16 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
     drop(wire);
     for (name, slope) in resources.slopes() {
         let r = |x: f64| (x * 100.0).round() / 100.0;
+        let of = |f: fn(&resources::Slopes) -> f64| slope.as_ref().map(|s| r(f(s)));
         report
             .rss_slope_mb_per_h
-            .insert(name.clone(), slope.map(|s| r(s.0)));
-        report.fd_slope_per_h.insert(name, slope.map(|s| r(s.1)));
+            .insert(name.clone(), of(|s| s.rss_mb_per_h));
+        report
+            .fd_slope_per_h
+            .insert(name.clone(), of(|s| s.fds_per_h));
+        report
+            .mem_slope_mb_per_h
+            .insert(name, of(|s| s.mem_mb_per_h));
     }
     report.failures = judge(&report);
     report.passed = report.failures.is_empty();
@@ -468,9 +491,11 @@ pub fn judge(r: &SoakReport) -> Vec<String> {
             f.push(format!("{what}: {n}, must be 0"));
         }
     }
-    for (p, s) in &r.rss_slope_mb_per_h {
+    for (p, s) in &r.mem_slope_mb_per_h {
         if let Some(s) = s.filter(|s| *s > RSS_SLOPE_MB_PER_H) {
-            f.push(format!("{p}: RSS grows {s} MB/h > {RSS_SLOPE_MB_PER_H}"));
+            f.push(format!(
+                "{p}: resident memory grows {s} MB/h > {RSS_SLOPE_MB_PER_H}"
+            ));
         }
     }
     f
@@ -542,7 +567,8 @@ mod tests {
             fire_while_upstream_down: 1,
             shm_leaked: 0,
             shm_leaked_files: Vec::new(),
-            rss_slope_mb_per_h: [("detector".to_string(), Some(3.0))].into(),
+            rss_slope_mb_per_h: BTreeMap::new(),
+            mem_slope_mb_per_h: [("detector".to_string(), Some(3.0))].into(),
             fd_slope_per_h: BTreeMap::new(),
             elapsed_s: 60.0,
             commands: 1,
@@ -562,9 +588,11 @@ mod tests {
         assert!(f
             .iter()
             .any(|l| l.starts_with("fire_while_upstream_down: 1")));
-        assert!(f.iter().any(|l| l.starts_with("detector: RSS grows 3")));
+        assert!(f
+            .iter()
+            .any(|l| l.starts_with("detector: resident memory grows 3")));
         r.fire_while_upstream_down = 0;
-        r.rss_slope_mb_per_h.clear();
+        r.mem_slope_mb_per_h.clear();
         r.faults.retain(|k| k.kind == "serial_reopen");
         assert_eq!(judge(&r).len(), 1);
     }

@@ -16,6 +16,10 @@ pub struct Sample {
     pub t_s: f64,
     /// Resident set, MB.
     pub rss_mb: f64,
+    /// Resident private and shared memory (RssAnon + RssShmem), MB: the resident set less the
+    /// pages of mapped files (the executable and its libraries), which are bounded by their
+    /// mappings and grow as new code paths first run.
+    pub mem_mb: f64,
     /// Open file descriptors.
     pub fds: f64,
 }
@@ -30,13 +34,18 @@ impl Resources {
     /// Samples process `pid` (named `name`: supervisor, sensor, ...) at `t_s`; nothing when it
     /// is gone.
     pub fn sample(&mut self, name: &str, pid: u32, t_s: f64) {
-        let Some((rss_mb, fds)) = read_proc(pid) else {
+        let Some((rss_mb, mem_mb, fds)) = read_proc(pid) else {
             return;
         };
         self.lives
             .entry((name.to_string(), pid))
             .or_default()
-            .push(Sample { t_s, rss_mb, fds });
+            .push(Sample {
+                t_s,
+                rss_mb,
+                mem_mb,
+                fds,
+            });
     }
 
     /// Adds a sample directly (tests).
@@ -47,12 +56,12 @@ impl Resources {
             .push(s);
     }
 
-    /// Per process name: (RSS MB per hour, fds per hour), each the span-weighted mean of the
-    /// slopes of its lifetimes of at least [`MIN_SPAN_S`] after [`WARM_UP_S`]; None when no
-    /// lifetime was that long.
-    pub fn slopes(&self) -> BTreeMap<String, Option<(f64, f64)>> {
-        let mut sums: BTreeMap<String, (f64, f64, f64)> = BTreeMap::new();
-        let mut names: BTreeMap<String, Option<(f64, f64)>> = BTreeMap::new();
+    /// Per process name: [`Slopes`], each the span-weighted mean of the slopes of its
+    /// lifetimes of at least [`MIN_SPAN_S`] after [`WARM_UP_S`]; None when no lifetime was
+    /// that long.
+    pub fn slopes(&self) -> BTreeMap<String, Option<Slopes>> {
+        let mut sums: BTreeMap<String, (f64, f64, f64, f64)> = BTreeMap::new();
+        let mut names: BTreeMap<String, Option<Slopes>> = BTreeMap::new();
         for ((name, _), samples) in &self.lives {
             names.entry(name.clone()).or_insert(None);
             let Some(t0) = samples.first().map(|s| s.t_s) else {
@@ -68,16 +77,37 @@ impl Resources {
             }
             let rss = slope(kept.iter().map(|s| (s.t_s, s.rss_mb)));
             let fds = slope(kept.iter().map(|s| (s.t_s, s.fds)));
+            let mem = slope(kept.iter().map(|s| (s.t_s, s.mem_mb)));
             let e = sums.entry(name.clone()).or_default();
             e.0 += rss * span;
             e.1 += fds * span;
-            e.2 += span;
+            e.2 += mem * span;
+            e.3 += span;
         }
-        for (name, (rss, fds, span)) in sums {
-            names.insert(name, Some((rss / span * 3600.0, fds / span * 3600.0)));
+        for (name, (rss, fds, mem, span)) in sums {
+            let per_h = |x: f64| x / span * 3600.0;
+            names.insert(
+                name,
+                Some(Slopes {
+                    rss_mb_per_h: per_h(rss),
+                    fds_per_h: per_h(fds),
+                    mem_mb_per_h: per_h(mem),
+                }),
+            );
         }
         names
     }
+}
+
+/// Growth of one process per hour.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Slopes {
+    /// Resident set, MB per hour.
+    pub rss_mb_per_h: f64,
+    /// Open descriptors per hour.
+    pub fds_per_h: f64,
+    /// Resident private and shared memory ([`Sample::mem_mb`]), MB per hour.
+    pub mem_mb_per_h: f64,
 }
 
 /// Least-squares slope of y over x.
@@ -97,19 +127,23 @@ fn slope(points: impl Iterator<Item = (f64, f64)> + Clone) -> f64 {
     }
 }
 
-/// VmRSS (MB) and the count of open descriptors of `pid`.
-fn read_proc(pid: u32) -> Option<(f64, f64)> {
+/// VmRSS and RssAnon + RssShmem (MB) and the count of open descriptors of `pid`.
+fn read_proc(pid: u32) -> Option<(f64, f64, f64)> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let kb: f64 = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))?
-        .trim()
-        .trim_end_matches("kB")
-        .trim()
-        .parse()
-        .ok()?;
+    let kb = |key: &str| -> Option<f64> {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(key))?
+            .trim()
+            .trim_end_matches("kB")
+            .trim()
+            .parse()
+            .ok()
+    };
+    let rss = kb("VmRSS:")?;
+    let mem = kb("RssAnon:")? + kb("RssShmem:").unwrap_or(0.0);
     let fds = std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count();
-    Some((kb / 1024.0, fds as f64))
+    Some((rss / 1024.0, mem / 1024.0, fds as f64))
 }
 
 #[cfg(test)]
@@ -129,6 +163,7 @@ mod tests {
                 Sample {
                     t_s: t,
                     rss_mb: 100.0 + t / 30.0,
+                    mem_mb: 50.0,
                     fds: 20.0,
                 },
             );
@@ -138,6 +173,7 @@ mod tests {
                 Sample {
                     t_s: 200.0 + t,
                     rss_mb: 80.0,
+                    mem_mb: 40.0,
                     fds: 20.0,
                 },
             );
@@ -148,16 +184,20 @@ mod tests {
                     Sample {
                         t_s: t,
                         rss_mb: 50.0 + t,
+                        mem_mb: 10.0,
                         fds: 9.0 + t,
                     },
                 );
             }
         }
         let s = r.slopes();
-        let (rss, fds) = s["detector"].unwrap();
+        let d = s["detector"].unwrap();
         // 120 MB/h over the first life's 110 s, 0 over the second's: weighted by span.
-        assert!((rss - 60.0).abs() < 1e-6, "{rss}");
-        assert!(fds.abs() < 1e-9);
+        assert!((d.rss_mb_per_h - 60.0).abs() < 1e-6, "{d:?}");
+        assert!(
+            d.fds_per_h.abs() < 1e-9 && d.mem_mb_per_h.abs() < 1e-9,
+            "{d:?}"
+        );
         assert_eq!(s["predictor"], None, "30 s is too short to judge");
     }
 
@@ -168,6 +208,7 @@ mod tests {
         r.sample("gone", u32::MAX - 1, 0.0);
         let me = &r.lives[&("me".to_string(), std::process::id())][0];
         assert!(me.rss_mb > 1.0 && me.fds >= 3.0, "{me:?}");
+        assert!(me.mem_mb > 0.0 && me.mem_mb <= me.rss_mb, "{me:?}");
         assert_eq!(r.lives.len(), 1);
     }
 }
