@@ -42,10 +42,17 @@ fn pattern_of(board: CalibrationBoard, cols: u32, rows: u32, square_m: f64) -> P
     }
 }
 
-/// The config, the views paired with their attitudes, and the views without a board.
-fn fixed_board_pairs(v: &FixedBoardViews) -> Result<(Config, Vec<Pair>, Vec<String>)> {
-    let cfg = Config::load(v.config.as_deref()).context("loading --config")?;
-    let pattern = pattern_of(v.board, v.cols, v.rows, v.square_m);
+/// The config (`--config`, else the embedded default), the checked board pattern, and the
+/// camera the config believes in (intrinsics and distortion, pixels).
+fn board_and_camera(
+    config: Option<&std::path::Path>,
+    board: CalibrationBoard,
+    cols: u32,
+    rows: u32,
+    square_m: f64,
+) -> Result<(Config, Pattern, Intrinsics)> {
+    let cfg = Config::load(config).context("loading --config")?;
+    let pattern = pattern_of(board, cols, rows, square_m);
     pattern.validate()?;
     let c = &cfg.camera;
     let cam = Intrinsics {
@@ -55,6 +62,13 @@ fn fixed_board_pairs(v: &FixedBoardViews) -> Result<(Config, Vec<Pair>, Vec<Stri
         cy: c.cy,
         dist: c.distortion,
     };
+    Ok((cfg, pattern, cam))
+}
+
+/// The config, the views paired with their attitudes, and the views without a board.
+fn fixed_board_pairs(v: &FixedBoardViews) -> Result<(Config, Vec<Pair>, Vec<String>)> {
+    let (cfg, pattern, cam) =
+        board_and_camera(v.config.as_deref(), v.board, v.cols, v.rows, v.square_m)?;
     let attitudes = pairs::read_attitudes(&v.attitudes)?;
     if attitudes.is_empty() {
         anyhow::bail!("{} lists no views", v.attitudes.display());
@@ -240,17 +254,8 @@ struct TimingReport {
 }
 
 fn timing(a: CalibrateTimingArgs) -> Result<ExitCode> {
-    let cfg = Config::load(a.config.as_deref()).context("loading --config")?;
-    let pattern = pattern_of(a.board, a.cols, a.rows, a.square_m);
-    pattern.validate()?;
-    let c = &cfg.camera;
-    let cam = Intrinsics {
-        fx: c.fx,
-        fy: c.fy,
-        cx: c.cx,
-        cy: c.cy,
-        dist: c.distortion,
-    };
+    let (cfg, pattern, cam) =
+        board_and_camera(a.config.as_deref(), a.board, a.cols, a.rows, a.square_m)?;
     let frames = timing::read_frames(&a.frames)?;
     if frames.is_empty() {
         anyhow::bail!("{} lists no views", a.frames.display());
