@@ -19,6 +19,7 @@ pub mod protocol;
 pub mod rng;
 pub mod rune;
 pub mod services;
+pub mod shm;
 pub mod stage;
 pub mod sticker;
 pub mod wire;

@@ -8,6 +8,7 @@
 use crate::messages::{
     AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, Heartbeat, StageStamps, Truth,
 };
+use crate::shm::shm_space_note;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
@@ -69,6 +70,17 @@ pub enum ServiceError {
     },
 }
 
+impl ServiceError {
+    /// iceoryx2 refused to create `what` (a node or port) for `reason`; [`shm_space_note`]
+    /// is added when /dev/shm is nearly full, the usual cause.
+    pub fn port(what: impl Into<String>, reason: impl std::fmt::Display) -> ServiceError {
+        ServiceError::Port {
+            what: what.into(),
+            reason: format!("{reason}{}", shm_space_note()),
+        }
+    }
+}
+
 /// Checks an instance name: 1–32 characters from `[A-Za-z0-9_-]`.
 pub fn validate_instance(instance: &str) -> Result<(), ServiceError> {
     let ok = !instance.is_empty()
@@ -101,19 +113,14 @@ pub fn iceoryx_config(instance: &str) -> Result<Config, ServiceError> {
 /// iceoryx2 and reported through `Node::wait` and waitsets.
 pub fn create_node(instance: &str, node_name: &str) -> Result<Node<Ipc>, ServiceError> {
     let cfg = iceoryx_config(instance)?;
-    let name = NodeName::new(node_name).map_err(|e| ServiceError::Port {
-        what: format!("node {node_name:?}"),
-        reason: format!("{e:?}"),
-    })?;
+    let name = NodeName::new(node_name)
+        .map_err(|e| ServiceError::port(format!("node {node_name:?}"), format!("{e:?}")))?;
     NodeBuilder::new()
         .name(&name)
         .config(&cfg)
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Ipc>()
-        .map_err(|e| ServiceError::Port {
-            what: format!("node {node_name:?}"),
-            reason: e.to_string(),
-        })
+        .map_err(|e| ServiceError::port(format!("node {node_name:?}"), e))
 }
 
 fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
@@ -123,7 +130,7 @@ fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
 fn open_err(name: &str, e: impl std::fmt::Display) -> ServiceError {
     ServiceError::Open {
         name: name.to_string(),
-        reason: e.to_string(),
+        reason: format!("{e}{}", shm_space_note()),
     }
 }
 
@@ -163,10 +170,7 @@ pub fn frame_publisher(
         .allocation_strategy(AllocationStrategy::Static)
         .max_loaned_samples(1)
         .create()
-        .map_err(|e| ServiceError::Port {
-            what: "frame publisher".into(),
-            reason: e.to_string(),
-        })
+        .map_err(|e| ServiceError::port("frame publisher", e))
 }
 
 /// The frame subscriber: buffer 1, so a slow reader always gets the newest frame.
@@ -177,10 +181,7 @@ pub fn frame_subscriber(
         .subscriber_builder()
         .buffer_size(1)
         .create()
-        .map_err(|e| ServiceError::Port {
-            what: "frame subscriber".into(),
-            reason: e.to_string(),
-        })
+        .map_err(|e| ServiceError::port("frame subscriber", e))
 }
 
 /// Shape of a small fixed-size topic.
@@ -222,10 +223,7 @@ pub fn topic_subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         s.subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .map_err(|e| ServiceError::Port {
-                what: format!("{what} subscriber"),
-                reason: e.to_string(),
-            })
+            .map_err(|e| ServiceError::port(format!("{what} subscriber"), e))
     })
 }
 

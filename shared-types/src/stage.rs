@@ -157,10 +157,7 @@ impl StageRuntime {
         let health = services::health_service(&node)?
             .publisher_builder()
             .create()
-            .map_err(|e| ServiceError::Port {
-                what: "heartbeat publisher".into(),
-                reason: e.to_string(),
-            })?;
+            .map_err(|e| ServiceError::port("heartbeat publisher", e))?;
         let period_ns = config.supervisor.heartbeat_period_ms.max(1) * 1_000_000;
         // Subscribed before the first heartbeat: once the supervisor sees this stage running,
         // a live change reaches it.
@@ -168,10 +165,7 @@ impl StageRuntime {
             let sub = services::params_service(&node)?
                 .subscriber_builder()
                 .create()
-                .map_err(|e| ServiceError::Port {
-                    what: "live-parameter subscriber".into(),
-                    reason: e.to_string(),
-                })?;
+                .map_err(|e| ServiceError::port("live-parameter subscriber", e))?;
             Some(sub)
         } else {
             None
@@ -293,6 +287,25 @@ impl StageRuntime {
         gone
     }
 
+    /// Reserves and maps every page of this stage's sample pools in /dev/shm
+    /// ([`crate::shm::prefault_segments`]), so that no pool page is first allocated mid-run
+    /// (a page fault then, a SIGBUS with /dev/shm full). Call once the ports exist; the event
+    /// loops call it themselves.
+    ///
+    /// # Errors
+    /// /dev/shm lacks the room, named with its free space.
+    pub fn reserve_shared_memory(&self) -> Result<crate::shm::Prefaulted, ServiceError> {
+        let done = crate::shm::prefault_segments(&self.config.instance)?;
+        tracing::debug!(
+            "{}: {} segments ({:.1} MB) of /dev/shm reserved{}",
+            self.stage.name(),
+            done.segments,
+            done.bytes as f64 / 1e6,
+            if done.mapped { " and mapped" } else { "" }
+        );
+        Ok(done)
+    }
+
     /// Heartbeat period.
     pub fn heartbeat_period(&self) -> Duration {
         Duration::from_nanos(self.period_ns)
@@ -323,16 +336,13 @@ impl StageRuntime {
         let tick = tick
             .min(self.heartbeat_period() / 2)
             .max(Duration::from_millis(1));
+        self.reserve_shared_memory()?;
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<Ipc>()
-            .map_err(|e| ServiceError::Port {
-                what: "waitset".into(),
-                reason: format!("{e:?}"),
-            })?;
-        let attach_err = |e: iceoryx2::waitset::WaitSetAttachmentError| ServiceError::Port {
-            what: "waitset attachment".into(),
-            reason: format!("{e:?}"),
+            .map_err(|e| ServiceError::port("waitset", format!("{e:?}")))?;
+        let attach_err = |e: iceoryx2::waitset::WaitSetAttachmentError| {
+            ServiceError::port("waitset attachment", format!("{e:?}"))
         };
         let event_guard = waitset.attach_notification(listener).map_err(attach_err)?;
         let tick_guard = waitset.attach_interval(tick).map_err(attach_err)?;
@@ -359,12 +369,7 @@ impl StageRuntime {
                 }
                 Ok(WaitSetRunResult::StopRequest) => return Ok(()),
                 Ok(_) => {}
-                Err(e) => {
-                    return Err(ServiceError::Port {
-                        what: "waitset run".into(),
-                        reason: format!("{e:?}"),
-                    })
-                }
+                Err(e) => return Err(ServiceError::port("waitset run", format!("{e:?}"))),
             }
         }
     }

@@ -255,12 +255,19 @@ pub struct SoakArgs {
     /// to find which fault a figure comes with.
     #[arg(long, value_name = "KINDS", value_delimiter = ',')]
     pub only: Vec<String>,
+    /// Run in a mount namespace of its own with a private /dev/shm of MB megabytes (the
+    /// pipeline needs about 40), which the `shm_full` fault fills; 0: soak on this machine's
+    /// /dev/shm and never fill it. Needs root or user namespaces; refused, the soak goes on
+    /// without `shm_full` and says so in `left_out`.
+    #[arg(long, value_name = "MB", default_value_t = 256)]
+    pub shm_mb: u64,
     /// Print one JSON object: {"minutes","seed","faults":[{"kind","count","recovered",
     /// "detect_ms":{"p50","p99","max"},"recover_ms":{..},"sensor_frames_lost"}],
     /// "sensor_frames_lost_outside_sensor_faults","nan_commands","fire_while_upstream_down",
     /// "shm_leaked","rss_slope_mb_per_h":{"<process>":..},"fd_slope_per_h":{..},
     /// "mem_slope_mb_per_h":{..} (RssAnon + RssShmem, what the memory target judges),"elapsed_s",
-    /// "commands","orphans_left","clean_stop","passed","failures","log"}
+    /// "commands","orphans_left","clean_stop","passed","failures","log","samples",
+    /// "private_shm_mb","left_out"}
     #[arg(long)]
     pub json: bool,
 }

@@ -9,15 +9,39 @@ use hawkeye_bench::soak::{self, SoakOptions, SoakReport};
 use std::process::ExitCode;
 use std::sync::Arc;
 
-/// Runs the soak; exit 1 when a target is missed.
+/// Runs the soak; exit 1 when a target is missed. With `--shm-mb` (the default) the soak
+/// first runs itself again inside a mount namespace of its own with a private /dev/shm of
+/// that size, so that filling it harms nothing else; where that is refused it soaks on the
+/// machine's /dev/shm and leaves the full-/dev/shm fault out, saying why.
 pub fn execute(args: SoakArgs) -> Result<ExitCode> {
     let cfg = args.instance.load_config()?;
+    let exe = std::env::current_exe().context("locating the hawkeye executable")?;
+    let mut left_out = Vec::new();
+    let private_shm_mb = soak::shm::private_shm_mb();
+    if args.shm_mb > 0 && private_shm_mb.is_none() {
+        let argv: Vec<std::ffi::OsString> = std::env::args_os().skip(1).collect();
+        match soak::shm::reexec_in_private_shm(args.shm_mb, &exe, &argv) {
+            Ok(status) => {
+                return Ok(status
+                    .code()
+                    .map_or(ExitCode::FAILURE, |c| ExitCode::from(c as u8)))
+            }
+            Err(why) => {
+                tracing::warn!(
+                    "soak: no private /dev/shm ({why}); soaking on this machine's /dev/shm without the shm_full fault (run as root, or allow user namespaces, to have it)"
+                );
+                left_out.push(format!("shm_full: no private /dev/shm: {why}"));
+            }
+        }
+    }
     let opts = SoakOptions {
         minutes: args.minutes,
         seed: args.seed,
-        exe: std::env::current_exe().context("locating the hawkeye executable")?,
+        exe,
         gige: args.gige,
         only: args.only,
+        private_shm_mb,
+        left_out,
     };
     let status: soak::tree::StatusFn =
         Arc::new(|instance: &str| control::request(instance, &Request::Status).ok());
@@ -83,5 +107,8 @@ fn print_table(r: &SoakReport) {
     }
     if let Some(log) = &r.log {
         println!("log: {}", log.display());
+    }
+    if let Some(samples) = &r.samples {
+        println!("memory and descriptor samples: {}", samples.display());
     }
 }

@@ -1,6 +1,6 @@
 //! `hawkeye soak`: a short soak with one fault of every kind at least (kills and hangs of the
 //! stages, a crash loop, the supervisor killed and started again, the MCU link pulled, garbage
-//! and NaN or absurd IMU samples on it, CPU hogs) recovers from each, sends the MCU no NaN and
+//! and NaN or absurd IMU samples on it, CPU hogs, a full /dev/shm) recovers from each, sends the MCU no NaN and
 //! no shot while a stage is down, and leaves nothing behind.
 
 use hawkeye_e2e::binary;
@@ -34,6 +34,13 @@ fn a_short_soak_recovers_from_every_fault_and_leaves_nothing_behind() {
         assert!(kinds.contains(&kind), "no {kind} in {kinds:?}");
     }
     assert!(kinds.iter().any(|k| k.starts_with("kill_")), "{kinds:?}");
+    // A full /dev/shm needs the soak's private one (root here); refused, it says why.
+    if v["private_shm_mb"].is_null() {
+        let left_out = v["left_out"].to_string();
+        assert!(left_out.contains("shm_full: no private /dev/shm"), "{v}");
+    } else {
+        assert!(kinds.contains(&"shm_full"), "no shm_full in {kinds:?}");
+    }
     assert!(kinds.iter().any(|k| k.starts_with("stop_")), "{kinds:?}");
     for k in v["faults"].as_array().unwrap() {
         assert_eq!(k["recovered"], k["count"], "{k}\n{stderr}");

@@ -185,6 +185,56 @@ fn crash_looping_stage_hits_the_intensity_limit_and_the_supervisor_exits_non_zer
     assert!(h.shm_files().is_empty(), "{:?}", h.shm_files());
 }
 
+/// A /dev/shm too small for the sensor's frame pool (8 MB against 33): the sensor stops at
+/// start-up naming the space, the size it needs and how to give it more — never a SIGBUS
+/// mid-run when a pool page is first touched — and the restarts end in the intensity limit.
+/// Runs in a private mount namespace (`unshare`, as root here) so the machine's /dev/shm is
+/// untouched; where that is refused the test says why and checks nothing.
+#[test]
+fn a_dev_shm_too_small_for_the_frame_pool_is_named_at_start_up() {
+    let mut h = Harness::new("shm");
+    let cfg = h.config("[supervisor]\nmax_restarts = 2\nbackoff_initial_ms = 50\n");
+    let probe = std::process::Command::new("unshare")
+        .args(["--mount", "--propagation", "private", "--", "true"])
+        .output();
+    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
+        eprintln!("no mount namespace here (unshare --mount refused: not root?); not checked");
+        return;
+    }
+    let child = std::process::Command::new("unshare")
+        .args(["--mount", "--propagation", "private", "--", "sh", "-c"])
+        .arg("mount -t tmpfs -o size=8m hawkeye-test /dev/shm && exec \"$0\" \"$@\"")
+        .arg(hawkeye_e2e::binary("hawkeye"))
+        .args(["run", "--json", "--config"])
+        .arg(&cfg)
+        .args(["--instance", &h.instance])
+        .env("HAWKEYE_LOG", "info")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("starting hawkeye run in a mount namespace");
+    let run = h.adopt(child);
+    let out = h.wait_output(run, Duration::from_secs(30));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("No space left on device"))
+        .unwrap_or_else(|| panic!("no start-up error names the space:\n{stderr}"));
+    assert!(
+        line.contains("hawkeye-sensor")
+            && line.contains("(32.7 MB)")
+            && line.contains("/dev/shm has only")
+            && line.contains("free of 8 MB")
+            && line.contains("--shm-size"),
+        "{line}"
+    );
+    assert!(
+        !stderr.contains("signal 7"),
+        "a stage died of SIGBUS:\n{stderr}"
+    );
+}
+
 /// A SIGKILLed supervisor leaves no orphans that block the next run of the same instance.
 #[test]
 fn after_the_supervisor_is_sigkilled_the_next_run_starts_clean() {

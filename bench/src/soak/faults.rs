@@ -4,6 +4,7 @@
 
 use super::mcu_tap::{Corruption, McuLink};
 use super::plan::{Fault, CRASH_LOOP_KILLS};
+use super::shm::ShmFill;
 use super::tree::{
     alive, all_running, running_pid, stage_row, FakeCamera, SequenceHandle, Snapshot, Tree,
 };
@@ -29,6 +30,8 @@ pub const CAMERA_DOWN: Duration = Duration::from_secs(1);
 pub const HOGS: usize = 2;
 /// How long the hogs run.
 pub const HOG_TIME: Duration = Duration::from_secs(4);
+/// How long /dev/shm stays full.
+pub const SHM_FULL_TIME: Duration = Duration::from_secs(2);
 
 /// What one fault did.
 #[derive(Debug, Clone, PartialEq)]
@@ -144,6 +147,16 @@ impl Injector<'_> {
             Fault::CameraStall | Fault::CameraGone => {
                 self.camera_fault(fault == Fault::CameraGone, t0)
             }
+            Fault::ShmFull(s) => {
+                // Recovery is timed from the space's return: what is left once it is back.
+                let (detected, r) = self.shm_full(s.name(), t0);
+                let end = r.map_or_else(monotonic_ns, |(_, cmd)| cmd);
+                out.detect_ms = detected.map(ms);
+                out.recover_ms = r.map(|(freed, cmd)| cmd.saturating_sub(freed) as f64 / 1e6);
+                out.window_ns = (t0, end);
+                out.fire_while_down = self.fires_between(t0 + self.coast_ns, end);
+                return out;
+            }
             Fault::CpuHog => {
                 // Timed from the hogs' end: what is left to recover once the load is gone.
                 let r = self.cpu_hog();
@@ -173,6 +186,34 @@ impl Injector<'_> {
         let back = detected
             .and_then(|d| self.wait_status(d, |s| running_pid(s, name).is_some_and(|p| p != old)));
         (detected, back.and_then(|b| self.wait_command(b)))
+    }
+
+    /// /dev/shm filled to the last page, then SIGKILL of a running stage: noticed when the
+    /// supervisor no longer shows that process running; the stage cannot create its segments
+    /// again until the fill is removed, [`SHM_FULL_TIME`] after the injection; whole when a new
+    /// process runs after that and a command arrives. Returns (detected, (freed, command)).
+    fn shm_full(&mut self, name: &str, t0: u64) -> (Option<u64>, Option<(u64, u64)>) {
+        let Some(old) = self.status_after(0).and_then(|s| running_pid(&s, name)) else {
+            return (None, None);
+        };
+        let fill = match ShmFill::all() {
+            Ok(f) => f,
+            Err(e) => {
+                tracing::warn!("soak: cannot fill /dev/shm: {e}");
+                return (None, None);
+            }
+        };
+        let _ = kill(Pid::from_raw(old as i32), Signal::SIGKILL);
+        let detected = self.wait_status(t0, |s| running_pid(s, name) != Some(old));
+        let until = t0 + SHM_FULL_TIME.as_nanos() as u64;
+        std::thread::sleep(Duration::from_nanos(until.saturating_sub(monotonic_ns())));
+        drop(fill);
+        let freed = monotonic_ns();
+        let back = self.wait_status(freed, |s| running_pid(s, name).is_some_and(|p| p != old));
+        (
+            detected,
+            back.and_then(|b| self.wait_command(b)).map(|c| (freed, c)),
+        )
     }
 
     /// A stage killed again each time it is back, [`CRASH_LOOP_KILLS`] times.

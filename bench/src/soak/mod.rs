@@ -11,6 +11,7 @@ pub mod faults;
 pub mod mcu_tap;
 pub mod plan;
 pub mod resources;
+pub mod shm;
 pub mod tree;
 
 use anyhow::{bail, Context, Result};
@@ -41,6 +42,11 @@ pub struct SoakOptions {
     /// Only the faults whose kind starts with one of these (`kill`, `stop_detector`,
     /// `imu_nan`, ...); empty: all.
     pub only: Vec<String>,
+    /// Size of the soak's private /dev/shm, MB, when it runs in one ([`shm`]): then /dev/shm
+    /// is filled among the faults. None: the machine's own, which is never filled.
+    pub private_shm_mb: Option<u64>,
+    /// Fault kinds left out of this soak, each with why (a private /dev/shm was refused).
+    pub left_out: Vec<String>,
 }
 
 /// The camera keys of a GigE soak: a 640×480 BayerRG8 camera at 50 fps, the simulator named
@@ -141,6 +147,13 @@ pub struct SoakReport {
     /// The pipeline's log of this soak, kept when a target was missed (null: passed, and
     /// the soak's folder removed).
     pub log: Option<PathBuf>,
+    /// Every memory and descriptor sample behind the slopes (CSV `process,pid,t_s,rss_mb,
+    /// mem_mb,fds`), kept with the log when a target was missed.
+    pub samples: Option<PathBuf>,
+    /// Size of the private /dev/shm the soak ran in, MB (null: the machine's own, not filled).
+    pub private_shm_mb: Option<u64>,
+    /// Fault kinds not soaked, each with why.
+    pub left_out: Vec<String>,
 }
 
 /// The configuration the soak runs: `cfg` on instance `instance`, the MCU at `link`, and a
@@ -186,12 +199,16 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
     let mut tree = Tree::start(&opts.exe, &config, &log)?;
     let watchers = Watchers::start(&instance, status);
     let sampler = Sampler::start(&watchers, tree.pid());
-    let mut plan = plan::schedule(opts.minutes, opts.seed, opts.gige);
+    let extras = plan::Extras {
+        camera: opts.gige,
+        shm: opts.private_shm_mb.is_some(),
+    };
+    let mut plan = plan::schedule(opts.minutes, opts.seed, extras);
     if !opts.only.is_empty() {
         plan.retain(|f| opts.only.iter().any(|k| f.kind().starts_with(k.as_str())));
         if plan.is_empty() {
             bail!(
-                "--only {}: no fault of the schedule is of that kind (kinds: kill_<stage>, stop_<stage>, crash_loop, supervisor_kill, serial_reopen, serial_garbage, imu_nan, imu_absurd, cpu_hog, and with --gige camera_stall, camera_gone)",
+                "--only {}: no fault of the schedule is of that kind (kinds: kill_<stage>, stop_<stage>, crash_loop, supervisor_kill, serial_reopen, serial_garbage, imu_nan, imu_absurd, cpu_hog, shm_full in a private /dev/shm, and with --gige camera_stall, camera_gone)",
                 opts.only.join(",")
             );
         }
@@ -263,7 +280,15 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
         passed: false,
         failures: Vec::new(),
         log: Some(log),
+        samples: None,
+        private_shm_mb: opts.private_shm_mb,
+        left_out: opts.left_out.clone(),
     };
+    let samples = dir.join("resources.csv");
+    match resources.write_csv(&samples) {
+        Ok(()) => report.samples = Some(samples),
+        Err(e) => tracing::warn!("soak: cannot write {}: {e}", samples.display()),
+    }
     drop(wire);
     for (name, slope) in resources.slopes() {
         let r = |x: f64| (x * 100.0).round() / 100.0;
@@ -283,6 +308,7 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
     if report.passed {
         let _ = std::fs::remove_dir_all(&dir);
         report.log = None;
+        report.samples = None;
     }
     Ok(report)
 }
@@ -340,6 +366,9 @@ fn inject_all(inj: &mut Injector, plan: &[Fault], minutes: f64, sampler: &Sample
             );
         }
     }
+    // The last fault's slot runs out too: a soak lasts its minutes, however few faults it has.
+    let end = start + Duration::from_secs_f64(minutes * 60.0);
+    std::thread::sleep(end.saturating_duration_since(Instant::now()));
     outcomes
 }
 
@@ -577,6 +606,9 @@ mod tests {
             passed: false,
             failures: Vec::new(),
             log: None,
+            samples: None,
+            private_shm_mb: None,
+            left_out: Vec::new(),
         };
         let f = judge(&r);
         assert_eq!(f.len(), 4, "{f:?}");

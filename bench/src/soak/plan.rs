@@ -28,6 +28,9 @@ pub enum Fault {
     CameraStall,
     /// The GenICam camera gone (the simulator killed) and back a second later.
     CameraGone,
+    /// /dev/shm (the soak's private one) filled to the last page and a stage killed: it
+    /// cannot start again until the space is freed, a little later.
+    ShmFull(StageId),
 }
 
 /// Kills of one crash loop.
@@ -48,13 +51,14 @@ impl Fault {
             Fault::CpuHog => "cpu_hog".into(),
             Fault::CameraStall => "camera_stall".into(),
             Fault::CameraGone => "camera_gone".into(),
+            Fault::ShmFull(_) => "shm_full".into(),
         }
     }
 
     /// The stage the fault takes down, if it takes one down.
     pub fn stage_down(self) -> Option<StageId> {
         match self {
-            Fault::Kill(s) | Fault::Stop(s) | Fault::CrashLoop(s) => Some(s),
+            Fault::Kill(s) | Fault::Stop(s) | Fault::CrashLoop(s) | Fault::ShmFull(s) => Some(s),
             _ => None,
         }
     }
@@ -67,6 +71,7 @@ impl Fault {
             Fault::Kill(StageId::Sensor)
                 | Fault::Stop(StageId::Sensor)
                 | Fault::CrashLoop(StageId::Sensor)
+                | Fault::ShmFull(StageId::Sensor)
                 | Fault::SupervisorKill
                 | Fault::CameraStall
                 | Fault::CameraGone
@@ -94,18 +99,31 @@ const PER_30_MIN: [(u32, Draw); 9] = [
 const CAMERA_PER_30_MIN: [(u32, Draw); 2] =
     [(10, |_| Fault::CameraStall), (10, |_| Fault::CameraGone)];
 
+/// Full-/dev/shm faults per 30 minutes, with a private /dev/shm to fill.
+const SHM_PER_30_MIN: [(u32, Draw); 1] = [(5, |r| Fault::ShmFull(random_stage(r)))];
+
+/// What a soak has to fault beyond the pipeline's processes and its MCU link.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Extras {
+    /// A GenICam camera (the GigE simulator): stalls and disappearances.
+    pub camera: bool,
+    /// A private /dev/shm that may be filled.
+    pub shm: bool,
+}
+
 fn random_stage(r: &mut SplitMix64) -> StageId {
     StageId::ALL[r.below(3) as usize]
 }
 
 /// The faults of a soak of `minutes`, in a seeded random order: the 30-minute counts scaled,
-/// at least one of each kind; the camera's only with a camera to fault (`camera`).
-pub fn schedule(minutes: f64, seed: u64, camera: bool) -> Vec<Fault> {
+/// at least one of each kind; the camera's and the full /dev/shm only with `extras` to fault.
+pub fn schedule(minutes: f64, seed: u64, extras: Extras) -> Vec<Fault> {
     let mut r = SplitMix64(seed);
     let mut faults = Vec::new();
     let kinds = PER_30_MIN
         .iter()
-        .chain(CAMERA_PER_30_MIN.iter().filter(|_| camera));
+        .chain(CAMERA_PER_30_MIN.iter().filter(|_| extras.camera))
+        .chain(SHM_PER_30_MIN.iter().filter(|_| extras.shm));
     for &(count, make) in kinds {
         let n = ((f64::from(count) * minutes / 30.0).round() as u32).max(1);
         faults.extend((0..n).map(|_| make(&mut r)));
@@ -124,14 +142,14 @@ mod tests {
 
     #[test]
     fn a_default_soak_has_a_hundred_kills_and_stops_and_every_kind() {
-        let plan = schedule(30.0, 1, false);
+        let plan = schedule(30.0, 1, Extras::default());
         let kills = plan.iter().filter(|f| matches!(f, Fault::Kill(_))).count();
         let stops = plan.iter().filter(|f| matches!(f, Fault::Stop(_))).count();
         assert!(kills >= 100 && stops >= 100, "{kills} kills, {stops} stops");
         for s in StageId::ALL {
             assert!(plan.contains(&Fault::Kill(s)), "no kill of {}", s.name());
         }
-        let short = schedule(1.0, 1, false);
+        let short = schedule(1.0, 1, Extras::default());
         let kinds: std::collections::BTreeSet<String> = short
             .iter()
             .map(|f| match f {
@@ -141,16 +159,33 @@ mod tests {
             })
             .collect();
         assert_eq!(kinds.len(), 9, "{kinds:?}");
-        let with_camera = schedule(1.0, 1, true);
+        let camera = Extras {
+            camera: true,
+            shm: false,
+        };
+        let with_camera = schedule(1.0, 1, camera);
         assert!(
             with_camera.contains(&Fault::CameraStall) && with_camera.contains(&Fault::CameraGone)
         );
         assert!(!short.contains(&Fault::CameraGone));
+        let shm = Extras {
+            camera: false,
+            shm: true,
+        };
+        let full = |p: &[Fault]| p.iter().filter(|f| matches!(f, Fault::ShmFull(_))).count();
+        assert_eq!(full(&schedule(30.0, 1, shm)), 5);
+        assert_eq!(full(&schedule(1.0, 1, shm)), 1);
+        assert_eq!(full(&with_camera) + full(&plan), 0);
     }
 
     #[test]
     fn the_schedule_is_the_seeds() {
-        assert_eq!(schedule(5.0, 42, true), schedule(5.0, 42, true));
-        assert_ne!(schedule(5.0, 42, false), schedule(5.0, 43, false));
+        let all = Extras {
+            camera: true,
+            shm: true,
+        };
+        assert_eq!(schedule(5.0, 42, all), schedule(5.0, 42, all));
+        let none = Extras::default();
+        assert_ne!(schedule(5.0, 42, none), schedule(5.0, 43, none));
     }
 }

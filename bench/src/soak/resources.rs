@@ -56,6 +56,23 @@ impl Resources {
             .push(s);
     }
 
+    /// Writes every sample as CSV: `process,pid,t_s,rss_mb,mem_mb,fds`, one line each, by
+    /// process and pid, so a slope can be looked at (and plotted) behind its number.
+    pub fn write_csv(&self, path: &std::path::Path) -> std::io::Result<()> {
+        use std::fmt::Write as _;
+        let mut text = String::from("process,pid,t_s,rss_mb,mem_mb,fds\n");
+        for ((name, pid), samples) in &self.lives {
+            for s in samples {
+                let _ = writeln!(
+                    text,
+                    "{name},{pid},{:.2},{:.3},{:.3},{}",
+                    s.t_s, s.rss_mb, s.mem_mb, s.fds
+                );
+            }
+        }
+        std::fs::write(path, text)
+    }
+
     /// Per process name: [`Slopes`], each the span-weighted mean of the slopes of its
     /// lifetimes of at least [`MIN_SPAN_S`] after [`WARM_UP_S`]; None when no lifetime was
     /// that long.
@@ -210,5 +227,33 @@ mod tests {
         assert!(me.rss_mb > 1.0 && me.fds >= 3.0, "{me:?}");
         assert!(me.mem_mb > 0.0 && me.mem_mb <= me.rss_mb, "{me:?}");
         assert_eq!(r.lives.len(), 1);
+    }
+
+    #[test]
+    fn the_samples_are_written_one_line_each() {
+        let mut r = Resources::default();
+        let at = |t_s: f64, rss_mb: f64| Sample {
+            t_s,
+            rss_mb,
+            mem_mb: rss_mb / 2.0,
+            fds: 7.0,
+        };
+        r.push("sensor", 4, at(0.5, 80.0));
+        r.push("sensor", 4, at(1.5, 81.25));
+        r.push("detector", 9, at(1.0, 120.0));
+        let path = std::env::temp_dir().join(format!("soak-samples-{}.csv", std::process::id()));
+        r.write_csv(&path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let _ = std::fs::remove_file(&path);
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                "process,pid,t_s,rss_mb,mem_mb,fds",
+                "detector,9,1.00,120.000,60.000,7",
+                "sensor,4,0.50,80.000,40.000,7",
+                "sensor,4,1.50,81.250,40.625,7",
+            ]
+        );
     }
 }

@@ -30,7 +30,10 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
         .context("creating the predictor/aim notifier")?;
     let predictor = std::cell::RefCell::new(Predictor::new(&rt.config));
     let mut warned = false;
-    let mut coasting = false;
+    // What was last said of a silent input (stopped: true, coasting: false) and when: a change
+    // is logged at once, the same again only a second later (a detector that trickles out
+    // stale lists makes the predictor stop after each one).
+    let mut said: Option<(bool, u64)> = None;
     let publish = |rt: &mut StageRuntime, cmd: AimCommand| match aims.send_copy(cmd) {
         Ok(_) => {
             let _ = aim_event.notify();
@@ -76,7 +79,8 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
             return;
         };
         let stop = cmd.track_state == track_state::LOST;
-        if !coasting || stop {
+        if said.is_none_or(|(s, at)| s != stop || start.saturating_sub(at) >= 1_000_000_000) {
+            said = Some((stop, start));
             tracing::warn!(
                 "no armor list since frame {}: {}",
                 cmd.frame_seq,
@@ -87,7 +91,6 @@ pub fn run(rt: &mut StageRuntime) -> Result<()> {
                 }
             );
         }
-        coasting = !stop;
         cmd.stamps.predictor_start_ns = start;
         cmd.stamps.predictor_end_ns = monotonic_ns();
         publish(rt, cmd);

@@ -153,6 +153,14 @@ struct EnvPoint {
     d: i64,
 }
 
+/// Bucket minima the drift window holds, capped at 2^16 (1 MB) for an odd configuration.
+/// The clock's buffers are sized for them and written once at construction, so that filling
+/// the window (the sensor's first minute) neither reallocates nor faults in fresh pages while
+/// the sensor runs: its resident set is flat from the start.
+fn window_points(cfg: &McuClockConfig) -> usize {
+    (cfg.drift_window_ns / cfg.bucket_ns.max(1) + 2).min(1 << 16) as usize
+}
+
 /// The current mapping `host(m) = m + d_a + slope · (m − m_a)`, all in ns.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Line {
@@ -211,21 +219,31 @@ impl McuClock {
             bucket_ns: cfg.bucket_ns.max(1),
             ..cfg
         };
+        let n = window_points(&cfg);
+        let zero = EnvPoint { m: 0, d: 0 };
+        let mut points = VecDeque::with_capacity(n);
+        points.resize(n, zero);
+        let mut scratch = Vec::with_capacity(n + 1);
+        scratch.resize(n + 1, zero);
+        // The writes must happen: kept from dead-store elimination.
+        std::hint::black_box((&points, &scratch));
+        points.clear();
+        scratch.clear();
         Self {
-            cfg,
             started: false,
             last_raw: 0,
             newest_us: 0,
             last_host_ns: 0,
             resets: 0,
             resyncs: 0,
-            points: VecDeque::new(),
+            points,
             current: None,
             line: None,
             drift: None,
             drift_span_ns: 0,
             above_since_ns: None,
-            scratch: Vec::new(),
+            scratch,
+            cfg,
         }
     }
 

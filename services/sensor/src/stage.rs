@@ -527,6 +527,7 @@ fn hold_for_imu(newest_host_ns: Option<u64>, query_ns: u64, now_ns: u64) -> bool
 /// What [`Sensor::open`] and [`Sensor::step`] return.
 pub fn run(rt: &mut StageRuntime) -> Result<()> {
     let mut sensor = Sensor::open(rt)?;
+    rt.reserve_shared_memory()?;
     while !rt.stop_requested() {
         sensor.step(rt)?;
     }
