@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # scripts/fuzz.sh [TARGET] [SECONDS]: run the fuzz targets of fuzz/ (cargo-fuzz, libFuzzer).
-#   TARGET   one of `cargo fuzz list` (serial_frames, config_toml, live_value, mcap_reader);
+#   TARGET   one of `cargo fuzz list` (serial_frames, config_toml, live_value, mcap_reader,
+#            control_request, calibration_csv);
 #            all of them, one after the other, when absent or "all"
 #   SECONDS  how long each target runs (default 60)
 # Starts from the committed seeds (fuzz/corpus/TARGET) and the crash inputs kept after their

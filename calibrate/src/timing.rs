@@ -126,8 +126,9 @@ impl ImuTrack {
         }
     }
 
-    /// Gimbal → base at `t_s` seconds: slerp between the bracketing samples; `None` outside
-    /// the track or inside a gap longer than the track's `max_gap_s`.
+    /// Gimbal → base at `t_s` seconds: a sample's own at its stamp, else slerp between the
+    /// bracketing samples; `None` outside the track or inside a gap longer than the track's
+    /// `max_gap_s`.
     pub fn attitude_at(&self, t_s: f64) -> Option<UnitQuaternion<f64>> {
         let s = &self.samples;
         let (first, last) = (s.first()?, s.last()?);
@@ -139,6 +140,10 @@ impl ImuTrack {
             return Some(last.gimbal_to_base);
         }
         let (a, b) = (&s[i - 1], &s[i]);
+        if t_s == a.t_s {
+            // At a sample's own stamp its attitude is known, even with a gap after it.
+            return Some(a.gimbal_to_base);
+        }
         if b.t_s - a.t_s > self.max_gap_s {
             return None;
         }

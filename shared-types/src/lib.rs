@@ -12,6 +12,7 @@
 
 pub mod clock;
 pub mod config;
+pub mod control;
 pub mod frames;
 pub mod glyphs;
 pub mod messages;

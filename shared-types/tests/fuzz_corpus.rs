@@ -1,6 +1,7 @@
 //! The fuzz corpus and every crash the fuzzers found, replayed on stable: each file under
 //! `fuzz/corpus/<target>/` and `fuzz/regressions/<target>/` for the decoders this crate owns
-//! (the serial frames, the config file, `hawkeye set`'s key and value) runs through the same
+//! (the serial frames, the config file, `hawkeye set`'s key and value, the control socket's
+//! request line) runs through the same
 //! check as the fuzz target (`fuzz/checks/<target>.rs`, included here): the decoder returns a
 //! value or a typed error and keeps its properties, never panics. How to fuzz:
 //! docs/testing.md, "Fuzzing".
@@ -10,6 +11,7 @@ use std::path::{Path, PathBuf};
 include!("../../fuzz/checks/serial_frames.rs");
 include!("../../fuzz/checks/config_toml.rs");
 include!("../../fuzz/checks/live_value.rs");
+include!("../../fuzz/checks/control_request.rs");
 
 /// The committed inputs of fuzz target `target`: its corpus and its regressions.
 fn inputs(target: &str) -> Vec<PathBuf> {
@@ -52,8 +54,14 @@ fn every_live_value_corpus_and_regression_input_is_set_or_refused_without_a_pani
     replay("live_value", check_live_value);
 }
 
-/// Writes the seed corpora of the `serial_frames`, `config_toml` and `live_value` targets
-/// (small files: a few frames, the default config, a few `set` lines). Run by hand to refresh
+#[test]
+fn every_control_request_corpus_and_regression_input_decodes_or_is_refused_without_a_panic() {
+    replay("control_request", check_control_request);
+}
+
+/// Writes the seed corpora of the `serial_frames`, `config_toml`, `live_value` and
+/// `control_request` targets (small files: a few frames, the default config, a few `set` and
+/// request lines). Run by hand to refresh
 /// them: `cargo test -p hawkeye-shared --test fuzz_corpus -- --ignored`.
 #[test]
 #[ignore = "writes fuzz/corpus; run by hand"]
@@ -123,6 +131,20 @@ fn write_the_seed_corpus() {
         "bad-crc-then-good-bytewise",
         &with_split(0, &[flipped, aim.encode(13)]),
     );
+
+    for (name, line) in [
+        ("status", "{\"cmd\":\"status\"}\n"),
+        ("restart", "{\"cmd\":\"restart\",\"stage\":\"detector\"}\n"),
+        ("params", "{\"cmd\":\"params\",\"stage\":\"predictor\"}"),
+        (
+            "set",
+            "{\"cmd\":\"set\",\"key\":\"predictor.dispersion_mrad\",\"value\":\"3\"}",
+        ),
+        ("unknown-cmd", "{\"cmd\":\"reboot\"}"),
+        ("not-json", "status please\n{\"cmd\":\"stop\"}"),
+    ] {
+        write("control_request", name, line.as_bytes());
+    }
 
     write(
         "config_toml",

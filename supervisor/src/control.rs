@@ -3,7 +3,6 @@
 //! uid is checked with SO_PEERCRED: only the user running the pipeline may control it.
 
 use anyhow::{bail, Context, Result};
-use serde::{Deserialize, Serialize};
 use std::io::{BufRead, BufReader, ErrorKind, Read, Write};
 use std::os::unix::fs::PermissionsExt;
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -15,38 +14,7 @@ use std::time::{Duration, Instant};
 /// read the reply is cut off). Part of the loop's watchdog budget ([`crate::watchdog`]).
 pub const CONTROL_IO_LIMIT: Duration = Duration::from_millis(200);
 
-/// Longest request line accepted, bytes.
-const MAX_REQUEST_BYTES: usize = 4096;
-
-/// A control request.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "cmd", rename_all = "lowercase")]
-pub enum Request {
-    /// Report the stages.
-    Status,
-    /// Restart one stage.
-    Restart {
-        /// Stage name.
-        stage: String,
-    },
-    /// Stop the pipeline.
-    Stop,
-    /// List the parameters with their values (`hawkeye params`).
-    Params {
-        /// Only the keys this stage reads.
-        #[serde(default)]
-        stage: Option<String>,
-    },
-    /// Change a live parameter (`hawkeye set KEY VALUE`).
-    Set {
-        /// Dotted key.
-        key: String,
-        /// The value as the config file writes it.
-        value: String,
-    },
-    /// Write the live values not yet saved into the config file (`hawkeye set --save`).
-    Save,
-}
+pub use hawkeye_shared::control::{parse_request, Request, MAX_REQUEST_BYTES};
 
 /// The supervisor's end.
 pub struct ControlServer {
@@ -110,9 +78,9 @@ fn serve(
             "refused: this pipeline belongs to uid {me}; uid {} may not control it", peer.uid())})
     } else {
         let line = read_line_by(&stream, deadline)?;
-        match serde_json::from_str::<Request>(line.trim()) {
+        match parse_request(&line) {
             Ok(req) => handle(req),
-            Err(e) => serde_json::json!({"error": format!("malformed request {line:?}: {e}")}),
+            Err(e) => serde_json::json!({ "error": e }),
         }
     };
     let mut text = reply.to_string();
