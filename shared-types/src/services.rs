@@ -8,6 +8,7 @@
 use crate::messages::{
     AimCommand, AimScore, ArmorList, FrameHeader, GimbalState, Heartbeat, StageStamps, Truth,
 };
+pub use crate::shm::instance_prefix;
 use crate::shm::shm_space_note;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
@@ -60,6 +61,9 @@ pub enum ServiceError {
         /// iceoryx2's reason.
         reason: String,
     },
+    /// /dev/shm cannot hold what a stage needs.
+    #[error(transparent)]
+    Shm(#[from] crate::shm::ShmError),
     /// iceoryx2 refused to create a port or node.
     #[error("cannot create {what}: {reason}")]
     Port {
@@ -93,11 +97,6 @@ pub fn validate_instance(instance: &str) -> Result<(), ServiceError> {
     } else {
         Err(ServiceError::InvalidInstance(instance.to_string()))
     }
-}
-
-/// The file prefix of an instance in /dev/shm and /tmp/iceoryx2.
-pub fn instance_prefix(instance: &str) -> String {
-    format!("hawkeye_{instance}_")
 }
 
 /// iceoryx2 configuration of an instance: the default with the instance prefix.
@@ -409,10 +408,26 @@ pub fn hold_services(node: &Node<Ipc>) -> Result<HeldServices, ServiceError> {
     })
 }
 
+/// Removes the files a process of `instance` abandoned half-made in /dev/shm
+/// ([`crate::shm::remove_abandoned_empty_files`]), saying so: before iceoryx2 touches them,
+/// since its clean-up of dead nodes would wait on them forever.
+pub fn remove_abandoned_files(instance: &str) -> usize {
+    let removed = crate::shm::remove_abandoned_empty_files(instance, crate::shm::ABANDONED_AFTER);
+    if !removed.is_empty() {
+        tracing::warn!(
+            "removed {} empty shared-memory file(s) of instance {instance:?} that a process killed while creating them left behind (iceoryx2 would wait on them forever): {}",
+            removed.len(),
+            removed.join(", ")
+        );
+    }
+    removed.len()
+}
+
 /// Removes the resources of every dead node of an instance (processes that died without
 /// cleaning up). Returns how many were removed.
 pub fn clean_dead_nodes(instance: &str) -> Result<usize, ServiceError> {
     let cfg = iceoryx_config(instance)?;
+    remove_abandoned_files(instance);
     let mut removed = 0;
     let _ = Node::<Ipc>::list(&cfg, |state| {
         if let NodeState::Dead(view) = state {

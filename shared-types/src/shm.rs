@@ -8,8 +8,67 @@
 //! a full /dev/shm is then a start-up error that names the space, and the resident set does
 //! not step up later as the pool is first used.
 
-use crate::services::{instance_prefix, ServiceError};
 use std::os::fd::AsRawFd;
+use std::time::Duration;
+
+/// The file prefix of an instance in /dev/shm and /tmp/iceoryx2.
+pub fn instance_prefix(instance: &str) -> String {
+    format!("hawkeye_{instance}_")
+}
+
+/// /dev/shm could not give a process what it needs.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot create {what}: {reason}")]
+pub struct ShmError {
+    /// What was being reserved.
+    pub what: String,
+    /// Why not, with [`shm_space_note`] when /dev/shm is nearly full.
+    pub reason: String,
+}
+
+fn shm_err(what: impl Into<String>, reason: impl std::fmt::Display) -> ShmError {
+    ShmError {
+        what: what.into(),
+        reason: format!("{reason}{}", shm_space_note()),
+    }
+}
+
+/// An empty file of an instance older than this was abandoned by a process killed between
+/// creating it and sizing it (the two calls are microseconds apart).
+pub const ABANDONED_AFTER: Duration = Duration::from_secs(1);
+
+/// Removes the empty files of `instance` in /dev/shm last changed more than `min_age` ago,
+/// returning their names.
+///
+/// iceoryx2 0.10 creates a segment with `shm_open` and sizes it with `ftruncate` after; a
+/// process killed between the two (a stage in a crash loop, killed as soon as it starts)
+/// leaves a file of size 0, and every later `open` of it, the stale-resource clean-up of dead
+/// nodes included, waits for it to grow, forever (`posix_shared_memory::open_impl` retries
+/// `MappingSizeIsZero` without its timeout). One such file wedged every stage that connected
+/// to its service and the supervisor's own clean-up. Removing it lets them all go on.
+pub fn remove_abandoned_empty_files(instance: &str, min_age: Duration) -> Vec<String> {
+    let prefix = instance_prefix(instance);
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    let mut removed = Vec::new();
+    for e in dir.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !name.starts_with(&prefix) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        let old = meta
+            .modified()
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age > min_age);
+        if meta.len() == 0 && old && std::fs::remove_file(e.path()).is_ok() {
+            removed.push(name);
+        }
+    }
+    removed
+}
 
 /// Free space in /dev/shm below which a failed creation names it, bytes: a little more than
 /// one publisher of 1440×1080×3 frames needs (7 chunks of 4.7 MB).
@@ -100,11 +159,11 @@ pub struct Prefaulted {
 /// Call it once the stage's ports exist.
 ///
 /// # Errors
-/// [`ServiceError::Port`] naming the segment and, when that is why, /dev/shm's free space:
-/// the stage cannot run without the room its pools need.
-pub fn prefault_segments(instance: &str) -> Result<Prefaulted, ServiceError> {
+/// [`ShmError`] naming the segment and, when that is why, /dev/shm's free space: the stage
+/// cannot run without the room its pools need.
+pub fn prefault_segments(instance: &str) -> Result<Prefaulted, ShmError> {
     let maps = std::fs::read_to_string("/proc/self/maps")
-        .map_err(|e| ServiceError::port("a view of this process's mappings", e))?;
+        .map_err(|e| shm_err("a view of this process's mappings", e))?;
     let mut done = Prefaulted {
         mapped: true,
         ..Prefaulted::default()
@@ -122,9 +181,9 @@ pub fn prefault_segments(instance: &str) -> Result<Prefaulted, ServiceError> {
             .read(true)
             .write(true)
             .open(&m.path)
-            .map_err(|e| ServiceError::port(what(), e))?;
+            .map_err(|e| shm_err(what(), e))?;
         nix::fcntl::posix_fallocate(file.as_raw_fd(), m.offset as i64, len as i64)
-            .map_err(|e| ServiceError::port(what(), e.desc()))?;
+            .map_err(|e| shm_err(what(), e.desc()))?;
         // SAFETY: [start, end) is one whole mapping of this process, as /proc/self/maps listed
         // it a moment ago, and iceoryx2 unmaps a port's segments only when the port is dropped,
         // which the caller's ports are not during this call. MADV_POPULATE_WRITE only faults the
@@ -139,7 +198,7 @@ pub fn prefault_segments(instance: &str) -> Result<Prefaulted, ServiceError> {
         if rc != 0 {
             match nix::errno::Errno::last() {
                 nix::errno::Errno::EINVAL => done.mapped = false,
-                e => return Err(ServiceError::port(what(), e.desc())),
+                e => return Err(shm_err(what(), e.desc())),
             }
         }
         done.segments += 1;
@@ -151,6 +210,40 @@ pub fn prefault_segments(instance: &str) -> Result<Prefaulted, ServiceError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_an_instances_old_empty_files_are_removed() {
+        let instance = format!("abandon{}", std::process::id());
+        let p = |n: &str| format!("/dev/shm/{}{n}", instance_prefix(&instance));
+        let old = std::time::SystemTime::now() - Duration::from_secs(5);
+        let make = |n: &str, bytes: &[u8], at: Option<std::time::SystemTime>| {
+            let f = std::fs::File::create(p(n)).unwrap();
+            std::io::Write::write_all(&mut &f, bytes).unwrap();
+            if let Some(t) = at {
+                f.set_modified(t).unwrap();
+            }
+        };
+        make("a.connection", b"", Some(old));
+        make("b.connection", b"", None);
+        make("c.data", b"x", Some(old));
+        let other = format!("/dev/shm/{}d.connection", instance_prefix("someoneelse"));
+        std::fs::File::create(&other)
+            .unwrap()
+            .set_modified(old)
+            .unwrap();
+        let removed = remove_abandoned_empty_files(&instance, ABANDONED_AFTER);
+        let left = |n: &str| std::path::Path::new(&p(n)).exists();
+        let other_left = std::path::Path::new(&other).exists();
+        for n in ["a.connection", "b.connection", "c.data"] {
+            let _ = std::fs::remove_file(p(n));
+        }
+        let _ = std::fs::remove_file(&other);
+        assert_eq!(
+            removed,
+            [format!("{}a.connection", instance_prefix(&instance))]
+        );
+        assert!(!left("a.connection") && other_left);
+    }
 
     #[test]
     fn the_instances_shared_mappings_are_found() {

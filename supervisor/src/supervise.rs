@@ -78,6 +78,9 @@ pub struct StageProc {
     pub last_downtime_ms: Option<f64>,
     /// Counters of the last heartbeat.
     pub counters: [u64; HEARTBEAT_COUNTERS],
+    /// When a heartbeat last showed more outputs than the one before (the sensor: a frame
+    /// published), or the process's first heartbeat.
+    output_rose_at: Option<Instant>,
     /// The CPU placement the configuration asks for.
     pub placement: Placement,
     /// The wrapper that applies it, and what the kernel refused.
@@ -110,8 +113,26 @@ pub struct Supervisor {
     failures: VecDeque<Instant>,
     health: Subscriber<Ipc, Heartbeat, ()>,
     serial_device: String,
+    /// No frame published for this long is a stalled camera, ms ([`camera_stall_ms`]).
+    camera_stall_ms: f64,
+    /// When /dev/shm was last searched for files abandoned half-made.
+    abandoned_checked: Instant,
     /// SIGKILLed processes that were not reaped within [`REAP_LIMIT`]; reaped on later ticks.
     dying: Vec<Child>,
+}
+
+/// How often the supervisor removes empty segments abandoned half-made
+/// ([`services::remove_abandoned_files`]).
+pub const ABANDONED_CHECK_EVERY: Duration = Duration::from_millis(500);
+
+/// How long without a published frame the status calls the camera stalled, ms: three
+/// heartbeats (the frame count reaches the supervisor with them), five frame intervals of a
+/// slow camera, and never under 250 ms.
+pub fn camera_stall_ms(heartbeat_period_ms: u64, fps: f64) -> f64 {
+    let frame_ms = if fps > 0.0 { 1e3 / fps } else { 0.0 };
+    (3.0 * heartbeat_period_ms as f64)
+        .max(5.0 * frame_ms)
+        .max(250.0)
 }
 
 /// Directory holding the stage binaries: the one `hawkeye` itself lives in.
@@ -161,6 +182,7 @@ impl Supervisor {
                 restart_at: None,
                 last_downtime_ms: None,
                 counters: [0; HEARTBEAT_COUNTERS],
+                output_rose_at: None,
             });
         }
         let health = services::health_service(node)?
@@ -176,6 +198,8 @@ impl Supervisor {
             failures: VecDeque::new(),
             health,
             serial_device: cfg.serial.device.clone(),
+            camera_stall_ms: camera_stall_ms(cfg.supervisor.heartbeat_period_ms, cfg.camera.fps),
+            abandoned_checked: Instant::now(),
             dying: Vec::new(),
         })
     }
@@ -195,6 +219,7 @@ impl Supervisor {
         s.spawned_at = Instant::now();
         s.first_beat_at = None;
         s.last_beat = None;
+        s.output_rose_at = None;
         s.restart_at = None;
         let mut command = match s.probed.prefix.split_first() {
             Some((wrapper, wrapper_args)) => {
@@ -240,6 +265,12 @@ impl Supervisor {
         let now = Instant::now();
         self.dying
             .retain_mut(|c| !matches!(c.try_wait(), Ok(Some(_)) | Err(_)));
+        // A stage killed while creating a segment leaves it empty, and every process that
+        // then opens it (a running stage connecting to that service) waits forever.
+        if now.duration_since(self.abandoned_checked) >= ABANDONED_CHECK_EVERY {
+            self.abandoned_checked = now;
+            services::remove_abandoned_files(&self.instance);
+        }
         while let Ok(Some(hb)) = self.health.receive() {
             let hb = *hb.payload();
             let Some(id) = StageId::from_u8(hb.stage) else {
@@ -250,6 +281,11 @@ impl Supervisor {
                     continue;
                 }
                 s.last_beat = Some(now);
+                if s.output_rose_at.is_none()
+                    || hb.counters[counter::OUTPUTS] > s.counters[counter::OUTPUTS]
+                {
+                    s.output_rose_at = Some(now);
+                }
                 s.counters = hb.counters;
                 if s.first_beat_at.is_none() {
                     s.first_beat_at = Some(now);
@@ -518,9 +554,17 @@ impl Supervisor {
                         "rejected_values": c[counter::SERIAL_REJECTED_VALUES],
                         "reconnects": c[counter::SERIAL_RECONNECTS],
                     });
-                    // A GenICam camera that is absent or unplugged reads 0 while it is waited for.
+                    // A GenICam camera that is absent or unplugged reads 0 while it is waited for;
+                    // one that is there but sends nothing (a stalled camera, a trigger that
+                    // never comes) shows as the age of the last frame published.
+                    let age_ms = s
+                        .output_rose_at
+                        .filter(|_| s.child.is_some())
+                        .map(|t| now.duration_since(t).as_secs_f64() * 1e3);
                     row["camera"] = serde_json::json!({
                         "connected": c[counter::CAMERA_CONNECTED] == 1 && s.child.is_some(),
+                        "last_frame_ms_ago": age_ms,
+                        "stalled": age_ms.is_some_and(|a| a > self.camera_stall_ms),
                     });
                     // Frames without a gimbal attitude make the predictor hold fire.
                     row["attitude"] = serde_json::json!({

@@ -68,6 +68,14 @@ pub fn execute_status(args: StatusArgs) -> Result<ExitCode> {
         }
         if sensor.is_some_and(|s| s["camera"]["connected"] == false) {
             println!("camera: waiting for it (absent or unplugged); the MCU link keeps running");
+        } else if let Some(age) = sensor
+            .filter(|s| s["camera"]["stalled"] == true)
+            .and_then(|s| s["camera"]["last_frame_ms_ago"].as_f64())
+        {
+            println!(
+                "camera: STALLED, connected but no frame for {age:.0} ms (a frozen camera, or a \
+                 trigger that does not come); the predictor stops aiming"
+            );
         }
         if let Some(serial) = sensor.map(|s| &s["serial"]) {
             println!(

@@ -72,7 +72,8 @@ fn mcu_frames(s: &serde_json::Value) -> u64 {
 }
 
 /// The camera is absent when the pipeline starts: the sensor runs, serves the MCU and says
-/// "waiting for camera" once; the camera appears and frames flow; it is killed mid-run and the
+/// "waiting for camera" once; the camera appears and frames flow; frozen for a moment it shows
+/// as stalled and resumes; it is killed mid-run and the
 /// sensor waits again (no restart, the MCU link still served); it comes back and frames flow
 /// again, their sequence going on.
 #[test]
@@ -96,6 +97,25 @@ fn a_gige_camera_absent_at_start_then_killed_and_restarted_is_waited_for_and_res
     let s = h
         .wait_status(&cfg, long, |s| camera_connected(s) && published(s) >= 20)
         .expect("frames from the camera once it is there");
+    assert_eq!(stage(&s, "sensor")["camera"]["stalled"], false, "{s}");
+
+    // Frozen for a moment (SIGSTOP): still connected, but the status shows its frames stop,
+    // then go on once it is thawed, with no restart.
+    let pid = nix::unistd::Pid::from_raw(camera.0.id() as i32);
+    let stalled = |s: &serde_json::Value| stage(s, "sensor")["camera"]["stalled"] == true;
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGSTOP).unwrap();
+    let s = h.wait_status(&cfg, long, stalled);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGCONT).unwrap();
+    let s = s.expect("a frozen camera shows as stalled");
+    let age = stage(&s, "sensor")["camera"]["last_frame_ms_ago"].as_f64();
+    assert!(age.is_some_and(|a| a >= 250.0), "{s}");
+    let frozen_at = published(&s);
+    let s = h
+        .wait_status(&cfg, long, |s| {
+            !stalled(s) && camera_connected(s) && published(s) >= frozen_at + 20
+        })
+        .expect("frames again once the camera is thawed");
+    assert_eq!(stage(&s, "sensor")["restarts"], 0, "{s}");
     let before_loss = published(&s);
 
     // Unplugged mid-run.

@@ -336,9 +336,9 @@ impl Injector<'_> {
         (detected, back.and_then(|b| self.wait_command(b)))
     }
 
-    /// The camera frozen, or killed, for [`CAMERA_DOWN`]: noticed when the sensor reports it
-    /// disconnected (a freeze may end before it does); whole when it is connected again and a
-    /// command from a new frame arrives.
+    /// The camera frozen, or killed, for [`CAMERA_DOWN`]: noticed when the status shows it
+    /// disconnected or stalled (no frame published for `camera_stall_ms`); whole when it
+    /// delivers again and a command from a new frame arrives.
     fn camera_fault(&mut self, gone: bool, t0: u64) -> (Option<u64>, Option<u64>) {
         let Some(camera) = self.camera.as_mut() else {
             return (None, None);
@@ -348,8 +348,12 @@ impl Injector<'_> {
         } else {
             camera.freeze(true);
         }
-        let connected =
-            |s: &Value| stage_row(s, "sensor").is_some_and(|r| r["camera"]["connected"] == true);
+        // Delivering: connected and not stalled (a frozen camera stays connected, but the
+        // status shows its frames stop).
+        let connected = |s: &Value| {
+            stage_row(s, "sensor")
+                .is_some_and(|r| r["camera"]["connected"] == true && r["camera"]["stalled"] != true)
+        };
         let limit = t0 + CAMERA_DOWN.as_nanos() as u64;
         let mut detected = None;
         while monotonic_ns() < limit {
