@@ -16,8 +16,13 @@ pub struct Percentiles {
 }
 
 /// An empty histogram of values 1 to 60 000 000 (a minute in µs), three significant digits.
+/// Its counts (about 240 kB) are written once here: left as the allocator gives them, their
+/// pages become resident only as values first land in each range, so a long-running monitor's
+/// memory would creep up with every rarer latency for minutes (bounded, but not flat).
 pub fn hist() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 60_000_000, 3).expect("valid histogram bounds")
+    let mut h = Histogram::new_with_bounds(1, 60_000_000, 3).expect("valid histogram bounds");
+    h.reset();
+    h
 }
 
 /// Median, 99th percentile and maximum of `h`; zeros when it is empty.

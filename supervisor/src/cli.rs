@@ -265,7 +265,8 @@ pub struct SoakArgs {
     /// "detect_ms":{"p50","p99","max"},"recover_ms":{..},"sensor_frames_lost"}],
     /// "sensor_frames_lost_outside_sensor_faults","nan_commands","fire_while_upstream_down",
     /// "shm_leaked","rss_slope_mb_per_h":{"<process>":..},"fd_slope_per_h":{..},
-    /// "mem_slope_mb_per_h":{..} (RssAnon + RssShmem, what the memory target judges),"elapsed_s",
+    /// "mem_slope_mb_per_h":{..} (RssAnon + RssShmem),"memory_slope_mb_per_h":{..} (RssAnon +
+    /// the size of every /dev/shm mapping: what the memory target judges),"elapsed_s",
     /// "commands","orphans_left","clean_stop","passed","failures","log","samples",
     /// "private_shm_mb","left_out"}
     #[arg(long)]

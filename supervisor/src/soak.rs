@@ -90,9 +90,11 @@ fn print_table(r: &SoakReport) {
     for (p, s) in &r.rss_slope_mb_per_h {
         let fd = r.fd_slope_per_h.get(p).copied().flatten();
         let mem = r.mem_slope_mb_per_h.get(p).copied().flatten();
+        let memory = r.memory_slope_mb_per_h.get(p).copied().flatten();
         let show = |v: Option<f64>| v.map_or("-".to_string(), |s| format!("{s:+.2}"));
         println!(
-            "{p:<11} RSS {} MB/h (private+shared {} MB/h), fds {} /h",
+            "{p:<11} memory {} MB/h (RSS {}, resident private+shared {}), fds {} /h",
+            show(memory),
             show(*s),
             show(mem),
             show(fd)

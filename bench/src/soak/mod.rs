@@ -129,9 +129,14 @@ pub struct SoakReport {
     /// Open-descriptor slope per process, per hour.
     pub fd_slope_per_h: BTreeMap<String, Option<f64>>,
     /// Slope of the resident private and shared memory (RssAnon + RssShmem) per process, MB
-    /// per hour: the resident set less mapped files' pages (bounded by the mappings). The
-    /// memory target is judged on this.
+    /// per hour: the resident set less mapped files' pages (bounded by the mappings).
     pub mem_slope_mb_per_h: BTreeMap<String, Option<f64>>,
+    /// Slope of the private memory plus the extent of the /dev/shm mappings (RssAnon + the
+    /// size of every shared pool mapped) per process, MB per hour: shared pools counted by
+    /// their size, not by the pages a reader has touched so far (a detector first reading one
+    /// more chunk of the frame pool is not a leak; a pool mapped and never unmapped is). The
+    /// memory target is judged on this.
+    pub memory_slope_mb_per_h: BTreeMap<String, Option<f64>>,
     /// Seconds the soak ran.
     pub elapsed_s: f64,
     /// AimCommands the MCU received.
@@ -148,7 +153,7 @@ pub struct SoakReport {
     /// the soak's folder removed).
     pub log: Option<PathBuf>,
     /// Every memory and descriptor sample behind the slopes (CSV `process,pid,t_s,rss_mb,
-    /// mem_mb,fds`), kept with the log when a target was missed.
+    /// mem_mb,fds,memory_mb`), kept with the log when a target was missed.
     pub samples: Option<PathBuf>,
     /// Size of the private /dev/shm the soak ran in, MB (null: the machine's own, not filled).
     pub private_shm_mb: Option<u64>,
@@ -273,6 +278,7 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
         rss_slope_mb_per_h: BTreeMap::new(),
         fd_slope_per_h: BTreeMap::new(),
         mem_slope_mb_per_h: BTreeMap::new(),
+        memory_slope_mb_per_h: BTreeMap::new(),
         elapsed_s: (elapsed_s * 10.0).round() / 10.0,
         commands: wire.commands,
         orphans_left: outcomes.iter().map(|o| o.orphans).sum::<u64>() + left,
@@ -301,7 +307,10 @@ pub fn run(cfg: &Config, opts: &SoakOptions, status: StatusFn) -> Result<SoakRep
             .insert(name.clone(), of(|s| s.fds_per_h));
         report
             .mem_slope_mb_per_h
-            .insert(name, of(|s| s.mem_mb_per_h));
+            .insert(name.clone(), of(|s| s.mem_mb_per_h));
+        report
+            .memory_slope_mb_per_h
+            .insert(name, of(|s| s.memory_mb_per_h));
     }
     report.failures = judge(&report);
     report.passed = report.failures.is_empty();
@@ -520,11 +529,9 @@ pub fn judge(r: &SoakReport) -> Vec<String> {
             f.push(format!("{what}: {n}, must be 0"));
         }
     }
-    for (p, s) in &r.mem_slope_mb_per_h {
+    for (p, s) in &r.memory_slope_mb_per_h {
         if let Some(s) = s.filter(|s| *s > RSS_SLOPE_MB_PER_H) {
-            f.push(format!(
-                "{p}: resident memory grows {s} MB/h > {RSS_SLOPE_MB_PER_H}"
-            ));
+            f.push(format!("{p}: memory grows {s} MB/h > {RSS_SLOPE_MB_PER_H}"));
         }
     }
     f
@@ -597,7 +604,8 @@ mod tests {
             shm_leaked: 0,
             shm_leaked_files: Vec::new(),
             rss_slope_mb_per_h: BTreeMap::new(),
-            mem_slope_mb_per_h: [("detector".to_string(), Some(3.0))].into(),
+            mem_slope_mb_per_h: BTreeMap::new(),
+            memory_slope_mb_per_h: [("detector".to_string(), Some(3.0))].into(),
             fd_slope_per_h: BTreeMap::new(),
             elapsed_s: 60.0,
             commands: 1,
@@ -620,11 +628,9 @@ mod tests {
         assert!(f
             .iter()
             .any(|l| l.starts_with("fire_while_upstream_down: 1")));
-        assert!(f
-            .iter()
-            .any(|l| l.starts_with("detector: resident memory grows 3")));
+        assert!(f.iter().any(|l| l.starts_with("detector: memory grows 3")));
         r.fire_while_upstream_down = 0;
-        r.mem_slope_mb_per_h.clear();
+        r.memory_slope_mb_per_h.clear();
         r.faults.retain(|k| k.kind == "serial_reopen");
         assert_eq!(judge(&r).len(), 1);
     }

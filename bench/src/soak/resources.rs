@@ -20,6 +20,11 @@ pub struct Sample {
     /// pages of mapped files (the executable and its libraries), which are bounded by their
     /// mappings and grow as new code paths first run.
     pub mem_mb: f64,
+    /// Private memory (RssAnon) plus the extent of every /dev/shm mapping, MB: what the
+    /// process holds, with shared pools counted by their size rather than by the pages it has
+    /// touched so far. A reader that first reads one more chunk of the frame pool does not
+    /// grow by it; one that maps a pool and never unmaps it does.
+    pub memory_mb: f64,
     /// Open file descriptors.
     pub fds: f64,
 }
@@ -34,7 +39,7 @@ impl Resources {
     /// Samples process `pid` (named `name`: supervisor, sensor, ...) at `t_s`; nothing when it
     /// is gone.
     pub fn sample(&mut self, name: &str, pid: u32, t_s: f64) {
-        let Some((rss_mb, mem_mb, fds)) = read_proc(pid) else {
+        let Some((rss_mb, mem_mb, memory_mb, fds)) = read_proc(pid) else {
             return;
         };
         self.lives
@@ -44,6 +49,7 @@ impl Resources {
                 t_s,
                 rss_mb,
                 mem_mb,
+                memory_mb,
                 fds,
             });
     }
@@ -56,17 +62,17 @@ impl Resources {
             .push(s);
     }
 
-    /// Writes every sample as CSV: `process,pid,t_s,rss_mb,mem_mb,fds`, one line each, by
+    /// Writes every sample as CSV: `process,pid,t_s,rss_mb,mem_mb,fds,memory_mb`, one line each, by
     /// process and pid, so a slope can be looked at (and plotted) behind its number.
     pub fn write_csv(&self, path: &std::path::Path) -> std::io::Result<()> {
         use std::fmt::Write as _;
-        let mut text = String::from("process,pid,t_s,rss_mb,mem_mb,fds\n");
+        let mut text = String::from("process,pid,t_s,rss_mb,mem_mb,fds,memory_mb\n");
         for ((name, pid), samples) in &self.lives {
             for s in samples {
                 let _ = writeln!(
                     text,
-                    "{name},{pid},{:.2},{:.3},{:.3},{}",
-                    s.t_s, s.rss_mb, s.mem_mb, s.fds
+                    "{name},{pid},{:.2},{:.3},{:.3},{},{:.3}",
+                    s.t_s, s.rss_mb, s.mem_mb, s.fds, s.memory_mb
                 );
             }
         }
@@ -77,7 +83,7 @@ impl Resources {
     /// lifetimes of at least [`MIN_SPAN_S`] after [`WARM_UP_S`]; None when no lifetime was
     /// that long.
     pub fn slopes(&self) -> BTreeMap<String, Option<Slopes>> {
-        let mut sums: BTreeMap<String, (f64, f64, f64, f64)> = BTreeMap::new();
+        let mut sums: BTreeMap<String, (f64, f64, f64, f64, f64)> = BTreeMap::new();
         let mut names: BTreeMap<String, Option<Slopes>> = BTreeMap::new();
         for ((name, _), samples) in &self.lives {
             names.entry(name.clone()).or_insert(None);
@@ -95,13 +101,15 @@ impl Resources {
             let rss = slope(kept.iter().map(|s| (s.t_s, s.rss_mb)));
             let fds = slope(kept.iter().map(|s| (s.t_s, s.fds)));
             let mem = slope(kept.iter().map(|s| (s.t_s, s.mem_mb)));
+            let memory = slope(kept.iter().map(|s| (s.t_s, s.memory_mb)));
             let e = sums.entry(name.clone()).or_default();
             e.0 += rss * span;
             e.1 += fds * span;
             e.2 += mem * span;
             e.3 += span;
+            e.4 += memory * span;
         }
-        for (name, (rss, fds, mem, span)) in sums {
+        for (name, (rss, fds, mem, span, memory)) in sums {
             let per_h = |x: f64| x / span * 3600.0;
             names.insert(
                 name,
@@ -109,6 +117,7 @@ impl Resources {
                     rss_mb_per_h: per_h(rss),
                     fds_per_h: per_h(fds),
                     mem_mb_per_h: per_h(mem),
+                    memory_mb_per_h: per_h(memory),
                 }),
             );
         }
@@ -125,6 +134,8 @@ pub struct Slopes {
     pub fds_per_h: f64,
     /// Resident private and shared memory ([`Sample::mem_mb`]), MB per hour.
     pub mem_mb_per_h: f64,
+    /// Private memory and shared-memory extent ([`Sample::memory_mb`]), MB per hour.
+    pub memory_mb_per_h: f64,
 }
 
 /// Least-squares slope of y over x.
@@ -144,8 +155,9 @@ fn slope(points: impl Iterator<Item = (f64, f64)> + Clone) -> f64 {
     }
 }
 
-/// VmRSS and RssAnon + RssShmem (MB) and the count of open descriptors of `pid`.
-fn read_proc(pid: u32) -> Option<(f64, f64, f64)> {
+/// VmRSS, RssAnon + RssShmem, RssAnon + the extent of its /dev/shm mappings (MB) and the count
+/// of open descriptors of `pid`.
+fn read_proc(pid: u32) -> Option<(f64, f64, f64, f64)> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let kb = |key: &str| -> Option<f64> {
         status
@@ -160,7 +172,13 @@ fn read_proc(pid: u32) -> Option<(f64, f64, f64)> {
     let rss = kb("VmRSS:")?;
     let mem = kb("RssAnon:")? + kb("RssShmem:").unwrap_or(0.0);
     let fds = std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count();
-    Some((rss / 1024.0, mem / 1024.0, fds as f64))
+    let maps = std::fs::read_to_string(format!("/proc/{pid}/maps")).ok()?;
+    let shm_bytes: usize = hawkeye_shared::shm::shm_mappings(&maps, "")
+        .iter()
+        .map(|m| m.end - m.start)
+        .sum();
+    let memory = kb("RssAnon:")? / 1024.0 + shm_bytes as f64 / (1 << 20) as f64;
+    Some((rss / 1024.0, mem / 1024.0, memory, fds as f64))
 }
 
 #[cfg(test)]
@@ -181,6 +199,7 @@ mod tests {
                     t_s: t,
                     rss_mb: 100.0 + t / 30.0,
                     mem_mb: 50.0,
+                    memory_mb: 50.0,
                     fds: 20.0,
                 },
             );
@@ -191,6 +210,7 @@ mod tests {
                     t_s: 200.0 + t,
                     rss_mb: 80.0,
                     mem_mb: 40.0,
+                    memory_mb: 40.0,
                     fds: 20.0,
                 },
             );
@@ -202,6 +222,7 @@ mod tests {
                         t_s: t,
                         rss_mb: 50.0 + t,
                         mem_mb: 10.0,
+                        memory_mb: 10.0,
                         fds: 9.0 + t,
                     },
                 );
@@ -212,7 +233,9 @@ mod tests {
         // 120 MB/h over the first life's 110 s, 0 over the second's: weighted by span.
         assert!((d.rss_mb_per_h - 60.0).abs() < 1e-6, "{d:?}");
         assert!(
-            d.fds_per_h.abs() < 1e-9 && d.mem_mb_per_h.abs() < 1e-9,
+            d.fds_per_h.abs() < 1e-9
+                && d.mem_mb_per_h.abs() < 1e-9
+                && d.memory_mb_per_h.abs() < 1e-9,
             "{d:?}"
         );
         assert_eq!(s["predictor"], None, "30 s is too short to judge");
@@ -226,6 +249,7 @@ mod tests {
         let me = &r.lives[&("me".to_string(), std::process::id())][0];
         assert!(me.rss_mb > 1.0 && me.fds >= 3.0, "{me:?}");
         assert!(me.mem_mb > 0.0 && me.mem_mb <= me.rss_mb, "{me:?}");
+        assert!(me.memory_mb > 0.0, "{me:?}");
         assert_eq!(r.lives.len(), 1);
     }
 
@@ -236,6 +260,7 @@ mod tests {
             t_s,
             rss_mb,
             mem_mb: rss_mb / 2.0,
+            memory_mb: rss_mb / 2.0,
             fds: 7.0,
         };
         r.push("sensor", 4, at(0.5, 80.0));
@@ -249,10 +274,10 @@ mod tests {
         assert_eq!(
             lines,
             [
-                "process,pid,t_s,rss_mb,mem_mb,fds",
-                "detector,9,1.00,120.000,60.000,7",
-                "sensor,4,0.50,80.000,40.000,7",
-                "sensor,4,1.50,81.250,40.625,7",
+                "process,pid,t_s,rss_mb,mem_mb,fds,memory_mb",
+                "detector,9,1.00,120.000,60.000,7,60.000",
+                "sensor,4,0.50,80.000,40.000,7,40.000",
+                "sensor,4,1.50,81.250,40.625,7,40.625",
             ]
         );
     }
