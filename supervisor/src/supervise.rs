@@ -347,12 +347,10 @@ impl Supervisor {
                 }
                 continue;
             }
-            // Healthy long enough: forget earlier failures.
+            // Stable: forget earlier failures (the doubling is for crash loops).
             let s = &mut self.stages[i];
-            if let Some(first) = s.first_beat_at {
-                if now.duration_since(first) > Duration::from_millis(self.cfg.backoff_max_ms) {
-                    s.failures_in_a_row = 0;
-                }
+            if is_stable(s.first_beat_at, &self.cfg, now) {
+                s.failures_in_a_row = 0;
             }
             // Due restart.
             if s.state == StageState::Backoff && s.restart_at.is_some_and(|t| now >= t) {
@@ -400,8 +398,12 @@ impl Supervisor {
             s.state = StageState::Stopped;
             return Some(Outcome::IntensityExceeded(why));
         }
-        let backoff = (self.cfg.backoff_initial_ms << s.failures_in_a_row.min(20))
-            .min(self.cfg.backoff_max_ms);
+        // A death seen before the tick that would have found the stage stable still counts
+        // as a fresh failure.
+        if is_stable(s.first_beat_at, &self.cfg, now) {
+            s.failures_in_a_row = 0;
+        }
+        let backoff = restart_delay_ms(&self.cfg, s.failures_in_a_row);
         s.failures_in_a_row += 1;
         s.state = StageState::Backoff;
         s.restart_at = Some(now + Duration::from_millis(backoff));
@@ -590,6 +592,22 @@ pub struct Deadlines {
     pub restart_at: Option<Instant>,
 }
 
+/// Delay before restarting a stage that died after `failures_in_a_row` earlier failures
+/// without becoming stable in between, ms: `backoff_initial_ms` doubled per failure, capped
+/// at `backoff_max_ms`.
+pub fn restart_delay_ms(cfg: &SupervisorConfig, failures_in_a_row: u32) -> u64 {
+    cfg.backoff_initial_ms
+        .saturating_mul(1u64 << failures_in_a_row.min(20))
+        .min(cfg.backoff_max_ms)
+}
+
+/// True when a stage whose first heartbeat came at `first_beat_at` has run for
+/// `stable_after_ms` by `now`.
+pub fn is_stable(first_beat_at: Option<Instant>, cfg: &SupervisorConfig, now: Instant) -> bool {
+    first_beat_at
+        .is_some_and(|t| now.duration_since(t) >= Duration::from_millis(cfg.stable_after_ms))
+}
+
 /// True when a stage in `state` has been left more than [`OVERDUE_SLACK`] past a deadline the
 /// supervisor must act on at `now`: a running stage past `heartbeat_deadline_ms` without a beat,
 /// a starting one past `startup_timeout_ms`, one in backoff past its restart instant or with
@@ -695,5 +713,26 @@ mod tests {
             restart_at: None,
         };
         assert!(overdue(StageState::Backoff, d, &cfg, t0));
+    }
+
+    #[test]
+    fn the_restart_delay_doubles_per_failure_in_a_row_up_to_the_cap() {
+        let cfg = SupervisorConfig::default();
+        let delays: Vec<u64> = (0..8).map(|n| restart_delay_ms(&cfg, n)).collect();
+        assert_eq!(delays, [100, 200, 400, 800, 1600, 3200, 5000, 5000]);
+        // Never overflows, however long the streak.
+        assert_eq!(restart_delay_ms(&cfg, u32::MAX), cfg.backoff_max_ms);
+    }
+
+    #[test]
+    fn a_stage_that_ran_past_stable_after_ms_is_stable_and_one_that_never_beat_is_not() {
+        let cfg = SupervisorConfig::default();
+        let t0 = Instant::now();
+        assert!(!is_stable(None, &cfg, at(t0, 60_000)));
+        assert!(!is_stable(Some(t0), &cfg, at(t0, cfg.stable_after_ms - 1)));
+        assert!(is_stable(Some(t0), &cfg, at(t0, cfg.stable_after_ms)));
+        // Stable long before the restart cap runs out: a stage killed after a second of
+        // serving frames is restarted after the first delay, not a doubled one.
+        assert!(cfg.stable_after_ms < cfg.backoff_max_ms);
     }
 }

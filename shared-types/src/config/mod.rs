@@ -519,6 +519,17 @@ mod tests {
     }
 
     #[test]
+    fn a_stable_after_shorter_than_a_heartbeat_is_refused() {
+        let err = Config::from_toml_str("[supervisor]\nstable_after_ms = 50\n", "d.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("supervisor.stable_after_ms"), "{err}");
+        assert!(err.contains("heartbeat_period_ms = 100"), "{err}");
+        let ok = Config::from_toml_str("[supervisor]\nstable_after_ms = 100\n", "d.toml");
+        assert_eq!(ok.unwrap().supervisor.stable_after_ms, 100);
+    }
+
+    #[test]
     fn every_named_scenario_file_loads() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios");
         let mut names = Vec::new();

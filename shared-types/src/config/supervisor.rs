@@ -20,6 +20,11 @@ pub struct SupervisorConfig {
     pub backoff_initial_ms: u64,
     /// Restart delay cap, ms. Default: 5000.
     pub backoff_max_ms: u64,
+    /// A stage that has beaten for this long since its start is stable: its earlier failures
+    /// are forgotten and its next death is restarted after `backoff_initial_ms` again. The
+    /// doubling is for a crash loop (a stage that dies before it is stable), not for a stage
+    /// that ran and served frames. Default: 1000.
+    pub stable_after_ms: u64,
     /// More than this many restarts within `restart_window_s` stops the pipeline with a
     /// non-zero exit. Default: 5.
     pub max_restarts: u32,
@@ -36,6 +41,7 @@ impl Default for SupervisorConfig {
             stop_grace_ms: 1000,
             backoff_initial_ms: 100,
             backoff_max_ms: 5000,
+            stable_after_ms: 1000,
             max_restarts: 5,
             restart_window_s: 30.0,
         }
@@ -58,6 +64,17 @@ impl SupervisorConfig {
             return invalid(
                 "supervisor.backoff_max_ms",
                 "backoff_initial_ms must be > 0 and <= backoff_max_ms",
+            );
+        }
+        if self.stable_after_ms < self.heartbeat_period_ms {
+            return invalid(
+                "supervisor.stable_after_ms",
+                format!(
+                    "{} is shorter than one heartbeat (supervisor.heartbeat_period_ms = {}): \
+                     every stage would count as stable before it has shown it runs; use at \
+                     least a few heartbeats (default 1000)",
+                    self.stable_after_ms, self.heartbeat_period_ms
+                ),
             );
         }
         Ok(())
