@@ -4,9 +4,11 @@
 //! mount that differ from what the configuration believes ([`truth_config`]). Everything below
 //! goes through the arena as a robot would:
 //!
-//! 1. **Intrinsics.** A 9 × 6 chessboard (30 mm squares, [`hawkeye_sim::board`]) is placed at
-//!    15 poses 0.75–1.1 m in front of the still camera and painted by the arena's renderer
-//!    through the true camera (its noise on); `hawkeye_calibrate::calibrate` solves the views.
+//! 1. **Intrinsics.** A 9 × 6 chessboard (30 mm squares, [`hawkeye_sim::board`]) is placed
+//!    0.5–1 m in front of the still camera at the 43 poses a calibration guide asks for (a
+//!    grid of positions reaching the image's edges at two distances, tilted 30–40°, and a few
+//!    square on: [`intrinsics_poses`]) and painted by the arena's renderer through the true camera (its
+//!    noise on); `hawkeye_calibrate::calibrate` solves the views.
 //! 2. **Hand-eye.** An 11 × 8 chessboard (40 mm squares) stands fixed 1.6 m ahead (the design
 //!    document's set-up). The gimbal is commanded over AimCommands through a 5 × 5 grid of
 //!    stations (yaw ±12°, pitch ±8°, serpentine) on the simulated MCU, which moves it and
@@ -115,6 +117,10 @@ pub struct IntrinsicsReport {
     pub cx_err_px: f64,
     /// cy − true cy, pixels.
     pub cy_err_px: f64,
+    /// One standard deviation of cx and cy as the solve estimates it, pixels.
+    pub cx_std_px: f64,
+    /// One standard deviation of cy, pixels.
+    pub cy_std_px: f64,
 }
 
 /// One hand-eye method against the truth.
@@ -690,22 +696,10 @@ fn intrinsics(rig: &mut Rig, truth: &Config) -> Result<(IntrinsicsReport, Intrin
     };
     rig.dump_into("intrinsics")?;
     let mut views = Vec::new();
-    for (i, (r, t)) in synth::standard_poses(&pattern).into_iter().enumerate() {
-        // The synthetic poses suit fx ≈ 1000 px at 1024 × 768: for this narrower field the
-        // board's centre goes 1.5 × further away and 1.2 × further off the axis.
-        let rot =
-            nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_fn(|a, b| r[a][b]));
-        let half = Vector3::new(
-            f64::from(pattern.cols - 1) * pattern.square_m / 2.0,
-            f64::from(pattern.rows - 1) * pattern.square_m / 2.0,
-            0.0,
-        );
-        let centre = Vector3::new(t[0], t[1], t[2]) + rot * half;
-        let centre = Vector3::new(centre.x * 1.2, centre.y * 1.2, centre.z * 1.5);
-        let board_to_camera = Isometry3::from_parts(
-            Translation3::from(centre - rot * half),
-            UnitQuaternion::from_rotation_matrix(&rot),
-        );
+    for (i, board_to_camera) in intrinsics_poses(&truth.camera, &pattern)
+        .into_iter()
+        .enumerate()
+    {
         let board_to_base = rig.camera_to_base() * board_to_camera;
         let sprite = ChessboardSprite {
             cols: pattern.cols,
@@ -741,9 +735,104 @@ fn intrinsics(rig: &mut Rig, truth: &Config) -> Result<(IntrinsicsReport, Intrin
             fy_err_pct: 100.0 * (k.fy - c.fy) / c.fy,
             cx_err_px: k.cx - c.cx,
             cy_err_px: k.cy - c.cy,
+            cx_std_px: s.std_dev.cx,
+            cy_std_px: s.std_dev.cy,
         },
         k.clone(),
     ))
+}
+
+/// Board poses (board → camera) for the intrinsics, taken as a calibration guide tells a team
+/// to: the board's centre seen at every point of a 5 × 4 grid reaching the image's edges
+/// (where the lens distortion is), each tilted 30–40° about an axis that turns from view to
+/// view (tilt is what separates the focal length from the distance, and the principal point
+/// from a turned board), at two distances (the board half the image's width across, then a
+/// third), plus three square-on views. A tilted board that would leave the image (with its
+/// one-square margin, through the pinhole `camera`) is moved towards the centre and tilted
+/// less until it fits. About 40 views: the principal point is the least determined value, and
+/// with 23 views of this board it moved by ±2 px with the choice of views.
+fn intrinsics_poses(
+    camera: &hawkeye_shared::config::CameraConfig,
+    pattern: &Pattern,
+) -> Vec<Isometry3<f64>> {
+    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    let s = pattern.square_m;
+    let (bw, bh) = (
+        f64::from(pattern.cols - 1) * s,
+        f64::from(pattern.rows - 1) * s,
+    );
+    let half = Vector3::new(bw / 2.0, bh / 2.0, 0.0);
+    let inside = |pose: &Isometry3<f64>| {
+        [(-s, -s), (bw + s, -s), (-s, bh + s), (bw + s, bh + s)]
+            .iter()
+            .all(|&(x, y)| {
+                let p = pose * Point3::new(x, y, 0.0);
+                let (u, v) = (
+                    camera.fx * p.x / p.z + camera.cx,
+                    camera.fy * p.y / p.z + camera.cy,
+                );
+                p.z > 0.1 && (8.0..w - 8.0).contains(&u) && (8.0..h - 8.0).contains(&v)
+            })
+    };
+    let pose = |u: f64, v: f64, dist: f64, rot: nalgebra::Rotation3<f64>| {
+        let ray = Vector3::new(
+            (u - camera.cx) / camera.fx,
+            (v - camera.cy) / camera.fy,
+            1.0,
+        );
+        let centre = ray * dist;
+        Isometry3::from_parts(
+            Translation3::from(centre - rot * half),
+            UnitQuaternion::from_rotation_matrix(&rot),
+        )
+    };
+    let mut out = Vec::new();
+    let mut k = 0usize;
+    // The board about half the image's width across, then a third.
+    let z_of = |frac: f64| camera.fx * (bw + 2.0 * s) / (frac * w);
+    for frac in [0.5, 0.33] {
+        let z = z_of(frac);
+        // Centres from where the square-on board touches one edge to where it touches the other.
+        let (hu, hv) = (
+            camera.fx * (bw / 2.0 + s) / z + 12.0,
+            camera.fy * (bh / 2.0 + s) / z + 12.0,
+        );
+        let at = |lo: f64, hi: f64, f: f64| lo + (hi - lo) * f;
+        for (j, fv) in [0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0].into_iter().enumerate() {
+            for (i, fu) in [0.0, 0.25, 0.5, 0.75, 1.0].into_iter().enumerate() {
+                let (u, v) = (at(hu, w - hu, fu), at(hv, h - hv, fv));
+                // Tilt about an axis that turns 45° per view, 30° or 40°, and a roll of −8…8°.
+                let turn = k as f64 * std::f64::consts::FRAC_PI_4;
+                let axis = nalgebra::Unit::new_normalize(Vector3::new(turn.cos(), turn.sin(), 0.0));
+                let tilt = if (i + j) % 2 == 0 { 30.0f64 } else { 40.0 }.to_radians();
+                let roll = nalgebra::Rotation3::from_axis_angle(
+                    &Vector3::z_axis(),
+                    ((k % 5) as f64 - 2.0) * 4f64.to_radians(),
+                );
+                k += 1;
+                // Where the tilted board would leave the image, it is moved towards the centre a
+                // little, and then tilted less, until it fits.
+                let (cu, cv) = (w / 2.0, h / 2.0);
+                let tries = [0.0, 0.08, 0.16, 0.24, 0.32]
+                    .into_iter()
+                    .flat_map(|pull| [1.0, 0.75, 0.5].into_iter().map(move |scale| (pull, scale)));
+                let fitted = tries.into_iter().find_map(|(pull, scale)| {
+                    let r = nalgebra::Rotation3::from_axis_angle(&axis, tilt * scale) * roll;
+                    let (pu, pv) = (u + (cu - u) * pull, v + (cv - v) * pull);
+                    Some(pose(pu, pv, z, r)).filter(|p| inside(p))
+                });
+                out.extend(fitted);
+            }
+        }
+    }
+    let z = z_of(0.36);
+    for (fu, fv, dist) in [(0.5, 0.5, z), (0.5, 0.5, 1.4 * z), (0.3, 0.7, 1.4 * z)] {
+        let p = pose(w * fu, h * fv, dist, nalgebra::Rotation3::identity());
+        if inside(&p) {
+            out.push(p);
+        }
+    }
+    out
 }
 
 /// Captures `board` at each station (yaw, pitch in degrees) and pairs the MCU's attitude with
@@ -856,6 +945,39 @@ mod tests {
         } else {
             b
         }
+    }
+
+    #[test]
+    fn the_intrinsics_views_reach_the_image_edges_tilted_and_square_on() {
+        let cam = truth_config(&Config::default()).camera;
+        let pattern = Pattern {
+            kind: BoardKind::Chessboard,
+            cols: 9,
+            rows: 6,
+            square_m: 0.03,
+        };
+        let poses = intrinsics_poses(&cam, &pattern);
+        assert!(poses.len() >= 40, "{} poses", poses.len());
+        let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+        let mut tilts = Vec::new();
+        for p in &poses {
+            for (x, y) in [(0.0, 0.0), (0.24, 0.0), (0.0, 0.15), (0.24, 0.15)] {
+                let q = p * Point3::new(x, y, 0.0);
+                let uv = [cam.fx * q.x / q.z + cam.cx, cam.fy * q.y / q.z + cam.cy];
+                for a in 0..2 {
+                    lo[a] = lo[a].min(uv[a]);
+                    hi[a] = hi[a].max(uv[a]);
+                }
+            }
+            let normal = p.rotation * Vector3::z();
+            tilts.push(normal.angle(&Vector3::z()).to_degrees());
+        }
+        let (w, h) = (f64::from(cam.width), f64::from(cam.height));
+        assert!(lo[0] < 0.08 * w && hi[0] > 0.92 * w, "u {lo:?} {hi:?}");
+        assert!(lo[1] < 0.08 * h && hi[1] > 0.92 * h, "v {lo:?} {hi:?}");
+        let tilted = tilts.iter().filter(|&&t| t >= 25.0).count();
+        assert!(tilted >= poses.len() / 2, "tilts {tilts:?}");
+        assert!(tilts.iter().any(|&t| t < 1.0), "a square-on view");
     }
 
     #[test]

@@ -82,6 +82,12 @@ pub struct Intrinsics {
 pub struct Solution {
     /// The camera.
     pub intrinsics: Intrinsics,
+    /// One standard deviation of each value of [`Solution::intrinsics`] (same units), as
+    /// OpenCV estimates it from the residuals and the views' geometry. It says how well the
+    /// views determine each value: the principal point is usually the least determined (more
+    /// views, tilted and near the image's edges, shrink it). It assumes independent corner
+    /// errors, so it is a lower bound where the corners share an error (blur, a bent board).
+    pub std_dev: Intrinsics,
     /// RMS reprojection error over the views used, pixels.
     pub rms_px: f64,
     /// Mean reprojection error per point over the views used, pixels.
@@ -201,6 +207,8 @@ pub fn solve(
 struct Fit {
     camera: Mat,
     dist: Mat,
+    /// fx, fy, cx, cy, k1, k2, p1, p2, k3, … (OpenCV's order).
+    std_dev: Vec<f64>,
     /// Per used view: the residuals (found − projected).
     view_residuals: Vec<Vec<[f32; 2]>>,
     view_rms: Vec<f64>,
@@ -222,12 +230,15 @@ fn fit(
     let mut dist = Mat::default();
     let mut rvecs = Vector::<Mat>::new();
     let mut tvecs = Vector::<Mat>::new();
+    let mut std_intrinsics = Mat::default();
+    let mut std_extrinsics = Mat::default();
+    let mut per_view = Mat::default();
     let criteria = TermCriteria::new(
         TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
         100,
         f64::EPSILON,
     )?;
-    calib3d::calibrate_camera(
+    calib3d::calibrate_camera_extended(
         &objects,
         &images,
         size,
@@ -235,9 +246,13 @@ fn fit(
         &mut dist,
         &mut rvecs,
         &mut tvecs,
+        &mut std_intrinsics,
+        &mut std_extrinsics,
+        &mut per_view,
         0,
         criteria,
     )?;
+    let std_dev: Vec<f64> = std_intrinsics.iter::<f64>()?.map(|(_, v)| v).collect();
     let mut view_residuals = Vec::with_capacity(used.len());
     let mut view_rms = Vec::with_capacity(used.len());
     for (k, &i) in used.iter().enumerate() {
@@ -255,6 +270,7 @@ fn fit(
     Ok(Fit {
         camera,
         dist,
+        std_dev,
         view_residuals,
         view_rms,
     })
@@ -311,6 +327,14 @@ fn finish(
         cy: at(1, 2)?,
         dist,
     };
+    let sd = |i: usize| fit.std_dev.get(i).copied().unwrap_or(f64::NAN);
+    let std_dev = Intrinsics {
+        fx: sd(0),
+        fy: sd(1),
+        cx: sd(2),
+        cy: sd(3),
+        dist: [sd(4), sd(5), sd(6), sd(7), sd(8)],
+    };
     let mut views = Vec::with_capacity(detections.len());
     let mut all = Vec::new();
     let mut residual_points = Vec::new();
@@ -334,6 +358,7 @@ fn finish(
     let (rms_px, mean_px) = stats(&all);
     Ok(Solution {
         intrinsics,
+        std_dev,
         rms_px,
         mean_px,
         views,

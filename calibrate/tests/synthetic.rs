@@ -77,6 +77,28 @@ fn the_camera_that_rendered_the_views_is_recovered() {
 }
 
 #[test]
+fn the_standard_deviations_shrink_with_more_views() {
+    let all = &calibration().solution.std_dev;
+    for (name, v) in [
+        ("fx", all.fx),
+        ("fy", all.fy),
+        ("cx", all.cx),
+        ("cy", all.cy),
+    ] {
+        assert!(v.is_finite() && v > 0.0, "σ {name} = {v}");
+    }
+    // The principal point is known to a few pixels at most from 15 views of this camera.
+    assert!(all.cx < 3.0 && all.cy < 3.0, "{all:?}");
+    let few = calibrate(&views()[..6], &Options::new(pattern())).expect("calibrates");
+    let few = &few.solution.std_dev;
+    assert!(
+        few.cx > all.cx && few.cy > all.cy,
+        "6 views {few:?}, 15 views {all:?}"
+    );
+    assert!(few.fx > all.fx, "6 views {few:?}, 15 views {all:?}");
+}
+
+#[test]
 fn a_view_with_shifted_corners_is_named_and_dropped() {
     let cal = calibration();
     let mut detections = cal.detections.clone();

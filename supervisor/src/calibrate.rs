@@ -333,6 +333,10 @@ fn timing(a: CalibrateTimingArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// A principal point less well determined than this (one standard deviation, pixels) gets a
+/// hint to take more views.
+const PRINCIPAL_POINT_WARN_PX: f64 = 1.0;
+
 /// The `--json` object.
 #[derive(Debug, Serialize)]
 struct Report {
@@ -347,6 +351,8 @@ struct Report {
     cy: f64,
     dist: [f64; 5],
     coverage: f64,
+    /// One standard deviation of fx, fy, cx, cy (pixels) and of each distortion coefficient.
+    std_dev: Intrinsics,
 }
 
 fn camera(a: CalibrateCameraArgs) -> Result<ExitCode> {
@@ -393,6 +399,7 @@ fn camera(a: CalibrateCameraArgs) -> Result<ExitCode> {
         cy: sol.intrinsics.cy,
         dist: sol.intrinsics.dist,
         coverage: cal.coverage.fraction,
+        std_dev: sol.std_dev.clone(),
     };
     if let Some(path) = &a.plot {
         let p = plot::draw(&cal, path)?;
@@ -467,6 +474,18 @@ fn print_table(cal: &Calibration, r: &Report) {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    let sd = &r.std_dev;
+    println!(
+        "one standard deviation: fx {:.3}  fy {:.3}  cx {:.3}  cy {:.3} px",
+        sd.fx, sd.fy, sd.cx, sd.cy
+    );
+    if sd.cx.max(sd.cy) > PRINCIPAL_POINT_WARN_PX {
+        println!(
+            "the principal point is known to ±{:.1} px only (more than {PRINCIPAL_POINT_WARN_PX} px): \
+             take more views, the board tilted 30–40° and near the image's edges and corners",
+            sd.cx.max(sd.cy)
+        );
+    }
     let cov = &cal.coverage;
     let missing = cov.missing();
     println!(

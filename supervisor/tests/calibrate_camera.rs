@@ -54,6 +54,7 @@ fn a_folder_of_views_calibrates_the_camera_into_the_config_file_and_a_plot() {
         "cy",
         "dist",
         "coverage",
+        "std_dev",
     ] {
         assert!(j.get(key).is_some(), "no {key} in {j}");
     }
@@ -64,6 +65,9 @@ fn a_folder_of_views_calibrates_the_camera_into_the_config_file_and_a_plot() {
     let fx = j["fx"].as_f64().unwrap();
     assert!((fx / cam.fx - 1.0).abs() < 0.005, "fx {fx}");
     assert!((j["cx"].as_f64().unwrap() - cam.cx).abs() < 2.0);
+    let sd_cx = j["std_dev"]["cx"].as_f64().unwrap();
+    assert!(sd_cx > 0.0 && sd_cx < 3.0, "σ cx {sd_cx}");
+    assert_eq!(j["std_dev"]["dist"].as_array().unwrap().len(), 5);
     let written = std::fs::read_to_string(&config).unwrap();
     assert!(
         written.starts_with("# hero robot\ninstance = \"hero\"\n"),
