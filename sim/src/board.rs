@@ -11,6 +11,8 @@ use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
 /// Grey of a black square and of a white one, at the reference exposure.
 const DARK: u8 = 30;
 const WHITE: u8 = 220;
+/// Sub-samples per pixel side the renderer takes on a board.
+const BOARD_SAMPLES_PER_SIDE: u32 = 4;
 
 /// A chessboard of `cols` × `rows` inner corners and `square_m` squares, with a white margin
 /// of one square, placed at `board_to_base`.
@@ -84,6 +86,12 @@ impl PlanarSprite for ChessboardSprite {
         let dark = inside && (bx.floor() as i64 + by.floor() as i64) % 2 == 0;
         let g = if dark { DARK } else { WHITE };
         Some([g, g, g])
+    }
+
+    /// 4 × 4: the corners are what a calibration is scored against, and 2 × 2 leaves them
+    /// ±0.2 px from where the true camera projects them.
+    fn samples_per_side(&self) -> u32 {
+        BOARD_SAMPLES_PER_SIDE
     }
 }
 

@@ -4,7 +4,8 @@
 //!
 //! Anything flat with a pose is a [`PlanarSprite`] (armor plates: [`ArmorSprite`]; distractor
 //! lights: [`crate::distractors::Distractor`]). Each pixel is shaded by intersecting its camera
-//! ray with the sprite's plane, 2×2 supersampled for sub-pixel edges: plane coordinates are a
+//! ray with the sprite's plane, 2×2 supersampled for sub-pixel edges (more where a sprite asks: a
+//! calibration board, [`PlanarSprite::samples_per_side`]): plane coordinates are a
 //! projective function of the ray's normalised coordinates (x_n, y_n), three linear forms per
 //! sample. Without lens distortion (x_n, y_n) is affine in the pixel; with it, a table holds
 //! the undistorted (x_n, y_n) of every pixel centre (see [`UndistortTable`]) and the sub-sample
@@ -89,6 +90,12 @@ pub trait PlanarSprite {
     /// rune); plates keep full supersampling. Default: false.
     fn adaptive_sampling(&self) -> bool {
         false
+    }
+    /// Sub-samples per pixel side, 1–8: 2 (2 × 2, the default) places an edge to about a
+    /// quarter of a pixel, which plates and bars need; a calibration board asks for more, as
+    /// its corners are the ground truth that a calibration is scored against.
+    fn samples_per_side(&self) -> u32 {
+        2
     }
 }
 
@@ -338,9 +345,35 @@ const GAUSS_TABLE: usize = 4096;
 /// How many distinct buffers are remembered (iceoryx2 rotates a handful of chunks).
 const MAX_TRACKED_BUFFERS: usize = 16;
 
-/// Sample offsets of the 2×2 supersampling; pixel centres sit on whole coordinates (the
-/// OpenCV / PnP convention).
-const OFFS: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
+/// Most sub-samples per pixel side ([`PlanarSprite::samples_per_side`]).
+const MAX_SAMPLES_PER_SIDE: usize = 8;
+
+/// Sample offsets of `n` × `n` supersampling in `out`; how many. Pixel centres sit on whole
+/// coordinates (the OpenCV / PnP convention), so the offsets are centred on 0. Up to 2 × 2 a
+/// regular grid (±0.25, what the arena's plates are drawn with); from 3 × 3 a sheared grid
+/// in which every sample has a column and a row of its own, so that an edge along the pixel
+/// grid is placed to 1/n² of a pixel instead of 1/n.
+fn sample_offsets(
+    n: u32,
+    out: &mut [(f64, f64); MAX_SAMPLES_PER_SIDE * MAX_SAMPLES_PER_SIDE],
+) -> usize {
+    let n = (n as usize).clamp(1, MAX_SAMPLES_PER_SIDE);
+    let nf = n as f64;
+    for j in 0..n {
+        for i in 0..n {
+            let (fi, fj) = (i as f64, j as f64);
+            out[j * n + i] = if n <= 2 {
+                ((fi + 0.5) / nf - 0.5, (fj + 0.5) / nf - 0.5)
+            } else {
+                (
+                    (fi + (fj + 0.5) / nf) / nf - 0.5,
+                    (fj + (fi + 0.5) / nf) / nf - 0.5,
+                )
+            };
+        }
+    }
+    n * n
+}
 
 /// The renderer and its per-buffer record of what it painted.
 pub struct Renderer {
@@ -902,6 +935,13 @@ impl Renderer {
         xs: std::ops::Range<usize>,
         ys: std::ops::Range<usize>,
     ) {
+        let mut offs = [(0.0, 0.0); MAX_SAMPLES_PER_SIDE * MAX_SAMPLES_PER_SIDE];
+        let samples = sample_offsets(p.sprite.samples_per_side(), &mut offs);
+        let offs = &offs[..samples];
+        let samples = samples as u32;
+        // The blend divides by samples × 256: a shift for 1, 4, 16 or 64 samples.
+        let denom = samples * 256;
+        let shift = denom.is_power_of_two().then(|| denom.trailing_zeros());
         // Centre colours of the tile and a one-pixel border, for adaptive sampling.
         let adaptive = p.sprite.adaptive_sampling();
         let gw = xs.len() + 2;
@@ -996,15 +1036,15 @@ impl Renderer {
                 let mut hits = 0u32;
                 if let Some(col) = uniform {
                     if BAYER {
-                        acc[0] = 4 * u32::from(col[site]);
+                        acc[0] = samples * u32::from(col[site]);
                     } else {
                         for k in 0..3 {
-                            acc[k] = 4 * u32::from(col[k]);
+                            acc[k] = samples * u32::from(col[k]);
                         }
                     }
-                    hits = 4;
+                    hits = samples;
                 }
-                for (ox, oy) in OFFS.iter().copied().filter(|_| uniform.is_none()) {
+                for (ox, oy) in offs.iter().copied().filter(|_| uniform.is_none()) {
                     let den = base[2] + ox * du[2] + oy * dv[2];
                     if den.abs() < 1e-12 {
                         continue;
@@ -1029,10 +1069,14 @@ impl Renderer {
                 if hits == 0 {
                     continue;
                 }
-                // Mean over the four samples, the uncovered ones keeping what lies below; the
+                // Mean over the samples, the uncovered ones keeping what lies below; the
                 // exposure scales the sprite's light, the sensor saturates at 255.
                 let blend = |acc: u32, below: u8| -> u8 {
-                    ((acc * gain + (4 - hits) * u32::from(below) * 256 + 512) >> 10).min(255) as u8
+                    let sum = acc * gain + (samples - hits) * u32::from(below) * 256 + denom / 2;
+                    match shift {
+                        Some(k) => (sum >> k).min(255) as u8,
+                        None => (sum / denom).min(255) as u8,
+                    }
                 };
                 if BAYER {
                     row[x] = blend(acc[0], row[x]);
@@ -1147,6 +1191,32 @@ fn merge_spans(rects: &[Rect], out: &mut Vec<Span>) {
 mod tests {
     use super::*;
     use crate::robot::Robot;
+
+    #[test]
+    fn sample_offsets_are_centred_and_from_3x3_each_has_a_column_of_its_own() {
+        let mut o = [(0.0, 0.0); MAX_SAMPLES_PER_SIDE * MAX_SAMPLES_PER_SIDE];
+        assert_eq!(sample_offsets(2, &mut o), 4);
+        assert_eq!(
+            o[..4],
+            [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)]
+        );
+        for n in 3..=MAX_SAMPLES_PER_SIDE as u32 {
+            let k = sample_offsets(n, &mut o);
+            assert_eq!(k, (n * n) as usize);
+            let (mx, my) = o[..k]
+                .iter()
+                .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
+            assert!(
+                mx.abs() < 1e-9 && my.abs() < 1e-9,
+                "n {n}: mean ({mx}, {my})"
+            );
+            let mut xs: Vec<f64> = o[..k].iter().map(|p| p.0).collect();
+            xs.sort_by(f64::total_cmp);
+            xs.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+            assert_eq!(xs.len(), k, "n {n}: every sample in a column of its own");
+            assert!(o[..k].iter().all(|p| p.0.abs() < 0.5 && p.1.abs() < 0.5));
+        }
+    }
     use hawkeye_shared::config::ExtrinsicsConfig;
     use hawkeye_shared::config::{CameraConfig, SimConfig};
     use hawkeye_shared::frames::camera_to_gimbal;
