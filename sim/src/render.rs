@@ -91,9 +91,10 @@ pub trait PlanarSprite {
     fn adaptive_sampling(&self) -> bool {
         false
     }
-    /// Sub-samples per pixel side, 1–8: 2 (2 × 2, the default) places an edge to about a
-    /// quarter of a pixel, which plates and bars need; a calibration board asks for more, as
-    /// its corners are the ground truth that a calibration is scored against.
+    /// Sub-samples per pixel side, 2 or 4 (more is taken as 4, less as 2): 2 (2 × 2, the
+    /// default) places an edge to about a quarter of a pixel, which plates and bars need; a
+    /// calibration board asks for 4, as its corners are the ground truth that a calibration is
+    /// scored against.
     fn samples_per_side(&self) -> u32 {
         2
     }
@@ -346,7 +347,7 @@ const GAUSS_TABLE: usize = 4096;
 const MAX_TRACKED_BUFFERS: usize = 16;
 
 /// Most sub-samples per pixel side ([`PlanarSprite::samples_per_side`]).
-const MAX_SAMPLES_PER_SIDE: usize = 8;
+const MAX_SAMPLES_PER_SIDE: usize = 4;
 
 /// Sample offsets of `n` × `n` supersampling in `out`; how many. Pixel centres sit on whole
 /// coordinates (the OpenCV / PnP convention), so the offsets are centred on 0. Up to 2 × 2 a
@@ -848,6 +849,14 @@ impl Renderer {
         let na: Vector3<f64> = p.axes.column(2).into_owned();
         let nc = na.dot(&p.center);
         let (xc, yc) = (xa.dot(&p.center), ya.dot(&p.center));
+        let mut all_offs = [(0.0, 0.0); MAX_SAMPLES_PER_SIDE * MAX_SAMPLES_PER_SIDE];
+        let per_side = if p.sprite.samples_per_side() > 2 {
+            4
+        } else {
+            2
+        };
+        let n_offs = sample_offsets(per_side, &mut all_offs);
+        let offs = &all_offs[..n_offs];
         let forms = [xa, ya, na];
         // Pinhole: the same forms in pixel coordinates (x_n = (u − cx)/fx).
         let cam = &self.cam;
@@ -904,44 +913,50 @@ impl Renderer {
                         }
                     }
                 }
-                self.paint_tile::<LENS, BAYER>(
-                    buf,
-                    stride,
-                    p,
-                    row_bytes,
-                    gain,
-                    &forms,
-                    &pix,
-                    (nc, xc, yc),
-                    tx0..tx1,
-                    ty0..ty1,
-                );
+                let geometry = (&forms, &pix, (nc, xc, yc));
+                let tile = (tx0..tx1, ty0..ty1);
+                // The sample count is a constant of the painter: its loop unrolls.
+                match offs.len() {
+                    4 => self.paint_tile::<LENS, BAYER, 4>(
+                        buf,
+                        stride,
+                        p,
+                        row_bytes,
+                        gain,
+                        geometry,
+                        tile,
+                        offs.first_chunk().expect("4 offsets"),
+                    ),
+                    _ => self.paint_tile::<LENS, BAYER, 16>(
+                        buf,
+                        stride,
+                        p,
+                        row_bytes,
+                        gain,
+                        geometry,
+                        tile,
+                        offs.first_chunk().expect("16 offsets"),
+                    ),
+                }
             }
         }
     }
 
-    /// Paints the pixels `xs` × `ys` of one sprite (see [`Renderer::paint_as`]).
-    #[allow(clippy::too_many_arguments)]
-    fn paint_tile<const LENS: bool, const BAYER: bool>(
+    /// Paints the pixels `xs` × `ys` of one sprite (see [`Renderer::paint_as`]) with the `S`
+    /// sub-sample offsets `offs`.
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    fn paint_tile<const LENS: bool, const BAYER: bool, const S: usize>(
         &self,
         buf: &mut [u8],
         stride: usize,
         p: &Placed<'_>,
         row_bytes: usize,
         gain: u32,
-        forms: &[Vector3<f64>; 3],
-        pix: &[[f64; 3]; 3],
-        (nc, xc, yc): (f64, f64, f64),
-        xs: std::ops::Range<usize>,
-        ys: std::ops::Range<usize>,
+        (forms, pix, (nc, xc, yc)): (&[Vector3<f64>; 3], &[[f64; 3]; 3], (f64, f64, f64)),
+        (xs, ys): (std::ops::Range<usize>, std::ops::Range<usize>),
+        offs: &[(f64, f64); S],
     ) {
-        let mut offs = [(0.0, 0.0); MAX_SAMPLES_PER_SIDE * MAX_SAMPLES_PER_SIDE];
-        let samples = sample_offsets(p.sprite.samples_per_side(), &mut offs);
-        let offs = &offs[..samples];
-        let samples = samples as u32;
-        // The blend divides by samples × 256: a shift for 1, 4, 16 or 64 samples.
-        let denom = samples * 256;
-        let shift = denom.is_power_of_two().then(|| denom.trailing_zeros());
+        let samples = S as u32;
         // Centre colours of the tile and a one-pixel border, for adaptive sampling.
         let adaptive = p.sprite.adaptive_sampling();
         let gw = xs.len() + 2;
@@ -1072,11 +1087,8 @@ impl Renderer {
                 // Mean over the samples, the uncovered ones keeping what lies below; the
                 // exposure scales the sprite's light, the sensor saturates at 255.
                 let blend = |acc: u32, below: u8| -> u8 {
-                    let sum = acc * gain + (samples - hits) * u32::from(below) * 256 + denom / 2;
-                    match shift {
-                        Some(k) => (sum >> k).min(255) as u8,
-                        None => (sum / denom).min(255) as u8,
-                    }
+                    let sum = acc * gain + (samples - hits) * u32::from(below) * 256;
+                    ((sum + samples * 128) / (samples * 256)).min(255) as u8
                 };
                 if BAYER {
                     row[x] = blend(acc[0], row[x]);
