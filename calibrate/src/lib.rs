@@ -11,7 +11,9 @@
 //! [`hand_eye`] (AX = XB with OpenCV's five methods, screened and compared on held-back poses)
 //! and [`validate`] (the design document's fixed-board check of an extrinsic); and for the
 //! camera's clock against the IMU's: [`timing`] (`serial.camera_to_imu_delay_ms` from a gimbal
-//! sweep, cross-correlated rates refined by the fixed-board spread).
+//! sweep, cross-correlated rates refined by the fixed-board spread). [`recorded`] takes all
+//! three's views from a recording of the robot's own pipeline: frames of any pixel layout, one
+//! still view per gimbal station, the recorded gimbal states as the IMU stream.
 //!
 //! ```no_run
 //! use hawkeye_calibrate::{board::{BoardKind, Pattern}, calibrate, input, Options};
@@ -23,7 +25,8 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! Not this crate's job: taking views from the live camera (a later `--live` mode).
+//! Not this crate's job: reading the MCAP file (the binary does, through `hawkeye_record`) or
+//! taking views from the running pipeline's shared memory.
 
 #![warn(missing_docs)]
 
@@ -35,6 +38,7 @@ pub mod input;
 pub mod pairs;
 pub mod plot;
 pub mod pose;
+pub mod recorded;
 pub mod solve;
 pub mod synth;
 pub mod timing;
