@@ -3,21 +3,28 @@
 //! `hawkeye calibrate hand-eye` / `validate`: views of a fixed board with a CSV of gimbal
 //! attitudes, the mount solved into `extrinsics.*` or checked. `hawkeye calibrate timing`: a
 //! sweep's views with their stamps and the IMU stream, `serial.camera_to_imu_delay_ms` solved.
+//! Each verb also takes its views from a recording of the robot's own pipeline (`--recording`,
+//! `hawkeye_calibrate::recorded`).
 
 use crate::cli::{
     CalibrateCameraArgs, CalibrateCommand, CalibrateHandEyeArgs, CalibrateTimingArgs,
-    CalibrateValidateArgs, CalibrationBoard, FixedBoardViews,
+    CalibrateValidateArgs, CalibrationBoard, FixedBoardViews, RecordedViews,
 };
 use anyhow::{Context, Result};
 use hawkeye_calibrate::board::{BoardKind, Pattern};
 use hawkeye_calibrate::hand_eye::{self, HandEyeOptions, Pair};
+use hawkeye_calibrate::recorded::{self, Stations, StillOptions};
 use hawkeye_calibrate::solve::{Intrinsics, SolveOptions};
 use hawkeye_calibrate::timing::{self, TimingOptions};
 use hawkeye_calibrate::validate::{self, ValidateOptions};
-use hawkeye_calibrate::{calibrate, config_write, input, pairs, plot, Calibration, Options};
+use hawkeye_calibrate::{calibrate, config_write, input, pairs, plot, Calibration, Options, View};
+use hawkeye_record::reader::Recording;
 use hawkeye_shared::Config;
 use serde::Serialize;
+use std::collections::BTreeSet;
+use std::path::Path;
 use std::process::ExitCode;
+use std::time::{Duration, Instant};
 
 /// Runs one `hawkeye calibrate` subcommand.
 pub fn execute(command: CalibrateCommand) -> Result<ExitCode> {
@@ -42,16 +49,79 @@ fn pattern_of(board: CalibrationBoard, cols: u32, rows: u32, square_m: f64) -> P
     }
 }
 
-/// The config (`--config`, else the embedded default), the checked board pattern, and the
-/// camera the config believes in (intrinsics and distortion, pixels).
+/// `--recording` opened and indexed, when given; refused when it holds no raw frames.
+fn open_recording(from: &RecordedViews) -> Result<Option<Recording>> {
+    let Some(path) = &from.recording else {
+        return Ok(None);
+    };
+    let rec = Recording::open(path, from.partial)
+        .with_context(|| format!("reading --recording {}", path.display()))?;
+    rec.require_raw_frames()
+        .context("calibration needs the frames as captured: record with --frames raw")?;
+    if !rec.complete {
+        tracing::warn!(
+            "{} ends before its footer; using the {} frames up to its last complete chunk",
+            path.display(),
+            rec.frame_headers.len()
+        );
+    }
+    Ok(Some(rec))
+}
+
+/// The configuration believed in: `--config`, else the recording's own, else the embedded
+/// default.
+fn believed_config(config: Option<&Path>, rec: Option<&Recording>) -> Result<Config> {
+    match (config, rec) {
+        (None, Some(rec)) => {
+            let origin = format!("the configuration recorded in {}", rec.path.display());
+            Config::from_toml_str(&rec.config_toml, &origin)
+                .with_context(|| format!("loading {origin} (pass --config to use another)"))
+        }
+        (config, _) => Config::load(config).context("loading --config"),
+    }
+}
+
+/// The grey views of the recorded frames in `wanted` (by sequence number and capture stamp),
+/// named by [`recorded::frame_name`], logging progress about once a second.
+fn recorded_views(rec: &Recording, wanted: &BTreeSet<(u64, u64)>) -> Result<Vec<View>> {
+    let mut views = Vec::with_capacity(wanted.len());
+    let mut logged = Instant::now();
+    for frame in rec.frames() {
+        let f = frame.with_context(|| format!("reading the frames of {}", rec.path.display()))?;
+        if !wanted.contains(&(f.header.seq, f.header.stamps.captured_ns)) {
+            continue;
+        }
+        views.push(View {
+            name: recorded::frame_name(f.header.seq),
+            image: recorded::gray_of(&f.header, &f.pixels)?,
+        });
+        if logged.elapsed() > Duration::from_secs(1) {
+            tracing::info!(
+                "{} of {} views read from {}",
+                views.len(),
+                wanted.len(),
+                rec.path.display()
+            );
+            logged = Instant::now();
+        }
+    }
+    Ok(views)
+}
+
+/// The key of a frame header in [`recorded_views`]' `wanted`.
+fn key(h: &hawkeye_shared::messages::FrameHeader) -> (u64, u64) {
+    (h.seq, h.stamps.captured_ns)
+}
+
+/// The checked board pattern and the camera `cfg` believes in (intrinsics and distortion,
+/// pixels).
 fn board_and_camera(
-    config: Option<&std::path::Path>,
+    cfg: &Config,
     board: CalibrationBoard,
     cols: u32,
     rows: u32,
     square_m: f64,
-) -> Result<(Config, Pattern, Intrinsics)> {
-    let cfg = Config::load(config).context("loading --config")?;
+) -> Result<(Pattern, Intrinsics)> {
     let pattern = pattern_of(board, cols, rows, square_m);
     pattern.validate()?;
     let c = &cfg.camera;
@@ -62,27 +132,128 @@ fn board_and_camera(
         cy: c.cy,
         dist: c.distortion,
     };
-    Ok((cfg, pattern, cam))
+    Ok((pattern, cam))
 }
 
-/// The config, the views paired with their attitudes, and the views without a board.
-fn fixed_board_pairs(v: &FixedBoardViews) -> Result<(Config, Vec<Pair>, Vec<String>)> {
-    let (cfg, pattern, cam) =
-        board_and_camera(v.config.as_deref(), v.board, v.cols, v.rows, v.square_m)?;
-    let attitudes = pairs::read_attitudes(&v.attitudes)?;
-    if attitudes.is_empty() {
-        anyhow::bail!("{} lists no views", v.attitudes.display());
+/// What `--recording` gave a fixed-board verb (the `recording` object of `hand-eye --json`).
+#[derive(Debug, Serialize)]
+struct RecordingSummary {
+    frames: usize,
+    stations: usize,
+    moving: usize,
+    no_attitude: usize,
+    short_dwells: usize,
+}
+
+impl RecordingSummary {
+    fn of(s: &Stations) -> Self {
+        RecordingSummary {
+            frames: s.frames,
+            stations: s.stills.len(),
+            moving: s.moving,
+            no_attitude: s.no_attitude,
+            short_dwells: s.short_dwells,
+        }
     }
-    let views = input::images_in(&v.images)?;
-    let (pairs, not_found) = pairs::pair_views(&views, &attitudes, &pattern, &cam, &v.attitudes)?;
-    if pairs.is_empty() {
+}
+
+/// The views and attitudes of a fixed-board verb: a folder and its CSV, or the still stations
+/// of a recording.
+fn fixed_board_views(
+    v: &FixedBoardViews,
+    cfg: &Config,
+    rec: Option<&Recording>,
+) -> Result<(Vec<View>, Vec<pairs::Attitude>, Option<RecordingSummary>)> {
+    let Some(rec) = rec else {
+        let (dir, csv) = (v.images.as_ref(), v.attitudes.as_ref());
+        let (Some(dir), Some(csv)) = (dir, csv) else {
+            anyhow::bail!("give --images and --attitudes, or --recording");
+        };
+        let attitudes = pairs::read_attitudes(csv)?;
+        if attitudes.is_empty() {
+            anyhow::bail!("{} lists no views", csv.display());
+        }
+        return Ok((input::images_in(dir)?, attitudes, None));
+    };
+    let opts = StillOptions {
+        max_rate_rad_s: v.still_rad_s,
+        ..StillOptions::default()
+    };
+    let delay_ns = (cfg.serial.camera_to_imu_delay_ms * 1e6) as i64;
+    let st = recorded::still_stations(&rec.frame_headers, &rec.states, delay_ns, &opts);
+    tracing::info!(
+        "{}: {} frames, {} still stations ({} frames moving faster than {} rad/s, {} without an attitude, {} dwells shorter than {} frames)",
+        rec.path.display(),
+        st.frames,
+        st.stills.len(),
+        st.moving,
+        opts.max_rate_rad_s,
+        st.no_attitude,
+        st.short_dwells,
+        opts.min_frames
+    );
+    if st.stills.is_empty() {
         anyhow::bail!(
-            "no {pattern} found in any of the {} views named in {}: check --board, --cols and --rows (inner corners for a chessboard)",
-            attitudes.len(),
-            v.attitudes.display()
+            "no still station in {}: of its {} frames {} were taken while the gimbal turned faster than {} rad/s and {} had no attitude (no IMU, or its clock not locked); hold the gimbal still for at least {} frames at each station (or raise --still-rad-s)",
+            rec.path.display(),
+            st.frames,
+            st.moving,
+            opts.max_rate_rad_s,
+            st.no_attitude,
+            opts.min_frames
         );
     }
-    Ok((cfg, pairs, not_found))
+    let by_seq: std::collections::BTreeMap<u64, (u64, u64)> =
+        rec.frame_headers.iter().map(|h| (h.seq, key(h))).collect();
+    let wanted: BTreeSet<(u64, u64)> = st.stills.iter().map(|s| by_seq[&s.seq]).collect();
+    let views = recorded_views(rec, &wanted)?;
+    let attitudes = st
+        .stills
+        .iter()
+        .filter(|s| views.iter().any(|v| v.name == s.name))
+        .map(|s| pairs::Attitude {
+            name: s.name.clone(),
+            gimbal_to_base: s.gimbal_to_base,
+            rate_rad_s: Some(s.rate_rad_s),
+        })
+        .collect();
+    Ok((views, attitudes, Some(RecordingSummary::of(&st))))
+}
+
+/// What a fixed-board verb works on: the config, the views paired with their attitudes, the
+/// views without a board and, from a recording, what became of its frames.
+struct FixedBoard {
+    cfg: Config,
+    pairs: Vec<Pair>,
+    not_found: Vec<String>,
+    recording: Option<RecordingSummary>,
+}
+
+fn fixed_board_pairs(v: &FixedBoardViews) -> Result<FixedBoard> {
+    let rec = open_recording(&v.from)?;
+    let cfg = believed_config(v.config.as_deref(), rec.as_ref())?;
+    let (pattern, cam) = board_and_camera(&cfg, v.board, v.cols, v.rows, v.square_m)?;
+    let (views, attitudes, recording) = fixed_board_views(v, &cfg, rec.as_ref())?;
+    let source = v
+        .from
+        .recording
+        .as_deref()
+        .or(v.attitudes.as_deref())
+        .unwrap_or(Path::new("--attitudes"));
+    let (pairs, not_found) = pairs::pair_views(&views, &attitudes, &pattern, &cam, source)?;
+    if pairs.is_empty() {
+        anyhow::bail!(
+            "no {pattern} found in any of the {} views of {}: check --board, --cols and --rows (inner corners for a chessboard)",
+            attitudes.len(),
+            source.display()
+        );
+    }
+    Ok(FixedBoard {
+        cfg,
+        pairs,
+        not_found,
+        recording,
+    })
 }
 
 /// One method in the `hand-eye --json` object.
@@ -106,10 +277,17 @@ struct HandEyeReport {
     methods: Vec<MethodRow>,
     best_method: &'static str,
     written: Option<String>,
+    /// With `--recording`: its frames and still stations.
+    recording: Option<RecordingSummary>,
 }
 
 fn hand_eye(a: CalibrateHandEyeArgs) -> Result<ExitCode> {
-    let (_, pairs, not_found) = fixed_board_pairs(&a.views)?;
+    let FixedBoard {
+        pairs,
+        not_found,
+        recording,
+        ..
+    } = fixed_board_pairs(&a.views)?;
     let he = hand_eye::calibrate(&pairs, &HandEyeOptions::default())?;
     let methods: Vec<MethodRow> = he
         .methods
@@ -145,6 +323,7 @@ fn hand_eye(a: CalibrateHandEyeArgs) -> Result<ExitCode> {
         methods,
         best_method: he.best.name(),
         written,
+        recording,
     };
     if a.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -189,7 +368,12 @@ fn hand_eye(a: CalibrateHandEyeArgs) -> Result<ExitCode> {
 }
 
 fn validate(a: CalibrateValidateArgs) -> Result<ExitCode> {
-    let (cfg, pairs, not_found) = fixed_board_pairs(&a.views)?;
+    let FixedBoard {
+        cfg,
+        pairs,
+        not_found,
+        ..
+    } = fixed_board_pairs(&a.views)?;
     let x = hawkeye_shared::frames::camera_to_gimbal(&cfg.extrinsics);
     let opts = ValidateOptions {
         max_position_p95_mm: a.max_mm,
@@ -253,22 +437,93 @@ struct TimingReport {
     written: Option<String>,
 }
 
-fn timing(a: CalibrateTimingArgs) -> Result<ExitCode> {
-    let (cfg, pattern, cam) =
-        board_and_camera(a.config.as_deref(), a.board, a.cols, a.rows, a.square_m)?;
-    let frames = timing::read_frames(&a.frames)?;
-    if frames.is_empty() {
-        anyhow::bail!("{} lists no views", a.frames.display());
-    }
+/// The most views of a recorded sweep that are searched for the board; a longer recording is
+/// thinned evenly to this (about 6 s at 100 fps, and 1.5 GB of grey 1440 × 1080 views).
+const MAX_SWEEP_VIEWS: usize = 600;
+
+/// What `calibrate timing` works on.
+struct SweepInput {
+    /// The views of the board.
+    views: Vec<View>,
+    /// Each view's name and capture stamp, seconds.
+    frames: Vec<(String, f64)>,
+    /// The IMU's attitude stream, on the frames' clock.
+    imu: timing::ImuTrack,
+    /// The file that names the views, in errors.
+    source: std::path::PathBuf,
+}
+
+/// The timing sweep's views, their stamps and the IMU stream: from the folder and the two CSVs,
+/// or from a recording (every frame, thinned to [`MAX_SWEEP_VIEWS`]; the recorded gimbal
+/// states).
+fn sweep_input(a: &CalibrateTimingArgs, rec: Option<&Recording>) -> Result<SweepInput> {
     // An IMU sample gap longer than 20 ms is a dropout: no attitude is made up across it.
-    let imu = timing::read_imu(&a.imu, 0.02)?;
-    let views = input::images_in(&a.images)?;
-    let (poses, not_found) = timing::poses_of(&views, &frames, &pattern, &cam, &a.frames)?;
+    const MAX_GAP_S: f64 = 0.02;
+    let Some(rec) = rec else {
+        let (Some(dir), Some(frames_csv), Some(imu_csv)) = (&a.images, &a.frames, &a.imu) else {
+            anyhow::bail!("give --images, --frames and --imu, or --recording");
+        };
+        let frames = timing::read_frames(frames_csv)?;
+        if frames.is_empty() {
+            anyhow::bail!("{} lists no views", frames_csv.display());
+        }
+        let imu = timing::read_imu(imu_csv, MAX_GAP_S)?;
+        return Ok(SweepInput {
+            views: input::images_in(dir)?,
+            frames,
+            imu,
+            source: frames_csv.clone(),
+        });
+    };
+    let headers = &rec.frame_headers;
+    let origin = headers.first().map_or(0, |h| h.stamps.captured_ns);
+    let (imu, dropped) = recorded::imu_track(&rec.states, origin, MAX_GAP_S);
+    if imu.samples().len() < 2 {
+        anyhow::bail!(
+            "{} holds {} usable gimbal states ({dropped} with a non-finite attitude): the timing needs the IMU's stream, recorded while the MCU was connected",
+            rec.path.display(),
+            imu.samples().len()
+        );
+    }
+    let step = headers.len().div_ceil(MAX_SWEEP_VIEWS).max(1);
+    if step > 1 {
+        tracing::info!(
+            "{} has {} frames: every {step}th is searched for the board",
+            rec.path.display(),
+            headers.len()
+        );
+    }
+    let taken: Vec<_> = headers.iter().step_by(step).copied().collect();
+    let wanted: BTreeSet<(u64, u64)> = taken.iter().map(key).collect();
+    let views = recorded_views(rec, &wanted)?;
+    let frames = recorded::sweep_frames(&taken, origin)
+        .into_iter()
+        .filter(|(name, _)| views.iter().any(|v| &v.name == name))
+        .collect();
+    Ok(SweepInput {
+        views,
+        frames,
+        imu,
+        source: rec.path.clone(),
+    })
+}
+
+fn timing(a: CalibrateTimingArgs) -> Result<ExitCode> {
+    let rec = open_recording(&a.from)?;
+    let cfg = believed_config(a.config.as_deref(), rec.as_ref())?;
+    let (pattern, cam) = board_and_camera(&cfg, a.board, a.cols, a.rows, a.square_m)?;
+    let SweepInput {
+        views,
+        frames,
+        imu,
+        source,
+    } = sweep_input(&a, rec.as_ref())?;
+    let (poses, not_found) = timing::poses_of(&views, &frames, &pattern, &cam, &source)?;
     if poses.is_empty() {
         anyhow::bail!(
-            "no {pattern} found in any of the {} views named in {}: check --board, --cols and --rows (inner corners for a chessboard)",
+            "no {pattern} found in any of the {} views of {}: check --board, --cols and --rows (inner corners for a chessboard)",
             frames.len(),
-            a.frames.display()
+            source.display()
         );
     }
     let mount = hawkeye_shared::frames::camera_to_gimbal(&cfg.extrinsics);
@@ -373,10 +628,19 @@ fn camera(a: CalibrateCameraArgs) -> Result<ExitCode> {
         })?),
         None => None,
     };
-    let views = match (&a.images, &a.video) {
-        (Some(dir), _) => input::images_in(dir)?,
-        (None, Some(video)) => input::video_frames(video, a.video_step as usize)?,
-        (None, None) => unreachable!("clap requires --images or --video"),
+    let views = match (&a.images, &a.video, open_recording(&a.from)?) {
+        (Some(dir), _, _) => input::images_in(dir)?,
+        (None, Some(video), _) => input::video_frames(video, a.video_step as usize)?,
+        (None, None, Some(rec)) => {
+            let wanted = rec
+                .frame_headers
+                .iter()
+                .step_by(a.video_step as usize)
+                .map(key)
+                .collect();
+            recorded_views(&rec, &wanted)?
+        }
+        (None, None, None) => unreachable!("clap requires --images, --video or --recording"),
     };
     let options = Options {
         solve: SolveOptions {

@@ -742,15 +742,16 @@ pub struct BenchPipelineArgs {
 /// `hawkeye calibrate ...`.
 #[derive(Debug, Subcommand)]
 pub enum CalibrateCommand {
-    /// Intrinsics and distortion from a folder of images or a video of a chessboard or circle
-    /// grid (OpenCV calibrateCamera); outlier views are named and dropped. Writes
-    /// camera.fx/fy/cx/cy/distortion into --config in place (comments and other keys kept).
-    /// Views from the live camera are not supported yet.
+    /// Intrinsics and distortion from a folder of images, a video or a recording of a
+    /// chessboard or circle grid (OpenCV calibrateCamera); outlier views are named and
+    /// dropped. Writes camera.fx/fy/cx/cy/distortion into --config in place (comments and
+    /// other keys kept). For the robot's own camera: `hawkeye record --frames raw` while the
+    /// board is moved, then --recording.
     Camera(CalibrateCameraArgs),
     /// The camera's mount on the gimbal (AX = XB) from views of a fixed board and the gimbal
-    /// attitude of each (a CSV): all five OpenCV methods, compared on held-back views; the
-    /// best goes into extrinsics.* of --config in place. Offline only for now (no live
-    /// capture over the MCU yet).
+    /// attitude of each (a folder and a CSV, or a recording of the gimbal held at stations):
+    /// all five OpenCV methods, compared on held-back views; the best goes into extrinsics.*
+    /// of --config in place.
     HandEye(CalibrateHandEyeArgs),
     /// The design document's check of extrinsics.* in --config: views of a fixed board while
     /// the gimbal moves, the spread of the board's position (mm) and orientation (deg) in the
@@ -767,16 +768,21 @@ pub enum CalibrateCommand {
 #[derive(Debug, Clone, Args)]
 pub struct CalibrateTimingArgs {
     /// Folder of the sweep's views of the fixed board (.png, .jpg, .jpeg, .bmp).
-    #[arg(long, value_name = "DIR")]
-    pub images: PathBuf,
+    #[arg(long, value_name = "DIR", required_unless_present = "recording",
+          requires_all = ["frames", "imu"])]
+    pub images: Option<PathBuf>,
     /// CSV with a header and one line per view: name,t_s (its capture stamp, seconds, on the
     /// clock of the IMU's stamps). `hawkeye bench calibrate --dump` writes timing/frames.csv.
-    #[arg(long, value_name = "FILE")]
-    pub frames: PathBuf,
+    #[arg(long, value_name = "FILE", requires = "images")]
+    pub frames: Option<PathBuf>,
     /// CSV with a header and one line per IMU sample, at the IMU's rate: t_s,qw,qx,qy,qz (its
     /// stamp, seconds, and the gimbal → base quaternion).
-    #[arg(long, value_name = "FILE")]
-    pub imu: PathBuf,
+    #[arg(long, value_name = "FILE", requires = "images")]
+    pub imu: Option<PathBuf>,
+    /// Instead of --images/--frames/--imu: a recording of the sweep (`hawkeye record --frames
+    /// raw`); its frames' capture stamps and its recorded gimbal states are the two clocks.
+    #[command(flatten)]
+    pub from: RecordedViews,
     /// What is printed on the board.
     #[arg(long, value_enum, default_value = "chessboard")]
     pub board: CalibrationBoard,
@@ -807,16 +813,42 @@ pub struct CalibrateTimingArgs {
     pub json: bool,
 }
 
+/// A recording to take views from, in place of a folder of images and a CSV.
+#[derive(Debug, Clone, Args)]
+pub struct RecordedViews {
+    /// A recording (MCAP from `hawkeye record --frames raw`) to take the views from: its frames
+    /// with the attitudes and capture stamps the sensor recorded with them, and its gimbal
+    /// states. Without --config, the recording's own configuration is the camera believed in.
+    #[arg(long, value_name = "FILE.mcap", conflicts_with = "images")]
+    pub recording: Option<PathBuf>,
+    /// Read a truncated --recording (a recorder that was killed) up to its last complete chunk.
+    #[arg(long)]
+    pub partial: bool,
+}
+
 /// The board and views of `calibrate hand-eye` and `calibrate validate`.
 #[derive(Debug, Clone, Args)]
 pub struct FixedBoardViews {
     /// Folder of views of the fixed board (.png, .jpg, .jpeg, .bmp).
-    #[arg(long, value_name = "DIR")]
-    pub images: PathBuf,
+    #[arg(
+        long,
+        value_name = "DIR",
+        required_unless_present = "recording",
+        requires = "attitudes"
+    )]
+    pub images: Option<PathBuf>,
     /// CSV with a header and one line per view: name,qw,qx,qy,qz[,rate_rad_s] (the gimbal →
     /// base attitude at the exposure; `hawkeye bench calibrate --dump` writes one).
-    #[arg(long, value_name = "FILE")]
-    pub attitudes: PathBuf,
+    #[arg(long, value_name = "FILE", requires = "images")]
+    pub attitudes: Option<PathBuf>,
+    /// Instead of --images/--attitudes: a recording of the gimbal moved from station to station
+    /// and held still at each; the frame in the middle of each still dwell is its view.
+    #[command(flatten)]
+    pub from: RecordedViews,
+    /// With --recording: a frame whose gimbal turned faster than this at its exposure is
+    /// moving and not taken, rad/s.
+    #[arg(long, value_name = "RAD_S", default_value_t = 0.02)]
+    pub still_rad_s: f64,
     /// What is printed on the board.
     #[arg(long, value_enum, default_value = "chessboard")]
     pub board: CalibrationBoard,
@@ -881,7 +913,8 @@ pub enum CalibrationBoard {
 
 /// `hawkeye calibrate camera`.
 #[derive(Debug, Clone, Args)]
-#[command(group(clap::ArgGroup::new("views").required(true).args(["images", "video"])))]
+#[command(group(clap::ArgGroup::new("views").required(true)
+    .args(["images", "video", "recording"])))]
 pub struct CalibrateCameraArgs {
     /// Folder of views (.png, .jpg, .jpeg, .bmp; in name order).
     #[arg(long, value_name = "DIR")]
@@ -889,7 +922,11 @@ pub struct CalibrateCameraArgs {
     /// Video file of the board moving; every --video-step-th frame is a view.
     #[arg(long, value_name = "FILE")]
     pub video: Option<PathBuf>,
-    /// Take every N-th frame of --video.
+    /// Or a recording of the board moving before the camera (`hawkeye record --frames raw`);
+    /// every --video-step-th frame is a view.
+    #[command(flatten)]
+    pub from: RecordedViews,
+    /// Take every N-th frame of --video or --recording.
     #[arg(long, value_name = "N", default_value_t = 10,
           value_parser = clap::value_parser!(u32).range(1..))]
     pub video_step: u32,
@@ -928,6 +965,51 @@ mod tests {
     #[test]
     fn cli_definition_is_consistent() {
         Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn calibrate_verbs_take_a_recording_in_place_of_images_but_not_both() {
+        let parse = |args: &[&str]| {
+            let mut all = vec!["hawkeye", "calibrate"];
+            all.extend_from_slice(args);
+            Cli::try_parse_from(all)
+        };
+        for verb in ["hand-eye", "validate", "timing", "camera"] {
+            assert!(parse(&[verb, "--recording", "r.mcap"]).is_ok(), "{verb}");
+            assert!(parse(&[verb]).is_err(), "{verb} without views");
+            assert!(
+                parse(&[verb, "--recording", "r.mcap", "--images", "d"]).is_err(),
+                "{verb} with both"
+            );
+        }
+        assert!(
+            parse(&["hand-eye", "--images", "d"]).is_err(),
+            "no attitudes"
+        );
+        assert!(
+            parse(&["timing", "--images", "d", "--frames", "f.csv"]).is_err(),
+            "no imu"
+        );
+        let cli = parse(&[
+            "hand-eye",
+            "--recording",
+            "r.mcap",
+            "--partial",
+            "--still-rad-s",
+            "0.05",
+        ])
+        .unwrap();
+        let Command::Calibrate(CalibrateCommand::HandEye(CalibrateHandEyeArgs { views, .. })) =
+            cli.command
+        else {
+            panic!("hand-eye --recording");
+        };
+        assert_eq!(
+            views.from.recording.as_deref(),
+            Some(std::path::Path::new("r.mcap"))
+        );
+        assert!(views.from.partial);
+        assert_eq!(views.still_rad_s, 0.05);
     }
 
     #[test]
