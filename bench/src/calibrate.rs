@@ -55,7 +55,7 @@ use hawkeye_shared::frames::{camera_to_gimbal, quat_from_wire};
 use hawkeye_shared::protocol::{AimCommandPacket, Frame, FrameParser};
 use hawkeye_shared::rng::SplitMix64;
 use hawkeye_shared::Config;
-use hawkeye_sim::board::ChessboardSprite;
+use hawkeye_sim::board::{BoardLayout, BoardSprite};
 use hawkeye_sim::camera::Pinhole;
 use hawkeye_sim::gimbal::SimGimbal;
 use hawkeye_sim::mcu::SimMcu;
@@ -79,6 +79,44 @@ pub struct CalibrateBenchOptions {
     pub aim_shots: u64,
     /// The scenario of the aim runs (a name under `config/scenarios` or a `.toml` path).
     pub aim_scenario: String,
+    /// What the boards are ([`boards`] gives their sizes).
+    pub board: BoardKind,
+}
+
+/// The two boards of a kind, as a team would print them: the intrinsics board held before the
+/// camera (about 24 × 15 cm of points) and the fixed hand-eye board at 1.6 m (about 40 × 28 cm).
+/// Asymmetric grids have an odd number of rows, so that the grid turned by 180° is no other
+/// layout of the same points.
+pub fn boards(kind: BoardKind) -> (Pattern, Pattern) {
+    let p = |cols, rows, square_m| Pattern {
+        kind,
+        cols,
+        rows,
+        square_m,
+    };
+    match kind {
+        BoardKind::Chessboard | BoardKind::Circles => (p(9, 6, 0.03), p(11, 8, 0.04)),
+        BoardKind::AsymmetricCircles => (p(6, 9, 0.022), p(7, 11, 0.03)),
+    }
+}
+
+/// `pattern` printed and placed at `board_to_base`.
+fn sprite(pattern: &Pattern, board_to_base: Isometry3<f64>) -> BoardSprite {
+    BoardSprite {
+        layout: layout_of(pattern.kind),
+        cols: pattern.cols,
+        rows: pattern.rows,
+        spacing_m: pattern.square_m,
+        board_to_base,
+    }
+}
+
+fn layout_of(kind: BoardKind) -> BoardLayout {
+    match kind {
+        BoardKind::Chessboard => BoardLayout::Chessboard,
+        BoardKind::Circles => BoardLayout::Circles,
+        BoardKind::AsymmetricCircles => BoardLayout::AsymmetricCircles,
+    }
 }
 
 /// The timing against the truth.
@@ -137,6 +175,8 @@ pub struct MethodError {
 /// The `bench calibrate --json` object.
 #[derive(Debug, Clone, Serialize)]
 pub struct CalibrateBenchReport {
+    /// The boards' kind: "chessboard", "circles" or "acircles" (`--board`).
+    pub board: &'static str,
     /// Intrinsics.
     pub intrinsics: IntrinsicsReport,
     /// Each method that solved.
@@ -279,7 +319,7 @@ impl Rig {
         name: String,
         yaw_deg: f64,
         pitch_deg: f64,
-        board: &ChessboardSprite,
+        board: &BoardSprite,
     ) -> Result<Capture> {
         let cmd = AimCommandPacket {
             yaw: yaw_deg.to_radians() as f32,
@@ -320,7 +360,7 @@ impl Rig {
 
     /// Renders `board` as the true camera sees it at arena time `exposed` (the gimbal advanced
     /// to it first).
-    fn render(&mut self, exposed: f64, board: &ChessboardSprite) -> GrayImage {
+    fn render(&mut self, exposed: f64, board: &BoardSprite) -> GrayImage {
         let true_att = {
             let mut g = self.gimbal.lock().unwrap_or_else(|e| e.into_inner());
             g.advance_to(exposed);
@@ -368,7 +408,7 @@ impl Rig {
     /// The timing sweep (module doc, step 4): views of `board` stamped at `SWEEP_FPS` for
     /// `SWEEP_S` seconds, rendered at their true exposure instants, and the MCU's attitude
     /// stream at its rate around them. Dumped into `timing/` with `frames.csv` and `imu.csv`.
-    fn sweep(&mut self, board: &ChessboardSprite) -> Result<Sweep> {
+    fn sweep(&mut self, board: &BoardSprite) -> Result<Sweep> {
         let (ay, ap) = (10f64.to_radians(), 6f64.to_radians());
         let (wy, wp) = (std::f64::consts::TAU * 0.9, std::f64::consts::TAU * 1.3);
         let phase: f64 = 0.7;
@@ -469,14 +509,15 @@ pub fn run(
         t.imu_rate_hz = s.imu_rate_hz;
     }
     let mut rig = Rig::new(&truth, options.seed, options.dump.clone());
-    let (intrinsics, cam) = intrinsics(&mut rig, &truth)?;
-    let pattern = Pattern {
-        kind: BoardKind::Chessboard,
-        cols: 11,
-        rows: 8,
-        square_m: 0.04,
-    };
-    let board = ChessboardSprite::facing_origin(11, 8, 0.04, Point3::new(1.6, 0.0, 0.03));
+    let (small, pattern) = boards(options.board);
+    let (intrinsics, cam) = intrinsics(&mut rig, &truth, &small)?;
+    let board = BoardSprite::facing_origin(
+        layout_of(pattern.kind),
+        pattern.cols,
+        pattern.rows,
+        pattern.square_m,
+        Point3::new(1.6, 0.0, 0.03),
+    );
     let mut stations = Vec::new();
     for (i, yaw) in [-12.0, -6.0, 0.0, 6.0, 12.0].into_iter().enumerate() {
         let mut pitches = vec![-8.0, -4.0, 0.0, 4.0, 8.0];
@@ -531,6 +572,11 @@ pub fn run(
         _ => None,
     };
     Ok(CalibrateBenchReport {
+        board: match options.board {
+            BoardKind::Chessboard => "chessboard",
+            BoardKind::Circles => "circles",
+            BoardKind::AsymmetricCircles => "acircles",
+        },
         intrinsics,
         hand_eye,
         best_method: he.best.name().to_string(),
@@ -557,7 +603,7 @@ fn folded_mount(truth: &ExtrinsicsConfig, pitch_bias_rad: f64) -> Isometry3<f64>
 /// estimated through the calibrated `mount`, against the truth.
 fn timing_step(
     rig: &mut Rig,
-    board: &ChessboardSprite,
+    board: &BoardSprite,
     pattern: &Pattern,
     cam: &Intrinsics,
     mount: &Isometry3<f64>,
@@ -686,27 +732,21 @@ fn aim_rates(
     Ok(out)
 }
 
-/// Step 1: the board at 15 poses before the still camera, calibrated, compared with the truth.
-fn intrinsics(rig: &mut Rig, truth: &Config) -> Result<(IntrinsicsReport, Intrinsics)> {
-    let pattern = Pattern {
-        kind: BoardKind::Chessboard,
-        cols: 9,
-        rows: 6,
-        square_m: 0.03,
-    };
+/// Step 1: `pattern` at about 40 poses before the still camera ([`intrinsics_poses`]),
+/// calibrated, compared with the truth.
+fn intrinsics(
+    rig: &mut Rig,
+    truth: &Config,
+    pattern: &Pattern,
+) -> Result<(IntrinsicsReport, Intrinsics)> {
+    let pattern = *pattern;
     rig.dump_into("intrinsics")?;
     let mut views = Vec::new();
     for (i, board_to_camera) in intrinsics_poses(&truth.camera, &pattern)
         .into_iter()
         .enumerate()
     {
-        let board_to_base = rig.camera_to_base() * board_to_camera;
-        let sprite = ChessboardSprite {
-            cols: pattern.cols,
-            rows: pattern.rows,
-            square_m: pattern.square_m,
-            board_to_base,
-        };
+        let sprite = sprite(&pattern, rig.camera_to_base() * board_to_camera);
         let (yaw, pitch) = (truth.sim.initial_yaw_deg, truth.sim.initial_pitch_deg);
         let c = rig.capture(format!("intrinsics-{i:02}"), yaw, pitch, &sprite)?;
         views.push(View {
@@ -757,10 +797,7 @@ fn intrinsics_poses(
 ) -> Vec<Isometry3<f64>> {
     let (w, h) = (f64::from(camera.width), f64::from(camera.height));
     let s = pattern.square_m;
-    let (bw, bh) = (
-        f64::from(pattern.cols - 1) * s,
-        f64::from(pattern.rows - 1) * s,
-    );
+    let (bw, bh) = sprite(pattern, Isometry3::identity()).span();
     let half = Vector3::new(bw / 2.0, bh / 2.0, 0.0);
     let inside = |pose: &Isometry3<f64>| {
         [(-s, -s), (bw + s, -s), (-s, bh + s), (bw + s, bh + s)]
@@ -841,7 +878,7 @@ fn pairs(
     rig: &mut Rig,
     tag: &str,
     stations: &[(f64, f64)],
-    board: &ChessboardSprite,
+    board: &BoardSprite,
     pattern: &Pattern,
     cam: &Intrinsics,
 ) -> Result<Vec<Pair>> {
@@ -884,18 +921,14 @@ mod tests {
     /// Noise off. What is left, about ±0.2 px varying from corner to corner, is the renderer's
     /// 2 × 2 supersampling of the square edges (and the detector): it bounds how well the bench
     /// can measure a calibration.
-    fn corner_errors(centre_n: (f64, f64), tilt_deg: (f64, f64)) -> Vec<f64> {
+    fn corner_errors(pattern: &Pattern, centre_n: (f64, f64), tilt_deg: (f64, f64)) -> Vec<f64> {
         let mut truth = truth_config(&Config::default());
         truth.sim.optics.noise_sd = 0.0;
         truth.sim.optics.shot_noise = 0.0;
         let mut rig = Rig::new(&truth, 1, None);
-        let pattern = Pattern {
-            kind: BoardKind::Chessboard,
-            cols: 9,
-            rows: 6,
-            square_m: 0.03,
-        };
-        let half = Vector3::new(0.12, 0.075, 0.0);
+        let pattern = *pattern;
+        let (w, h) = sprite(&pattern, Isometry3::identity()).span();
+        let half = Vector3::new(w / 2.0, h / 2.0, 0.0);
         let r = synth::rotation(tilt_deg.0.to_radians(), tilt_deg.1.to_radians(), 0.0);
         let rot =
             nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_fn(|a, b| r[a][b]));
@@ -903,18 +936,19 @@ mod tests {
         let centre = Vector3::new(centre_n.0 * z, centre_n.1 * z, z);
         let (yaw, pitch) = (truth.sim.initial_yaw_deg, truth.sim.initial_pitch_deg);
         // Settle at the station first, so the board is placed from where the camera is.
-        let probe = ChessboardSprite::facing_origin(9, 6, 0.03, Point3::new(5.0, 0.0, 0.0));
+        let probe = BoardSprite::facing_origin(
+            layout_of(pattern.kind),
+            pattern.cols,
+            pattern.rows,
+            pattern.square_m,
+            Point3::new(5.0, 0.0, 0.0),
+        );
         rig.capture("settle".into(), yaw, pitch, &probe).unwrap();
         let b2c = Isometry3::from_parts(
             Translation3::from(centre - rot * half),
             UnitQuaternion::from_rotation_matrix(&rot),
         );
-        let sprite = ChessboardSprite {
-            cols: 9,
-            rows: 6,
-            square_m: 0.03,
-            board_to_base: rig.camera_to_base() * b2c,
-        };
+        let sprite = sprite(&pattern, rig.camera_to_base() * b2c);
         let c = rig.capture("view".into(), yaw, pitch, &sprite).unwrap();
         // The camera as it was at the exposure.
         let cam_to_base = rig.camera_to_base();
@@ -950,12 +984,7 @@ mod tests {
     #[test]
     fn the_intrinsics_views_reach_the_image_edges_tilted_and_square_on() {
         let cam = truth_config(&Config::default()).camera;
-        let pattern = Pattern {
-            kind: BoardKind::Chessboard,
-            cols: 9,
-            rows: 6,
-            square_m: 0.03,
-        };
+        let (pattern, _) = boards(BoardKind::Chessboard);
         let poses = intrinsics_poses(&cam, &pattern);
         assert!(poses.len() >= 40, "{} poses", poses.len());
         let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
@@ -1018,8 +1047,9 @@ mod tests {
 
     #[test]
     fn the_arena_paints_board_corners_where_the_true_camera_projects_them() {
+        let (chessboard, _) = boards(BoardKind::Chessboard);
         for (centre, tilt) in [((0.0, 0.0), (0.0, 0.0)), ((0.25, 0.16), (16.0, -25.0))] {
-            let e = corner_errors(centre, tilt);
+            let e = corner_errors(&chessboard, centre, tilt);
             let max = e.iter().copied().fold(0.0, f64::max);
             let mean = e.iter().sum::<f64>() / e.len() as f64;
             eprintln!(
@@ -1033,6 +1063,36 @@ mod tests {
                 max < 0.5,
                 "centre {centre:?}: corners off by up to {max} px"
             );
+        }
+    }
+
+    /// The same for circle grids: the centres OpenCV finds are blob centroids, which a tilted
+    /// board moves off the projected centre (a circle's image is an ellipse whose centre is not
+    /// the centre's image), so tilted the bound is looser; square-on they must sit on it.
+    #[test]
+    fn the_arena_paints_circle_grids_whose_centres_are_found_where_the_camera_projects_them() {
+        for kind in [BoardKind::Circles, BoardKind::AsymmetricCircles] {
+            let (small, _) = boards(kind);
+            for (centre, tilt, bound) in [
+                ((0.0, 0.0), (0.0, 0.0), 0.05),
+                ((0.25, 0.16), (16.0, -25.0), 0.2),
+            ] {
+                let e = corner_errors(&small, centre, tilt);
+                let max = e.iter().copied().fold(0.0, f64::max);
+                let mean = e.iter().sum::<f64>() / e.len() as f64;
+                eprintln!(
+                    "{kind:?} centre {centre:?} tilt {tilt:?}: mean {mean:.3} px, max {max:.3} px"
+                );
+                assert_eq!(e.len(), (small.cols * small.rows) as usize);
+                assert!(
+                    mean < bound,
+                    "{kind:?} {centre:?}: centres off by {mean} px on average"
+                );
+                assert!(
+                    max < 2.0 * bound,
+                    "{kind:?} {centre:?}: centres off by up to {max} px"
+                );
+            }
         }
     }
 }

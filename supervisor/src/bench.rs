@@ -43,6 +43,7 @@ fn execute_calibrate(args: crate::cli::BenchCalibrateArgs) -> Result<ExitCode> {
         dump: args.dump,
         aim_shots: args.aim_shots,
         aim_scenario: args.aim_scenario,
+        board: crate::calibrate::board_kind(args.board),
     };
     let mut runner = run_pipeline;
     let report = hawkeye_bench::calibrate::run(&cfg, &opts, Some(&mut runner))?;

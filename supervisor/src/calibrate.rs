@@ -36,13 +36,18 @@ pub fn execute(command: CalibrateCommand) -> Result<ExitCode> {
     }
 }
 
+/// The board kind `--board` names.
+pub(crate) fn board_kind(board: CalibrationBoard) -> BoardKind {
+    match board {
+        CalibrationBoard::Chessboard => BoardKind::Chessboard,
+        CalibrationBoard::Circles => BoardKind::Circles,
+        CalibrationBoard::Acircles => BoardKind::AsymmetricCircles,
+    }
+}
+
 fn pattern_of(board: CalibrationBoard, cols: u32, rows: u32, square_m: f64) -> Pattern {
     Pattern {
-        kind: match board {
-            CalibrationBoard::Chessboard => BoardKind::Chessboard,
-            CalibrationBoard::Circles => BoardKind::Circles,
-            CalibrationBoard::Acircles => BoardKind::AsymmetricCircles,
-        },
+        kind: board_kind(board),
         cols,
         rows,
         square_m,
@@ -611,16 +616,7 @@ struct Report {
 }
 
 fn camera(a: CalibrateCameraArgs) -> Result<ExitCode> {
-    let pattern = Pattern {
-        kind: match a.board {
-            CalibrationBoard::Chessboard => BoardKind::Chessboard,
-            CalibrationBoard::Circles => BoardKind::Circles,
-            CalibrationBoard::Acircles => BoardKind::AsymmetricCircles,
-        },
-        cols: a.cols,
-        rows: a.rows,
-        square_m: a.square_m,
-    };
+    let pattern = pattern_of(a.board, a.cols, a.rows, a.square_m);
     // Refuse a bad --config before the (slow) search, not after it.
     let before = match &a.config {
         Some(path) => Some(Config::load(Some(path)).with_context(|| {

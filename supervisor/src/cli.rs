@@ -403,7 +403,12 @@ pub struct BenchCalibrateArgs {
     /// The scenario of the aim runs (a name under config/scenarios or a .toml path).
     #[arg(long, value_name = "NAME", default_value = "translate-4m")]
     pub aim_scenario: String,
-    /// Print one JSON object: {"intrinsics":{"views","rms_px","mean_px","fx_err_pct",
+    /// What the arena's boards are: chessboards (9 x 6 of 30 mm held before the camera, 11 x 8
+    /// of 40 mm fixed at 1.6 m), symmetric circle grids of the same sizes, or asymmetric circle
+    /// grids (6 x 9 of 22 mm, 7 x 11 of 30 mm).
+    #[arg(long, value_enum, default_value = "chessboard")]
+    pub board: CalibrationBoard,
+    /// Print one JSON object: {"board","intrinsics":{"views","rms_px","mean_px","fx_err_pct",
     /// "fy_err_pct","cx_err_px","cy_err_px"},"hand_eye":[{"method","rot_err_deg",
     /// "trans_err_mm"}],"best_method","validate_spread_mm_p95","time_offset_err_ms",
     /// "aim_before","aim_after","aim_true","timing":{"delay_ms","xcorr_delay_ms",
