@@ -262,8 +262,17 @@ fn blob_bar(
     };
     let floor = (f32::from(cfg.binary_threshold) * RIM_FLOOR_FRACTION) as u8;
     let rim = || rim_chroma(bgr, stride, mask, (cols, image.rows), blob.spans, floor);
+    let [mx, my] = stats.mean;
     let Some(color) = bar_color(stats.color_difference, rim, cfg) else {
-        return Verdict::Refused; // white or grey: number sticker, reflections, white lights
+        // White or grey: number sticker, reflections, white lights.
+        tracing::trace!(
+            "blob at ({mx:.0}, {my:.0}), {} px, depth {}: no colour (red − blue {:.1}, rim {:?})",
+            stats.n,
+            blob.depth,
+            stats.color_difference,
+            rim()
+        );
+        return Verdict::Refused;
     };
     if color != enemy {
         return Verdict::Refused;
@@ -276,6 +285,12 @@ fn blob_bar(
         .and_then(|c| BlobStats::measure(bgr, stride, channel, c.core, cols, blob.spans))
         .unwrap_or(stats);
     let Some(mut bar) = shape.bar(color, cfg) else {
+        tracing::trace!(
+            "blob at ({mx:.0}, {my:.0}), {} px, depth {}: no bar's shape ({:?})",
+            stats.n,
+            blob.depth,
+            shape.axes()
+        );
         return if stats.n >= 2.0 * cfg.min_light_area_px {
             Verdict::Shapeless
         } else {
@@ -457,6 +472,11 @@ fn bar_color(
 /// not the one or two pixels of a clipped bar's fringe: real lenses fringe a white core red on
 /// one side and lavender on the other, and the bar's own colour is in the dimmer falloff beyond.
 const RIM_PX: i32 = 3;
+/// The first pixels beyond a blob that the rim skips: there a lens's lateral chromatic
+/// aberration shows, as the colour whose image the seed threshold did not take spilling out of
+/// the blob on one side (the other colour's spill lies inside the blob), so the ring right at
+/// the blob reads the bar's opposite colour.
+const RIM_SKIP_PX: i32 = 1;
 /// Rim pixels darker than this fraction of the seed threshold in both the red and the blue
 /// channel are background, not the bar's falloff (15 grey levels at the default threshold).
 const RIM_FLOOR_FRACTION: f32 = 0.15;
@@ -502,7 +522,7 @@ fn rim_chroma(
             continue;
         }
         let y = top + i as i32;
-        for k in 1..=RIM_PX {
+        for k in 1 + RIM_SKIP_PX..=RIM_PX {
             take(x0 - k, y);
             take(x1 + k, y);
         }
@@ -513,7 +533,7 @@ fn rim_chroma(
     ];
     for (span, start, step) in ends {
         let Some(&(x0, x1)) = span else { continue };
-        for k in 0..RIM_PX {
+        for k in RIM_SKIP_PX..RIM_PX {
             for x in x0..=x1 {
                 take(x, start + step * k);
             }
@@ -910,6 +930,27 @@ impl BlobStats {
     }
 
     /// The bar this blob is, if its shape passes the ratio and tilt tests.
+    /// Length and width (pixels, see [`LightBarFinder::find`]) and the major axis's tilt from
+    /// vertical, degrees.
+    fn axes(&self) -> (f64, f64, f64) {
+        let [a, b, c] = self.cov;
+        let half_trace = 0.5 * (a + b);
+        let disc = (0.25 * (a - b) * (a - b) + c * c).sqrt();
+        let (major, minor) = (half_trace + disc, (half_trace - disc).max(0.0));
+        let tilt = if c.abs() > 1e-12 {
+            (major - b).atan2(c).to_degrees()
+        } else if a >= b {
+            90.0
+        } else {
+            0.0
+        };
+        (
+            (12.0 * major + 1.0).sqrt(),
+            (12.0 * minor + 1.0).sqrt(),
+            tilt,
+        )
+    }
+
     fn bar(&self, color: ArmorColor, cfg: &DetectorConfig) -> Option<LightBar> {
         let [a, b, c] = self.cov;
         let half_trace = 0.5 * (a + b);
@@ -995,6 +1036,52 @@ mod tests {
 
     const RED_CORE: Scalar = Scalar::new(150.0, 150.0, 255.0, 0.0);
     const WHITE: Scalar = Scalar::new(200.0, 200.0, 200.0, 0.0);
+
+    /// A white-cored bar 20 rows high as a real lens renders it (columns from left to right,
+    /// BGR; the values of a koala recording's red bar): a falloff `far` on the outside, the
+    /// colour spilled by lateral chromatic aberration next to a white core, then the bar's
+    /// colour again. `swap` exchanges red and blue everywhere (the same bar in blue).
+    fn fringed_bar(far: [f64; 3], enemy: ArmorColor, swap: bool) -> Vec<LightBar> {
+        let columns = [
+            far,
+            [15.0, 5.0, 30.0],
+            [106.0, 58.0, 94.0],
+            [255.0, 245.0, 250.0],
+            [255.0, 245.0, 250.0],
+            [255.0, 245.0, 250.0],
+            [255.0, 245.0, 250.0],
+            [175.0, 103.0, 103.0],
+            [33.0, 13.0, 26.0],
+            far,
+        ];
+        let mut m = Mat::new_rows_cols_with_default(200, 300, CV_8UC3, Scalar::all(4.0)).unwrap();
+        for (i, c) in columns.iter().enumerate() {
+            let c = if swap { [c[2], c[1], c[0]] } else { *c };
+            let r = core::Rect::new(96 + i as i32, 50, 1, 20);
+            let colour = Scalar::new(c[0], c[1], c[2], 0.0);
+            imgproc::rectangle(&mut m, r, colour, -1, imgproc::LINE_8, 0).unwrap();
+        }
+        find(&m, enemy)
+    }
+
+    #[test]
+    fn a_white_bar_fringed_by_chromatic_aberration_is_known_by_the_colour_beyond_the_fringe() {
+        // Over the ring right at the blob the lavender spill (and the red one inside the blob)
+        // make the bar read nearly grey (chroma 0.09); beyond it the falloff is the bar's red.
+        let red = [0.0, 2.0, 20.0];
+        let bars = fringed_bar(red, ArmorColor::Red, false);
+        assert_eq!(bars.len(), 1, "{bars:?}");
+        assert_eq!(bars[0].color, ArmorColor::Red);
+        assert!((bars[0].center[0] - 100.5).abs() < 1.0, "{bars:?}");
+        // The same bar in blue is blue, and is no red bar.
+        let blue = fringed_bar(red, ArmorColor::Blue, true);
+        assert_eq!(blue.len(), 1, "{blue:?}");
+        assert_eq!(blue[0].color, ArmorColor::Blue);
+        assert!(fringed_bar(red, ArmorColor::Red, true).is_empty());
+        // A white light with the same fringes but a grey falloff is no bar.
+        assert!(fringed_bar([20.0, 20.0, 20.0], ArmorColor::Red, false).is_empty());
+        assert!(fringed_bar([20.0, 20.0, 20.0], ArmorColor::Blue, true).is_empty());
+    }
 
     #[test]
     fn two_bars_inside_a_saturated_glow_of_their_colour_are_split_apart() {
