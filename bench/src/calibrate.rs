@@ -59,7 +59,9 @@ use hawkeye_sim::board::{BoardLayout, BoardSprite};
 use hawkeye_sim::camera::Pinhole;
 use hawkeye_sim::gimbal::SimGimbal;
 use hawkeye_sim::mcu::SimMcu;
-use hawkeye_sim::render::{PlanarSprite, RenderOptions, Renderer};
+use hawkeye_sim::render::{
+    sub_exposure_times, PlanarSprite, RenderOptions, Renderer, View as RenderView,
+};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 use std::sync::{Arc, Mutex};
@@ -81,6 +83,52 @@ pub struct CalibrateBenchOptions {
     pub aim_scenario: String,
     /// What the boards are ([`boards`] gives their sizes).
     pub board: BoardKind,
+    /// How the arena's camera exposes its frames.
+    pub shutter: Shutter,
+}
+
+/// How the arena's camera exposes a frame in the bench: its rows read out over `readout_ms`
+/// (a rolling shutter: row `y` of `h` is exposed `((y + 0.5) / h − 0.5) · readout` after the
+/// frame's instant, so the middle row is at it; 0: a global shutter), each row open for
+/// `camera.exposure_us` and rendered as `blur_samples` sub-exposures spread over it (motion
+/// blur; 1: none). Defaults: a global shutter, no blur (the figures in the docs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Shutter {
+    /// Sub-exposures per frame (1: none).
+    pub blur_samples: u32,
+    /// Readout time from the first row to the last, ms (0: global shutter).
+    pub readout_ms: f64,
+    /// The exposure each row is open for, ms (`camera.exposure_us` of the truth; filled by
+    /// [`run`]).
+    pub exposure_ms: f64,
+}
+
+impl Default for Shutter {
+    fn default() -> Self {
+        Shutter {
+            blur_samples: 1,
+            readout_ms: 0.0,
+            exposure_ms: 0.0,
+        }
+    }
+}
+
+/// Row bands a rolling shutter is rendered in (each band at its own instant).
+const ROLLING_BANDS: u32 = 16;
+/// A gimbal turning slower than this, rad/s, is at rest for the shutter: over a 30 ms window it
+/// turns 3 µrad, 0.005 px at fx 1800.
+const STILL_RAD_S: f64 = 1e-4;
+
+impl Shutter {
+    /// How far beyond the frame's instant its last sub-exposure reaches, seconds.
+    fn half_window_s(&self) -> f64 {
+        let blur = if self.blur_samples > 1 {
+            self.exposure_ms
+        } else {
+            0.0
+        };
+        0.5e-3 * (blur + self.readout_ms)
+    }
 }
 
 /// The two boards of a kind, as a team would print them: the intrinsics board held before the
@@ -177,6 +225,8 @@ pub struct MethodError {
 pub struct CalibrateBenchReport {
     /// The boards' kind: "chessboard", "circles" or "acircles" (`--board`).
     pub board: &'static str,
+    /// How the arena's camera exposed the views.
+    pub shutter: Shutter,
     /// Intrinsics.
     pub intrinsics: IntrinsicsReport,
     /// Each method that solved.
@@ -241,6 +291,7 @@ struct Rig {
     buf: Vec<u8>,
     /// Lines of `attitudes.csv`.
     csv: String,
+    shutter: Shutter,
 }
 
 /// One capture: the image and what the MCU reported at its stamp.
@@ -292,7 +343,7 @@ fn dump_sweep(dir: &std::path::Path, sweep: &Sweep) -> Result<()> {
 }
 
 impl Rig {
-    fn new(truth: &Config, seed: u64, dump: Option<std::path::PathBuf>) -> Self {
+    fn new(truth: &Config, seed: u64, dump: Option<std::path::PathBuf>, shutter: Shutter) -> Self {
         let cam = Pinhole::from_config(&truth.camera);
         let gimbal = Arc::new(Mutex::new(SimGimbal::from_config(&truth.sim)));
         Rig {
@@ -309,6 +360,7 @@ impl Rig {
             dump: None,
             buf: Vec::new(),
             csv: "name,qw,qx,qy,qz,rate_rad_s\n".into(),
+            shutter,
         }
     }
 
@@ -359,23 +411,65 @@ impl Rig {
     }
 
     /// Renders `board` as the true camera sees it at arena time `exposed` (the gimbal advanced
-    /// to it first).
+    /// to the end of the exposure first), through the rig's [`Shutter`]: each band of rows at
+    /// its own instant, each as sub-exposures spread over the exposure time.
     fn render(&mut self, exposed: f64, board: &BoardSprite) -> GrayImage {
-        let true_att = {
-            let mut g = self.gimbal.lock().unwrap_or_else(|e| e.into_inner());
-            g.advance_to(exposed);
-            g.attitude_at(exposed)
-        };
-        let world_to_camera = (Isometry3::from_parts(Translation3::identity(), true_att)
-            * self.camera_to_gimbal)
-            .inverse();
+        let sh = self.shutter;
         let (w, h) = self.size;
         let stride = w as usize * 3;
         self.buf.resize(stride * h as usize, 0);
+        // A gimbal at rest sees the same at every instant of the window: one rendering.
+        let still = {
+            let mut g = self.gimbal.lock().unwrap_or_else(|e| e.into_inner());
+            g.advance_to(exposed + sh.half_window_s());
+            let (_, _, yaw_rate, pitch_rate) = g.state_at(exposed);
+            yaw_rate.hypot(pitch_rate) < STILL_RAD_S
+        };
+        let sh = if still { Shutter::default() } else { sh };
+        let bands = if sh.readout_ms > 0.0 {
+            ROLLING_BANDS
+        } else {
+            1
+        };
+        let mut grey = vec![0u8; w as usize * h as usize];
         let sprites: [&dyn PlanarSprite; 1] = [board];
-        self.renderer
-            .render_sprites(&mut self.buf, stride, &world_to_camera, &sprites);
-        GrayImage::from_bgr(w, h, &self.buf)
+        for k in 0..bands {
+            let at =
+                exposed + ((f64::from(k) + 0.5) / f64::from(bands) - 0.5) * sh.readout_ms * 1e-3;
+            let times = sub_exposure_times(at, sh.exposure_ms * 1e-3, sh.blur_samples);
+            let world_to_camera: Vec<Isometry3<f64>> = {
+                let mut g = self.gimbal.lock().unwrap_or_else(|e| e.into_inner());
+                g.advance_to(exposed + sh.half_window_s());
+                times
+                    .iter()
+                    .map(|&ti| {
+                        (Isometry3::from_parts(Translation3::identity(), g.attitude_at(ti))
+                            * self.camera_to_gimbal)
+                            .inverse()
+                    })
+                    .collect()
+            };
+            let views: Vec<RenderView<'_>> = world_to_camera
+                .iter()
+                .map(|&world_to_camera| RenderView {
+                    world_to_camera,
+                    sprites: &sprites,
+                })
+                .collect();
+            self.renderer.render_exposure(&mut self.buf, stride, &views);
+            let rows = (k * h / bands) as usize..((k + 1) * h / bands) as usize;
+            let band = GrayImage::from_bgr(
+                w,
+                rows.len() as u32,
+                &self.buf[rows.start * stride..rows.end * stride],
+            );
+            grey[rows.start * w as usize..rows.end * w as usize].copy_from_slice(&band.data);
+        }
+        GrayImage {
+            width: w,
+            height: h,
+            data: grey,
+        }
     }
 
     /// Sends the AimCommand for (yaw, pitch) in radians with velocity feed-forward (rad/s) at
@@ -447,7 +541,9 @@ impl Rig {
                 gimbal_to_base: self.imu_sample(t)?,
             });
             // Every frame whose exposure the gimbal has now passed.
-            while next < stamps.len() && stamps[next] + self.exposure_offset_s <= t {
+            while next < stamps.len()
+                && stamps[next] + self.exposure_offset_s + self.shutter.half_window_s() <= t
+            {
                 let stamp = stamps[next];
                 let image = self.render(stamp + self.exposure_offset_s, board);
                 out.views.push(View {
@@ -508,7 +604,11 @@ pub fn run(
         t.mcu_clock_drift_ppm = s.mcu_clock_drift_ppm;
         t.imu_rate_hz = s.imu_rate_hz;
     }
-    let mut rig = Rig::new(&truth, options.seed, options.dump.clone());
+    let shutter = Shutter {
+        exposure_ms: truth.camera.exposure_us * 1e-3,
+        ..options.shutter
+    };
+    let mut rig = Rig::new(&truth, options.seed, options.dump.clone(), shutter);
     let (small, pattern) = boards(options.board);
     let (intrinsics, cam) = intrinsics(&mut rig, &truth, &small)?;
     let board = BoardSprite::facing_origin(
@@ -572,6 +672,7 @@ pub fn run(
         _ => None,
     };
     Ok(CalibrateBenchReport {
+        shutter,
         board: match options.board {
             BoardKind::Chessboard => "chessboard",
             BoardKind::Circles => "circles",
@@ -925,7 +1026,7 @@ mod tests {
         let mut truth = truth_config(&Config::default());
         truth.sim.optics.noise_sd = 0.0;
         truth.sim.optics.shot_noise = 0.0;
-        let mut rig = Rig::new(&truth, 1, None);
+        let mut rig = Rig::new(&truth, 1, None, Shutter::default());
         let pattern = *pattern;
         let (w, h) = sprite(&pattern, Isometry3::identity()).span();
         let half = Vector3::new(w / 2.0, h / 2.0, 0.0);
@@ -1064,6 +1165,73 @@ mod tests {
                 "centre {centre:?}: corners off by up to {max} px"
             );
         }
+    }
+
+    /// A rolling shutter shears a board that the turning gimbal sweeps across the image: with
+    /// the rows read out over `R` while the view turns at `ω`, the board's bottom row of points
+    /// is displaced against its top row by `fx ω R Δy / h` (Δy the rows between them), which
+    /// the global shutter's view of the same instant does not show.
+    #[test]
+    fn a_rolling_shutter_shears_a_board_the_turning_gimbal_sweeps_across() {
+        let mut truth = truth_config(&Config::default());
+        truth.sim.optics.noise_sd = 0.0;
+        truth.sim.optics.shot_noise = 0.0;
+        let readout_ms = 20.0;
+        let rolling = Shutter {
+            readout_ms,
+            ..Shutter::default()
+        };
+        let mut rig = Rig::new(&truth, 1, None, rolling);
+        let (pattern, _) = boards(BoardKind::AsymmetricCircles);
+        let (w, h) = sprite(&pattern, Isometry3::identity()).span();
+        let board = BoardSprite::facing_origin(
+            layout_of(pattern.kind),
+            pattern.cols,
+            pattern.rows,
+            pattern.square_m,
+            Point3::new(0.9, 0.0, 0.0),
+        );
+        assert!(w < 0.4 && h < 0.3);
+        // Turn at ω in yaw (commanded every 2 ms with its feed-forward) until the rate holds.
+        let omega = 0.3;
+        let t0 = rig.t;
+        for i in 0..400 {
+            let t = t0 + f64::from(i) * 0.002;
+            rig.command(t, omega * (t - t0 - 0.4), 0.0, omega, 0.0);
+        }
+        let at = t0 + 0.79;
+        let shear = |rig: &mut Rig| {
+            let image = rig.render(at, &board);
+            let points = board::find(&image, &pattern).unwrap().expect("board found");
+            let row = |i: usize| {
+                let r = &points[i * pattern.cols as usize..(i + 1) * pattern.cols as usize];
+                let n = r.len() as f64;
+                (
+                    r.iter().map(|p| f64::from(p[0])).sum::<f64>() / n,
+                    r.iter().map(|p| f64::from(p[1])).sum::<f64>() / n,
+                )
+            };
+            let (top, bottom) = (row(0), row(pattern.rows as usize - 1));
+            (bottom.0 - top.0, (bottom.1 - top.1).abs())
+        };
+        let (rolled, dy) = shear(&mut rig);
+        rig.shutter = Shutter::default();
+        let (global, _) = shear(&mut rig);
+        let rate = {
+            let g = rig.gimbal.lock().unwrap();
+            let (_, _, yaw_rate, _) = g.state_at(at);
+            yaw_rate
+        };
+        assert!((rate - omega).abs() < 0.02, "yaw rate {rate}");
+        let expected =
+            truth.camera.fx * omega * readout_ms * 1e-3 * dy / f64::from(truth.camera.height);
+        let got = (rolled - global).abs();
+        eprintln!("shear {got:.2} px, expected {expected:.2} px (rows {dy:.0} px apart)");
+        assert!(expected > 2.0, "{expected}");
+        assert!(
+            (got - expected).abs() < 0.25 * expected,
+            "shear {got} px, expected {expected}"
+        );
     }
 
     /// The same for circle grids: the centres OpenCV finds are blob centroids, which a tilted

@@ -44,7 +44,18 @@ fn execute_calibrate(args: crate::cli::BenchCalibrateArgs) -> Result<ExitCode> {
         aim_shots: args.aim_shots,
         aim_scenario: args.aim_scenario,
         board: crate::calibrate::board_kind(args.board),
+        shutter: hawkeye_bench::calibrate::Shutter {
+            blur_samples: args.motion_blur_samples,
+            readout_ms: args.readout_ms,
+            ..Default::default()
+        },
     };
+    if !(0.0..=100.0).contains(&args.readout_ms) {
+        anyhow::bail!(
+            "--readout-ms {} is outside 0..=100 (a camera reads its rows out in 5–30 ms)",
+            args.readout_ms
+        );
+    }
     let mut runner = run_pipeline;
     let report = hawkeye_bench::calibrate::run(&cfg, &opts, Some(&mut runner))?;
     print_json(&report, args.json)?;

@@ -408,7 +408,17 @@ pub struct BenchCalibrateArgs {
     /// grids (6 x 9 of 22 mm, 7 x 11 of 30 mm).
     #[arg(long, value_enum, default_value = "chessboard")]
     pub board: CalibrationBoard,
-    /// Print one JSON object: {"board","intrinsics":{"views","rms_px","mean_px","fx_err_pct",
+    /// Render every view as this many sub-exposures spread over camera.exposure_us (motion
+    /// blur of the sweep; 1: none).
+    #[arg(long, value_name = "N", default_value_t = 1,
+          value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub motion_blur_samples: u32,
+    /// A rolling shutter reading the rows out over this many ms (the middle row at the frame's
+    /// instant; 0: a global shutter, as the industrial cameras teams use).
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    pub readout_ms: f64,
+    /// Print one JSON object: {"board","shutter":{"blur_samples","readout_ms","exposure_ms"},
+    /// "intrinsics":{"views","rms_px","mean_px","fx_err_pct",
     /// "fy_err_pct","cx_err_px","cy_err_px"},"hand_eye":[{"method","rot_err_deg",
     /// "trans_err_mm"}],"best_method","validate_spread_mm_p95","time_offset_err_ms",
     /// "aim_before","aim_after","aim_true","timing":{"delay_ms","xcorr_delay_ms",
