@@ -159,6 +159,17 @@ fn sprite(pattern: &Pattern, board_to_base: Isometry3<f64>) -> BoardSprite {
     }
 }
 
+/// `pattern` printed, its centre at `centre` (base frame, metres), facing the robot squarely.
+fn facing_origin(pattern: &Pattern, centre: Point3<f64>) -> BoardSprite {
+    BoardSprite::facing_origin(
+        layout_of(pattern.kind),
+        pattern.cols,
+        pattern.rows,
+        pattern.square_m,
+        centre,
+    )
+}
+
 fn layout_of(kind: BoardKind) -> BoardLayout {
     match kind {
         BoardKind::Chessboard => BoardLayout::Chessboard,
@@ -611,13 +622,7 @@ pub fn run(
     let mut rig = Rig::new(&truth, options.seed, options.dump.clone(), shutter);
     let (small, pattern) = boards(options.board);
     let (intrinsics, cam) = intrinsics(&mut rig, &truth, &small)?;
-    let board = BoardSprite::facing_origin(
-        layout_of(pattern.kind),
-        pattern.cols,
-        pattern.rows,
-        pattern.square_m,
-        Point3::new(1.6, 0.0, 0.03),
-    );
+    let board = facing_origin(&pattern, Point3::new(1.6, 0.0, 0.03));
     let mut stations = Vec::new();
     for (i, yaw) in [-12.0, -6.0, 0.0, 6.0, 12.0].into_iter().enumerate() {
         let mut pitches = vec![-8.0, -4.0, 0.0, 4.0, 8.0];
@@ -1037,13 +1042,7 @@ mod tests {
         let centre = Vector3::new(centre_n.0 * z, centre_n.1 * z, z);
         let (yaw, pitch) = (truth.sim.initial_yaw_deg, truth.sim.initial_pitch_deg);
         // Settle at the station first, so the board is placed from where the camera is.
-        let probe = BoardSprite::facing_origin(
-            layout_of(pattern.kind),
-            pattern.cols,
-            pattern.rows,
-            pattern.square_m,
-            Point3::new(5.0, 0.0, 0.0),
-        );
+        let probe = facing_origin(&pattern, Point3::new(5.0, 0.0, 0.0));
         rig.capture("settle".into(), yaw, pitch, &probe).unwrap();
         let b2c = Isometry3::from_parts(
             Translation3::from(centre - rot * half),
@@ -1184,13 +1183,7 @@ mod tests {
         let mut rig = Rig::new(&truth, 1, None, rolling);
         let (pattern, _) = boards(BoardKind::AsymmetricCircles);
         let (w, h) = sprite(&pattern, Isometry3::identity()).span();
-        let board = BoardSprite::facing_origin(
-            layout_of(pattern.kind),
-            pattern.cols,
-            pattern.rows,
-            pattern.square_m,
-            Point3::new(0.9, 0.0, 0.0),
-        );
+        let board = facing_origin(&pattern, Point3::new(0.9, 0.0, 0.0));
         assert!(w < 0.4 && h < 0.3);
         // Turn at ω in yaw (commanded every 2 ms with its feed-forward) until the rate holds.
         let omega = 0.3;

@@ -9,6 +9,9 @@
 //! - a board moved before a still camera: `camera` solves the intrinsics;
 //! - a recording in which the gimbal never stops is refused saying so.
 
+mod common;
+
+use common::{hawkeye, FIXED_BOARD, MOUNT, SWEEP_CAM};
 use hawkeye_calibrate::board::{BoardKind, Pattern};
 use hawkeye_calibrate::recorded::mosaic;
 use hawkeye_calibrate::synth::{self, SynthCamera};
@@ -19,26 +22,9 @@ use hawkeye_shared::frames::{attitude_from_yaw_pitch, camera_to_gimbal, quat_to_
 use hawkeye_shared::messages::{frame_flags, FrameHeader, GimbalState, PixelFormat, StageStamps};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 use std::path::Path;
-use std::process::Command;
-
-const FIXED_BOARD: Pattern = Pattern {
-    kind: BoardKind::Chessboard,
-    cols: 11,
-    rows: 8,
-    square_m: 0.04,
-};
-
-const MOUNT: ExtrinsicsConfig = ExtrinsicsConfig {
-    rotation_rpy_deg: [0.6, -0.4, 0.9],
-    translation_m: [0.09, -0.01, 0.045],
-};
 
 /// The recordings' clock starts here, ns (CLOCK_MONOTONIC of a robot up for 5000 s).
 const T0_NS: u64 = 5_000_000_000_000;
-
-fn hawkeye() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hawkeye"))
-}
 
 /// The fixed board 1.6 m ahead, facing the robot: board x = base −y, y = base −z, z = base +x.
 fn fixed_board() -> Isometry3<f64> {
@@ -333,17 +319,6 @@ fn a_recording_in_which_the_gimbal_never_stops_is_refused_saying_so() {
     );
     assert!(stderr.contains("--still-rad-s"), "{stderr}");
 }
-
-/// A small camera for the sweep, so its 50 views render and are searched quickly.
-const SWEEP_CAM: SynthCamera = SynthCamera {
-    width: 640,
-    height: 480,
-    fx: 640.0,
-    fy: 642.0,
-    cx: 322.0,
-    cy: 238.0,
-    dist: [-0.1, 0.05, 0.0004, -0.0002, 0.0],
-};
 
 #[test]
 fn the_delay_is_found_from_a_recorded_sweep() {

@@ -3,36 +3,13 @@
 //! its stamp, a frames CSV of the stamps and an IMU CSV at 1 kHz; the delay written into
 //! `--config` in place; a sweep in yaw only refused naming pitch, the config untouched.
 
-use hawkeye_calibrate::board::{BoardKind, Pattern};
-use hawkeye_calibrate::synth::{self, SynthCamera};
-use hawkeye_shared::config::ExtrinsicsConfig;
+mod common;
+
+use common::{FIXED_BOARD as PATTERN, MOUNT, SWEEP_CAM as CAM};
+use hawkeye_calibrate::synth;
 use hawkeye_shared::frames::{attitude_from_yaw_pitch, camera_to_gimbal};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 use std::path::Path;
-use std::process::Command;
-
-const PATTERN: Pattern = Pattern {
-    kind: BoardKind::Chessboard,
-    cols: 11,
-    rows: 8,
-    square_m: 0.04,
-};
-
-const MOUNT: ExtrinsicsConfig = ExtrinsicsConfig {
-    rotation_rpy_deg: [0.6, -0.4, 0.9],
-    translation_m: [0.09, -0.01, 0.045],
-};
-
-/// A small camera, so the views render and are searched quickly.
-const CAM: SynthCamera = SynthCamera {
-    width: 640,
-    height: 480,
-    fx: 640.0,
-    fy: 642.0,
-    cx: 322.0,
-    cy: 238.0,
-    dist: [-0.1, 0.05, 0.0004, -0.0002, 0.0],
-};
 
 /// Frames exposed this long after their stamps, ms.
 const TRUE_DELAY_MS: f64 = 5.0;
@@ -94,7 +71,7 @@ fn config_text() -> String {
 }
 
 fn run(dir: &Path, config: &Path, json: bool) -> std::process::Output {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_hawkeye"));
+    let mut cmd = common::hawkeye();
     cmd.args(["calibrate", "timing", "--images"])
         .arg(dir)
         .arg("--frames")
