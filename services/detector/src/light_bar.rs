@@ -930,41 +930,38 @@ impl BlobStats {
     }
 
     /// The bar this blob is, if its shape passes the ratio and tilt tests.
-    /// Length and width (pixels, see [`LightBarFinder::find`]) and the major axis's tilt from
-    /// vertical, degrees.
-    fn axes(&self) -> (f64, f64, f64) {
-        let [a, b, c] = self.cov;
-        let half_trace = 0.5 * (a + b);
-        let disc = (0.25 * (a - b) * (a - b) + c * c).sqrt();
-        let (major, minor) = (half_trace + disc, (half_trace - disc).max(0.0));
-        let tilt = if c.abs() > 1e-12 {
-            (major - b).atan2(c).to_degrees()
-        } else if a >= b {
-            90.0
-        } else {
-            0.0
-        };
-        (
-            (12.0 * major + 1.0).sqrt(),
-            (12.0 * minor + 1.0).sqrt(),
-            tilt,
-        )
-    }
-
-    fn bar(&self, color: ArmorColor, cfg: &DetectorConfig) -> Option<LightBar> {
+    /// The covariance's eigen-decomposition: the major and minor eigenvalues (pixels²) and the
+    /// major axis's direction (not normalised).
+    fn principal_axes(&self) -> (f64, f64, (f64, f64)) {
         let [a, b, c] = self.cov;
         let half_trace = 0.5 * (a + b);
         let disc = (0.25 * (a - b) * (a - b) + c * c).sqrt();
         let major = half_trace + disc;
         let minor = (half_trace - disc).max(0.0);
         // Major-axis direction: eigenvector of [[a, c], [c, b]] for `major`.
-        let (dx, dy) = if c.abs() > 1e-12 {
+        let direction = if c.abs() > 1e-12 {
             (major - b, c)
         } else if a >= b {
             (1.0, 0.0)
         } else {
             (0.0, 1.0)
         };
+        (major, minor, direction)
+    }
+
+    /// Length and width (pixels, see [`LightBarFinder::find`]) and the major axis's angle from
+    /// vertical, degrees (for the trace of a refused blob).
+    fn axes(&self) -> (f64, f64, f64) {
+        let (major, minor, (dx, dy)) = self.principal_axes();
+        (
+            (12.0 * major + 1.0).sqrt(),
+            (12.0 * minor + 1.0).sqrt(),
+            dx.atan2(dy).to_degrees(),
+        )
+    }
+
+    fn bar(&self, color: ArmorColor, cfg: &DetectorConfig) -> Option<LightBar> {
+        let (major, minor, (dx, dy)) = self.principal_axes();
         let norm = dx.hypot(dy);
         if norm <= 0.0 || self.n < 2.0 {
             return None;
