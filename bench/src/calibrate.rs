@@ -156,6 +156,7 @@ fn sprite(pattern: &Pattern, board_to_base: Isometry3<f64>) -> BoardSprite {
         rows: pattern.rows,
         spacing_m: pattern.square_m,
         board_to_base,
+        samples_per_side: hawkeye_sim::board::BOARD_SAMPLES_PER_SIDE,
     }
 }
 

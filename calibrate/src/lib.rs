@@ -25,8 +25,11 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
+//! [`live`] picks the same views online, as the running pipeline's frames arrive, and [`sweep`]
+//! plans the gimbal motions the verbs command so that a fixed board stays in view.
+//!
 //! Not this crate's job: reading the MCAP file (the binary does, through `hawkeye_record`) or
-//! taking views from the running pipeline's shared memory.
+//! subscribing to the running pipeline's shared memory (the binary does, through iceoryx2).
 
 #![warn(missing_docs)]
 
@@ -35,11 +38,13 @@ pub mod config_write;
 pub mod coverage;
 pub mod hand_eye;
 pub mod input;
+pub mod live;
 pub mod pairs;
 pub mod plot;
 pub mod pose;
 pub mod recorded;
 pub mod solve;
+pub mod sweep;
 pub mod synth;
 pub mod timing;
 pub mod validate;

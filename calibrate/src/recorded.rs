@@ -183,7 +183,7 @@ pub struct Stations {
 }
 
 /// A frame header's attitude when the sensor marked it valid and it is a finite quaternion.
-fn attitude_of(h: &FrameHeader) -> Option<UnitQuaternion<f64>> {
+pub fn attitude_of(h: &FrameHeader) -> Option<UnitQuaternion<f64>> {
     if h.flags & frame_flags::ATTITUDE_VALID == 0 {
         return None;
     }
@@ -352,6 +352,84 @@ pub fn imu_track(states: &[GimbalState], origin_ns: u64, max_gap_s: f64) -> (Imu
     (ImuTrack::new(samples, max_gap_s), dropped)
 }
 
+/// The states re-stamped on the MCU's own clock mapped onto the host's, as the sensor maps it
+/// for the frames' attitudes: each state's `host_time_ns` is read on receipt, late by the
+/// link's jitter, while its `mcu_time_us` is when the IMU sampled. The mapping is the lower
+/// envelope of receipt − MCU time (the least-delayed packets), with the drift fitted through
+/// the minima of 100 ms buckets and the offset put at the lowest of them: a constant transport
+/// floor stays in, as it does in the sensor (the calibrated delay absorbs it), and the jitter
+/// goes. `None` when the MCU stamps do not increase (no MCU clock recorded, or a reset): then
+/// the receipt stamps are all there is.
+pub fn mcu_clock_states(states: &[GimbalState]) -> Option<Vec<GimbalState>> {
+    const BUCKET_NS: f64 = 1e8;
+    let first = states.first()?;
+    // Unwrapped MCU time, ns, since the first state; the u32 µs counter wraps every 71 min.
+    let mut mcu = Vec::with_capacity(states.len());
+    let (mut last, mut acc) = (first.mcu_time_us, 0u64);
+    for s in states {
+        let step = s.mcu_time_us.wrapping_sub(last);
+        if step > u32::MAX / 2 {
+            return None;
+        }
+        acc += u64::from(step);
+        last = s.mcu_time_us;
+        mcu.push(acc as f64 * 1e3);
+    }
+    if states.len() < 10 || mcu.last().is_none_or(|&m| m <= 0.0) {
+        return None;
+    }
+    let h0 = first.host_time_ns as f64;
+    let d: Vec<f64> = states
+        .iter()
+        .zip(&mcu)
+        .map(|(s, m)| s.host_time_ns as f64 - h0 - m)
+        .collect();
+    // Bucket minima of d over MCU time.
+    let mut minima: Vec<(f64, f64)> = Vec::new();
+    for (&m, &di) in mcu.iter().zip(&d) {
+        let b = (m / BUCKET_NS).floor();
+        match minima.last_mut() {
+            Some((bm, bd)) if (*bm / BUCKET_NS).floor() == b => {
+                if di < *bd {
+                    (*bm, *bd) = (m, di);
+                }
+            }
+            _ => minima.push((m, di)),
+        }
+    }
+    let slope = if minima.len() >= 2 {
+        let n = minima.len() as f64;
+        let (mx, my) = (
+            minima.iter().map(|p| p.0).sum::<f64>() / n,
+            minima.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sxx: f64 = minima.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        let sxy: f64 = minima.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        if sxx > 0.0 {
+            sxy / sxx
+        } else {
+            0.0
+        }
+    } else {
+        0.0
+    };
+    let offset = mcu
+        .iter()
+        .zip(&d)
+        .map(|(m, di)| di - slope * m)
+        .fold(f64::INFINITY, f64::min);
+    Some(
+        states
+            .iter()
+            .zip(&mcu)
+            .map(|(s, &m)| GimbalState {
+                host_time_ns: (h0 + m + offset + slope * m).round() as u64,
+                ..*s
+            })
+            .collect(),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -373,6 +451,36 @@ mod tests {
             flags: frame_flags::ATTITUDE_VALID,
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn states_are_restamped_on_the_mcu_clock_without_the_links_jitter() {
+        // An MCU 50 ppm fast, sampling every ms; receipts late by 0.4 ms plus up to 3 ms of
+        // jitter (every 7th packet on time).
+        let states: Vec<GimbalState> = (0..3000u32)
+            .map(|i| {
+                let true_ns = 5_000_000_000u64 + u64::from(i) * 1_000_000;
+                let jitter = if i % 7 == 0 {
+                    0
+                } else {
+                    u64::from(i * 7919 % 3000) * 1000
+                };
+                GimbalState {
+                    host_time_ns: true_ns + 400_000 + jitter,
+                    mcu_time_us: 4_294_000_000u32.wrapping_add((f64::from(i) * 1000.05) as u32),
+                    ..Default::default()
+                }
+            })
+            .collect();
+        let mapped = mcu_clock_states(&states).expect("an increasing MCU clock (across its wrap)");
+        for (i, s) in mapped.iter().enumerate() {
+            let true_ns = 5_000_000_000u64 + i as u64 * 1_000_000 + 400_000;
+            let err = s.host_time_ns as i64 - true_ns as i64;
+            assert!(err.abs() < 20_000, "state {i}: {err} ns off the floor");
+        }
+        let mut reset = states.clone();
+        reset[1500].mcu_time_us = 0;
+        assert!(mcu_clock_states(&reset).is_none(), "an MCU reset");
     }
 
     fn state(t_ms: f64, yaw_rate: f32) -> GimbalState {

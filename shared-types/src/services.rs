@@ -28,6 +28,9 @@ pub mod names {
     pub const DETECTOR_ARMORS: &str = "detector/armors";
     /// Predictor output.
     pub const PREDICTOR_AIM: &str = "predictor/aim";
+    /// Aim commands of a tool that takes the gimbal over (`hawkeye calibrate … --sweep`):
+    /// while they keep coming the sensor writes them to the MCU instead of the predictor's.
+    pub const CALIBRATE_AIM: &str = "calibrate/aim";
     /// Stage heartbeats.
     pub const HEALTH: &str = "hawkeye/health";
     /// Simulated-arena score of each aim command.
@@ -239,7 +242,12 @@ pub fn meta_service(node: &Node<Ipc>) -> Result<TopicService<FrameHeader>, Servi
     )
 }
 
-/// `mcu/state`: gimbal states, ~1 kHz, buffer deep enough for one frame interval.
+/// The deepest `mcu/state` subscriber buffer: 128 states, 128 ms at 1 kHz, so a reader busy
+/// with one frame (a calibration verb turning it grey) loses none.
+pub const STATE_MAX_BUFFER: usize = 128;
+
+/// `mcu/state`: gimbal states, ~1 kHz; a subscriber's buffer may hold up to
+/// [`STATE_MAX_BUFFER`] of them.
 pub fn state_service(node: &Node<Ipc>) -> Result<TopicService<GimbalState>, ServiceError> {
     topic(
         node,
@@ -247,7 +255,7 @@ pub fn state_service(node: &Node<Ipc>) -> Result<TopicService<GimbalState>, Serv
         TopicQos {
             max_publishers: 2,
             max_subscribers: 4,
-            max_buffer: 32,
+            max_buffer: STATE_MAX_BUFFER,
         },
     )
 }
@@ -274,6 +282,19 @@ pub fn aim_service(node: &Node<Ipc>) -> Result<TopicService<AimCommand>, Service
             max_publishers: 2,
             max_subscribers: 4,
             max_buffer: 64,
+        },
+    )
+}
+
+/// `calibrate/aim`: the commands of a tool driving the gimbal, one publisher at a time.
+pub fn calibrate_aim_service(node: &Node<Ipc>) -> Result<TopicService<AimCommand>, ServiceError> {
+    topic(
+        node,
+        names::CALIBRATE_AIM,
+        TopicQos {
+            max_publishers: 2,
+            max_subscribers: 2,
+            max_buffer: 16,
         },
     )
 }

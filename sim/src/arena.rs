@@ -1,6 +1,7 @@
 //! The arena: target robot, simulated gimbal, camera and renderer, advanced in lock-step by the
 //! sensor stage. Times are arena seconds since the arena started.
 
+use crate::board::{BoardLayout, BoardSprite};
 use crate::camera::{Distortion, Pinhole};
 use crate::distractors::{self, Distractor};
 use crate::gimbal::SimGimbal;
@@ -8,9 +9,10 @@ use crate::render::{sub_exposure_times, ArmorSprite, PlanarSprite, RenderOptions
 use crate::rune::RuneSprite;
 use crate::world::World;
 
+use hawkeye_shared::config::{BoardPrint, BoardSpec};
 use hawkeye_shared::frames::{camera_to_gimbal, quat_to_wire};
 use hawkeye_shared::Config;
-use nalgebra::{Isometry3, Translation3};
+use nalgebra::{Isometry3, Point3, Translation3};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 /// The whole simulated world.
@@ -24,6 +26,8 @@ pub struct Arena {
     pub renderer: Renderer,
     /// Static distractor lights (`sim.optics.distractors`).
     pub distractors: Vec<Distractor>,
+    /// Calibration boards standing in the arena (`sim.boards`).
+    pub boards: Vec<BoardSprite>,
     camera_to_gimbal: Isometry3<f64>,
     /// Exposure time, seconds, and sub-exposures per frame (motion blur).
     exposure: (f64, u32),
@@ -48,6 +52,7 @@ impl Arena {
             exposure_offset_s: s.exposure_offset_ms * 1e-3,
             gimbal: Arc::new(Mutex::new(SimGimbal::from_config(s))),
             distractors: distractors::place(s, renderer.halo()),
+            boards: s.boards.iter().map(board_sprite).collect(),
             renderer,
             pinhole: Pinhole::from_config(&cfg.camera),
             lens: Distortion::from_coefficients(cfg.camera.distortion),
@@ -129,6 +134,7 @@ impl Arena {
                     .map(|a| a as &dyn PlanarSprite)
                     .chain(s.rune.iter().map(|r| r as &dyn PlanarSprite))
                     .chain(self.distractors.iter().map(|d| d as &dyn PlanarSprite))
+                    .chain(self.boards.iter().map(|b| b as &dyn PlanarSprite))
                     .collect()
             })
             .collect();
@@ -141,6 +147,27 @@ impl Arena {
             })
             .collect();
         self.renderer.render_exposure(buf, stride, &views);
+    }
+}
+
+/// The sprite of a `[[sim.boards]]` entry: facing the base origin, rows level, rendered with
+/// 2 × 2 sub-samples per pixel (a 4 × 4 board would hold the arena's camera below its rate).
+pub fn board_sprite(spec: &BoardSpec) -> BoardSprite {
+    let layout = match spec.layout {
+        BoardPrint::Chessboard => BoardLayout::Chessboard,
+        BoardPrint::Circles => BoardLayout::Circles,
+        BoardPrint::Acircles => BoardLayout::AsymmetricCircles,
+    };
+    let [x, y, z] = spec.centre_m;
+    BoardSprite {
+        samples_per_side: 2,
+        ..BoardSprite::facing_origin(
+            layout,
+            spec.cols,
+            spec.rows,
+            spec.spacing_mm * 1e-3,
+            Point3::new(x, y, z),
+        )
     }
 }
 
@@ -211,6 +238,41 @@ mod tests {
         assert!(format!("{e:#}").contains("focal"), "{e:#}");
         let e = Config::from_toml_str("[sim.truth]\nfx = -3.0\n", "bad.toml").unwrap_err();
         assert!(format!("{e:#}").contains("sim.truth.fx"), "{e:#}");
+    }
+
+    #[test]
+    fn a_board_of_sim_boards_stands_where_it_is_placed() {
+        let toml = "[sim]\ninitial_yaw_deg = 0.0\ninitial_pitch_deg = 0.0\nlateral_m = 2.0\n\
+                    [sim.optics]\nnoise_sd = 0.0\nshot_noise = 0.0\ndistractors = 0\n\
+                    [[sim.boards]]\nlayout = \"chessboard\"\ncols = 9\nrows = 6\n\
+                    spacing_mm = 30.0\ncentre_m = [1.6, 0.0, 0.0]\n";
+        let cfg = Config::from_toml_str(toml, "board.toml").unwrap();
+        let (buf, _) = frame(&cfg, 0.1);
+        let (cx, cy) = (cfg.camera.cx as usize, cfg.camera.cy as usize);
+        // Grey levels in a window around a pixel, stepping 3 px (BGR8, the green channel).
+        let levels = |u: usize, v: usize, r: usize| -> Vec<u8> {
+            let mut out = Vec::new();
+            for y in (v - r..v + r).step_by(3) {
+                for x in (u - r..u + r).step_by(3) {
+                    out.push(buf[y * 1440 * 3 + x * 3 + 1]);
+                }
+            }
+            out
+        };
+        // The board's 8 × 5 squares of 30 mm at 1.6 m span about ±200 px × ±120 px around the
+        // principal point; its centre is a corner between black and white squares.
+        let centre = levels(cx, cy, 40);
+        assert!(centre.iter().any(|&g| g > 180) && centre.iter().any(|&g| g < 60));
+        let beyond = levels(cx + 400, cy, 40);
+        assert!(
+            beyond.iter().all(|&g| g < 60),
+            "the background beyond the board"
+        );
+        let e = Config::from_toml_str("[[sim.boards]]\ncols = 1\n", "bad.toml").unwrap_err();
+        assert!(format!("{e:#}").contains("sim.boards[0].cols"), "{e:#}");
+        let e =
+            Config::from_toml_str("[[sim.boards]]\nlayout = \"hex\"\n", "bad.toml").unwrap_err();
+        assert!(format!("{e:#}").contains("layout"), "{e:#}");
     }
 
     #[test]

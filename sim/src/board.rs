@@ -16,7 +16,7 @@ use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
 const DARK: u8 = 30;
 const WHITE: u8 = 220;
 /// Sub-samples per pixel side the renderer takes on a board.
-const BOARD_SAMPLES_PER_SIDE: u32 = 4;
+pub const BOARD_SAMPLES_PER_SIDE: u32 = 4;
 /// Circle radius in spacings: symmetric grid, asymmetric grid (whose nearest neighbours are
 /// √2 spacings apart).
 const CIRCLE_RADIUS: f64 = 0.3;
@@ -49,6 +49,9 @@ pub struct BoardSprite {
     pub spacing_m: f64,
     /// Board → base (the board frame's origin is its first point), metres.
     pub board_to_base: Isometry3<f64>,
+    /// Sub-samples per pixel side, 2 or 4 ([`BOARD_SAMPLES_PER_SIDE`] where the points'
+    /// sub-pixel accuracy is scored; 2 in a running pipeline, where it renders 4× faster).
+    pub samples_per_side: u32,
 }
 
 impl BoardSprite {
@@ -99,6 +102,7 @@ impl BoardSprite {
             rows,
             spacing_m,
             board_to_base: Isometry3::identity(),
+            samples_per_side: BOARD_SAMPLES_PER_SIDE,
         };
         let origin = centre.coords - r * b.centre_on_board();
         b.board_to_base = Isometry3::from_parts(origin.into(), r.into());
@@ -162,10 +166,10 @@ impl PlanarSprite for BoardSprite {
         Some([g, g, g])
     }
 
-    /// 4 × 4: the corners are what a calibration is scored against, and 2 × 2 leaves them
-    /// ±0.2 px from where the true camera projects them.
+    /// 4 × 4 by default: the corners are what a calibration is scored against, and 2 × 2
+    /// leaves them ±0.2 px from where the true camera projects them.
     fn samples_per_side(&self) -> u32 {
-        BOARD_SAMPLES_PER_SIDE
+        self.samples_per_side
     }
 }
 

@@ -6,6 +6,7 @@
 //! Each verb also takes its views from a recording of the robot's own pipeline (`--recording`,
 //! `hawkeye_calibrate::recorded`).
 
+use crate::calibrate_live::{self, LiveSummary, SweepInput};
 use crate::cli::{
     CalibrateCameraArgs, CalibrateCommand, CalibrateHandEyeArgs, CalibrateTimingArgs,
     CalibrateValidateArgs, CalibrationBoard, FixedBoardViews, RecordedViews,
@@ -28,6 +29,15 @@ use std::time::{Duration, Instant};
 
 /// Runs one `hawkeye calibrate` subcommand.
 pub fn execute(command: CalibrateCommand) -> Result<ExitCode> {
+    let live = match &command {
+        CalibrateCommand::Camera(a) => &a.live,
+        CalibrateCommand::HandEye(a) => &a.views.live,
+        CalibrateCommand::Validate(a) => &a.views.live,
+        CalibrateCommand::Timing(a) => &a.live,
+    };
+    if live.sweep && !live.live {
+        anyhow::bail!("--sweep drives the gimbal of a running pipeline: add --live");
+    }
     match command {
         CalibrateCommand::Camera(a) => camera(a),
         CalibrateCommand::HandEye(a) => hand_eye(a),
@@ -226,25 +236,49 @@ fn fixed_board_views(
 }
 
 /// What a fixed-board verb works on: the config, the views paired with their attitudes, the
-/// views without a board and, from a recording, what became of its frames.
+/// views without a board and, from a recording or the live pipeline, what became of its frames.
 struct FixedBoard {
     cfg: Config,
     pairs: Vec<Pair>,
     not_found: Vec<String>,
     recording: Option<RecordingSummary>,
+    live: Option<LiveSummary>,
 }
 
 fn fixed_board_pairs(v: &FixedBoardViews) -> Result<FixedBoard> {
-    let rec = open_recording(&v.from)?;
-    let cfg = believed_config(v.config.as_deref(), rec.as_ref())?;
+    let (cfg, views, attitudes, recording, live) = if v.live.live {
+        let (instance, cfg) = calibrate_live::believed(&v.live, v.config.as_deref())?;
+        let (pattern, cam) = board_and_camera(&cfg, v.board, v.cols, v.rows, v.square_m)?;
+        let still = StillOptions {
+            max_rate_rad_s: v.still_rad_s,
+            ..StillOptions::default()
+        };
+        let (views, attitudes, summary) = calibrate_live::stations(
+            &v.live,
+            &instance,
+            &cfg,
+            &pattern,
+            &cam,
+            still,
+            v.stations.max(6),
+        )?;
+        (cfg, views, attitudes, None, Some(summary))
+    } else {
+        let rec = open_recording(&v.from)?;
+        let cfg = believed_config(v.config.as_deref(), rec.as_ref())?;
+        let (views, attitudes, recording) = fixed_board_views(v, &cfg, rec.as_ref())?;
+        (cfg, views, attitudes, recording, None)
+    };
     let (pattern, cam) = board_and_camera(&cfg, v.board, v.cols, v.rows, v.square_m)?;
-    let (views, attitudes, recording) = fixed_board_views(v, &cfg, rec.as_ref())?;
-    let source = v
-        .from
-        .recording
-        .as_deref()
-        .or(v.attitudes.as_deref())
-        .unwrap_or(Path::new("--attitudes"));
+    let source = if v.live.live {
+        Path::new("the live pipeline")
+    } else {
+        v.from
+            .recording
+            .as_deref()
+            .or(v.attitudes.as_deref())
+            .unwrap_or(Path::new("--attitudes"))
+    };
     let (pairs, not_found) = pairs::pair_views(&views, &attitudes, &pattern, &cam, source)?;
     if pairs.is_empty() {
         anyhow::bail!(
@@ -258,6 +292,7 @@ fn fixed_board_pairs(v: &FixedBoardViews) -> Result<FixedBoard> {
         pairs,
         not_found,
         recording,
+        live,
     })
 }
 
@@ -284,6 +319,8 @@ struct HandEyeReport {
     written: Option<String>,
     /// With `--recording`: its frames and still stations.
     recording: Option<RecordingSummary>,
+    /// With `--live`: the frames received, the stations taken and planned.
+    live: Option<LiveSummary>,
 }
 
 fn hand_eye(a: CalibrateHandEyeArgs) -> Result<ExitCode> {
@@ -291,6 +328,7 @@ fn hand_eye(a: CalibrateHandEyeArgs) -> Result<ExitCode> {
         pairs,
         not_found,
         recording,
+        live,
         ..
     } = fixed_board_pairs(&a.views)?;
     let he = hand_eye::calibrate(&pairs, &HandEyeOptions::default())?;
@@ -329,6 +367,7 @@ fn hand_eye(a: CalibrateHandEyeArgs) -> Result<ExitCode> {
         best_method: he.best.name(),
         written,
         recording,
+        live,
     };
     if a.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -446,18 +485,6 @@ struct TimingReport {
 /// thinned evenly to this (about 6 s at 100 fps, and 1.5 GB of grey 1440 × 1080 views).
 const MAX_SWEEP_VIEWS: usize = 600;
 
-/// What `calibrate timing` works on.
-struct SweepInput {
-    /// The views of the board.
-    views: Vec<View>,
-    /// Each view's name and capture stamp, seconds.
-    frames: Vec<(String, f64)>,
-    /// The IMU's attitude stream, on the frames' clock.
-    imu: timing::ImuTrack,
-    /// The file that names the views, in errors.
-    source: std::path::PathBuf,
-}
-
 /// The timing sweep's views, their stamps and the IMU stream: from the folder and the two CSVs,
 /// or from a recording (every frame, thinned to [`MAX_SWEEP_VIEWS`]; the recorded gimbal
 /// states).
@@ -482,7 +509,8 @@ fn sweep_input(a: &CalibrateTimingArgs, rec: Option<&Recording>) -> Result<Sweep
     };
     let headers = &rec.frame_headers;
     let origin = headers.first().map_or(0, |h| h.stamps.captured_ns);
-    let (imu, dropped) = recorded::imu_track(&rec.states, origin, MAX_GAP_S);
+    let states = calibrate_live::on_mcu_clock(rec.states.clone());
+    let (imu, dropped) = recorded::imu_track(&states, origin, MAX_GAP_S);
     if imu.samples().len() < 2 {
         anyhow::bail!(
             "{} holds {} usable gimbal states ({dropped} with a non-finite attitude): the timing needs the IMU's stream, recorded while the MCU was connected",
@@ -514,15 +542,32 @@ fn sweep_input(a: &CalibrateTimingArgs, rec: Option<&Recording>) -> Result<Sweep
 }
 
 fn timing(a: CalibrateTimingArgs) -> Result<ExitCode> {
-    let rec = open_recording(&a.from)?;
-    let cfg = believed_config(a.config.as_deref(), rec.as_ref())?;
-    let (pattern, cam) = board_and_camera(&cfg, a.board, a.cols, a.rows, a.square_m)?;
+    let (cfg, pattern, cam, input) = if a.live.live {
+        let (instance, cfg) = calibrate_live::believed(&a.live, a.config.as_deref())?;
+        let (pattern, cam) = board_and_camera(&cfg, a.board, a.cols, a.rows, a.square_m)?;
+        let input = calibrate_live::sweep(
+            &a.live,
+            &instance,
+            &cfg,
+            &pattern,
+            &cam,
+            a.sweep_s,
+            MAX_SWEEP_VIEWS,
+        )?;
+        (cfg, pattern, cam, input)
+    } else {
+        let rec = open_recording(&a.from)?;
+        let cfg = believed_config(a.config.as_deref(), rec.as_ref())?;
+        let (pattern, cam) = board_and_camera(&cfg, a.board, a.cols, a.rows, a.square_m)?;
+        let input = sweep_input(&a, rec.as_ref())?;
+        (cfg, pattern, cam, input)
+    };
     let SweepInput {
         views,
         frames,
         imu,
         source,
-    } = sweep_input(&a, rec.as_ref())?;
+    } = input;
     let (poses, not_found) = timing::poses_of(&views, &frames, &pattern, &cam, &source)?;
     if poses.is_empty() {
         anyhow::bail!(
@@ -624,7 +669,17 @@ fn camera(a: CalibrateCameraArgs) -> Result<ExitCode> {
         })?),
         None => None,
     };
+    let live = if a.live.live {
+        Some(calibrate_live::believed(&a.live, a.config.as_deref())?)
+    } else {
+        None
+    };
     let views = match (&a.images, &a.video, open_recording(&a.from)?) {
+        _ if live.is_some() => {
+            let (instance, cfg) = live.as_ref().expect("checked");
+            let (_, cam) = board_and_camera(cfg, a.board, a.cols, a.rows, a.square_m)?;
+            calibrate_live::camera_views(&a.live, instance, cfg, &pattern, &cam, a.views.max(1))?
+        }
         (Some(dir), _, _) => input::images_in(dir)?,
         (None, Some(video), _) => input::video_frames(video, a.video_step as usize)?,
         (None, None, Some(rec)) => {

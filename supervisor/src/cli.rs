@@ -783,7 +783,7 @@ pub enum CalibrateCommand {
 #[derive(Debug, Clone, Args)]
 pub struct CalibrateTimingArgs {
     /// Folder of the sweep's views of the fixed board (.png, .jpg, .jpeg, .bmp).
-    #[arg(long, value_name = "DIR", required_unless_present = "recording",
+    #[arg(long, value_name = "DIR", required_unless_present_any = ["recording", "live"],
           requires_all = ["frames", "imu"])]
     pub images: Option<PathBuf>,
     /// CSV with a header and one line per view: name,t_s (its capture stamp, seconds, on the
@@ -798,6 +798,12 @@ pub struct CalibrateTimingArgs {
     /// raw`); its frames' capture stamps and its recorded gimbal states are the two clocks.
     #[command(flatten)]
     pub from: RecordedViews,
+    /// Or the running pipeline's frames and gimbal states during a sweep.
+    #[command(flatten)]
+    pub live: LiveViews,
+    /// With --live: how long the sweep's frames are taken, seconds.
+    #[arg(long, value_name = "S", default_value_t = 4.0)]
+    pub sweep_s: f64,
     /// What is printed on the board.
     #[arg(long, value_enum, default_value = "chessboard")]
     pub board: CalibrationBoard,
@@ -841,6 +847,30 @@ pub struct RecordedViews {
     pub partial: bool,
 }
 
+/// The running pipeline to take views from, in place of files.
+#[derive(Debug, Clone, Args)]
+pub struct LiveViews {
+    /// Take the views from the running pipeline (`hawkeye run` on --instance, else on the
+    /// config's instance): its frames with their attitudes and stamps, and its gimbal states,
+    /// straight from shared memory. Without --config, the running instance's configuration is
+    /// the camera believed in and nothing is written.
+    #[arg(long, conflicts_with_all = ["images", "recording"])]
+    pub live: bool,
+    /// With --live: the instance (iceoryx2 prefix) of the running pipeline.
+    #[arg(long, value_name = "NAME", requires = "live")]
+    pub instance: Option<String>,
+    /// With --live: drive the gimbal through the motion the verb needs, over `calibrate/aim`
+    /// (the predictor's commands are held back meanwhile; fire is never commanded): a grid of
+    /// stations for camera, hand-eye and validate, a two-axis swing for timing, each kept
+    /// within the room the fixed board leaves in the image. Without it, move the gimbal (or
+    /// the board) by hand.
+    #[arg(long, conflicts_with_all = ["images", "recording"])]
+    pub sweep: bool,
+    /// With --live: the longest the verb takes views, seconds.
+    #[arg(long, value_name = "S", default_value_t = 120.0)]
+    pub live_s: f64,
+}
+
 /// The board and views of `calibrate hand-eye` and `calibrate validate`.
 #[derive(Debug, Clone, Args)]
 pub struct FixedBoardViews {
@@ -848,7 +878,7 @@ pub struct FixedBoardViews {
     #[arg(
         long,
         value_name = "DIR",
-        required_unless_present = "recording",
+        required_unless_present_any = ["recording", "live"],
         requires = "attitudes"
     )]
     pub images: Option<PathBuf>,
@@ -860,10 +890,16 @@ pub struct FixedBoardViews {
     /// and held still at each; the frame in the middle of each still dwell is its view.
     #[command(flatten)]
     pub from: RecordedViews,
-    /// With --recording: a frame whose gimbal turned faster than this at its exposure is
-    /// moving and not taken, rad/s.
+    /// Or the running pipeline's frames, one still view per station.
+    #[command(flatten)]
+    pub live: LiveViews,
+    /// With --recording or --live: a frame whose gimbal turned faster than this at its
+    /// exposure is moving and not taken, rad/s.
     #[arg(long, value_name = "RAD_S", default_value_t = 0.02)]
     pub still_rad_s: f64,
+    /// With --live: stations to take (with --sweep: the sweep's grid, at least 6).
+    #[arg(long, value_name = "N", default_value_t = 12)]
+    pub stations: usize,
     /// What is printed on the board.
     #[arg(long, value_enum, default_value = "chessboard")]
     pub board: CalibrationBoard,
@@ -928,8 +964,8 @@ pub enum CalibrationBoard {
 
 /// `hawkeye calibrate camera`.
 #[derive(Debug, Clone, Args)]
-#[command(group(clap::ArgGroup::new("views").required(true)
-    .args(["images", "video", "recording"])))]
+#[command(group(clap::ArgGroup::new("source").required(true)
+    .args(["images", "video", "recording", "live"])))]
 pub struct CalibrateCameraArgs {
     /// Folder of views (.png, .jpg, .jpeg, .bmp; in name order).
     #[arg(long, value_name = "DIR")]
@@ -941,6 +977,12 @@ pub struct CalibrateCameraArgs {
     /// every --video-step-th frame is a view.
     #[command(flatten)]
     pub from: RecordedViews,
+    /// Or the running pipeline's frames: a view whenever the board stands somewhere new.
+    #[command(flatten)]
+    pub live: LiveViews,
+    /// With --live: views to take.
+    #[arg(long, value_name = "N", default_value_t = 25)]
+    pub views: usize,
     /// Take every N-th frame of --video or --recording.
     #[arg(long, value_name = "N", default_value_t = 10,
           value_parser = clap::value_parser!(u32).range(1..))]
@@ -995,6 +1037,18 @@ mod tests {
             assert!(
                 parse(&[verb, "--recording", "r.mcap", "--images", "d"]).is_err(),
                 "{verb} with both"
+            );
+            assert!(
+                parse(&[verb, "--live", "--sweep", "--instance", "a"]).is_ok(),
+                "{verb}"
+            );
+            assert!(
+                parse(&[verb, "--live", "--recording", "r.mcap"]).is_err(),
+                "{verb}: live and a recording"
+            );
+            assert!(
+                parse(&[verb, "--recording", "r.mcap", "--sweep"]).is_err(),
+                "{verb}"
             );
         }
         assert!(

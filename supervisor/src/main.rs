@@ -11,6 +11,7 @@
 
 mod bench;
 mod calibrate;
+mod calibrate_live;
 mod cli;
 mod control;
 mod dataset;

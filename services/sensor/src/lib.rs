@@ -9,6 +9,8 @@
 //! - [`imu`]: the MCU clock mapping and the gimbal attitude at each frame's capture instant;
 //! - [`stage`]: the [`stage::Sensor`] that ties them together and publishes `camera/frame`,
 //!   `camera/meta`, `mcu/state` and `mcu/sent`;
+//! - [`takeover`]: a tool driving the gimbal (`calibrate/aim`) holds the predictor's commands
+//!   back while its own keep coming;
 //! - [`simulated`]: the arena's MCU (`serial.device = "sim"`) and camera, hosted by the sensor
 //!   only when configured, scoring commands on `sim/score` and publishing `sim/truth`.
 #![warn(missing_docs)]
@@ -21,3 +23,4 @@ pub mod serial;
 pub mod simulated;
 pub mod source;
 pub mod stage;
+pub mod takeover;

@@ -4,7 +4,8 @@
 //!
 //! - the **link cycle**, every millisecond between frames: GimbalState packets are read into the
 //!   [`AttitudeEstimator`] and republished on `mcu/state`; aim commands from `predictor/aim` are
-//!   written to the MCU and reported on `mcu/sent`;
+//!   written to the MCU and reported on `mcu/sent` (those of `calibrate/aim` instead while a
+//!   tool drives the gimbal, [`Takeover`]);
 //! - **capture and publish**: a frame is read into a loaned `camera/frame` sample, stamped with
 //!   the gimbal attitude at its capture instant, and published (header copy on `camera/meta`).
 //!
@@ -21,6 +22,7 @@ use crate::imu::{AttitudeEstimator, AttitudeEstimatorConfig};
 use crate::serial::McuLink;
 use crate::simulated::{self, Simulated};
 use crate::source::{self, FrameBuffer, FrameFormat, FrameSource, Readiness, SourceError};
+use crate::takeover::Takeover;
 use anyhow::{Context, Result};
 use hawkeye_shared::clock::{monotonic_ns, sleep_until_ns};
 use hawkeye_shared::frames::quat_to_wire;
@@ -75,6 +77,7 @@ struct Ports {
     sent: Publisher<Ipc, StageStamps, ()>,
     aims: Subscriber<Ipc, AimCommand, ()>,
     aim_event: Listener<Ipc>,
+    takeover: Subscriber<Ipc, AimCommand, ()>,
 }
 
 impl Ports {
@@ -108,6 +111,11 @@ impl Ports {
                 .listener_builder()
                 .create()
                 .context("creating the predictor/aim listener")?,
+            takeover: services::calibrate_aim_service(node)?
+                .subscriber_builder()
+                .buffer_size(16)
+                .create()
+                .context("creating the calibrate/aim subscriber")?,
         })
     }
 }
@@ -154,6 +162,8 @@ pub struct Sensor {
     max_command_age_ns: u64,
     /// The kind of command refusal last logged (logged again only when it changes).
     refused_logged: Option<u8>,
+    /// Whether a tool drives the gimbal (`calibrate/aim`).
+    takeover: Takeover,
 }
 
 impl Sensor {
@@ -221,6 +231,7 @@ impl Sensor {
             incomplete_counted: 0,
             max_command_age_ns: (cfg.serial.max_command_age_ms * 1e6) as u64,
             refused_logged: None,
+            takeover: Takeover::default(),
         })
     }
 
@@ -291,26 +302,35 @@ impl Sensor {
     }
 
     /// Writes the aim commands that arrived to the MCU: never a non-finite or a stale one
-    /// ([`refusal`]), each refused one counted as rejected.
+    /// ([`refusal`]), each refused one counted as rejected. While a tool drives the gimbal
+    /// ([`Takeover`]: `calibrate/aim`), its commands go out and the predictor's are dropped.
     fn forward_commands(&mut self, rt: &mut StageRuntime) {
         let _ = self.ports.aim_event.try_wait(|_| {});
+        while let Ok(Some(sample)) = self.ports.takeover.receive() {
+            let cmd: AimCommand = *sample.payload();
+            drop(sample);
+            let now = monotonic_ns();
+            if self.accepted(rt, &cmd, now) && self.link.send(&aim_command_packet(&cmd, now), now) {
+                self.takeover.commanded(now);
+            }
+        }
+        let now = monotonic_ns();
+        match self.takeover.changed(now) {
+            Some(true) => tracing::warn!(
+                "a tool drives the gimbal (calibrate/aim): the predictor's commands are held back \
+                 until it stops"
+            ),
+            Some(false) => tracing::info!("calibrate/aim stopped: the predictor aims again"),
+            None => {}
+        }
+        let held_back = self.takeover.active(now);
         while let Ok(Some(sample)) = self.ports.aims.receive() {
             let cmd: AimCommand = *sample.payload();
             drop(sample);
             let now = monotonic_ns();
-            if let Some(why) = refusal(&cmd, now, self.max_command_age_ns) {
-                rt.count(counter::REJECTED, 1);
-                if self.refused_logged != Some(why.kind()) {
-                    tracing::warn!(
-                        "aim command for frame {} not sent: {why} (further ones are counted as \
-                         rejected)",
-                        cmd.frame_seq
-                    );
-                    self.refused_logged = Some(why.kind());
-                }
+            if held_back || !self.accepted(rt, &cmd, now) {
                 continue;
             }
-            self.refused_logged = None;
             if self.link.send(&aim_command_packet(&cmd, now), now) {
                 self.sim.command_sent(cmd.frame_seq);
                 let mut stamps = cmd.stamps;
@@ -318,6 +338,25 @@ impl Sensor {
                 let _ = self.ports.sent.send_copy(stamps);
             }
         }
+    }
+
+    /// Whether `cmd` may be written at `now` ([`refusal`]); a refused one is counted as
+    /// rejected and its reason logged once per kind.
+    fn accepted(&mut self, rt: &mut StageRuntime, cmd: &AimCommand, now: u64) -> bool {
+        if let Some(why) = refusal(cmd, now, self.max_command_age_ns) {
+            rt.count(counter::REJECTED, 1);
+            if self.refused_logged != Some(why.kind()) {
+                tracing::warn!(
+                    "aim command for frame {} not sent: {why} (further ones are counted as \
+                     rejected)",
+                    cmd.frame_seq
+                );
+                self.refused_logged = Some(why.kind());
+            }
+            return false;
+        }
+        self.refused_logged = None;
+        true
     }
 
     /// Reads the ready frame into a loaned sample, stamps it with the attitude at its capture

@@ -116,6 +116,76 @@ impl RobotSpec {
     }
 }
 
+/// What a calibration board in the arena carries (`[[sim.boards]]` `layout`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoardPrint {
+    /// Black and white squares; `cols` × `rows` inner corners.
+    Chessboard,
+    /// A symmetric grid of dark circles.
+    Circles,
+    /// OpenCV's asymmetric circle grid (every other row shifted by one spacing).
+    Acircles,
+}
+
+/// A calibration board standing in the arena (`[[sim.boards]]`), facing the gimbal squarely
+/// with its rows level: what `hawkeye calibrate … --live` sees in the simulated pipeline.
+/// Base frame (x forward, y left, z up), metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BoardSpec {
+    /// What is printed. Default: "acircles".
+    pub layout: BoardPrint,
+    /// Points per row (inner corners of a chessboard, circles of a grid). Default: 6.
+    pub cols: u32,
+    /// Rows of points. Default: 9.
+    pub rows: u32,
+    /// Side of a square or spacing of the circles (asymmetric: half the distance between two
+    /// circles of a row, OpenCV's convention), millimetres. Default: 22.
+    pub spacing_mm: f64,
+    /// Centre of the points, base frame, metres. Default: [1.6, 0.0, 0.0] (the design
+    /// document's 1.6 m ahead).
+    pub centre_m: [f64; 3],
+}
+
+impl Default for BoardSpec {
+    fn default() -> Self {
+        BoardSpec {
+            layout: BoardPrint::Acircles,
+            cols: 6,
+            rows: 9,
+            spacing_mm: 22.0,
+            centre_m: [1.6, 0.0, 0.0],
+        }
+    }
+}
+
+impl BoardSpec {
+    /// Checks entry `index` of `[[sim.boards]]`.
+    fn validate(&self, index: usize) -> Result<(), Invalid> {
+        if !(2..=64).contains(&self.cols) || !(2..=64).contains(&self.rows) {
+            return invalid(
+                format!("sim.boards[{index}].cols"),
+                format!("{} × {} points: each must be 2..=64", self.cols, self.rows),
+            );
+        }
+        if !(self.spacing_mm > 1.0 && self.spacing_mm < 500.0) {
+            return invalid(
+                format!("sim.boards[{index}].spacing_mm"),
+                format!("{} must be in (1, 500)", self.spacing_mm),
+            );
+        }
+        let c = self.centre_m;
+        if !(c.iter().all(|v| v.is_finite()) && c[0] > 0.3 && c[0] < 30.0) {
+            return invalid(
+                format!("sim.boards[{index}].centre_m"),
+                format!("{c:?}: x (ahead) must be in (0.3, 30) m"),
+            );
+        }
+        Ok(())
+    }
+}
+
 /// The simulated arena's table, `[sim]` (with `[sim.optics]` and `[[sim.extra_robots]]`): the
 /// world the simulator renders (robots or the power rune, their motion), the simulated gimbal,
 /// IMU and MCU, and the simulated shooter. These are the arena's keys, not a robot's: they are
@@ -212,6 +282,8 @@ pub struct SimConfig {
     pub exposure_offset_ms: f64,
     /// More robots in the arena (`[[sim.extra_robots]]`). Default: none.
     pub extra_robots: Vec<RobotSpec>,
+    /// Calibration boards standing in the arena (`[[sim.boards]]`). Default: none.
+    pub boards: Vec<BoardSpec>,
     /// Power rune instead of robots: "none", "small" or "big". Default: "none".
     pub rune: RuneMode,
     /// Distance of the rune centre along base +x, metres. Default: 7.0.
@@ -368,6 +440,9 @@ impl SimConfig {
         }
         for (i, robot) in self.extra_robots.iter().enumerate() {
             robot.validate(i)?;
+        }
+        for (i, board) in self.boards.iter().enumerate() {
+            board.validate(i)?;
         }
         if !(self.rune_distance_m > 2.0 && self.rune_distance_m < 30.0) {
             return invalid(
@@ -534,6 +609,7 @@ impl Default for SimConfig {
             imu_yaw_drift_deg_s: 0.005,
             exposure_offset_ms: 0.0,
             extra_robots: Vec::new(),
+            boards: Vec::new(),
             rune: RuneMode::None,
             rune_distance_m: 7.0,
             rune_height_m: 1.0,
