@@ -115,9 +115,10 @@ fn the_live_verbs_drive_the_gimbal_and_calibrate_the_running_arena_end_to_end() 
     assert!(he["live"]["stations"].as_u64().unwrap() >= 10, "{he}");
     let written = hawkeye_shared::Config::load(Some(&cfg)).unwrap();
     let ext = &written.extrinsics;
-    // The IMU's 0.1° pitch bias folds into the mount's pitch.
+    // The IMU's 0.1° pitch bias folds into the mount's pitch, and the principal point's error
+    // (2 px is 0.06°) into its yaw and pitch: far inside the belief's 0.5–0.8°.
     for (got, want) in ext.rotation_rpy_deg.iter().zip([0.6, -0.4, 0.8]) {
-        assert!((got - want).abs() < 0.15, "{:?}", ext.rotation_rpy_deg);
+        assert!((got - want).abs() < 0.25, "{:?}", ext.rotation_rpy_deg);
     }
     for (got, want) in ext.translation_m.iter().zip([0.09, -0.01, 0.045]) {
         assert!((got - want).abs() < 0.008, "{:?}", ext.translation_m);
