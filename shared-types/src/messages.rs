@@ -500,7 +500,7 @@ impl StageId {
 }
 
 /// Number of generic counters in a [`Heartbeat`].
-pub const HEARTBEAT_COUNTERS: usize = 16;
+pub const HEARTBEAT_COUNTERS: usize = 19;
 
 /// Liveness message every stage publishes on `hawkeye/health` at least every heartbeat period.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -557,6 +557,14 @@ pub mod counter {
     /// Sensor: 1 while the camera delivers (a GenICam camera that is absent or was unplugged:
     /// 0 while the sensor waits for it; the other sources are always 1).
     pub const CAMERA_CONNECTED: usize = 15;
+    /// Sensor: its own cost per frame, from the frame's bytes whole in host memory (the
+    /// camera's buffer popped, the arena's render done) to its publication, since the stage
+    /// started: median, ns.
+    pub const SENSOR_COST_P50_NS: usize = 16;
+    /// Sensor: the same, 99th percentile, ns.
+    pub const SENSOR_COST_P99_NS: usize = 17;
+    /// Sensor: the same, largest, ns.
+    pub const SENSOR_COST_MAX_NS: usize = 18;
     /// Detector, predictor: generation of the live parameters in effect
     /// ([`crate::config::live::LiveUpdate::generation`]; 0: the configuration the stage started
     /// with). The sensor, which has no live keys, uses this slot for [`SERIAL_CONNECTED`].

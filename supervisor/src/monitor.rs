@@ -63,6 +63,8 @@ pub struct Monitor {
     truths: Subscriber<Ipc, Truth, ()>,
     /// Frames the sensor published.
     pub frames_published: u64,
+    /// Capture stamps of the first and the last frame published, ns.
+    pub capture_span_ns: Option<(u64, u64)>,
     /// Armor lists the detector published.
     pub frames_detected: u64,
     /// Aim commands the predictor published for its lists (one per list).
@@ -114,6 +116,7 @@ impl Monitor {
                 .buffer_size(64)
                 .create()?,
             frames_published: 0,
+            capture_span_ns: None,
             frames_detected: 0,
             aim_commands: 0,
             coast_commands: 0,
@@ -148,6 +151,8 @@ impl Monitor {
             self.frames_published += 1;
             let h = s.payload();
             self.sensor_seq.see(h.seq);
+            let t = h.stamps.captured_ns;
+            self.capture_span_ns = Some(self.capture_span_ns.map_or((t, t), |(a, _)| (a, t)));
             record(
                 &mut self.hops.capture_to_publish,
                 h.stamps.captured_ns,
@@ -220,6 +225,13 @@ impl Monitor {
     /// Frames published in the last second.
     pub fn fps(&self) -> usize {
         self.recent_frames.len()
+    }
+
+    /// Frames published per second of capture time, first to last (`None` before two).
+    pub fn published_fps(&self) -> Option<f64> {
+        let (a, b) = self.capture_span_ns?;
+        (b > a && self.frames_published > 1)
+            .then(|| (self.frames_published - 1) as f64 / ((b - a) as f64 * 1e-9))
     }
 
     /// Capture→aim percentiles, µs.

@@ -382,17 +382,25 @@ fn summary_json(
 ) -> serde_json::Value {
     let rows = sup.status_rows();
     let sensor_field = |key: &str| rows.iter().find_map(|r| r.get(key).cloned());
+    let mut hops = m.hops_json();
+    // The sensor's own hop: the frame whole in host memory to its publication (from its
+    // counters: the frame header carries no receipt stamp).
+    hops["sensor"] = sensor_field("camera")
+        .and_then(|c| c.get("receipt_to_publish_us").cloned())
+        .unwrap_or(serde_json::Value::Null);
     serde_json::json!({
         "instance": cfg.instance,
         "duration_s": (elapsed.as_secs_f64() * 1000.0).round() / 1000.0,
         "fps_target": cfg.camera.fps,
         "frames_published": m.frames_published,
+        // Frames per second of capture time, first frame to last: the camera's delivered rate.
+        "fps_published": m.published_fps(),
         "frames_detected": m.frames_detected,
         "aim_commands": m.aim_commands,
         "sensor_seq_gaps": m.sensor_seq.gaps,
         "frames_skipped": m.detector_seq.gaps,
         "e2e_us": m.e2e(),
-        "hops_us": m.hops_json(),
+        "hops_us": hops,
         "stages": sup.stages.iter().map(|s| serde_json::json!({
             "name": s.id.name(), "restarts": s.restarts,
             "last_downtime_ms": s.last_downtime_ms,
@@ -414,5 +422,7 @@ fn summary_json(
         // Frames published without a gimbal attitude: how many, the longest stretch, and how
         // many waited for late IMU samples.
         "attitude": sensor_field("attitude"),
+        // The camera at the end: connected, stalled, the sensor's cost per frame.
+        "camera": sensor_field("camera"),
     })
 }

@@ -563,10 +563,20 @@ impl Supervisor {
                         .output_rose_at
                         .filter(|_| s.child.is_some())
                         .map(|t| now.duration_since(t).as_secs_f64() * 1e3);
+                    // The sensor's own cost per frame, receipt to publication, since it started.
+                    let us = |k: usize| c[k] as f64 * 1e-3;
+                    let cost = (c[counter::SENSOR_COST_MAX_NS] > 0).then(|| {
+                        serde_json::json!({
+                            "p50": us(counter::SENSOR_COST_P50_NS),
+                            "p99": us(counter::SENSOR_COST_P99_NS),
+                            "max": us(counter::SENSOR_COST_MAX_NS),
+                        })
+                    });
                     row["camera"] = serde_json::json!({
                         "connected": c[counter::CAMERA_CONNECTED] == 1 && s.child.is_some(),
                         "last_frame_ms_ago": age_ms,
                         "stalled": age_ms.is_some_and(|a| a > self.camera_stall_ms),
+                        "receipt_to_publish_us": cost,
                     });
                     // Frames without a gimbal attitude make the predictor hold fire.
                     row["attitude"] = serde_json::json!({

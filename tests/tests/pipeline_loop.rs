@@ -56,6 +56,16 @@ fn static_target_is_hit_and_the_summary_has_every_field() {
             "{hop}: {v}"
         );
     }
+    // The sensor's own hop starts when the frame is whole in memory, after its capture: never
+    // longer than capture→publish (50 µs for the stamps taken on either side of the send).
+    let us = |hop: &str, q: &str| v["hops_us"][hop][q].as_f64().unwrap();
+    assert!(us("sensor", "p50") > 0.0, "{v}");
+    assert!(
+        us("sensor", "p50") <= us("capture_to_publish", "p50") + 50.0,
+        "{v}"
+    );
+    let fps = v["fps_published"].as_f64().unwrap();
+    assert!(fps > 0.8 * v["fps_target"].as_f64().unwrap(), "{v}");
     assert_eq!(v["instance"], h.instance.as_str());
     assert!(v["frames_published"].as_u64().unwrap() > 200, "{v}");
     assert!(v["frames_detected"].as_u64().unwrap() > 150, "{v}");

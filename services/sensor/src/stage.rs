@@ -164,6 +164,8 @@ pub struct Sensor {
     refused_logged: Option<u8>,
     /// Whether a tool drives the gimbal (`calibrate/aim`).
     takeover: Takeover,
+    /// The sensor's own cost per frame (receipt to publication), ns, since the stage started.
+    cost: hdrhistogram::Histogram<u64>,
 }
 
 impl Sensor {
@@ -232,6 +234,8 @@ impl Sensor {
             max_command_age_ns: (cfg.serial.max_command_age_ms * 1e6) as u64,
             refused_logged: None,
             takeover: Takeover::default(),
+            cost: hdrhistogram::Histogram::new_with_bounds(1_000, 10_000_000_000, 3)
+                .expect("valid histogram bounds"),
         })
     }
 
@@ -438,11 +442,31 @@ impl Sensor {
             return Ok(());
         }
         let _ = self.ports.frame_event.notify();
+        self.record_cost(rt, shot.received_ns);
         let _ = self.ports.meta.send_copy(header);
         self.sim
             .publish_truth(self.camera.as_ref(), seq, shot.captured_ns);
         rt.count(counter::OUTPUTS, 1);
         Ok(())
+    }
+
+    /// The frame received at `received_ns` is published: its cost into the histogram and the
+    /// counters (`hawkeye status`: `camera.receipt_to_publish_us`; `bench pipeline`:
+    /// `hops_us.sensor`).
+    fn record_cost(&mut self, rt: &mut StageRuntime, received_ns: u64) {
+        if received_ns == 0 {
+            return;
+        }
+        let cost = monotonic_ns()
+            .saturating_sub(received_ns)
+            .clamp(1_000, 10_000_000_000);
+        let _ = self.cost.record(cost);
+        // The quantiles walk the histogram: every 16th frame keeps that off the frame path.
+        if self.cost.len() % 16 == 1 {
+            rt.counters[counter::SENSOR_COST_P50_NS] = self.cost.value_at_quantile(0.5);
+            rt.counters[counter::SENSOR_COST_P99_NS] = self.cost.value_at_quantile(0.99);
+            rt.counters[counter::SENSOR_COST_MAX_NS] = self.cost.max();
+        }
     }
 
     /// Looks up the attitude at `captured_ns` into `last_attitude`; false when there is none.

@@ -20,6 +20,8 @@ struct Slot {
     frame: Mat,
     seq: u64,
     captured_ns: u64,
+    /// When the thread put it, CLOCK_MONOTONIC ns.
+    received_ns: u64,
     fresh: bool,
     ended: bool,
     failure: Option<SourceError>,
@@ -42,6 +44,7 @@ impl Handoff {
                 frame: Mat::default(),
                 seq: 0,
                 captured_ns: 0,
+                received_ns: 0,
                 fresh: false,
                 ended: false,
                 failure: None,
@@ -89,6 +92,7 @@ impl Handoff {
         std::mem::swap(&mut s.frame, frame);
         s.seq = seq;
         s.captured_ns = captured_ns;
+        s.received_ns = hawkeye_shared::clock::monotonic_ns();
         s.fresh = true;
         self.put.notify_all();
         true
@@ -232,6 +236,7 @@ impl CaptureThread {
             skipped,
             captured_ns: s.captured_ns,
             exposure_us,
+            received_ns: s.received_ns,
         })
     }
 

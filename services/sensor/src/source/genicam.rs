@@ -153,6 +153,8 @@ struct Ready {
     generation: u64,
     frame_id: u64,
     captured_ns: u64,
+    /// When the stream handed the whole buffer over, CLOCK_MONOTONIC ns.
+    received_ns: u64,
 }
 
 /// State shared by the capture thread and the sensor.
@@ -656,6 +658,7 @@ impl FrameSource for GenicamSource {
             generation,
             frame_id,
             captured_ns,
+            received_ns,
         } = ready;
         self.handoff.lock().returned.push((buffer, generation));
         copied?;
@@ -672,6 +675,7 @@ impl FrameSource for GenicamSource {
             skipped,
             captured_ns,
             exposure_us,
+            received_ns,
         })
     }
 
@@ -930,6 +934,7 @@ impl Grabber {
                 generation,
                 frame_id,
                 captured_ns,
+                received_ns: receipt_ns,
             });
             self.handoff.put.notify_all();
         }

@@ -96,6 +96,10 @@ pub struct Capture {
     pub captured_ns: u64,
     /// Exposure time, microseconds (0 when the source cannot tell, e.g. a video file).
     pub exposure_us: f32,
+    /// When the frame's bytes were whole in host memory (the camera's buffer popped, the
+    /// grab returned, the arena's render done), CLOCK_MONOTONIC nanoseconds: from here to its
+    /// publication is the sensor's own cost.
+    pub received_ns: u64,
 }
 
 /// How a source's camera is doing, for the sensor's counters (`hawkeye status`).

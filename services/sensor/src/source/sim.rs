@@ -102,6 +102,7 @@ impl FrameSource for SimSource {
             skipped,
             captured_ns: deadline_ns,
             exposure_us: self.exposure_us,
+            received_ns: monotonic_ns(),
         })
     }
 
