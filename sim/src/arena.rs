@@ -26,8 +26,9 @@ pub struct Arena {
     pub renderer: Renderer,
     /// Static distractor lights (`sim.optics.distractors`).
     pub distractors: Vec<Distractor>,
-    /// Calibration boards standing in the arena (`sim.boards`).
-    pub boards: Vec<BoardSprite>,
+    /// Calibration boards standing in the arena (`sim.boards`), as placed, with how each is
+    /// moved ([`Hand`]).
+    pub boards: Vec<(BoardSprite, Hand)>,
     camera_to_gimbal: Isometry3<f64>,
     /// Exposure time, seconds, and sub-exposures per frame (motion blur).
     exposure: (f64, u32),
@@ -52,7 +53,18 @@ impl Arena {
             exposure_offset_s: s.exposure_offset_ms * 1e-3,
             gimbal: Arc::new(Mutex::new(SimGimbal::from_config(s))),
             distractors: distractors::place(s, renderer.halo()),
-            boards: s.boards.iter().map(board_sprite).collect(),
+            boards: s
+                .boards
+                .iter()
+                .map(|b| {
+                    let hand = Hand {
+                        swing_rad: b.swing_deg.to_radians(),
+                        period_s: b.swing_period_s,
+                        travel_m: b.travel_m,
+                    };
+                    (board_sprite(b), hand)
+                })
+                .collect(),
             renderer,
             pinhole: Pinhole::from_config(&cfg.camera),
             lens: Distortion::from_coefficients(cfg.camera.distortion),
@@ -109,6 +121,7 @@ impl Arena {
             world_to_camera: Isometry3<f64>,
             armors: Vec<ArmorSprite>,
             rune: Option<RuneSprite>,
+            boards: Vec<BoardSprite>,
         }
         let subs: Vec<Sub> = sub_exposure_times(t, exposure_s, samples)
             .into_iter()
@@ -123,6 +136,11 @@ impl Arena {
                         .map(|p| ArmorSprite::new(p, halo, sticker))
                         .collect(),
                     rune: self.world.rune().map(|r| RuneSprite::new(&r, ti)),
+                    boards: self
+                        .boards
+                        .iter()
+                        .map(|&(b, hand)| hand.moved(b, ti))
+                        .collect(),
                 }
             })
             .collect();
@@ -134,7 +152,7 @@ impl Arena {
                     .map(|a| a as &dyn PlanarSprite)
                     .chain(s.rune.iter().map(|r| r as &dyn PlanarSprite))
                     .chain(self.distractors.iter().map(|d| d as &dyn PlanarSprite))
-                    .chain(self.boards.iter().map(|b| b as &dyn PlanarSprite))
+                    .chain(s.boards.iter().map(|b| b as &dyn PlanarSprite))
                     .collect()
             })
             .collect();
@@ -147,6 +165,59 @@ impl Arena {
             })
             .collect();
         self.renderer.render_exposure(buf, stride, &views);
+    }
+}
+
+/// How a hand moves a board (`[[sim.boards]]` `swing_deg`, `swing_period_s`, `travel_m`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hand {
+    /// Largest turn about the board's vertical axis, radians (0.7 times it about the
+    /// horizontal one).
+    pub swing_rad: f64,
+    /// Period of the turn about the vertical axis, seconds.
+    pub period_s: f64,
+    /// Largest travel of the centre sideways, metres (0.6 times it up and down).
+    pub travel_m: f64,
+}
+
+impl Hand {
+    /// `board` where the hand has it at `t` seconds: turned by [`swung`], its centre carried
+    /// sideways (base y) by `travel_m` sin(2π t / 1.3 `period_s`) and up (base z) by 0.6
+    /// `travel_m` sin(2π t / 1.9 `period_s`).
+    pub fn moved(&self, board: BoardSprite, t: f64) -> BoardSprite {
+        let mut b = swung(board, self.swing_rad, self.period_s, t);
+        if self.travel_m != 0.0 {
+            let w = std::f64::consts::TAU / self.period_s;
+            let shift = nalgebra::Vector3::new(
+                0.0,
+                self.travel_m * (w * t / 1.3).sin(),
+                0.6 * self.travel_m * (w * t / 1.9).sin(),
+            );
+            b.board_to_base.translation.vector += shift;
+        }
+        b
+    }
+}
+
+/// `board` as a hand holding it has turned it at `t` seconds: about its vertical axis by
+/// `amp` sin(2π t / `period_s`), about its horizontal axis by 0.7 `amp` sin(2π t / 1.6
+/// `period_s`), both about its centre (radians; `amp` 0: as placed).
+pub fn swung(board: BoardSprite, amp: f64, period_s: f64, t: f64) -> BoardSprite {
+    if amp == 0.0 {
+        return board;
+    }
+    let w = std::f64::consts::TAU / period_s;
+    let (about_y, about_x) = (amp * (w * t).sin(), 0.7 * amp * (w * t / 1.6).sin());
+    let centre = board.center();
+    // Board axes: x along a row, y down the rows; turning about them in the board frame.
+    let turn = nalgebra::UnitQuaternion::from_euler_angles(about_x, about_y, 0.0);
+    let rotation = board.board_to_base.rotation * turn;
+    let origin = board.board_to_base.translation.vector;
+    let rotated_origin = centre.coords
+        + (rotation * board.board_to_base.rotation.inverse()) * (origin - centre.coords);
+    BoardSprite {
+        board_to_base: Isometry3::from_parts(rotated_origin.into(), rotation),
+        ..board
     }
 }
 
@@ -273,6 +344,31 @@ mod tests {
         let e =
             Config::from_toml_str("[[sim.boards]]\nlayout = \"hex\"\n", "bad.toml").unwrap_err();
         assert!(format!("{e:#}").contains("layout"), "{e:#}");
+    }
+
+    #[test]
+    fn a_swinging_board_turns_about_its_centre_by_its_amplitude() {
+        let spec = BoardSpec {
+            swing_deg: 30.0,
+            swing_period_s: 4.0,
+            ..BoardSpec::default()
+        };
+        let b = board_sprite(&spec);
+        let amp = spec.swing_deg.to_radians();
+        assert_eq!(swung(b, 0.0, 4.0, 1.0), b, "no swing: as placed");
+        for t in [0.0, 0.7, 1.0, 2.9] {
+            let s = swung(b, amp, 4.0, t);
+            assert!((s.center() - b.center()).norm() < 1e-12, "t {t}");
+        }
+        // A quarter period: 30° about the vertical axis (and 0.7 × 30° × sin(π/3.2) about the
+        // horizontal one).
+        let s = swung(b, amp, 4.0, 1.0);
+        let tilt = b.board_to_base.rotation.angle_to(&s.board_to_base.rotation);
+        let about_x = 0.7 * amp * (std::f64::consts::FRAC_PI_2 / 1.6).sin();
+        // The angle of Ry(a) Rx(b): its trace is cos a + cos b + cos a cos b.
+        let (ca, cb) = (amp.cos(), about_x.cos());
+        let expected = ((ca + cb + ca * cb - 1.0) / 2.0).acos();
+        assert!((tilt - expected).abs() < 1e-9, "{tilt} vs {expected}");
     }
 
     #[test]

@@ -147,6 +147,57 @@ fn the_live_verbs_drive_the_gimbal_and_calibrate_the_running_arena_end_to_end() 
     assert!(h.shm_files().is_empty(), "left {:?}", h.shm_files());
 }
 
+/// A board held by hand in front of the camera: turned ±25° and carried ±0.25 m about 1.6 m
+/// ahead; the true camera differs from the belief.
+const HAND_HELD: &str = r#"
+[camera]
+pixel_format = "bayer_rg8"
+fps = 30.0
+[sim]
+initial_yaw_deg = 0.0
+initial_pitch_deg = 0.0
+lateral_m = 2.5
+[sim.truth]
+fx = 1812.0
+fy = 1812.0
+[[sim.boards]]
+layout = "acircles"
+cols = 6
+rows = 9
+spacing_mm = 22.0
+centre_m = [1.6, 0.0, 0.0]
+swing_deg = 25.0
+swing_period_s = 8.0
+travel_m = 0.25
+"#;
+
+#[test]
+fn the_live_camera_verb_takes_a_new_view_whenever_the_hand_held_board_moves() {
+    let mut h = Harness::new("calhand");
+    let cfg = h.config(HAND_HELD);
+    let run = h.spawn_run(&cfg, &[]);
+    h.wait_status(&cfg, Duration::from_secs(30), all_running)
+        .expect("the pipeline runs");
+    let mut args = vec!["calibrate", "camera", "--live", "--views", "15", "--json"];
+    args.extend_from_slice(&BOARD);
+    let out = h.hawkeye(&cfg, &args).output().unwrap();
+    let cam = json(&out, "camera --live");
+    assert_eq!(cam["views"], 15, "{cam}");
+    assert!((f(&cam["fx"]) / 1812.0 - 1.0).abs() < 0.005, "{cam}");
+    // Progress as the views come: the count, the coverage and where the board has not been.
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(log.contains("view 15/15 taken"), "{log}");
+    assert!(
+        log.contains("coverage") && log.contains("never reached"),
+        "{log}"
+    );
+    let written = hawkeye_shared::Config::load(Some(&cfg)).unwrap();
+    assert!((written.camera.fx - f(&cam["fx"])).abs() < 1e-2);
+    h.hawkeye(&cfg, &["stop"]).output().unwrap();
+    h.wait_output(run, Duration::from_secs(20));
+    assert!(h.shm_files().is_empty(), "left {:?}", h.shm_files());
+}
+
 #[test]
 fn live_on_an_instance_with_no_pipeline_says_so() {
     let h = Harness::new("calnone");

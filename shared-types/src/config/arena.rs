@@ -146,6 +146,16 @@ pub struct BoardSpec {
     /// Centre of the points, base frame, metres. Default: [1.6, 0.0, 0.0] (the design
     /// document's 1.6 m ahead).
     pub centre_m: [f64; 3],
+    /// A board held by hand: it tilts about its vertical axis by up to this and about its
+    /// horizontal axis by up to 0.7 times this, each sinusoidally (the horizontal 1.6 times
+    /// slower), about its centre, degrees; 0 stands still. Default: 0.
+    pub swing_deg: f64,
+    /// Period of the swing about the vertical axis, seconds. Default: 6.
+    pub swing_period_s: f64,
+    /// With the swing, the hand also carries the board: its centre travels sinusoidally up to
+    /// this far sideways and 0.6 times this up and down (periods 1.3 and 1.9 times the
+    /// swing's), metres. Default: 0.
+    pub travel_m: f64,
 }
 
 impl Default for BoardSpec {
@@ -156,6 +166,9 @@ impl Default for BoardSpec {
             rows: 9,
             spacing_mm: 22.0,
             centre_m: [1.6, 0.0, 0.0],
+            swing_deg: 0.0,
+            swing_period_s: 6.0,
+            travel_m: 0.0,
         }
     }
 }
@@ -180,6 +193,21 @@ impl BoardSpec {
             return invalid(
                 format!("sim.boards[{index}].centre_m"),
                 format!("{c:?}: x (ahead) must be in (0.3, 30) m"),
+            );
+        }
+        if !(0.0..=2.0).contains(&self.travel_m) {
+            return invalid(
+                format!("sim.boards[{index}].travel_m"),
+                format!("{} must be 0–2 m", self.travel_m),
+            );
+        }
+        if !((0.0..=70.0).contains(&self.swing_deg) && self.swing_period_s > 0.1) {
+            return invalid(
+                format!("sim.boards[{index}].swing_deg"),
+                format!(
+                    "{}° every {} s: the swing must be 0–70° with a period over 0.1 s",
+                    self.swing_deg, self.swing_period_s
+                ),
             );
         }
         Ok(())
