@@ -135,7 +135,9 @@ impl Feed {
                 return Ok(None);
             }
             if self.node.wait(Duration::from_millis(1)).is_err() {
-                anyhow::bail!("interrupted");
+                anyhow::bail!(
+                    "interrupted (SIGINT or SIGTERM) while taking views: nothing solved or written; the gimbal goes back to the predictor"
+                );
             }
         }
     }

@@ -173,6 +173,23 @@ pub fn frames_the_sensor_lost(stderr: &str) -> u64 {
         .sum()
 }
 
+/// The one JSON object a successful command printed on stdout; panics naming `what` with its
+/// stderr when it failed or printed none.
+pub fn json_of(out: &Output, what: &str) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{what} failed: {}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{what} printed no JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
 /// Row of a stage in a status object.
 pub fn stage<'a>(status: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
     status["stages"]

@@ -5,7 +5,7 @@
 //! measured into the config, in the order a team calibrates: camera, mount, check, timing.
 //! The instance is private and leaves nothing in /dev/shm.
 
-use hawkeye_e2e::{all_running, Harness};
+use hawkeye_e2e::{all_running, json_of, Harness};
 use std::path::Path;
 use std::process::Output;
 use std::time::Duration;
@@ -62,19 +62,22 @@ fn verb(h: &Harness, cfg: &Path, args: &[&str]) -> Output {
         .expect("running hawkeye calibrate")
 }
 
-fn json(out: &Output, what: &str) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "{what} failed: {}\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "{what} printed no JSON ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    })
+/// `hawkeye run` on `arena`, once every stage runs: the harness, its config and the run.
+fn start(tag: &str, arena: &str) -> (Harness, std::path::PathBuf, usize) {
+    let mut h = Harness::new(tag);
+    let cfg = h.config(arena);
+    let run = h.spawn_run(&cfg, &[]);
+    h.wait_status(&cfg, Duration::from_secs(30), all_running)
+        .expect("the pipeline runs");
+    (h, cfg, run)
+}
+
+/// Stops the run; its log. Nothing is left in /dev/shm.
+fn stop(mut h: Harness, cfg: &Path, run: usize) -> String {
+    h.hawkeye(cfg, &["stop"]).output().unwrap();
+    let out = h.wait_output(run, Duration::from_secs(20));
+    assert!(h.shm_files().is_empty(), "left {:?}", h.shm_files());
+    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 fn f(v: &serde_json::Value) -> f64 {
@@ -83,11 +86,7 @@ fn f(v: &serde_json::Value) -> f64 {
 
 #[test]
 fn the_live_verbs_drive_the_gimbal_and_calibrate_the_running_arena_end_to_end() {
-    let mut h = Harness::new("callive");
-    let cfg = h.config(ARENA);
-    let run = h.spawn_run(&cfg, &[]);
-    h.wait_status(&cfg, Duration::from_secs(30), all_running)
-        .expect("the pipeline runs");
+    let (h, cfg, run) = start("callive", ARENA);
 
     // Nothing is swept before the board is found: a wrong pattern is named.
     let mut wrong = vec![
@@ -104,14 +103,14 @@ fn the_live_verbs_drive_the_gimbal_and_calibrate_the_running_arena_end_to_end() 
     assert!(!out.status.success() && err.contains("in view"), "{err}");
 
     // Intrinsics from a 28-station sweep over the board's room.
-    let cam = json(&verb(&h, &cfg, &["camera"]), "camera");
+    let cam = json_of(&verb(&h, &cfg, &["camera"]), "camera");
     assert!((f(&cam["fx"]) / 1812.0 - 1.0).abs() < 0.005, "{cam}");
     assert!((f(&cam["cx"]) - 726.0).abs() < 5.0, "{cam}");
     assert!((f(&cam["cy"]) - 536.0).abs() < 5.0, "{cam}");
     assert!(f(&cam["coverage"]) > 0.6, "{cam}");
 
     // The mount: the stations' still views and the attitudes the sensor stamped on them.
-    let he = json(&verb(&h, &cfg, &["hand-eye"]), "hand-eye");
+    let he = json_of(&verb(&h, &cfg, &["hand-eye"]), "hand-eye");
     assert!(he["live"]["stations"].as_u64().unwrap() >= 10, "{he}");
     let written = hawkeye_shared::Config::load(Some(&cfg)).unwrap();
     let ext = &written.extrinsics;
@@ -125,18 +124,16 @@ fn the_live_verbs_drive_the_gimbal_and_calibrate_the_running_arena_end_to_end() 
     }
 
     // The design document's check passes with what was written.
-    let v = json(&verb(&h, &cfg, &["validate"]), "validate");
+    let v = json_of(&verb(&h, &cfg, &["validate"]), "validate");
     assert_eq!(v["pass"], true, "{v}");
 
     // The exposure offset from a two-axis swing.
-    let t = json(&verb(&h, &cfg, &["timing"]), "timing");
+    let t = json_of(&verb(&h, &cfg, &["timing"]), "timing");
     assert!((f(&t["delay_ms"]) - 4.0).abs() < 0.8, "{t}");
     let written = hawkeye_shared::Config::load(Some(&cfg)).unwrap();
     assert!((written.serial.camera_to_imu_delay_ms - f(&t["delay_ms"])).abs() < 1e-3);
 
-    h.hawkeye(&cfg, &["stop"]).output().unwrap();
-    let out = h.wait_output(run, Duration::from_secs(20));
-    let log = String::from_utf8_lossy(&out.stderr);
+    let log = stop(h, &cfg, run);
     // Each sweep took the gimbal and gave it back to the predictor.
     assert!(
         log.matches("calibrate/aim stopped: the predictor aims again")
@@ -144,7 +141,6 @@ fn the_live_verbs_drive_the_gimbal_and_calibrate_the_running_arena_end_to_end() 
             >= 4,
         "{log}"
     );
-    assert!(h.shm_files().is_empty(), "left {:?}", h.shm_files());
 }
 
 /// A board held by hand in front of the camera: turned ±25° and carried ±0.25 m about 1.6 m
@@ -173,15 +169,11 @@ travel_m = 0.25
 
 #[test]
 fn the_live_camera_verb_takes_a_new_view_whenever_the_hand_held_board_moves() {
-    let mut h = Harness::new("calhand");
-    let cfg = h.config(HAND_HELD);
-    let run = h.spawn_run(&cfg, &[]);
-    h.wait_status(&cfg, Duration::from_secs(30), all_running)
-        .expect("the pipeline runs");
+    let (h, cfg, run) = start("calhand", HAND_HELD);
     let mut args = vec!["calibrate", "camera", "--live", "--views", "15", "--json"];
     args.extend_from_slice(&BOARD);
     let out = h.hawkeye(&cfg, &args).output().unwrap();
-    let cam = json(&out, "camera --live");
+    let cam = json_of(&out, "camera --live");
     assert_eq!(cam["views"], 15, "{cam}");
     assert!((f(&cam["fx"]) / 1812.0 - 1.0).abs() < 0.005, "{cam}");
     // Progress as the views come: the count, the coverage and where the board has not been.
@@ -193,9 +185,7 @@ fn the_live_camera_verb_takes_a_new_view_whenever_the_hand_held_board_moves() {
     );
     let written = hawkeye_shared::Config::load(Some(&cfg)).unwrap();
     assert!((written.camera.fx - f(&cam["fx"])).abs() < 1e-2);
-    h.hawkeye(&cfg, &["stop"]).output().unwrap();
-    h.wait_output(run, Duration::from_secs(20));
-    assert!(h.shm_files().is_empty(), "left {:?}", h.shm_files());
+    stop(h, &cfg, run);
 }
 
 #[test]

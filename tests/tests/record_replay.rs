@@ -4,7 +4,7 @@
 //! that were recorded, and a recorder killed mid-recording leaves a file readable up to its
 //! last chunk. Each test runs on its own instances and leaves nothing in /dev/shm.
 
-use hawkeye_e2e::{all_running, binary, Harness};
+use hawkeye_e2e::{all_running, binary, json_of, Harness};
 use hawkeye_record::msgs::{self, topic};
 use hawkeye_record::reader::Recording;
 use std::collections::{BTreeMap, BTreeSet};
@@ -14,21 +14,6 @@ use std::time::{Duration, Instant};
 
 /// The arena at 50 fps in Bayer RG8 (1 byte a pixel keeps the files small).
 const ARENA: &str = "[camera]\npixel_format = \"bayer_rg8\"\nfps = 50.0\n";
-
-fn json(out: &Output, what: &str) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "{what} failed: {}\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "{what} printed no JSON ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    })
-}
 
 /// `hawkeye replay FILE --fast --json [extra]` on the private instance of `h`.
 fn replay(h: &Harness, file: &Path, extra: &[&str]) -> Output {
@@ -106,7 +91,7 @@ fn a_recording_of_the_arena_replays_fast_twice_to_the_same_digest_and_the_record
         .expect("spawning hawkeye record");
     let run = h.spawn_run(&cfg, &["--duration", "11"]);
     let rec_out = recorder.wait_with_output().expect("hawkeye record");
-    let summary = json(&rec_out, "hawkeye record");
+    let summary = json_of(&rec_out, "hawkeye record");
     let run_out = h.wait_output(run, Duration::from_secs(60));
     assert!(run_out.status.success(), "hawkeye run failed");
 
@@ -177,7 +162,7 @@ fn a_recording_of_the_arena_replays_fast_twice_to_the_same_digest_and_the_record
     let mut digests = Vec::new();
     for _ in 0..2 {
         let r = Harness::new("rpl");
-        let out = json(&replay(&r, &file, &[]), "hawkeye replay");
+        let out = json_of(&replay(&r, &file, &[]), "hawkeye replay");
         assert_eq!(out["frames"].as_u64(), Some(frames), "{out}");
         assert_eq!(out["armor_lists"].as_u64(), Some(frames), "{out}");
         assert_eq!(out["aim_commands"].as_u64(), Some(frames), "{out}");
@@ -225,7 +210,7 @@ fn a_recording_of_the_arena_replays_fast_twice_to_the_same_digest_and_the_record
         &["--config", blind.to_str().unwrap(), "--compare"],
     );
     let text = String::from_utf8_lossy(&out.stderr).to_string();
-    let out = json(&out, "hawkeye replay --compare");
+    let out = json_of(&out, "hawkeye replay --compare");
     let p = &out["changes"]["plates"];
     let recorded = p["plates_recorded"].as_u64().unwrap();
     assert!(recorded > 0, "{out}");
@@ -242,7 +227,7 @@ fn a_recording_of_the_arena_replays_fast_twice_to_the_same_digest_and_the_record
 
     // A time range replays the frames within it only.
     let r = Harness::new("rpl");
-    let part = json(
+    let part = json_of(
         &replay(&r, &file, &["--from", "2", "--to", "4"]),
         "replay range",
     );
@@ -306,7 +291,7 @@ fn a_recorder_killed_mid_recording_leaves_a_file_readable_up_to_its_last_chunk()
     assert!(!refused.status.success());
     let err = String::from_utf8_lossy(&refused.stderr);
     assert!(err.contains("truncated") && err.contains("footer"), "{err}");
-    let out = json(&replay(&r, &file, &["--partial"]), "replay --partial");
+    let out = json_of(&replay(&r, &file, &["--partial"]), "replay --partial");
     assert!(out["frames"].as_u64().unwrap() >= 5, "{out}");
 
     let foreign = h.dir.path().join("foreign.mcap");
@@ -390,7 +375,7 @@ fn a_ring_recorder_writes_its_last_seconds_when_asked_and_when_a_stage_restarts(
 
     let pid = nix::unistd::Pid::from_raw(recorder.id() as i32);
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT).unwrap();
-    let summary = json(
+    let summary = json_of(
         &recorder.wait_with_output().unwrap(),
         "hawkeye record --ring",
     );
