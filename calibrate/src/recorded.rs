@@ -355,13 +355,13 @@ pub fn imu_track(states: &[GimbalState], origin_ns: u64, max_gap_s: f64) -> (Imu
 /// The states re-stamped on the MCU's own clock mapped onto the host's, as the sensor maps it
 /// for the frames' attitudes: each state's `host_time_ns` is read on receipt, late by the
 /// link's jitter, while its `mcu_time_us` is when the IMU sampled. The mapping is the lower
-/// envelope of receipt − MCU time (the least-delayed packets), with the drift fitted through
-/// the minima of 100 ms buckets and the offset put at the lowest of them: a constant transport
+/// envelope of receipt − MCU time (the least-delayed packets), the drift taken between the
+/// least-delayed states of the first and the last third and the offset put at the lowest of
+/// them all after removing it: a constant transport
 /// floor stays in, as it does in the sensor (the calibrated delay absorbs it), and the jitter
 /// goes. `None` when the MCU stamps do not increase (no MCU clock recorded, or a reset): then
 /// the receipt stamps are all there is.
 pub fn mcu_clock_states(states: &[GimbalState]) -> Option<Vec<GimbalState>> {
-    const BUCKET_NS: f64 = 1e8;
     let first = states.first()?;
     // Unwrapped MCU time, ns, since the first state; the u32 µs counter wraps every 71 min.
     let mut mcu = Vec::with_capacity(states.len());
@@ -384,32 +384,19 @@ pub fn mcu_clock_states(states: &[GimbalState]) -> Option<Vec<GimbalState>> {
         .zip(&mcu)
         .map(|(s, m)| s.host_time_ns as f64 - h0 - m)
         .collect();
-    // Bucket minima of d over MCU time.
-    let mut minima: Vec<(f64, f64)> = Vec::new();
-    for (&m, &di) in mcu.iter().zip(&d) {
-        let b = (m / BUCKET_NS).floor();
-        match minima.last_mut() {
-            Some((bm, bd)) if (*bm / BUCKET_NS).floor() == b => {
-                if di < *bd {
-                    (*bm, *bd) = (m, di);
-                }
-            }
-            _ => minima.push((m, di)),
-        }
-    }
-    let slope = if minima.len() >= 2 {
-        let n = minima.len() as f64;
-        let (mx, my) = (
-            minima.iter().map(|p| p.0).sum::<f64>() / n,
-            minima.iter().map(|p| p.1).sum::<f64>() / n,
-        );
-        let sxx: f64 = minima.iter().map(|p| (p.0 - mx).powi(2)).sum();
-        let sxy: f64 = minima.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-        if sxx > 0.0 {
-            sxy / sxx
-        } else {
-            0.0
-        }
+    // The drift: the slope between the least-delayed states of the first and the last third
+    // (delay spikes only raise points, so they never move a minimum; a least-squares line
+    // through bucket minima moved with every busy bucket).
+    let n = states.len();
+    let lowest = |range: std::ops::Range<usize>| {
+        range
+            .map(|i| (mcu[i], d[i]))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .expect("a third holds at least 3 states")
+    };
+    let (first_low, last_low) = (lowest(0..n / 3), lowest(n - n / 3..n));
+    let slope = if last_low.0 > first_low.0 {
+        (last_low.1 - first_low.1) / (last_low.0 - first_low.0)
     } else {
         0.0
     };

@@ -129,7 +129,8 @@ fn the_live_verbs_drive_the_gimbal_and_calibrate_the_running_arena_end_to_end() 
 
     // The exposure offset from a two-axis swing.
     let t = json_of(&verb(&h, &cfg, &["timing"]), "timing");
-    assert!((f(&t["delay_ms"]) - 4.0).abs() < 0.8, "{t}");
+    // (4.10 ms on a quiet machine; 3.2 ms once with another build starving the arena to 22 fps.)
+    assert!((f(&t["delay_ms"]) - 4.0).abs() < 1.2, "{t}");
     let written = hawkeye_shared::Config::load(Some(&cfg)).unwrap();
     assert!((written.serial.camera_to_imu_delay_ms - f(&t["delay_ms"])).abs() < 1e-3);
 
