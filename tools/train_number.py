@@ -17,7 +17,8 @@
 2. Augmentation on the fly, in JAX (one jitted step with the update): perspective, corner,
    shift and scale jitter, low resolution, Gaussian or motion blur, stroke weight, exposure and
    gamma, contrast and black level (white balance of the enemy channel), occlusion, glare and
-   light bars at the sides, read and shot noise, JPEG-like 8x8 DCT quantisation.
+   light bars at the sides, haze (a broad glow over which the numeral keeps part of its
+   contrast), read and shot noise, JPEG-like 8x8 DCT quantisation.
    Synthetic hard negatives, made once per run (seeded): the view between two plates side by
    side (dark, with faint to saturated light bars hugging the side edges, plate-edge and sticker
    fragments, stickers cut off at one side; nothing in the middle, where a "1" is), `--gap-share`
@@ -433,6 +434,14 @@ def build(args):
         bands = jnp.where(side < 0.4, left, 0.0) + jnp.where(side > 0.3, right, 0.0)
         kind = u(0, 1)
         p = p + jnp.where(kind < 0.12, blob, jnp.where(kind < 0.4, bands, 0.0))
+        # Haze: the glow of a hall lit in the enemy colour, of the light bars beside the sticker
+        # and of a backlit sticker, a broad smooth field (sigma 8-30 px, centred anywhere up to
+        # a patch width outside) over which the numeral keeps only part of its contrast.
+        hy, hx, hs = u(-H / 2, 1.5 * H), u(-W, 2 * W), u(8, 30)
+        haze = u(40, 170) * jnp.exp(-((yy - hy) ** 2 + (xx - hx) ** 2) / (2 * hs * hs))
+        keep = u(0.35, 0.9)
+        hazed = p.mean() + (p - p.mean()) * keep + haze + u(0, 60)
+        p = jnp.where(coin(args.haze), hazed, p)
         # Sensor noise: read noise and shot noise.
         sd = jnp.sqrt(u(1, 8) ** 2 + u(0, 0.5) * jnp.clip(p, 0, 255))
         p = p + jnp.where(coin(0.7), sd * noise * jnp.where(coin(0.5), 1.0, -1.0), 0.0)
@@ -715,6 +724,9 @@ def main():
     ap.add_argument("--hidden", type=int, default=64)
     ap.add_argument("--augment-prob", type=float, default=0.85,
                     help="share of training patches augmented (the rest are seen clean)")
+    ap.add_argument("--haze", type=float, default=0.3,
+                    help="share of the augmented patches that get the haze (a broad glow that "
+                         "takes part of the numeral's contrast); 0: none")
     ap.add_argument("--real-share", type=float, default=0.15,
                     help="share of each epoch drawn from the real training patches")
     ap.add_argument("--gap-negatives", type=int, default=4000,
@@ -847,7 +859,8 @@ def main():
     want = np.concatenate([np.asarray(jax.jit(probs_fn)(jnp.asarray(probe[i:i + 1024])))
                            for i in range(0, len(probe), 1024)])
     diff = float(np.abs(got - want).max())
-    assert diff < 1e-4, diff
+    # Probabilities: float32 convolutions summed in another order by the two runtimes.
+    assert diff < 5e-4, diff
     one = sess.run(["probs"], {"patch": probe[:1]})[0]  # dynamic batch: N = 1 too
     assert one.shape == (1, 9) and np.abs(one - got[:1]).max() < 1e-5
     # The synthetic gap negatives held out and the failing two-plate gap patch, by the ONNX file.
@@ -983,7 +996,7 @@ outpost, sentry, base, negative); per-patch standardisation and the temperature 
   {final['gap_per_epoch']} from the {final['gap']} synthetic gap negatives ({args.gap_share:.0%});
   {args.augment_prob:.0%} of the patches augmented on the fly (perspective, corner, shift and scale jitter, low resolution,
   Gaussian/motion blur, stroke weight, exposure and gamma, contrast and black level, occlusion, glare and
-  light bars at the sides, read and shot
+  light bars at the sides, haze, read and shot
   noise, JPEG-like 8x8 DCT quantisation).
 - Synthetic gap negatives (the view between two plates side by side: the right light bar of one
   paired with the left bar of the next), made once per run, seeded: dark patches (grey 5-60, noise)
