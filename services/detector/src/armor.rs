@@ -28,33 +28,53 @@ pub struct PairCandidate {
     pub center_ratio: f32,
     /// Ranking cost; smaller is better. [`select_disjoint`] keeps the cheapest pairs first.
     pub cost: f32,
+    /// Whether one bar is pale (clipped white, colour unknown; index `bars.len() + k` for the
+    /// k-th pale bar): the pair stands only if its number is read.
+    pub pale: bool,
     /// Plate label from the number classifier; `label::NONE` until classified or when rejected.
     pub label: u8,
     /// Classifier confidence in 0..=1; 0 until classified.
     pub confidence: f32,
 }
 
+/// Extra ranking cost of a pair with a pale bar, so that of a pair of two bars of the enemy
+/// colour and a pale pair sharing a bar, alike in shape and number, the pale pair loses it.
+pub const PALE_PENALTY: f32 = 1.5;
+
 /// Appends to `out` (after clearing it) every pair of `bars` of colour `enemy` that passes the
-/// pairing tests of `cfg`, as each plate size of `cfg.competition` the geometry allows.
+/// pairing tests of `cfg`, as each plate size of `cfg.competition` the geometry allows; then
+/// every pair of a bar of `bars` with a `pale` bar (flagged [`PairCandidate::pale`], the pale
+/// bar indexed `bars.len() + k`). Two pale bars never pair, and a pale bar blocks (lies
+/// inside) only the pairs with a pale bar.
 pub fn find_pairs(
     bars: &[LightBar],
+    pale: &[LightBar],
     enemy: ArmorColor,
     cfg: &DetectorConfig,
     out: &mut Vec<PairCandidate>,
 ) {
     out.clear();
-    for i in 0..bars.len() {
-        for j in i + 1..bars.len() {
-            if bars[i].color != enemy || bars[j].color != enemy {
+    let all = |k: usize| {
+        if k < bars.len() {
+            &bars[k]
+        } else {
+            &pale[k - bars.len()]
+        }
+    };
+    let n = bars.len();
+    for i in 0..n {
+        let partners = (i + 1..n).chain(n..n + pale.len());
+        for j in partners {
+            if bars[i].color != enemy || all(j).color != enemy {
                 continue;
             }
-            let (l, r) = if bars[i].center[0] <= bars[j].center[0] {
+            let (l, r) = if bars[i].center[0] <= all(j).center[0] {
                 (i, j)
             } else {
                 (j, i)
             };
             for &size in cfg.competition.plate_sizes() {
-                if let Some(c) = pair(bars, l, r, size, cfg) {
+                if let Some(c) = pair((all(l), l), (all(r), r), size, bars, pale, cfg) {
                     out.push(c);
                 }
             }
@@ -62,23 +82,30 @@ pub fn find_pairs(
     }
 }
 
-/// The pair of bars `l` and `r` as a plate of `size`, if the geometry allows that size.
+/// The pair of bars `a` (left) and `b` (right), each with its index, as a plate of `size`, if
+/// the geometry allows that size and no other bar (of `bars` or `pale`) lies inside it.
 fn pair(
-    bars: &[LightBar],
-    l: usize,
-    r: usize,
+    (a, l): (&LightBar, usize),
+    (b, r): (&LightBar, usize),
     size: u8,
+    bars: &[LightBar],
+    pale: &[LightBar],
     cfg: &DetectorConfig,
 ) -> Option<PairCandidate> {
-    let (a, b) = (&bars[l], &bars[r]);
     let corners = [a.top, a.bottom, b.bottom, b.top];
     let PairShape {
         center_ratio,
         length_ratio,
         angle_deg,
     } = plausible_plate(&corners, size, cfg)?;
+    // A pale bar blocks only pairs that have one: a white light between two bars of the
+    // enemy colour (a clipped sticker, glare) must not cost a plate.
+    let pale_pair = l >= bars.len() || r >= bars.len();
+    let blockers = bars.len() + if pale_pair { pale.len() } else { 0 };
     let blocked = bars
         .iter()
+        .chain(pale)
+        .take(blockers)
         .enumerate()
         .any(|(k, o)| k != l && k != r && inside_convex_quad(&corners, o.center));
     if blocked {
@@ -91,7 +118,8 @@ fn pair(
         length_ratio,
         angle_deg,
     }
-    .cost();
+    .cost()
+        + if pale_pair { PALE_PENALTY } else { 0.0 };
     Some(PairCandidate {
         left: l,
         right: r,
@@ -99,6 +127,7 @@ fn pair(
         corners,
         center_ratio,
         cost,
+        pale: pale_pair,
         label: label::NONE,
         confidence: 0.0,
     })
@@ -232,7 +261,7 @@ mod tests {
             ..DetectorConfig::default()
         };
         let mut out = Vec::new();
-        find_pairs(bars, ArmorColor::Red, &cfg, &mut out);
+        find_pairs(bars, &[], ArmorColor::Red, &cfg, &mut out);
         out
     }
 
@@ -268,6 +297,7 @@ mod tests {
         // Ratio 2.5 (both sizes under RMUC rules), then 4.5 (large only).
         find_pairs(
             &[bar(100.0, 100.0, 30.0), bar(175.0, 100.0, 30.0)],
+            &[],
             ArmorColor::Red,
             &cfg,
             &mut out,
@@ -278,6 +308,7 @@ mod tests {
         );
         find_pairs(
             &[bar(100.0, 100.0, 30.0), bar(235.0, 100.0, 30.0)],
+            &[],
             ArmorColor::Red,
             &cfg,
             &mut out,
@@ -319,6 +350,46 @@ mod tests {
         let mut kept: Vec<_> = p.iter().map(|c| (c.left, c.right)).collect();
         kept.sort();
         assert_eq!(kept, vec![(0, 1), (2, 3)]);
+    }
+
+    #[test]
+    fn a_pale_bar_partners_a_bar_but_never_another_pale_one_and_loses_a_shared_bar() {
+        let cfg = DetectorConfig {
+            small_center_ratio: [1.0, 2.7],
+            large_center_ratio: [2.0, 5.6],
+            ..DetectorConfig::default()
+        };
+        let mut out = Vec::new();
+        // Bar 0 at x 100; pale bars at 154 (index 1) and 208 (index 2).
+        let pale = [bar(154.0, 100.0, 30.0), bar(208.0, 100.0, 30.0)];
+        find_pairs(
+            &[bar(100.0, 100.0, 30.0)],
+            &pale,
+            ArmorColor::Red,
+            &cfg,
+            &mut out,
+        );
+        // 100/154 (ratio 1.8) is a pale pair; 100/208 is blocked by the pale bar inside it;
+        // the two pale bars do not pair.
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!((out[0].left, out[0].right, out[0].pale), (0, 1, true));
+        // A pale bar lies inside a pair of two bars without blocking it.
+        let bars = [bar(100.0, 100.0, 30.0), bar(208.0, 100.0, 30.0)];
+        find_pairs(&bars, &pale[..1], ArmorColor::Red, &cfg, &mut out);
+        assert!(
+            out.iter()
+                .any(|c| (c.left, c.right, c.pale) == (0, 1, false)),
+            "{out:?}"
+        );
+        // Of a pair of two bars and a pale pair of the same shape sharing a bar, the pale one
+        // loses it (and the pale pair across the bar between is blocked).
+        let bars = [bar(100.0, 100.0, 30.0), bar(154.0, 100.0, 30.0)];
+        find_pairs(&bars, &pale[1..], ArmorColor::Red, &cfg, &mut out);
+        assert_eq!(out.len(), 2, "{out:?}");
+        let mut used = Vec::new();
+        select_disjoint(&mut out, &mut used);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!((out[0].left, out[0].right, out[0].pale), (0, 1, false));
     }
 
     #[test]

@@ -17,6 +17,9 @@ pub struct CandidateStage {
     finder: LightBarFinder,
     /// The light bars of the enemy colour found in the last frame.
     pub(crate) bars: Vec<LightBar>,
+    /// The pale bars of the last frame (clipped white, colour unknown), which may only
+    /// partner a bar of `bars`.
+    pub(crate) pale: Vec<LightBar>,
     /// The plate candidates of the last frame.
     pub(crate) pairs: Vec<PairCandidate>,
 }
@@ -28,6 +31,7 @@ impl CandidateStage {
             cfg: cfg.clone(),
             finder: LightBarFinder::new(),
             bars: Vec::new(),
+            pale: Vec::new(),
             pairs: Vec::new(),
         }
     }
@@ -70,6 +74,7 @@ impl CandidateStage {
             enemy,
             &self.cfg,
             &mut self.bars,
+            &mut self.pale,
         )?;
         Ok(())
     }
@@ -83,7 +88,7 @@ impl CandidateStage {
         enemy: ArmorColor,
     ) -> Result<(), DetectError> {
         self.find_light_bars(image, frame, enemy)?;
-        armor::find_pairs(&self.bars, enemy, &self.cfg, &mut self.pairs);
+        armor::find_pairs(&self.bars, &self.pale, enemy, &self.cfg, &mut self.pairs);
         Ok(())
     }
 

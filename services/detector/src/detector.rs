@@ -294,12 +294,15 @@ impl Detector {
             p.cost += NO_NUMBER_PENALTY * c.negative.clamp(0.0, 1.0);
         }
         // What the classifier is sure is no plate is dropped before the pairs compete for
-        // bars, so that it can neither be reported nor take a bar from a real plate.
+        // bars, so that it can neither be reported nor take a bar from a real plate; so is a
+        // pair with a pale bar whose number is not read (a white light beside a bar).
         let reject = self.cfg.negative_reject as f32;
         let mut negatives = self.classes.iter().map(|c| c.negative >= reject);
-        self.candidates
-            .pairs
-            .retain(|_| !negatives.next().unwrap_or(false));
+        self.candidates.pairs.retain(|p| {
+            let negative = negatives.next().unwrap_or(false);
+            let pale_unread = p.pale && p.label == label::NONE;
+            !(negative || pale_unread)
+        });
         Ok(())
     }
 
@@ -403,6 +406,7 @@ pub fn keypoint_pairs(
                 corners,
                 center_ratio: 0.0,
                 cost: shape + (1.0 - d.objectness) + 0.5 * (1.0 - size_prob),
+                pale: false,
                 label: if network_number { d.label } else { label::NONE },
                 confidence: if network_number { d.label_prob } else { 0.0 },
             });
@@ -571,6 +575,22 @@ mod tests {
         dark.bars = Bars::Off;
         assert_eq!(detect_in(&[white, dark], Red).count, 0);
         assert_eq!(detect_in(&[white, dark], Blue).count, 0);
+    }
+
+    #[test]
+    fn a_bar_clipped_white_partners_its_plate_only_when_the_number_is_read() {
+        // The right bar's core clipped white in a grey glow: found, with its number, through
+        // the pale partner.
+        for color in [Red, Blue] {
+            let mut p = Plate::new(SMALL, 3, color, [0.1, 0.05, 2.5], 15.0);
+            p.bars = Bars::RightClipped;
+            let out = detect_in(&[p], color);
+            assert_eq!(out.count, 1, "{color:?}: {:?}", out.armors());
+            check(&out.armors()[0], &p, 1.0);
+            // No sticker between: a white light beside a bar makes no plate.
+            p.label = label::NONE;
+            assert_eq!(detect_in(&[p], color).count, 0, "{color:?}");
+        }
     }
 
     #[test]

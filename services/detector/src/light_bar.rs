@@ -122,6 +122,12 @@ impl LightBarFinder {
     /// Glow: a blob of the enemy colour refused for its shape is cut again at a higher level
     /// ([`split_blob`]), so that two bars joined by a coloured glow around them are found as
     /// two bars.
+    ///
+    /// Pale: a blob of a bar's shape that is clipped white and whose colour neither it nor its
+    /// rim names (a bar whose lens fringes it red on one side and lavender on the other, over
+    /// a background that leaves its falloff grey) goes to `pale`, not `out`: it may only
+    /// partner a bar of the enemy colour.
+    #[allow(clippy::too_many_arguments)]
     pub fn find(
         &mut self,
         frame: &impl core::ToInputArray,
@@ -130,8 +136,10 @@ impl LightBarFinder {
         enemy: ArmorColor,
         cfg: &DetectorConfig,
         out: &mut Vec<LightBar>,
+        pale: &mut Vec<LightBar>,
     ) -> opencv::Result<()> {
         out.clear();
+        pale.clear();
         core::extract_channel(frame, &mut self.channel, channel_of(enemy) as i32)?;
         imgproc::threshold(
             &self.channel,
@@ -180,6 +188,7 @@ impl LightBarFinder {
             };
             match blob_bar(&image, &blob, enemy, cfg) {
                 Verdict::Bar(bar) => out.push(bar),
+                Verdict::Pale(bar) => pale.push(bar),
                 Verdict::Shapeless => split_seed(&image, &blob, &mut self.plane, enemy, cfg, out)?,
                 Verdict::Refused => {}
             }
@@ -235,9 +244,19 @@ enum Verdict {
     Bar(LightBar),
     /// The enemy colour, big enough to hold a bar, but not a bar's shape: worth splitting.
     Shapeless,
+    /// A bar-shaped light clipped to white whose colour neither it nor its rim tells: the
+    /// enemy's bar only if it pairs with one of the enemy's colour into a plate whose number
+    /// is read ([`crate::armor::find_pairs`]).
+    Pale(LightBar),
     /// Not the enemy's light.
     Refused,
 }
+
+/// A channel value at least this is clipped (white, in all three).
+const PALE_WHITE: u8 = 240;
+/// The fewest clipped-white pixels a pale bar has: a light the camera clips, not a sticker or
+/// a reflection, which stay grey.
+const PALE_MIN_WHITE_PX: f64 = 3.0;
 
 /// How many times a blob refused for its shape is cut again at a higher level ([`split_blob`]).
 const MAX_SPLIT_DEPTH: u32 = 3;
@@ -263,20 +282,24 @@ fn blob_bar(
     let floor = (f32::from(cfg.binary_threshold) * RIM_FLOOR_FRACTION) as u8;
     let rim = || rim_chroma(bgr, stride, mask, (cols, image.rows), blob.spans, floor);
     let [mx, my] = stats.mean;
-    let Some(color) = bar_color(stats.color_difference, rim, cfg) else {
-        // White or grey: number sticker, reflections, white lights.
-        tracing::trace!(
-            "blob at ({mx:.0}, {my:.0}), {} px, depth {}: no colour (red − blue {:.1}, rim {:?})",
-            stats.n,
-            blob.depth,
-            stats.color_difference,
-            rim()
-        );
-        return Verdict::Refused;
+    let pale = match bar_color(stats.color_difference, rim, cfg) {
+        Some(color) if color == enemy => false,
+        Some(_) => return Verdict::Refused,
+        // Clipped white, at the top level (not a part of a split glow): perhaps a bar.
+        None if blob.depth == 0 && stats.white >= PALE_MIN_WHITE_PX => true,
+        None => {
+            // White or grey: number sticker, reflections, white lights.
+            tracing::trace!(
+                "blob at ({mx:.0}, {my:.0}), {} px, depth {}: no colour (red − blue {:.1}, rim {:?})",
+                stats.n,
+                blob.depth,
+                stats.color_difference,
+                rim()
+            );
+            return Verdict::Refused;
+        }
     };
-    if color != enemy {
-        return Verdict::Refused;
-    }
+    let color = enemy;
     // Shape from the bar's core (pixels near its own peak), not from the halo the seed
     // threshold also took in; colour from the whole blob (a saturated core is nearly white,
     // its halo is not).
@@ -291,7 +314,7 @@ fn blob_bar(
             blob.depth,
             shape.axes()
         );
-        return if stats.n >= 2.0 * cfg.min_light_area_px {
+        return if !pale && stats.n >= 2.0 * cfg.min_light_area_px {
             Verdict::Shapeless
         } else {
             Verdict::Refused
@@ -313,7 +336,11 @@ fn blob_bar(
             None => on_enemy,
         };
     }
-    Verdict::Bar(bar)
+    if pale {
+        Verdict::Pale(bar)
+    } else {
+        Verdict::Bar(bar)
+    }
 }
 
 /// The pixels of a blob, row by row: (x, y) of every pixel of its mask within its spans.
@@ -869,6 +896,8 @@ struct BlobStats {
     /// Mean (red − blue) over the blob, 0–255 units: positive for red light, negative for
     /// blue, near 0 for white.
     color_difference: f64,
+    /// Pixels clipped white: all three channels at least [`PALE_WHITE`].
+    white: f64,
 }
 
 impl BlobStats {
@@ -886,6 +915,7 @@ impl BlobStats {
         let (&(top, _), rows) = spans.split_first()?;
         let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy, mut sd) =
             (0i64, 0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
+        let mut white = 0i64;
         for (i, &(x0, x1)) in rows.iter().enumerate() {
             let y = top as i64 + i as i64;
             if x0 > x1 || x0 < 0 || y < 0 {
@@ -908,6 +938,7 @@ impl BlobStats {
                     syy += y * y;
                     sxy += x * y;
                     sd += i64::from(px[RED]) - i64::from(px[BLUE]);
+                    white += i64::from(px.iter().all(|&v| v >= PALE_WHITE));
                 }
             }
         }
@@ -926,6 +957,7 @@ impl BlobStats {
             mean,
             cov,
             color_difference: sd as f64 / nf,
+            white: white as f64,
         })
     }
 
@@ -1008,9 +1040,36 @@ mod tests {
         let mut f = LightBarFinder::new();
         let mut out = Vec::new();
         let bytes = m.data_bytes().unwrap();
-        f.find(m, bytes, 900, enemy, &DetectorConfig::default(), &mut out)
-            .unwrap();
+        let mut pale = Vec::new();
+        f.find(
+            m,
+            bytes,
+            900,
+            enemy,
+            &DetectorConfig::default(),
+            &mut out,
+            &mut pale,
+        )
+        .unwrap();
         out
+    }
+
+    /// The bars and the pale bars of `m`.
+    fn find_with_pale(m: &Mat, enemy: ArmorColor) -> (Vec<LightBar>, Vec<LightBar>) {
+        let mut f = LightBarFinder::new();
+        let (mut out, mut pale) = (Vec::new(), Vec::new());
+        let bytes = m.data_bytes().unwrap();
+        f.find(
+            m,
+            bytes,
+            900,
+            enemy,
+            &DetectorConfig::default(),
+            &mut out,
+            &mut pale,
+        )
+        .unwrap();
+        (out, pale)
     }
 
     /// A bar whose core (x 100..=105, y 50..=79) is `core` inside a 2-px rim of colour `rim`
@@ -1027,7 +1086,8 @@ mod tests {
         let mut f = LightBarFinder::new();
         let mut out = Vec::new();
         let bytes = m.data_bytes().unwrap();
-        f.find(&m, bytes, 900, enemy, &cfg, &mut out).unwrap();
+        f.find(&m, bytes, 900, enemy, &cfg, &mut out, &mut Vec::new())
+            .unwrap();
         out
     }
 
@@ -1137,6 +1197,35 @@ mod tests {
         let bars = find(&m, ArmorColor::Red);
         assert_eq!(bars.len(), 1);
         assert!((bars[0].center[0] - 202.5).abs() < 0.6);
+    }
+
+    #[test]
+    fn a_bar_clipped_white_that_no_rim_colours_is_pale_and_a_grey_stroke_is_nothing() {
+        // Clipped white inside a grey falloff: no colour, but a light's shape and clipping.
+        let clipped = Scalar::all(255.0);
+        let m = frame_with(&[
+            (core::Rect::new(98, 48, 10, 34), Scalar::all(90.0)),
+            (core::Rect::new(100, 50, 6, 30), clipped),
+            (core::Rect::new(200, 50, 6, 30), WHITE),
+        ]);
+        for enemy in [ArmorColor::Red, ArmorColor::Blue] {
+            let (bars, pale) = find_with_pale(&m, enemy);
+            assert!(bars.is_empty(), "{bars:?}");
+            // The grey (200) stroke, a sticker's, is not clipped: not even pale.
+            assert_eq!(pale.len(), 1, "{pale:?}");
+            assert!((pale[0].center[0] - 102.5).abs() < 0.6, "{pale:?}");
+            assert_eq!(pale[0].color, enemy);
+        }
+        // A clipped bar whose rim is red is a red bar, not a pale one.
+        let m = frame_with(&[
+            (
+                core::Rect::new(98, 48, 10, 34),
+                Scalar::new(0.0, 0.0, 120.0, 0.0),
+            ),
+            (core::Rect::new(100, 50, 6, 30), clipped),
+        ]);
+        let (bars, pale) = find_with_pale(&m, ArmorColor::Red);
+        assert_eq!((bars.len(), pale.len()), (1, 0), "{bars:?} {pale:?}");
     }
 
     #[test]

@@ -30,6 +30,9 @@ pub enum Bars {
     Lit,
     /// White core and grey glow (bright in every channel).
     White,
+    /// The left bar lit, the right one's core clipped white in a grey glow (a bar whose colour
+    /// no pixel of it or of its rim tells).
+    RightClipped,
     /// Not at all.
     Off,
 }
@@ -187,16 +190,20 @@ impl Plate {
                 }
             }
         }
-        let (glow, core) = match (self.bars, self.color) {
-            (Bars::Off, _) => return,
-            (Bars::White, _) => ([90.0; 3], [230.0; 3]),
-            (Bars::Lit, ArmorColor::Red) => ([20.0, 20.0, 110.0], [150.0, 150.0, 255.0]),
-            (Bars::Lit, ArmorColor::Blue) => ([110.0, 40.0, 20.0], [255.0, 190.0, 150.0]),
+        let lit = match self.color {
+            ArmorColor::Red => ([20.0, 20.0, 110.0], [150.0, 150.0, 255.0]),
+            ArmorColor::Blue => ([110.0, 40.0, 20.0], [255.0, 190.0, 150.0]),
         };
-        for sx in [-hw, hw] {
+        let (left, right) = match self.bars {
+            Bars::Off => return,
+            Bars::White => (([90.0; 3], [230.0; 3]), ([90.0; 3], [230.0; 3])),
+            Bars::Lit => (lit, lit),
+            Bars::RightClipped => (lit, ([90.0; 3], [255.0; 3])),
+        };
+        for (sx, (glow, _)) in [(-hw, left), (hw, right)] {
             self.quad(img, o, cam, [sx - 0.015, sx + 0.015], [-0.033, 0.033], glow);
         }
-        for sx in [-hw, hw] {
+        for (sx, (_, core)) in [(-hw, left), (hw, right)] {
             let hl = LIGHT_BAR_LENGTH_M / 2.0;
             self.quad(img, o, cam, [sx - 0.006, sx + 0.006], [-hl, hl], core);
         }
