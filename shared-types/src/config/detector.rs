@@ -100,8 +100,9 @@ pub struct DetectorConfig {
     /// probability is dropped, not reported unlabelled: the negative class is the detector's
     /// defence against lights that pair like bars (LED strips, wheel lights, the gap between
     /// two plates). 0–1; above 1 keeps every candidate (the template classifier has no negative
-    /// class and never drops). Default: 0.999, because the classifier is over-confident on
-    /// recordings it never saw and a lower threshold drops real plates it calls negative.
+    /// class and never drops). Default: 0.99, which on real recordings the classifier never saw
+    /// drops lights and floor reflections without dropping real plates (a lower threshold
+    /// does: docs/decisions/real-frames-haze-negatives.md).
     pub negative_reject: f64,
     /// Reject labels that cannot appear on the plate's size (large: 1, 3–5, base; small: 2–7).
     /// Default: true.
@@ -161,7 +162,7 @@ impl Default for DetectorConfig {
             large_center_ratio: [1.2, 5.6],
             max_pair_angle_deg: 35.0,
             min_label_confidence: 0.55,
-            negative_reject: 0.999,
+            negative_reject: 0.99,
             label_size_check: true,
             competition: Competition::Rmuc,
             gravity_yaw_search: true,
