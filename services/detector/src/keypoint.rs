@@ -384,11 +384,14 @@ impl KeypointModel {
         let bytes = self.rgb.data_bytes()?;
         let plane = (self.input_w * self.input_h) as usize;
         self.input.resize(3 * plane, 0.0);
-        // HWC RGB bytes → CHW floats in 0..1.
-        for (i, px) in bytes.chunks_exact(3).enumerate() {
-            for (c, &v) in px.iter().enumerate() {
-                self.input[c * plane + i] = f32::from(v) * (1.0 / 255.0);
-            }
+        // HWC RGB bytes → CHW floats in 0..1, one pass writing the three planes side by side
+        // (no index arithmetic or bounds checks in the loop).
+        let (r, gb) = self.input.split_at_mut(plane);
+        let (g, b) = gb.split_at_mut(plane);
+        for (((px, r), g), b) in bytes.chunks_exact(3).zip(r).zip(g).zip(b) {
+            *r = f32::from(px[0]) * (1.0 / 255.0);
+            *g = f32::from(px[1]) * (1.0 / 255.0);
+            *b = f32::from(px[2]) * (1.0 / 255.0);
         }
         let shape = [1, 3, self.input_h as usize, self.input_w as usize];
         let infer = |e: ort::Error| DetectError::Inference(e.to_string());
