@@ -1037,21 +1037,7 @@ mod tests {
     }
 
     fn find(m: &Mat, enemy: ArmorColor) -> Vec<LightBar> {
-        let mut f = LightBarFinder::new();
-        let mut out = Vec::new();
-        let bytes = m.data_bytes().unwrap();
-        let mut pale = Vec::new();
-        f.find(
-            m,
-            bytes,
-            900,
-            enemy,
-            &DetectorConfig::default(),
-            &mut out,
-            &mut pale,
-        )
-        .unwrap();
-        out
+        find_with_pale(m, enemy).0
     }
 
     /// The bars and the pale bars of `m`.
