@@ -54,27 +54,20 @@ pub fn find_pairs(
     out: &mut Vec<PairCandidate>,
 ) {
     out.clear();
-    let all = |k: usize| {
-        if k < bars.len() {
-            &bars[k]
-        } else {
-            &pale[k - bars.len()]
-        }
-    };
     let n = bars.len();
     for i in 0..n {
-        let partners = (i + 1..n).chain(n..n + pale.len());
-        for j in partners {
-            if bars[i].color != enemy || all(j).color != enemy {
+        for j in (i + 1..n).chain(n..n + pale.len()) {
+            let other = bar_at(bars, pale, j);
+            if bars[i].color != enemy || other.color != enemy {
                 continue;
             }
-            let (l, r) = if bars[i].center[0] <= all(j).center[0] {
+            let (l, r) = if bars[i].center[0] <= other.center[0] {
                 (i, j)
             } else {
                 (j, i)
             };
             for &size in cfg.competition.plate_sizes() {
-                if let Some(c) = pair((all(l), l), (all(r), r), size, bars, pale, cfg) {
+                if let Some(c) = pair(l, r, size, (bars, pale), cfg) {
                     out.push(c);
                 }
             }
@@ -82,16 +75,21 @@ pub fn find_pairs(
     }
 }
 
-/// The pair of bars `a` (left) and `b` (right), each with its index, as a plate of `size`, if
-/// the geometry allows that size and no other bar (of `bars` or `pale`) lies inside it.
+/// Bar `k` of the index space of [`find_pairs`]: `bars`, then `pale`.
+fn bar_at<'a>(bars: &'a [LightBar], pale: &'a [LightBar], k: usize) -> &'a LightBar {
+    bars.get(k).unwrap_or_else(|| &pale[k - bars.len()])
+}
+
+/// The pair of bars `l` (left) and `r` (right), indexed as in [`find_pairs`], as a plate of
+/// `size`, if the geometry allows that size and no other bar lies inside it.
 fn pair(
-    (a, l): (&LightBar, usize),
-    (b, r): (&LightBar, usize),
+    l: usize,
+    r: usize,
     size: u8,
-    bars: &[LightBar],
-    pale: &[LightBar],
+    (bars, pale): (&[LightBar], &[LightBar]),
     cfg: &DetectorConfig,
 ) -> Option<PairCandidate> {
+    let (a, b) = (bar_at(bars, pale, l), bar_at(bars, pale, r));
     let corners = [a.top, a.bottom, b.bottom, b.top];
     let PairShape {
         center_ratio,

@@ -299,7 +299,6 @@ fn blob_bar(
             return Verdict::Refused;
         }
     };
-    let color = enemy;
     // Shape from the bar's core (pixels near its own peak), not from the halo the seed
     // threshold also took in; colour from the whole blob (a saturated core is nearly white,
     // its halo is not).
@@ -307,7 +306,7 @@ fn blob_bar(
     let shape = core
         .and_then(|c| BlobStats::measure(bgr, stride, channel, c.core, cols, blob.spans))
         .unwrap_or(stats);
-    let Some(mut bar) = shape.bar(color, cfg) else {
+    let Some(mut bar) = shape.bar(enemy, cfg) else {
         tracing::trace!(
             "blob at ({mx:.0}, {my:.0}), {} px, depth {}: no bar's shape ({:?})",
             stats.n,
