@@ -2,7 +2,8 @@
 //!
 //! Two bars of the enemy colour form a plate when they are of similar length, their centres are
 //! about one plate width apart (measured in bar lengths, which makes the test independent of the
-//! distance), the line joining them is near horizontal and no other bar lies between them. A
+//! distance), the line joining them is near horizontal and no other bar about as bright lies
+//! between them (a much dimmer one is a lit sticker stroke, not a neighbour's bar). A
 //! large plate seen at 50–60° yaw and a small one seen head-on look alike by that ratio: such a
 //! pair becomes one candidate per size, and the number classifier (whose sticker warp depends on
 //! the size) decides.
@@ -81,7 +82,7 @@ fn bar_at<'a>(bars: &'a [LightBar], pale: &'a [LightBar], k: usize) -> &'a Light
 }
 
 /// The pair of bars `l` (left) and `r` (right), indexed as in [`find_pairs`], as a plate of
-/// `size`, if the geometry allows that size and no other bar lies inside it.
+/// `size`, if the geometry allows that size and no other bar lies inside it ([`blocks`]).
 fn pair(
     l: usize,
     r: usize,
@@ -105,7 +106,9 @@ fn pair(
         .chain(pale)
         .take(blockers)
         .enumerate()
-        .any(|(k, o)| k != l && k != r && inside_convex_quad(&corners, o.center));
+        .any(|(k, o)| {
+            k != l && k != r && blocks(o, a, b) && inside_convex_quad(&corners, o.center)
+        });
     if blocked {
         return None;
     }
@@ -129,6 +132,20 @@ fn pair(
         label: label::NONE,
         confidence: 0.0,
     })
+}
+
+/// A bar inside a pair blocks it only when it is at least this fraction of the dimmer pair
+/// bar's [`LightBar::peak`].
+pub const BLOCKER_PEAK_FRACTION: f32 = 0.7;
+
+/// Whether bar `inner`, lying between bars `a` and `b`, stops them from pairing: a bar as
+/// bright as theirs (the bar of a neighbouring plate, which makes `a`–`b` a cross pair) does;
+/// a much dimmer one ([`BLOCKER_PEAK_FRACTION`]) does not. That is what a number sticker lit
+/// by a hall's coloured light looks like: a stroke of the enemy colour, bar-shaped (a "1"),
+/// at half the brightness of the clipped bars beside it. A pair it does not block still
+/// needs its number read to win over the pairs it competes with.
+fn blocks(inner: &LightBar, a: &LightBar, b: &LightBar) -> bool {
+    f32::from(inner.peak) >= BLOCKER_PEAK_FRACTION * f32::from(a.peak.min(b.peak))
 }
 
 /// The pairing measures of a plate's light bars.
@@ -329,6 +346,36 @@ mod tests {
         ]);
         assert_eq!(p.len(), 2, "{p:?}");
         assert!(p.iter().all(|c| c.size == plate_size::SMALL));
+    }
+
+    #[test]
+    fn only_a_bar_about_as_bright_as_the_pair_blocks_it() {
+        // Two clipped bars (ratio 2.4, both sizes) with a longer stroke between them at a
+        // given brightness: a sticker's "1" lit by the hall at half their brightness, or a
+        // neighbouring plate's bar at theirs.
+        let with_inner = |peak: u8| {
+            let mut inner = bar(136.0, 100.0, 40.0);
+            inner.peak = peak;
+            let p = pairs(&[bar(100.0, 100.0, 30.0), inner, bar(172.0, 100.0, 30.0)]);
+            p.iter().any(|c| (c.left, c.right) == (0, 2))
+        };
+        assert!(
+            with_inner(128),
+            "a stroke at half the bars' peak blocks nothing"
+        );
+        assert!(with_inner(178), "just under the fraction");
+        assert!(
+            !with_inner(179),
+            "at 0.7 of their peak it is a bar between them"
+        );
+        assert!(!with_inner(255));
+        // The dimmer pair bar sets the level.
+        let mut left = bar(100.0, 100.0, 30.0);
+        left.peak = 150;
+        let mut inner = bar(136.0, 100.0, 40.0);
+        inner.peak = 128;
+        let p = pairs(&[left, inner, bar(172.0, 100.0, 30.0)]);
+        assert!(!p.iter().any(|c| (c.left, c.right) == (0, 2)), "{p:?}");
     }
 
     #[test]

@@ -594,6 +594,41 @@ mod tests {
     }
 
     #[test]
+    fn a_sticker_lit_in_the_enemy_colour_does_not_block_its_own_plate() {
+        // A hall lit blue tints the white "1" as the real koala frames show it (blue 140,
+        // green 60, red 45): its stroke passes as a blue light bar between the plate's bars,
+        // at about half their brightness.
+        let cam = CameraConfig::default();
+        let mut p = Plate::new(LARGE, 1, Blue, [0.0, 0.05, 3.0], 0.0);
+        p.ink = [140.0, 60.0, 45.0];
+        let img = render(&cam, &[p]);
+        let mut det = Detector::new(&DetectorConfig::default(), &cam).unwrap();
+        let mut out = ArmorList::default();
+        let bytes = img.data_bytes().unwrap();
+        det.detect(bytes, cam.width, cam.height, cam.width * 3, Blue, &mut out)
+            .unwrap();
+        let bars = det.light_bars();
+        assert_eq!(bars.len(), 3, "the bars and the numeral's stroke: {bars:?}");
+        let stroke = bars.iter().map(|b| b.peak).min().unwrap();
+        let bar = bars.iter().map(|b| b.peak).max().unwrap();
+        assert!(f32::from(stroke) < 0.7 * f32::from(bar), "{bars:?}");
+        assert_eq!(out.count, 1, "{:?}", out.armors());
+        check(&out.armors()[0], &p, 1.0);
+        // As bright as the bars, the stroke is another plate's bar: no cross pair over it.
+        p.ink = [255.0, 190.0, 150.0];
+        let out = detect_in(&[p], Blue);
+        let want = p.corners(&cam);
+        let near = |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).hypot(a[1] - b[1]) < 3.0;
+        assert!(
+            !out.armors()
+                .iter()
+                .any(|a| near(a.corners[0], want[0]) && near(a.corners[3], want[3])),
+            "{:?}",
+            out.armors()
+        );
+    }
+
+    #[test]
     fn every_label_is_read_and_labels_must_fit_the_plate_size() {
         for label in 1..=8u8 {
             let size = if label == 1 || label == 8 {

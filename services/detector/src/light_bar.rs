@@ -34,6 +34,11 @@ pub struct LightBar {
     pub tilt_deg: f32,
     /// Colour of the bar's light.
     pub color: ArmorColor,
+    /// Brightness of the bar's centre line in its colour's channel, grey level (the median
+    /// over the blob's rows of each row's brightest pixel); 255 where not measured. A plate's
+    /// own bars are alike in it; a number sticker lit by a hall's coloured light, which can
+    /// pass the colour and shape tests, is far dimmer than the bars beside it.
+    pub peak: u8,
 }
 
 impl LightBar {
@@ -50,6 +55,7 @@ impl LightBar {
             width,
             tilt_deg: dx.atan2(dy).to_degrees(),
             color,
+            peak: u8::MAX,
         }
     }
 }
@@ -334,6 +340,7 @@ fn blob_bar(
             }
             None => on_enemy,
         };
+        bar.peak = c.peak;
     }
     if pale {
         Verdict::Pale(bar)
@@ -603,6 +610,8 @@ pub const END_FRACTION: f32 = 0.75;
 /// Brightness levels of one blob's core, enemy-channel grey levels.
 #[derive(Debug, Clone, Copy)]
 struct CoreLevels {
+    /// The bar's peak: the median of the blob's row maxima.
+    peak: u8,
     /// Pixels of the core are at least this bright.
     core: u8,
     /// A bar ends where its centre-line profile falls below this.
@@ -633,9 +642,11 @@ impl CoreLevels {
             return None;
         }
         let mid = maxima.len() / 2;
-        let peak = f32::from(*maxima.select_nth_unstable(mid).1);
+        let peak_level = *maxima.select_nth_unstable(mid).1;
+        let peak = f32::from(peak_level);
         let core = (CORE_FRACTION * peak).round().clamp(f32::from(seed), 255.0) as u8;
         Some(CoreLevels {
+            peak: peak_level,
             core,
             end: (END_FRACTION * peak).max(1.0),
         })

@@ -48,6 +48,8 @@ pub struct Plate {
     /// Yaw about camera +y (down), degrees.
     pub yaw_deg: f64,
     pub bars: Bars,
+    /// Colour of the sticker's numeral, BGR: white-grey, or tinted by a hall's light.
+    pub ink: [f64; 3],
 }
 
 impl Plate {
@@ -59,6 +61,7 @@ impl Plate {
             position: Vector3::from(position),
             yaw_deg,
             bars: Bars::Lit,
+            ink: [INK; 3],
         }
     }
 
@@ -185,7 +188,7 @@ impl Plate {
                     if glyphs::inked(&g, c, r) {
                         let x0 = -0.025 + 0.01 * c as f64;
                         let y0 = -0.035 + 0.01 * r as f64;
-                        self.quad(img, o, cam, [x0, x0 + 0.01], [y0, y0 + 0.01], [INK; 3]);
+                        self.quad(img, o, cam, [x0, x0 + 0.01], [y0, y0 + 0.01], self.ink);
                     }
                 }
             }
