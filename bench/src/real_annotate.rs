@@ -1,5 +1,6 @@
 //! Pictures of what the detector got wrong on real frames (`hawkeye bench detect
-//! --real-misses DIR`): one PNG per missed plate and per false detection, a crop around it
+//! --real-misses DIR`): one PNG per missed plate, per plate found without its number read
+//! (`unsure`, `misread`) and per false detection, a crop around it
 //! enlarged so that a few-pixel bar can be seen, with the labelled place (green), the light
 //! bars the detector found in the plate's colour (yellow) and its detections (magenta).
 //!
@@ -74,6 +75,17 @@ impl MissWriter {
             return Ok(()); // a plate without a place cannot be shown
         };
         self.write(img, "missed", &outline, frame)
+    }
+
+    /// A crop around the detection `det` of a labelled plate of `img` whose number it did not
+    /// read (`unsure`) or read as another (`misread`).
+    pub fn unread(&mut self, img: &RealImage, det: &Armor, frame: &Frame<'_>) -> Result<()> {
+        let what = if det.label == hawkeye_shared::messages::label::NONE {
+            "unsure"
+        } else {
+            "misread"
+        };
+        self.write(img, what, &det.corners, frame)
     }
 
     /// A crop around the false detection `det` of `img`.
@@ -262,5 +274,37 @@ mod tests {
         assert_eq!(px(74.0, 38.0).0, GREEN, "the box's top edge");
         assert_eq!(px(60.0, 50.0).0, YELLOW, "the bar");
         assert_eq!(px(75.0, 50.0).0, [30, 30, 30], "the frame itself");
+    }
+
+    #[test]
+    fn plates_found_without_their_number_are_named_unsure_or_misread() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut w = MissWriter::new(dir.path()).unwrap();
+        let (width, height) = (200u32, 100u32);
+        let bgr = vec![30u8; (width * height * 3) as usize];
+        let img = RealImage {
+            file: "images/rec_0002.jpg".into(),
+            recording: "armor_boxes/rec".into(),
+            fully_annotated: true,
+            plate_size: None,
+            plates: vec![],
+        };
+        let mut det = Armor {
+            corners: [[60.0, 40.0], [60.0, 60.0], [90.0, 60.0], [90.0, 40.0]],
+            ..Armor::default()
+        };
+        for label in [0, 3] {
+            det.label = label;
+            let frame = Frame::new(&bgr, (width, height), &[], std::slice::from_ref(&det));
+            w.unread(&img, &det, &frame).unwrap();
+        }
+        assert_eq!(w.written, 2);
+        for name in ["rec_0002_unsure_75_50.png", "rec_0002_misread_75_50.png"] {
+            let png = image::open(dir.path().join(name)).unwrap().to_rgb8();
+            assert!(
+                png.pixels().any(|p| p.0 == MAGENTA),
+                "{name}: the detection"
+            );
+        }
     }
 }

@@ -464,7 +464,16 @@ fn count(falses: &Option<Vec<Armor>>) -> Option<u32> {
     falses.as_ref().map(|f| f.len() as u32)
 }
 
-/// Pictures of the plates of `img` that `det` missed and of its false detections
+/// The colour of a detection's lights.
+fn color_of(d: &Armor) -> ArmorColor {
+    if d.color == ArmorColor::Blue as u8 {
+        ArmorColor::Blue
+    } else {
+        ArmorColor::Red
+    }
+}
+
+/// Pictures of the plates of `img` that `det` missed or did not read and of its false detections
 /// ([`MissWriter`]), each with the light bars `det` finds in its colour.
 fn annotate(
     m: &mut MissWriter,
@@ -487,13 +496,18 @@ fn annotate(
         let frame = Frame::new(bgr, (width, height), &bars, dets);
         m.missed(img, p, &frame)?;
     }
-    for d in falses.unwrap_or_default() {
-        let color = if d.color == ArmorColor::Blue as u8 {
-            ArmorColor::Blue
-        } else {
-            ArmorColor::Red
+    for (p, hit) in img.plates.iter().zip(hits) {
+        let (Some(d), Some(lbl)) = (hit, p.label) else {
+            continue;
         };
-        let bars = bars_of(det, color)?;
+        if d.label != lbl {
+            let bars = bars_of(det, color_of(d))?;
+            let frame = Frame::new(bgr, (width, height), &bars, dets);
+            m.unread(img, d, &frame)?;
+        }
+    }
+    for d in falses.unwrap_or_default() {
+        let bars = bars_of(det, color_of(d))?;
         let frame = Frame::new(bgr, (width, height), &bars, dets);
         m.false_detection(img, d, &frame)?;
     }

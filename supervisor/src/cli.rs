@@ -449,10 +449,11 @@ pub struct BenchDetectArgs {
     /// Without it the shipped model, trained on every real recording, reads them all.
     #[arg(long, value_name = "DIR")]
     pub number_folds: Option<std::path::PathBuf>,
-    /// Write DIR/<frame>_missed_<x>_<y>.png and <frame>_false_<x>_<y>.png (folder made if
-    /// missing): an enlarged crop of every real plate missed and every false detection on a
-    /// real frame, with the labelled place (green), the light bars found (yellow) and the
-    /// detections (magenta).
+    /// Write DIR/<frame>_missed_<x>_<y>.png, <frame>_unsure_<x>_<y>.png,
+    /// <frame>_misread_<x>_<y>.png and <frame>_false_<x>_<y>.png (folder made if missing): an
+    /// enlarged crop of every real plate missed, found without its number or with another
+    /// number, and of every false detection on a real frame, with the labelled place (green),
+    /// the light bars found (yellow) and the detections (magenta).
     #[arg(long, value_name = "DIR")]
     pub real_misses: Option<std::path::PathBuf>,
     /// Write DIR/detect.png (folder made if missing): recall and distance error p95 by

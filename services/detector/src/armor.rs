@@ -255,6 +255,61 @@ pub fn select_disjoint(cands: &mut Vec<PairCandidate>, used: &mut Vec<bool>) {
     });
 }
 
+/// A floor reflection lies at least this many of its plate's bar lengths below the plate.
+pub const REFLECTION_MIN_DROP: f32 = 1.5;
+/// … and at most this many (a plate 0.1–0.2 m above the floor, its 55 mm bars about 10 mm
+/// shorter lit: the mirror image is 4–8 bar lengths lower, more seen from above).
+pub const REFLECTION_MAX_DROP: f32 = 10.0;
+/// A reflection's bars are each within this many bar lengths of the plate's in x (a floor
+/// mirrors straight down; a roughly level camera keeps it so).
+pub const REFLECTION_MAX_SHIFT: f32 = 0.6;
+
+/// Drops from `cands` every pair whose number is not read that is the floor reflection of
+/// another pair of `cands`: its left and right bars each straight below the other's
+/// ([`REFLECTION_MAX_SHIFT`], [`REFLECTION_MIN_DROP`]–[`REFLECTION_MAX_DROP`] bar lengths of
+/// the plate lower) and both dimmer than the plate's dimmer bar ([`LightBar::peak`]; a floor
+/// reflects part of the light). Polished arena floors mirror a plate's bars into a pair that
+/// passes every pairing test and has no sticker between. `bars` and `pale` are the lists the
+/// pairs index (see [`find_pairs`]); a pair with an index past both (a keypoint detection's
+/// own) is never taken for either.
+pub fn drop_reflections(cands: &mut Vec<PairCandidate>, bars: &[LightBar], pale: &[LightBar]) {
+    let n = bars.len() + pale.len();
+    let known = |c: &PairCandidate| c.left < n && c.right < n;
+    let peaks = |c: &PairCandidate| {
+        let (a, b) = (bar_at(bars, pale, c.left), bar_at(bars, pale, c.right));
+        (a.peak.min(b.peak), a.peak.max(b.peak))
+    };
+    let mid = |p: [f32; 2], q: [f32; 2]| [(p[0] + q[0]) * 0.5, (p[1] + q[1]) * 0.5];
+    let below = |img: &PairCandidate, plate: &PairCandidate| {
+        let (c, p) = (&img.corners, &plate.corners);
+        let dist = |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        let len = 0.5 * (dist(p[0], p[1]) + dist(p[3], p[2]));
+        [((c[0], c[1]), (p[0], p[1])), ((c[3], c[2]), (p[3], p[2]))]
+            .iter()
+            .all(|&((it, ib), (pt, pb))| {
+                let (ci, cp) = (mid(it, ib), mid(pt, pb));
+                let drop = ci[1] - cp[1];
+                (ci[0] - cp[0]).abs() <= REFLECTION_MAX_SHIFT * len
+                    && drop >= REFLECTION_MIN_DROP * len
+                    && drop <= REFLECTION_MAX_DROP * len
+            })
+    };
+    let reflection: Vec<bool> = cands
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            r.label == label::NONE
+                && known(r)
+                && cands
+                    .iter()
+                    .enumerate()
+                    .any(|(j, p)| j != i && known(p) && peaks(r).1 < peaks(p).0 && below(r, p))
+        })
+        .collect();
+    let mut flags = reflection.iter();
+    cands.retain(|_| !flags.next().copied().unwrap_or(false));
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -376,6 +431,45 @@ mod tests {
         inner.peak = 128;
         let p = pairs(&[left, inner, bar(172.0, 100.0, 30.0)]);
         assert!(!p.iter().any(|c| (c.left, c.right) == (0, 2)), "{p:?}");
+    }
+
+    #[test]
+    fn a_dimmer_unread_pair_straight_below_a_plate_is_its_reflection() {
+        // A plate (bars 30 px, peak 255, centres at y 100) and a pair 200 px (6.7 bar lengths)
+        // lower.
+        let cands = |lower_peak: u8, lower_x: f32, drop: f32, label: u8| {
+            let mut bars = vec![bar(100.0, 100.0, 30.0), bar(172.0, 100.0, 30.0)];
+            for x in [lower_x, lower_x + 72.0] {
+                let mut b = bar(x, 100.0 + drop, 34.0);
+                b.peak = lower_peak;
+                bars.push(b);
+            }
+            let mut out = pairs(&bars);
+            let mut used = Vec::new();
+            select_disjoint(&mut out, &mut used);
+            assert_eq!(out.len(), 2, "{out:?}");
+            for c in &mut out {
+                c.label = if c.left >= 2 { label } else { 3 };
+            }
+            drop_reflections(&mut out, &bars, &[]);
+            out.iter()
+                .map(|c| (c.left.min(c.right), c.label))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(cands(150, 100.0, 200.0, label::NONE), vec![(0, 3)]);
+        assert_eq!(
+            cands(150, 112.0, 200.0, label::NONE),
+            vec![(0, 3)],
+            "12 px aside"
+        );
+        // Kept: as bright as the plate, read, beside it, too close or too far below.
+        assert_eq!(cands(255, 100.0, 200.0, label::NONE).len(), 2);
+        assert_eq!(cands(150, 100.0, 200.0, 4).len(), 2);
+        assert_eq!(cands(150, 125.0, 200.0, label::NONE).len(), 2);
+        assert_eq!(cands(150, 100.0, 40.0, label::NONE).len(), 2);
+        assert_eq!(cands(150, 100.0, 320.0, label::NONE).len(), 2);
+        // Above the plate it is no reflection.
+        assert_eq!(cands(150, 100.0, -200.0, label::NONE).len(), 2);
     }
 
     #[test]

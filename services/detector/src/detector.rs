@@ -211,6 +211,13 @@ impl Detector {
         let network_number = self.find_plate_candidates(image, frame, enemy)?;
         self.read_numbers(network_number)?;
         armor::select_disjoint(&mut self.candidates.pairs, &mut self.used);
+        // Keypoint candidates index bars only (or none: their own indices past them).
+        let pale = if self.keypoint.is_some() {
+            &[][..]
+        } else {
+            &self.candidates.pale[..]
+        };
+        armor::drop_reflections(&mut self.candidates.pairs, &self.candidates.bars, pale);
         self.push_armors(enemy, out)
     }
 
@@ -626,6 +633,24 @@ mod tests {
             "{:?}",
             out.armors()
         );
+    }
+
+    #[test]
+    fn the_floor_reflection_of_a_plate_is_not_a_plate() {
+        // The plate 0.15 m above a polished floor: its mirror image 0.3 m lower, dimmer, and
+        // with no sticker (a reflection of the sticker is too faint to show).
+        for color in [Red, Blue] {
+            let plate = Plate::new(SMALL, 3, color, [0.1, 0.0, 3.0], 10.0);
+            let mut mirror = Plate::new(SMALL, label::NONE, color, [0.1, 0.3, 3.0], 10.0);
+            mirror.bars = Bars::Dim;
+            let out = detect_in(&[plate, mirror], color);
+            assert_eq!(out.count, 1, "{color:?}: {:?}", out.armors());
+            check(&out.armors()[0], &plate, 1.0);
+            // The same dim pair beside the plate instead is reported (unread).
+            mirror.position.x = -0.4;
+            let out = detect_in(&[plate, mirror], color);
+            assert_eq!(out.count, 2, "{color:?}: {:?}", out.armors());
+        }
     }
 
     #[test]

@@ -33,6 +33,8 @@ pub enum Bars {
     /// The left bar lit, the right one's core clipped white in a grey glow (a bar whose colour
     /// no pixel of it or of its rim tells).
     RightClipped,
+    /// In the plate's colour at 0.6 of the brightness, as a polished floor mirrors them.
+    Dim,
     /// Not at all.
     Off,
 }
@@ -201,6 +203,11 @@ impl Plate {
             Bars::Off => return,
             Bars::White => (([90.0; 3], [230.0; 3]), ([90.0; 3], [230.0; 3])),
             Bars::Lit => (lit, lit),
+            Bars::Dim => {
+                let dim = |c: [f64; 3]| c.map(|v| 0.6 * v);
+                let d = (dim(lit.0), dim(lit.1));
+                (d, d)
+            }
             Bars::RightClipped => (lit, ([90.0; 3], [255.0; 3])),
         };
         for (sx, (glow, _)) in [(-hw, left), (hw, right)] {
