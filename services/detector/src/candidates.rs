@@ -6,7 +6,7 @@
 use crate::armor::{self, PairCandidate};
 use crate::error::DetectError;
 use crate::frame::FrameView;
-use crate::light_bar::{LightBar, LightBarFinder};
+use crate::light_bar::{LightBarFinder, LightBars};
 use hawkeye_shared::config::DetectorConfig;
 use hawkeye_shared::messages::ArmorColor;
 use opencv::core::{Mat, ToInputArray};
@@ -15,11 +15,8 @@ use opencv::core::{Mat, ToInputArray};
 pub struct CandidateStage {
     cfg: DetectorConfig,
     finder: LightBarFinder,
-    /// The light bars of the enemy colour found in the last frame.
-    pub(crate) bars: Vec<LightBar>,
-    /// The pale bars of the last frame (clipped white, colour unknown), which may only
-    /// partner a bar of `bars`.
-    pub(crate) pale: Vec<LightBar>,
+    /// The light bars (of the enemy colour, and pale) found in the last frame.
+    pub(crate) found: LightBars,
     /// The plate candidates of the last frame.
     pub(crate) pairs: Vec<PairCandidate>,
 }
@@ -30,8 +27,7 @@ impl CandidateStage {
         CandidateStage {
             cfg: cfg.clone(),
             finder: LightBarFinder::new(),
-            bars: Vec::new(),
-            pale: Vec::new(),
+            found: LightBars::default(),
             pairs: Vec::new(),
         }
     }
@@ -73,8 +69,7 @@ impl CandidateStage {
             frame.stride as usize,
             enemy,
             &self.cfg,
-            &mut self.bars,
-            &mut self.pale,
+            &mut self.found,
         )?;
         Ok(())
     }
@@ -88,7 +83,8 @@ impl CandidateStage {
         enemy: ArmorColor,
     ) -> Result<(), DetectError> {
         self.find_light_bars(image, frame, enemy)?;
-        armor::find_pairs(&self.bars, &self.pale, enemy, &self.cfg, &mut self.pairs);
+        let found = &self.found;
+        armor::find_pairs(&found.bars, &found.pale, enemy, &self.cfg, &mut self.pairs);
         Ok(())
     }
 

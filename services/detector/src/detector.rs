@@ -134,7 +134,7 @@ impl Detector {
 
     /// The light bars of the enemy colour found in the last frame.
     pub fn light_bars(&self) -> &[LightBar] {
-        &self.candidates.bars
+        &self.candidates.found.bars
     }
 
     /// Detects the plates with light bars of colour `enemy` in a BGR8 frame of `width` ×
@@ -215,9 +215,13 @@ impl Detector {
         let pale = if self.keypoint.is_some() {
             &[][..]
         } else {
-            &self.candidates.pale[..]
+            &self.candidates.found.pale[..]
         };
-        armor::drop_reflections(&mut self.candidates.pairs, &self.candidates.bars, pale);
+        armor::drop_reflections(
+            &mut self.candidates.pairs,
+            &self.candidates.found.bars,
+            pale,
+        );
         self.push_armors(enemy, out)
     }
 
@@ -247,7 +251,7 @@ impl Detector {
         )?;
         keypoint_pairs(
             &kp.detections,
-            &self.candidates.bars,
+            &self.candidates.found.bars,
             enemy,
             &self.cfg,
             kp.network_number,

@@ -55,7 +55,7 @@ pub use debayer::debayer_rggb;
 pub use detector::Detector;
 pub use error::{DetectError, DetectorError};
 pub use frame::FrameView;
-pub use light_bar::LightBar;
+pub use light_bar::{LightBar, LightBars};
 pub use number::onnx::OnnxClassifier;
 pub use number::{Classification, NumberClassifier, TemplateClassifier};
 pub use ort_runtime::OnnxLoadError;

@@ -60,6 +60,16 @@ impl LightBar {
     }
 }
 
+/// The light bars of one frame, as [`LightBarFinder::find`] returns them.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct LightBars {
+    /// Bars of the enemy colour.
+    pub bars: Vec<LightBar>,
+    /// Pale bars: bar-shaped, clipped white, their colour named by neither them nor their rim;
+    /// each may only partner a bar of `bars` ([`crate::armor::find_pairs`]).
+    pub pale: Vec<LightBar>,
+}
+
 /// The image channel that carries a team's light (BGR8 byte offset).
 pub fn channel_of(color: ArmorColor) -> usize {
     match color {
@@ -106,8 +116,8 @@ impl LightBarFinder {
     /// Finds the light bars of colour `enemy` in a BGR8 frame.
     ///
     /// `frame` is the frame as a Mat and `bytes`/`stride` the same pixels as bytes (row `y`
-    /// starts at `y * stride`); the shape and colour tests read the bytes directly. Bars are
-    /// appended to `out` after clearing it.
+    /// starts at `y * stride`); the shape and colour tests read the bytes directly. `out` is
+    /// cleared, then filled.
     ///
     /// Shape: the blob's pixels (set pixels of the thresholded channel inside the contour's
     /// row spans) are reduced to their centroid and covariance; the major axis is the bar's
@@ -131,9 +141,8 @@ impl LightBarFinder {
     ///
     /// Pale: a blob of a bar's shape that is clipped white and whose colour neither it nor its
     /// rim names (a bar whose lens fringes it red on one side and lavender on the other, over
-    /// a background that leaves its falloff grey) goes to `pale`, not `out`: it may only
-    /// partner a bar of the enemy colour.
-    #[allow(clippy::too_many_arguments)]
+    /// a background that leaves its falloff grey) goes to `out.pale`, not `out.bars`: it may
+    /// only partner a bar of the enemy colour.
     pub fn find(
         &mut self,
         frame: &impl core::ToInputArray,
@@ -141,11 +150,10 @@ impl LightBarFinder {
         stride: usize,
         enemy: ArmorColor,
         cfg: &DetectorConfig,
-        out: &mut Vec<LightBar>,
-        pale: &mut Vec<LightBar>,
+        out: &mut LightBars,
     ) -> opencv::Result<()> {
-        out.clear();
-        pale.clear();
+        out.bars.clear();
+        out.pale.clear();
         core::extract_channel(frame, &mut self.channel, channel_of(enemy) as i32)?;
         imgproc::threshold(
             &self.channel,
@@ -193,9 +201,11 @@ impl LightBarFinder {
                 depth: 0,
             };
             match blob_bar(&image, &blob, enemy, cfg) {
-                Verdict::Bar(bar) => out.push(bar),
-                Verdict::Pale(bar) => pale.push(bar),
-                Verdict::Shapeless => split_seed(&image, &blob, &mut self.plane, enemy, cfg, out)?,
+                Verdict::Bar(bar) => out.bars.push(bar),
+                Verdict::Pale(bar) => out.pale.push(bar),
+                Verdict::Shapeless => {
+                    split_seed(&image, &blob, &mut self.plane, enemy, cfg, &mut out.bars)?
+                }
                 Verdict::Refused => {}
             }
         }
@@ -1053,19 +1063,11 @@ mod tests {
     /// The bars and the pale bars of `m`.
     fn find_with_pale(m: &Mat, enemy: ArmorColor) -> (Vec<LightBar>, Vec<LightBar>) {
         let mut f = LightBarFinder::new();
-        let (mut out, mut pale) = (Vec::new(), Vec::new());
+        let mut out = LightBars::default();
         let bytes = m.data_bytes().unwrap();
-        f.find(
-            m,
-            bytes,
-            900,
-            enemy,
-            &DetectorConfig::default(),
-            &mut out,
-            &mut pale,
-        )
-        .unwrap();
-        (out, pale)
+        f.find(m, bytes, 900, enemy, &DetectorConfig::default(), &mut out)
+            .unwrap();
+        (out.bars, out.pale)
     }
 
     /// A bar whose core (x 100..=105, y 50..=79) is `core` inside a 2-px rim of colour `rim`
@@ -1080,11 +1082,10 @@ mod tests {
             ..DetectorConfig::default()
         };
         let mut f = LightBarFinder::new();
-        let mut out = Vec::new();
+        let mut out = LightBars::default();
         let bytes = m.data_bytes().unwrap();
-        f.find(&m, bytes, 900, enemy, &cfg, &mut out, &mut Vec::new())
-            .unwrap();
-        out
+        f.find(&m, bytes, 900, enemy, &cfg, &mut out).unwrap();
+        out.bars
     }
 
     const RED_CORE: Scalar = Scalar::new(150.0, 150.0, 255.0, 0.0);
