@@ -44,12 +44,12 @@ impl StationPicker {
     /// The next frame: its gimbal → base attitude (`None`: none valid) and the gimbal's rate
     /// at its exposure, rad/s. True when it is a new station's view.
     pub fn offer(&mut self, attitude: Option<UnitQuaternion<f64>>, rate_rad_s: f64) -> bool {
-        let Some(q) = attitude.filter(|_| rate_rad_s <= self.opts.max_rate_rad_s) else {
+        let Some(q) = attitude.filter(|_| self.opts.is_still(rate_rad_s)) else {
             self.dwell = None;
             return false;
         };
         match &mut self.dwell {
-            Some((first, n)) if first.angle_to(&q).to_degrees() <= self.opts.same_station_deg => {
+            Some((first, n)) if self.opts.same_station(first, &q) => {
                 *n += 1;
             }
             _ => {

@@ -152,6 +152,20 @@ impl Default for StillOptions {
     }
 }
 
+impl StillOptions {
+    /// Whether a frame taken while the gimbal turned at `rate_rad_s` is still.
+    pub fn is_still(&self, rate_rad_s: f64) -> bool {
+        rate_rad_s <= self.max_rate_rad_s
+    }
+
+    /// Whether a still frame at attitude `q` belongs to the dwell whose first frame was at
+    /// `first` (within [`StillOptions::same_station_deg`]). The recorded and the live pickers
+    /// ([`still_stations`], [`crate::live::StationPicker`]) share this rule.
+    pub fn same_station(&self, first: &UnitQuaternion<f64>, q: &UnitQuaternion<f64>) -> bool {
+        first.angle_to(q).to_degrees() <= self.same_station_deg
+    }
+}
+
 /// One station: the frame in the middle of a still dwell.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Still {
@@ -302,14 +316,14 @@ pub fn still_stations(
             close(&mut dwell, &mut out);
             continue;
         };
-        if rates[i] > opts.max_rate_rad_s {
+        if !opts.is_still(rates[i]) {
             out.moving += 1;
             close(&mut dwell, &mut out);
             continue;
         }
         let joins = dwell.last().is_some_and(|&j| {
             h.seq.saturating_sub(headers[j].seq) <= opts.max_seq_gap
-                && first.is_some_and(|f| f.angle_to(&q).to_degrees() <= opts.same_station_deg)
+                && first.is_some_and(|f| opts.same_station(&f, &q))
         });
         if !joins {
             close(&mut dwell, &mut out);

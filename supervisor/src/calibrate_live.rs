@@ -128,7 +128,10 @@ impl Feed {
                     std::thread::sleep(Duration::from_micros(300));
                     self.drain_states();
                 }
-                let rate = self.rate_at(exposed);
+                // The ring buffer made contiguous in place (rotated, not copied), so the
+                // states can be searched as one slice.
+                let rate =
+                    hawkeye_calibrate::recorded::rate_at(self.history.make_contiguous(), exposed);
                 return Ok(Some(f(h, sample.payload(), rate)));
             }
             if start.elapsed() >= timeout {
@@ -155,17 +158,6 @@ impl Feed {
                 timeout.as_secs_f64()
             )
         })
-    }
-
-    /// The gimbal's angular rate at host instant `t_ns`, from the states (rad/s).
-    pub fn rate_at(&self, t_ns: u64) -> Option<f64> {
-        let (a, b) = self.history.as_slices();
-        if b.is_empty() {
-            hawkeye_calibrate::recorded::rate_at(a, t_ns)
-        } else {
-            let all: Vec<GimbalState> = self.history.iter().copied().collect();
-            hawkeye_calibrate::recorded::rate_at(&all, t_ns)
-        }
     }
 
     /// Every state kept, oldest first.
@@ -440,27 +432,21 @@ pub(crate) fn stations(
             centre.0.to_degrees(),
             centre.1.to_degrees()
         );
-        let driver = Driver::start(instance, Motion::Hold(centre.0, centre.1))?;
-        for (k, (dy, dp)) in plan.iter().enumerate() {
-            driver.set(Motion::Hold(centre.0 + dy, centre.1 + dp));
-            let until = Instant::now() + STATION_TIMEOUT;
-            let mut took = false;
-            while !took && Instant::now() < until.min(deadline) {
-                took = taker.offer(&mut feed)?;
-            }
-            if !took {
-                tracing::warn!(
-                    "station {} of {}: the gimbal did not settle below {} rad/s within {:.0} s; going on",
-                    k + 1,
-                    plan.len(),
-                    still.max_rate_rad_s,
-                    STATION_TIMEOUT.as_secs_f64()
-                );
-            }
+        let taken = drive_through(instance, centre, &plan, deadline, || taker.offer(&mut feed))?;
+        for k in taken
+            .iter()
+            .enumerate()
+            .filter(|(_, &t)| !t)
+            .map(|(k, _)| k)
+        {
+            tracing::warn!(
+                "station {} of {}: the gimbal did not settle below {} rad/s within {:.0} s; went on",
+                k + 1,
+                plan.len(),
+                still.max_rate_rad_s,
+                STATION_TIMEOUT.as_secs_f64()
+            );
         }
-        driver.set(Motion::Hold(centre.0, centre.1));
-        std::thread::sleep(Duration::from_millis(300));
-        drop(driver);
     } else {
         tracing::info!(
             "taking {wanted} stations from instance {instance:?}: move the gimbal to a new attitude and hold it still for a moment, {wanted} times (both axes)"
@@ -544,6 +530,34 @@ impl StationTaker {
         });
         Ok(true)
     }
+}
+
+/// Drives the gimbal (the verb's own [`Driver`]) to each station of `plan` (yaw, pitch
+/// offsets from `centre`, radians, the MCU's base frame) in turn and calls `at_station` until it
+/// says the station is done, for at most [`STATION_TIMEOUT`] a station and not past
+/// `deadline`; then holds the centre again for a moment before the gimbal goes back to the
+/// predictor. Whether each station was done, in plan order.
+fn drive_through(
+    instance: &str,
+    centre: (f64, f64),
+    plan: &[(f64, f64)],
+    deadline: Instant,
+    mut at_station: impl FnMut() -> Result<bool>,
+) -> Result<Vec<bool>> {
+    let driver = Driver::start(instance, Motion::Hold(centre.0, centre.1))?;
+    let mut done = Vec::with_capacity(plan.len());
+    for (dy, dp) in plan {
+        driver.set(Motion::Hold(centre.0 + dy, centre.1 + dp));
+        let until = Instant::now() + STATION_TIMEOUT;
+        let mut took = false;
+        while !took && Instant::now() < until.min(deadline) {
+            took = at_station()?;
+        }
+        done.push(took);
+    }
+    driver.set(Motion::Hold(centre.0, centre.1));
+    std::thread::sleep(Duration::from_millis(300));
+    Ok(done)
 }
 
 /// Longest the sweep waits at one station for the gimbal to settle.
@@ -716,22 +730,16 @@ pub(crate) fn camera_views(
     };
     if let Some((centre, plan)) = plan {
         tracing::info!("sweeping {} stations over the board's room", plan.len());
-        let driver = Driver::start(instance, Motion::Hold(centre.0, centre.1))?;
         let mut settle = StationPicker::new(StillOptions::default(), 0.0);
-        for (dy, dp) in plan {
-            driver.set(Motion::Hold(centre.0 + dy, centre.1 + dp));
-            let until = Instant::now() + STATION_TIMEOUT;
-            while Instant::now() < until.min(deadline) {
-                let g = grab_with_attitude(&mut feed, Duration::from_secs(5))?;
-                let q = recorded::attitude_of(&g.header);
-                if settle.offer(q, g.rate.unwrap_or(f64::INFINITY)) {
-                    keep(g, &mut views)?;
-                    break;
-                }
+        drive_through(instance, centre, &plan, deadline, || {
+            let g = grab_with_attitude(&mut feed, Duration::from_secs(5))?;
+            let q = recorded::attitude_of(&g.header);
+            if !settle.offer(q, g.rate.unwrap_or(f64::INFINITY)) {
+                return Ok(false);
             }
-        }
-        driver.set(Motion::Hold(centre.0, centre.1));
-        std::thread::sleep(Duration::from_millis(300));
+            keep(g, &mut views)?;
+            Ok(true)
+        })?;
     } else {
         tracing::info!(
             "taking {wanted} views from instance {instance:?}: move the board through the whole image, near and far, tilted each way"
