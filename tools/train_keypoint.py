@@ -618,19 +618,54 @@ def export_onnx(params, norm, path):
         if i < len(LAYERS) - 1:
             nodes.append(helper.make_node("Relu", [cur], [f"r{i}"]))
             cur = f"r{i}"
-    cx, cy = grid_centres()
-    grid = np.zeros((1, GH * GW, 8), dtype=np.float32)
-    grid[0, :, 0::2] = cx.reshape(-1, 1)
-    grid[0, :, 1::2] = cy.reshape(-1, 1)
-
     def i64(name, v):
         inits.append(numpy_helper.from_array(np.array(v, dtype=np.int64), name))
 
-    i64("rows_shape", [0, NOUT, GH * GW])
+    def f32(name, v):
+        inits.append(numpy_helper.from_array(np.array(v, dtype=np.float32), name))
+
+    # The cell grid from the head's own shape, so that the input may be any multiple of 16 in
+    # each direction (a window of the frame at the full frame's scale, as the training crops
+    # are): centre of cell (gy, gx) at ((g + 0.5) * stride - 0.5) input pixels, row gy * gw + gx.
     i64("axis2", [2])
-    for name, a in [("s0", 0), ("s8", 8), ("s9", 9), ("s11", 11), ("s13", 13), ("s21", 21)]:
+    for name, a in [("s0", 0), ("s2", 2), ("s3", 3), ("s4", 4), ("s8", 8), ("s9", 9), ("s11", 11),
+                    ("s13", 13), ("s21", 21)]:
         i64(name, [a])
-    inits.append(numpy_helper.from_array(grid, "grid"))
+    i64("zero", 0)
+    i64("one", 1)
+    i64("ax0", [0])
+    i64("ax1", [1])
+    i64("nout_dims", [0, NOUT])
+    i64("column_shape", [-1, 1])
+    f32("half", 0.5)
+    f32("stride_px", float(STRIDE))
+    nodes += [
+        helper.make_node("Shape", [cur], ["head_shape"]),                    # [N, 21, gh, gw]
+        helper.make_node("Slice", ["head_shape", "s2", "s3"], ["gh1"]),
+        helper.make_node("Slice", ["head_shape", "s3", "s4"], ["gw1"]),
+        helper.make_node("Mul", ["gh1", "gw1"], ["cells"]),
+        helper.make_node("Concat", ["nout_dims", "cells"], ["rows_shape"], axis=0),
+        helper.make_node("Squeeze", ["gh1"], ["gh"]),
+        helper.make_node("Squeeze", ["gw1"], ["gw"]),
+    ]
+    for axis, n, other in [("y", "gh", "ax1"), ("x", "gw", "ax0")]:
+        nodes += [
+            helper.make_node("Range", ["zero", n, "one"], [f"i{axis}"]),
+            helper.make_node("Cast", [f"i{axis}"], [f"f{axis}"], to=TensorProto.FLOAT),
+            helper.make_node("Add", [f"f{axis}", "half"], [f"h{axis}"]),
+            helper.make_node("Mul", [f"h{axis}", "stride_px"], [f"p{axis}"]),
+            helper.make_node("Sub", [f"p{axis}", "half"], [f"c{axis}"]),
+            helper.make_node("Unsqueeze", [f"c{axis}", other], [f"u{axis}"]),
+        ]
+    nodes += [
+        helper.make_node("Concat", ["gh1", "gw1"], ["grid_hw"], axis=0),
+        helper.make_node("Expand", ["uy", "grid_hw"], ["ey"]),               # [gh, gw]
+        helper.make_node("Expand", ["ux", "grid_hw"], ["ex"]),
+        helper.make_node("Reshape", ["ey", "column_shape"], ["gy_col"]),     # [R, 1]
+        helper.make_node("Reshape", ["ex", "column_shape"], ["gx_col"]),
+        helper.make_node("Concat", ["gx_col", "gy_col"] * 4, ["grid8"], axis=1),  # [R, 8]
+        helper.make_node("Unsqueeze", ["grid8", "ax0"], ["grid"]),           # [1, R, 8]
+    ]
     inits.append(numpy_helper.from_array(np.array([float(STRIDE)], dtype=np.float32), "stride"))
     nodes += [
         helper.make_node("Reshape", [cur, "rows_shape"], ["flat"]),        # [N, 21, R]
@@ -650,18 +685,52 @@ def export_onnx(params, norm, path):
     ]
     graph = helper.make_graph(
         nodes, "hawkeye_keypoint",
-        [helper.make_tensor_value_info("images", TensorProto.FLOAT, ["N", 3, IN_H, IN_W])],
-        [helper.make_tensor_value_info("output0", TensorProto.FLOAT, ["N", GH * GW, NOUT])],
+        [helper.make_tensor_value_info("images", TensorProto.FLOAT, ["N", 3, "H", "W"])],
+        [helper.make_tensor_value_info("output0", TensorProto.FLOAT, ["N", "R", NOUT])],
         inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)],
                               producer_name="hawkeye tools/train_keypoint.py")
     model.ir_version = 8
-    model.doc_string = (f"hawkeye armor keypoint net: images float32[N,3,{IN_H},{IN_W}] RGB 0..1 letterboxed -> "
-                        f"output0 float32[N,{GH * GW},21] per stride-{STRIDE} cell (row gy*{GW}+gx): "
+    model.doc_string = (f"hawkeye armor keypoint net: images float32[N,3,H,W] RGB 0..1, H and W multiples of "
+                        f"{STRIDE} ({IN_W}x{IN_H}: the whole frame letterboxed; smaller: a window of the frame at that "
+                        f"scale) -> output0 float32[N,R,21], R = (H/{STRIDE})*(W/{STRIDE}), per stride-{STRIDE} cell "
+                        "(row gy*(W/16)+gx): "
                         "x0 y0 x1 y1 x2 y2 x3 y3 (input px; left-top, left-bottom, right-bottom, right-top), "
                         "obj, red, blue, small, large, c1 c2 c3 c4 c5 outpost sentry base; no NMS")
     onnx.checker.check_model(model)
     onnx.save(model, path)
+
+
+def reexport(src, out):
+    """Writes the weights and input normalisation of `src` (a model this script exported) into
+    the current graph at `out`, and checks that both give the same rows on the full input."""
+    import onnx
+    import onnxruntime as ort
+    from onnx import numpy_helper
+
+    global LAYERS
+    model = onnx.load(src)
+    init = {t.name: numpy_helper.to_array(t) for t in model.graph.initializer}
+    n = sum(1 for k in init if k.startswith("w") and k[1:].isdigit())
+    params = []
+    for i in range(n):
+        params += [init[f"w{i}"].transpose(2, 3, 1, 0).copy(), init[f"b{i}"]]
+    widths = [int(init[f"w{i}"].shape[0]) for i in range(n - 1)]
+    LAYERS = make_layers(widths)
+    norm = (init["in_mean"].reshape(1, 1, 1, 3), init["in_scale"].reshape(1, 1, 1, 3))
+    export_onnx(params, norm, out)
+    rng = np.random.default_rng(0)
+    x = rng.random((2, 3, IN_H, IN_W), dtype=np.float32)
+    old = ort.InferenceSession(src, providers=["CPUExecutionProvider"]).run(None, {"images": x})[0]
+    sess = ort.InferenceSession(out, providers=["CPUExecutionProvider"])
+    new = sess.run(None, {"images": x})[0]
+    assert old.shape == new.shape, (old.shape, new.shape)
+    diff = float(np.abs(old - new).max())
+    assert diff < 1e-4, diff
+    window = sess.run(None, {"images": x[:, :, :144, :192]})[0]
+    assert window.shape == (2, 9 * 12, NOUT), window.shape
+    log(f"re-exported {src} (widths {widths}) to {out} ({os.path.getsize(out)} bytes): rows match "
+        f"to {diff:.1e}; a 192x144 window gives {window.shape[1]} rows")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -689,8 +758,14 @@ def main():
                     help="stop training after this many seconds whatever --steps says")
     ap.add_argument("--out", default=os.path.join(ROOT, "models", "keypoint.onnx"))
     ap.add_argument("--report", default=os.path.join(ROOT, "models", "keypoint_report.md"))
+    ap.add_argument("--reexport", metavar="MODEL",
+                    help="only write MODEL's weights into this script's current graph at --out (no "
+                         "training; the rows are checked to match MODEL's) and exit")
     args = ap.parse_args()
     global LAYERS
+    if args.reexport:
+        reexport(args.reexport, args.out)
+        return
     LAYERS = make_layers(args.widths)
     t_start = time.time()
     rng = np.random.default_rng(args.seed)

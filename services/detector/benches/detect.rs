@@ -47,8 +47,10 @@ fn detect(c: &mut Criterion) {
     });
 }
 
-/// The keypoint backend on the same arena frame: the whole detector, and its letterbox alone
-/// (the network input of 384 × 288 from 1440 × 1080).
+/// The keypoint backend on the same arena frame, again and again as a camera's frames come:
+/// the whole detector with its search window (`detector.keypoint_full_search_every` 10: nine
+/// frames of ten read a window around the last plate), the same reading the whole frame every
+/// time (`_whole`), and the letterbox alone (the network input of 384 × 288 from 1440 × 1080).
 fn detect_keypoint(c: &mut Criterion) {
     opencv::core::set_num_threads(1).expect("opencv threads");
     let mut cfg = Config::default();
@@ -63,6 +65,15 @@ fn detect_keypoint(c: &mut Criterion) {
         .unwrap();
     assert_eq!(out.count, 1, "the arena's front plate is detected");
     c.bench_function("detect_keypoint_arena_frame_one_plate", |b| {
+        b.iter(|| {
+            det.detect(&frame, w, h, stride as u32, ArmorColor::Red, &mut out)
+                .unwrap()
+        })
+    });
+    let mut whole_cfg = cfg.detector.clone();
+    whole_cfg.keypoint_full_search_every = 1;
+    det.set_live(&whole_cfg);
+    c.bench_function("detect_keypoint_arena_frame_one_plate_whole", |b| {
         b.iter(|| {
             det.detect(&frame, w, h, stride as u32, ArmorColor::Red, &mut out)
                 .unwrap()

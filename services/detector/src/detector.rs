@@ -10,6 +10,7 @@ use crate::keypoint::{refine_on_bars, KeypointDetection, KeypointModel};
 use crate::light_bar::LightBar;
 use crate::number::{self, Classification, NumberClassifier};
 use crate::pnp::PnpSolver;
+use crate::search_window::{self, SearchWindow};
 use hawkeye_shared::config::{CameraConfig, DetectorBackend, DetectorConfig, KeypointNumber};
 use hawkeye_shared::frames::quat_to_wire;
 use hawkeye_shared::messages::{
@@ -54,6 +55,53 @@ struct KeypointBackend {
     detections: Vec<KeypointDetection>,
     /// The network's number is used (`detector.keypoint_number = "network"`).
     network_number: bool,
+    /// Where the network looks next (`detector.keypoint_full_search_every`).
+    search: SearchWindow,
+    /// The window the last frame's plates came from; `None`: the whole frame.
+    read: Option<opencv::core::Rect>,
+}
+
+impl KeypointBackend {
+    /// The network's plates of the frame `image` (`width` × `height`) into `detections`: in
+    /// the window the search plan names, or the whole frame (also when the window finds
+    /// nothing, or the model reads whole frames only).
+    fn detect(
+        &mut self,
+        image: &(impl ToInputArray + MatTraitConst),
+        (width, height): (u32, u32),
+        cfg: &DetectorConfig,
+    ) -> Result<(), DetectError> {
+        let (min_obj, max_iou) = (
+            cfg.keypoint_min_objectness as f32,
+            cfg.keypoint_nms_iou as f32,
+        );
+        if !self.model.takes_windows() {
+            self.search.set_full_every(0);
+        }
+        self.read = None;
+        if let Some(window) = self.search.plan() {
+            let size = (width, height);
+            self.model.detect_window(
+                image,
+                size,
+                window,
+                min_obj,
+                max_iou,
+                &mut self.detections,
+            )?;
+            // A plate cut by the window's edge has no true corners there: it waits for the
+            // next whole-frame search (the window follows the plates, which stay well inside).
+            self.detections
+                .retain(|d| search_window::clear_of_edges(&d.corners, window, size));
+            if !self.detections.is_empty() {
+                self.read = Some(window);
+                return Ok(());
+            }
+            self.search.lost();
+        }
+        self.model
+            .detect(image, width, height, min_obj, max_iou, &mut self.detections)
+    }
 }
 
 impl Detector {
@@ -77,6 +125,8 @@ impl Detector {
                 model: KeypointModel::new(&cfg.keypoint_model, &cfg.onnxruntime_path)?,
                 detections: Vec::with_capacity(64),
                 network_number: cfg.keypoint_number == KeypointNumber::Network,
+                search: SearchWindow::new(cfg.keypoint_full_search_every),
+                read: None,
             }),
             DetectorBackend::Classical => None,
         };
@@ -125,11 +175,21 @@ impl Detector {
             self.cfg.keypoint_number,
         ) = built;
         self.candidates.set_config(&self.cfg);
+        if let Some(kp) = self.keypoint.as_mut() {
+            kp.search
+                .set_full_every(self.cfg.keypoint_full_search_every);
+        }
     }
 
     /// Whether the stage should give this detector gravity (`detector.gravity_yaw_search`).
     pub fn gravity_yaw_search(&self) -> bool {
         self.cfg.gravity_yaw_search
+    }
+
+    /// The keypoint backend's search window that gave the last frame's plates (frame pixels),
+    /// or `None` when the whole frame was read (or the backend is the classical one).
+    pub fn keypoint_window(&self) -> Option<opencv::core::Rect> {
+        self.keypoint.as_ref().and_then(|kp| kp.read)
     }
 
     /// The light bars of the enemy colour found in the last frame.
@@ -201,7 +261,7 @@ impl Detector {
     /// (`frame`).
     fn detect_in(
         &mut self,
-        image: &impl ToInputArray,
+        image: &(impl ToInputArray + MatTraitConst),
         frame: FrameView<'_>,
         enemy: ArmorColor,
         out: &mut ArmorList,
@@ -222,7 +282,13 @@ impl Detector {
             &self.candidates.found.bars,
             pale,
         );
-        self.push_armors(enemy, out)
+        self.push_armors(enemy, out)?;
+        if let Some(kp) = self.keypoint.as_mut() {
+            let size = (frame.width, frame.height);
+            kp.search
+                .update(out.armors().iter().map(|a| a.corners), size);
+        }
+        Ok(())
     }
 
     /// The plate candidates of the frame into `self.candidates.pairs`: the light bars, then
@@ -230,7 +296,7 @@ impl Detector {
     /// carry the network's number (`detector.keypoint_number = "network"`).
     fn find_plate_candidates(
         &mut self,
-        image: &impl ToInputArray,
+        image: &(impl ToInputArray + MatTraitConst),
         frame: FrameView<'_>,
         enemy: ArmorColor,
     ) -> Result<bool, DetectError> {
@@ -241,14 +307,7 @@ impl Detector {
         self.candidates.find_light_bars(image, frame, enemy)?;
         let channel = self.candidates.enemy_channel();
         let (width, height) = (channel.cols() as u32, channel.rows() as u32);
-        kp.model.detect(
-            image,
-            width,
-            height,
-            self.cfg.keypoint_min_objectness as f32,
-            self.cfg.keypoint_nms_iou as f32,
-            &mut kp.detections,
-        )?;
+        kp.detect(image, (width, height), &self.cfg)?;
         keypoint_pairs(
             &kp.detections,
             &self.candidates.found.bars,

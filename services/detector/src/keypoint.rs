@@ -239,28 +239,41 @@ enum Layout {
     Columns,
 }
 
-/// Checks a model's input `float32[N, 3, H, W]` (H, W fixed) and first output
-/// `float32[N, R, 21]` or `float32[N, 21, R]`; returns (W, H, layout) or what is wrong.
-fn check_io(session: &Session) -> Result<(u32, u32, Layout), String> {
+/// The cell size of the shipped network, input pixels: a window's input is padded to a
+/// multiple of it.
+pub const KEYPOINT_STRIDE: u32 = 16;
+
+/// Checks a model's input `float32[N, 3, H, W]` (H and W fixed, or both dynamic: the input
+/// may then be any multiple of [`KEYPOINT_STRIDE`], the whole frame at
+/// [`KEYPOINT_INPUT_W`] × [`KEYPOINT_INPUT_H`] or a window of it) and first output
+/// `float32[N, R, 21]` or `float32[N, 21, R]`; returns (W, H, layout, dynamic) or what is
+/// wrong.
+fn check_io(session: &Session) -> Result<(u32, u32, Layout, bool), String> {
     let [input] = session.inputs() else {
         return Err(format!(
             "the model has {} inputs, expected 1",
             session.inputs().len()
         ));
     };
-    let (w, h) = match input.dtype() {
+    let (w, h, dynamic) = match input.dtype() {
         ValueType::Tensor { ty, shape, .. }
-            if *ty == TensorElementType::Float32
-                && shape.len() == 4
-                && shape[1] == 3
-                && shape[2] > 0
-                && shape[3] > 0 =>
+            if *ty == TensorElementType::Float32 && shape.len() == 4 && shape[1] == 3 =>
         {
-            (shape[3] as u32, shape[2] as u32)
+            match (shape[2], shape[3]) {
+                (h, w) if h > 0 && w > 0 => (w as u32, h as u32, false),
+                (h, w) if h <= 0 && w <= 0 => (KEYPOINT_INPUT_W, KEYPOINT_INPUT_H, true),
+                _ => {
+                    return Err(format!(
+                        "input `{}` has H and W {:?}: both fixed or both dynamic",
+                        input.name(),
+                        (shape[2], shape[3])
+                    ))
+                }
+            }
         }
         other => {
             return Err(format!(
-                "input `{}` is {other}, expected float32[N, 3, H, W] with a fixed H and W",
+                "input `{}` is {other}, expected float32[N, 3, H, W]",
                 input.name()
             ))
         }
@@ -290,7 +303,7 @@ fn check_io(session: &Session) -> Result<(u32, u32, Layout), String> {
             ))
         }
     };
-    Ok((w, h, layout))
+    Ok((w, h, layout, dynamic))
 }
 
 /// The keypoint network with its session and scratch buffers (reused between frames).
@@ -300,6 +313,8 @@ pub struct KeypointModel {
     input_w: u32,
     input_h: u32,
     layout: Layout,
+    /// The model takes inputs of any size (a window of the frame).
+    windows: bool,
     half: Mat,
     resized: Mat,
     padded: Mat,
@@ -332,10 +347,11 @@ impl KeypointModel {
             reason,
         };
         let session = load_session(&path, onnxruntime_path, bad)?;
-        let (input_w, input_h, layout) = check_io(&session).map_err(bad)?;
+        let (input_w, input_h, layout, windows) = check_io(&session).map_err(bad)?;
         info!(
-            "keypoint model {} loaded ({input_w}x{input_h} input)",
-            path.display()
+            "keypoint model {} loaded ({input_w}x{input_h} input{})",
+            path.display(),
+            if windows { ", windows of any size" } else { "" }
         );
         Ok(KeypointModel {
             session,
@@ -343,6 +359,7 @@ impl KeypointModel {
             input_w,
             input_h,
             layout,
+            windows,
             half: Mat::default(),
             resized: Mat::default(),
             padded: Mat::default(),
@@ -361,6 +378,12 @@ impl KeypointModel {
         (self.input_w, self.input_h)
     }
 
+    /// Whether the model reads windows of a frame ([`KeypointModel::detect_window`]): its
+    /// input's H and W are dynamic.
+    pub fn takes_windows(&self) -> bool {
+        self.windows
+    }
+
     /// Runs the network on a BGR8 frame of `width` × `height` pixels and replaces `out` with
     /// the plates of objectness at least `min_objectness`, suppressed at `max_iou`
     /// ([`suppress`]), in frame pixels, best first.
@@ -373,16 +396,61 @@ impl KeypointModel {
         max_iou: f32,
         out: &mut Vec<KeypointDetection>,
     ) -> Result<(), DetectError> {
-        out.clear();
         let lb = Letterbox::new(width, height, self.input_w, self.input_h);
+        self.infer(frame, &lb, [0.0; 2], (min_objectness, max_iou), out)
+    }
+
+    /// Like [`KeypointModel::detect`], on the window `window` (frame pixels, inside the frame)
+    /// of a BGR8 frame of `width` × `height` pixels only, read at the scale of the whole frame
+    /// ([`Letterbox::window`]): a plate is as many input pixels across as in a whole-frame
+    /// search, as in the network's training crops, and the network's cost falls with the
+    /// window's area. Detections are in frame pixels. An error for a model with a fixed input
+    /// size ([`KeypointModel::takes_windows`]).
+    pub fn detect_window(
+        &mut self,
+        frame: &impl MatTraitConst,
+        (width, height): (u32, u32),
+        window: core::Rect,
+        min_objectness: f32,
+        max_iou: f32,
+        out: &mut Vec<KeypointDetection>,
+    ) -> Result<(), DetectError> {
+        if !self.windows {
+            return Err(DetectError::Inference(format!(
+                "keypoint model {} has a fixed input size and cannot read a window",
+                self.path.display()
+            )));
+        }
+        let full = Letterbox::new(width, height, self.input_w, self.input_h);
+        let lb = full.window(
+            window.width.max(1) as u32,
+            window.height.max(1) as u32,
+            KEYPOINT_STRIDE,
+        );
+        let roi = Mat::roi(frame, window)?;
+        let origin = [window.x as f32, window.y as f32];
+        self.infer(&roi, &lb, origin, (min_objectness, max_iou), out)
+    }
+
+    /// Letterboxes `image` by `lb`, runs the network and decodes its rows into `out` (plus
+    /// `origin`: where the image's top-left pixel lies in the frame).
+    fn infer(
+        &mut self,
+        image: &impl core::ToInputArray,
+        lb: &Letterbox,
+        origin: [f32; 2],
+        (min_objectness, max_iou): (f32, f32),
+        out: &mut Vec<KeypointDetection>,
+    ) -> Result<(), DetectError> {
+        out.clear();
         lb.apply(
-            frame,
+            image,
             (&mut self.half, &mut self.resized),
             &mut self.padded,
             &mut self.rgb,
         )?;
         let bytes = self.rgb.data_bytes()?;
-        let plane = (self.input_w * self.input_h) as usize;
+        let plane = (lb.in_w * lb.in_h) as usize;
         self.input.resize(3 * plane, 0.0);
         // HWC RGB bytes → CHW floats in 0..1, one pass writing the three planes side by side
         // (no index arithmetic or bounds checks in the loop).
@@ -393,7 +461,7 @@ impl KeypointModel {
             *g = f32::from(px[1]) * (1.0 / 255.0);
             *b = f32::from(px[2]) * (1.0 / 255.0);
         }
-        let shape = [1, 3, self.input_h as usize, self.input_w as usize];
+        let shape = [1, 3, lb.in_h as usize, lb.in_w as usize];
         let infer = |e: ort::Error| DetectError::Inference(e.to_string());
         let tensor = TensorRef::from_array_view((shape, &self.input[..])).map_err(infer)?;
         let outputs = self.session.run(ort::inputs![tensor]).map_err(infer)?;
@@ -418,7 +486,12 @@ impl KeypointModel {
                 }
             }
             if row[8] >= min_objectness && row.iter().all(|v| v.is_finite()) {
-                out.push(decode_row(&row, &lb));
+                let mut d = decode_row(&row, lb);
+                for c in &mut d.corners {
+                    c[0] += origin[0];
+                    c[1] += origin[1];
+                }
+                out.push(d);
             }
         }
         suppress(out, max_iou);

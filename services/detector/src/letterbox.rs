@@ -54,6 +54,27 @@ impl Letterbox {
         }
     }
 
+    /// The letterbox of a `w` × `h` window of this letterbox's frame at the frame's own scale
+    /// (so that a plate is as many input pixels across as when the whole frame is read): the
+    /// resized window at the input's top left, padded right and below to the next multiple of
+    /// `multiple` (a network's stride). Its points are window pixels: add the window's origin.
+    pub fn window(&self, w: u32, h: u32, multiple: u32) -> Letterbox {
+        let [sx, sy] = self.scale();
+        let resized_w = ((w as f32 * sx).round() as u32).max(1);
+        let resized_h = ((h as f32 * sy).round() as u32).max(1);
+        let m = multiple.max(1);
+        Letterbox {
+            src_w: w,
+            src_h: h,
+            in_w: resized_w.div_ceil(m) * m,
+            in_h: resized_h.div_ceil(m) * m,
+            resized_w,
+            resized_h,
+            pad_x: 0,
+            pad_y: 0,
+        }
+    }
+
     /// Scale from frame to input pixels in x and y (equal up to rounding).
     pub fn scale(&self) -> [f32; 2] {
         [
@@ -166,6 +187,30 @@ mod tests {
             let r = lb.to_image(lb.to_input(p));
             assert!((r[0] - p[0]).abs() < 1e-3 && (r[1] - p[1]).abs() < 1e-3);
         }
+    }
+
+    #[test]
+    fn a_window_keeps_the_frame_s_scale_and_is_padded_to_the_stride() {
+        let full = Letterbox::new(1440, 1080, 384, 288);
+        let w = full.window(700, 500, 16);
+        // 700 × 0.2667 = 186.7 → 187 wide, padded to 192; 500 → 133, padded to 144.
+        assert_eq!(
+            (w.resized_w, w.resized_h, w.in_w, w.in_h),
+            (187, 133, 192, 144)
+        );
+        assert_eq!((w.pad_x, w.pad_y), (0, 0));
+        let (s, f) = (w.scale(), full.scale());
+        assert!(
+            (s[0] - f[0]).abs() < 2e-3 && (s[1] - f[1]).abs() < 2e-3,
+            "{s:?} {f:?}"
+        );
+        for p in [[0.0, 0.0], [350.2, 240.9], [699.0, 499.0]] {
+            let r = w.to_image(w.to_input(p));
+            assert!((r[0] - p[0]).abs() < 1e-3 && (r[1] - p[1]).abs() < 1e-3);
+        }
+        // The whole frame as a window is the frame's own letterbox.
+        let all = full.window(1440, 1080, 16);
+        assert_eq!((all.in_w, all.in_h, all.resized_w), (384, 288, 384));
     }
 
     #[test]

@@ -44,6 +44,7 @@ pub mod number;
 pub mod ort_runtime;
 pub mod pnp;
 pub mod rune;
+pub mod search_window;
 pub mod stage;
 
 #[cfg(test)]

@@ -12,10 +12,13 @@ use hawkeye_detector::{Detector, DetectorError};
 use hawkeye_shared::config::Config;
 use hawkeye_shared::messages::{label, plate_size, ArmorColor, ArmorList};
 
+/// The keypoint backend reading the whole of every frame (the scenes here are unrelated to
+/// each other, so the last frame's window means nothing).
 fn keypoint_config(refine: bool) -> Config {
     let mut cfg = Config::default();
     cfg.detector.backend = hawkeye_shared::config::DetectorBackend::Keypoint;
     cfg.detector.keypoint_refine = refine;
+    cfg.detector.keypoint_full_search_every = 1;
     cfg
 }
 
@@ -119,11 +122,98 @@ fn the_keypoint_backend_finds_plates_and_refines_their_corners_onto_the_light_ba
 }
 
 #[test]
+fn frames_read_through_the_search_window_find_what_whole_frames_find() {
+    // A plate crossing the image at 3 m and 4.5 m, turning as a spinning robot's does, frame
+    // after frame; then a second robot's plate comes into view far from the window.
+    let mut scene = Scene::new();
+    let whole_cfg = keypoint_config(true);
+    let mut windowed_cfg = whole_cfg.clone();
+    windowed_cfg.detector.keypoint_full_search_every = 10;
+    let mut whole = Detector::new(&whole_cfg.detector, &whole_cfg.camera).unwrap();
+    let mut windowed = Detector::new(&windowed_cfg.detector, &windowed_cfg.camera).unwrap();
+    let (w, h) = (whole_cfg.camera.width, whole_cfg.camera.height);
+    let (mut found_whole, mut found_windowed, mut frames, mut windows) = (0, 0, 0, 0);
+    let detect = |det: &mut Detector, frame: &[u8], want: &[[f32; 2]; 4]| {
+        let mut list = ArmorList::default();
+        det.detect(frame, w, h, w * 3, ArmorColor::Red, &mut list)
+            .unwrap();
+        list.armors()
+            .iter()
+            .any(|a| max_corner_err(&a.corners, want) < 3.0 && a.label == 3)
+    };
+    for z in [3.0, 4.5] {
+        for k in 0..30 {
+            let t = f64::from(k) / 30.0;
+            let p = plate(
+                plate_size::SMALL,
+                3,
+                ArmorColor::Red,
+                [-0.4 + 0.8 * t, 0.05, z],
+                -40.0 + 80.0 * t,
+            );
+            let want = corners(&scene.cam, &p);
+            let frame = scene.render(&[p]).to_vec();
+            frames += 1;
+            found_whole += u32::from(detect(&mut whole, &frame, &want));
+            found_windowed += u32::from(detect(&mut windowed, &frame, &want));
+            windows += u32::from(windowed.keypoint_window().is_some());
+            assert_eq!(whole.keypoint_window(), None);
+        }
+    }
+    // Every frame but the first of each pass and one in ten read a window.
+    assert!(
+        windows + 8 >= frames,
+        "{windows} of {frames} frames read a window"
+    );
+    assert!(found_whole + 2 >= frames, "{found_whole} of {frames}");
+    assert!(
+        found_windowed + 1 >= found_whole,
+        "windowed {found_windowed}, whole {found_whole} of {frames}"
+    );
+    // Tracking a plate on the left, a plate comes into view on the far right: found at the
+    // latest by the next whole-frame search, within 10 frames.
+    let left = plate(
+        plate_size::SMALL,
+        3,
+        ArmorColor::Red,
+        [-0.9, 0.05, 3.0],
+        0.0,
+    );
+    let right = plate(plate_size::SMALL, 4, ArmorColor::Red, [1.0, 0.05, 3.0], 0.0);
+    let want_right = corners(&scene.cam, &right);
+    let only_left = scene.render(&[left]).to_vec();
+    for _ in 0..3 {
+        windowed
+            .detect(
+                &only_left,
+                w,
+                h,
+                w * 3,
+                ArmorColor::Red,
+                &mut ArmorList::default(),
+            )
+            .unwrap();
+    }
+    let both = scene.render(&[left, right]).to_vec();
+    let first = (1..=10).find(|_| {
+        let mut list = ArmorList::default();
+        windowed
+            .detect(&both, w, h, w * 3, ArmorColor::Red, &mut list)
+            .unwrap();
+        list.armors()
+            .iter()
+            .any(|a| max_corner_err(&a.corners, &want_right) < 3.0)
+    });
+    assert!(first.is_some(), "the right plate was never found");
+}
+
+#[test]
 fn the_committed_model_has_the_documented_input() {
     let cfg = Config::default();
     let m =
         KeypointModel::new(&cfg.detector.keypoint_model, &cfg.detector.onnxruntime_path).unwrap();
     assert_eq!(m.input_size(), (KEYPOINT_INPUT_W, KEYPOINT_INPUT_H));
+    assert!(m.takes_windows(), "its input's H and W are dynamic");
 }
 
 #[test]

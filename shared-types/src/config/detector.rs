@@ -142,6 +142,10 @@ pub struct DetectorConfig {
     /// classical bar finder, sub-pixel ends); a plate without both bars keeps the network's
     /// corners. Default: true.
     pub keypoint_refine: bool,
+    /// Keypoint backend: read the whole frame every this many frames; in between, only a
+    /// window around the last frame's plates (and the whole frame when the window finds
+    /// nothing or no plate was found). 0 or 1: every frame whole. Default: 10.
+    pub keypoint_full_search_every: u32,
     /// Keypoint backend: where the number comes from: "classifier" (the number classifier on
     /// the refined corners, as the classical backend) or "network" (the network's own class).
     /// Default: "classifier".
@@ -174,6 +178,7 @@ impl Default for DetectorConfig {
             keypoint_min_objectness: 0.5,
             keypoint_nms_iou: 0.45,
             keypoint_refine: true,
+            keypoint_full_search_every: 10,
             keypoint_number: KeypointNumber::Classifier,
         }
     }

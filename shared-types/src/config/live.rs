@@ -128,6 +128,7 @@ live_table! {
     Detector Float detector.keypoint_min_objectness,
     Detector Float detector.keypoint_nms_iou,
     Detector Bool detector.keypoint_refine,
+    Detector Integer detector.keypoint_full_search_every,
     // Predictor: system delay, tracker noises and gates, anti-spin, fire tolerances, ballistic
     // offsets.
     Predictor Float predictor.system_delay_ms,
