@@ -474,10 +474,14 @@ fn condition_keys(scene: &Scene) -> [String; 6] {
 }
 
 /// `hawkeye bench detect`: the detector of `cfg` with `opts.backend` on `opts.frames` rendered
-/// scenes and on the real frames (when the data set is found).
+/// scenes and on the real frames (when the data set is found). The scenes and frames are
+/// unrelated to each other, so the keypoint backend reads each whole
+/// (`detector.keypoint_full_search_every` = 1): a window around the last scene's plates would
+/// be a window onto nothing in particular.
 pub fn run(mut cfg: Config, opts: &DetectOptions) -> Result<DetectReport> {
     opencv::core::set_num_threads(1)?;
     cfg.detector.backend = opts.backend.parse()?;
+    cfg.detector.keypoint_full_search_every = 1;
     let mut det =
         Detector::new(&cfg.detector, &cfg.camera).context("cannot set up the detector")?;
     // The scenes are built in the frame of a level camera: gravity is camera +y.
