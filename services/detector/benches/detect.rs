@@ -47,6 +47,51 @@ fn detect(c: &mut Criterion) {
     });
 }
 
+/// The arena frame with 40 bar-shaped lights added (8 × 40 px, in rows across the frame) either
+/// clipped white, which the light-bar finder measures as pale bars (core, shape, ends) that
+/// may partner a bar of the enemy colour, or grey at 200, which it refuses at the colour test:
+/// the cost of the pale bars on a frame full of white lights, as a ratio within one run.
+fn detect_white_lights(c: &mut Criterion) {
+    opencv::core::set_num_threads(1).expect("opencv threads");
+    let cfg = Config::default();
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
+    let stride = w as usize * 3;
+    let mut arena_frame = vec![0u8; stride * h as usize];
+    Arena::new(&cfg).render(0.0, &mut arena_frame, stride);
+    let with_lights = |level: u8| {
+        let mut f = arena_frame.clone();
+        for k in 0..40usize {
+            let (x0, y0) = (40 + (k % 10) * 136, 60 + (k / 10) * 120);
+            for y in y0..y0 + 40 {
+                for x in x0..x0 + 8 {
+                    f[y * stride + x * 3..y * stride + x * 3 + 3].fill(level);
+                }
+            }
+        }
+        f
+    };
+    let mut det = Detector::new(&cfg.detector, &cfg.camera).expect("detector");
+    let mut out = ArmorList::default();
+    for (name, level) in [
+        ("detect_white_lights_clipped", 255u8),
+        ("detect_white_lights_grey", 200),
+    ] {
+        let frame = with_lights(level);
+        det.detect(&frame, w, h, stride as u32, ArmorColor::Red, &mut out)
+            .unwrap();
+        assert!(
+            out.armors().iter().any(|a| a.label == 3),
+            "{name}: the front plate is still found"
+        );
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                det.detect(&frame, w, h, stride as u32, ArmorColor::Red, &mut out)
+                    .unwrap()
+            })
+        });
+    }
+}
+
 /// The keypoint backend on the same arena frame, again and again as a camera's frames come:
 /// the whole detector with its search window (`detector.keypoint_full_search_every` 10: nine
 /// frames of ten read a window around the last plate), the same reading the whole frame every
@@ -131,5 +176,11 @@ fn detect_rune(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, detect, detect_keypoint, detect_rune);
+criterion_group!(
+    benches,
+    detect,
+    detect_white_lights,
+    detect_keypoint,
+    detect_rune
+);
 criterion_main!(benches);
