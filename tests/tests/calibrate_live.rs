@@ -10,35 +10,62 @@ use std::path::Path;
 use std::process::Output;
 use std::time::Duration;
 
-/// The arena at 30 fps in Bayer RG8 with the board, the robot off to the side; the truth
-/// differs from the belief by 12 px of focal length, (6, −4) px of principal point, about 0.5°
-/// about each axis and 1 cm of mount, and 4 ms of exposure offset.
-const ARENA: &str = r#"
+/// The TOML both arenas share: a 30 fps Bayer RG8 camera, the gimbal level, the robot 2.5 m
+/// off to the side (`$sim` adds to `[sim]`), a true focal length of 1812 px (`$truth` adds to
+/// `[sim.truth]`) and a 6 × 9 circle grid 1.6 m ahead (`$board` adds to it); `$before` comes
+/// between `[camera]` and `[sim]`.
+macro_rules! arena_toml {
+    ($before:literal, $sim:literal, $truth:literal, $board:literal) => {
+        concat!(
+            r#"
 [camera]
 pixel_format = "bayer_rg8"
 fps = 30.0
-[extrinsics]
-rotation_rpy_deg = [0.0, 0.0, 0.0]
-translation_m = [0.1, 0.0, 0.05]
+"#,
+            $before,
+            r#"
 [sim]
 initial_yaw_deg = 0.0
 initial_pitch_deg = 0.0
 lateral_m = 2.5
-exposure_offset_ms = 4.0
+"#,
+            $sim,
+            r#"
 [sim.truth]
 fx = 1812.0
 fy = 1812.0
-cx = 726.0
-cy = 536.0
-rotation_rpy_deg = [0.6, -0.5, 0.8]
-translation_m = [0.09, -0.01, 0.045]
+"#,
+            $truth,
+            r#"
 [[sim.boards]]
 layout = "acircles"
 cols = 6
 rows = 9
 spacing_mm = 22.0
 centre_m = [1.6, 0.0, 0.0]
-"#;
+"#,
+            $board,
+        )
+    };
+}
+
+/// The arena with the board, the robot off to the side; the truth differs from the belief by
+/// 12 px of focal length, (6, −4) px of principal point, about 0.5° about each axis and 1 cm of
+/// mount, and 4 ms of exposure offset.
+const ARENA: &str = arena_toml!(
+    r#"
+[extrinsics]
+rotation_rpy_deg = [0.0, 0.0, 0.0]
+translation_m = [0.1, 0.0, 0.05]
+"#,
+    "exposure_offset_ms = 4.0\n",
+    r#"cx = 726.0
+cy = 536.0
+rotation_rpy_deg = [0.6, -0.5, 0.8]
+translation_m = [0.09, -0.01, 0.045]
+"#,
+    ""
+);
 
 /// The board as the verbs are told it.
 const BOARD: [&str; 8] = [
@@ -146,27 +173,15 @@ fn the_live_verbs_drive_the_gimbal_and_calibrate_the_running_arena_end_to_end() 
 
 /// A board held by hand in front of the camera: turned ±25° and carried ±0.25 m about 1.6 m
 /// ahead; the true camera differs from the belief.
-const HAND_HELD: &str = r#"
-[camera]
-pixel_format = "bayer_rg8"
-fps = 30.0
-[sim]
-initial_yaw_deg = 0.0
-initial_pitch_deg = 0.0
-lateral_m = 2.5
-[sim.truth]
-fx = 1812.0
-fy = 1812.0
-[[sim.boards]]
-layout = "acircles"
-cols = 6
-rows = 9
-spacing_mm = 22.0
-centre_m = [1.6, 0.0, 0.0]
-swing_deg = 25.0
+const HAND_HELD: &str = arena_toml!(
+    "",
+    "",
+    "",
+    r#"swing_deg = 25.0
 swing_period_s = 8.0
 travel_m = 0.25
-"#;
+"#
+);
 
 #[test]
 fn the_live_camera_verb_takes_a_new_view_whenever_the_hand_held_board_moves() {
