@@ -484,9 +484,15 @@ fn annotate(
     (hits, falses): (&[Option<Armor>], Option<&[Armor]>),
 ) -> Result<()> {
     let mut list = ArmorList::default();
+    // The bars of each colour, found once per image however many plates are drawn.
+    let mut found: [Option<Vec<LightBar>>; 2] = [None, None];
     let mut bars_of = |det: &mut Detector, color: ArmorColor| -> Result<Vec<LightBar>> {
-        det.detect(bgr, width, height, width * 3, color, &mut list)?;
-        Ok(det.light_bars().to_vec())
+        let slot = &mut found[usize::from(color == ArmorColor::Blue)];
+        if slot.is_none() {
+            det.detect(bgr, width, height, width * 3, color, &mut list)?;
+            *slot = Some(det.light_bars().to_vec());
+        }
+        Ok(slot.clone().unwrap_or_default())
     };
     for (p, hit) in img.plates.iter().zip(hits) {
         let (None, Some(color)) = (hit, p.color) else {

@@ -9,14 +9,20 @@ use hawkeye_shared::Config;
 use hawkeye_sim::Arena;
 use opencv::core::Mat;
 
-fn detect(c: &mut Criterion) {
+/// The arena's first BGR8 frame under `cfg` (one OpenCV thread set, as in production), its
+/// width, height and row stride in bytes.
+fn arena_frame(cfg: &Config) -> (Vec<u8>, u32, u32, usize) {
     opencv::core::set_num_threads(1).expect("opencv threads");
-    let cfg = Config::default();
     let (w, h) = (cfg.camera.width, cfg.camera.height);
     let stride = w as usize * 3;
     let mut frame = vec![0u8; stride * h as usize];
-    let mut arena = Arena::new(&cfg);
-    arena.render(0.0, &mut frame, stride);
+    Arena::new(cfg).render(0.0, &mut frame, stride);
+    (frame, w, h, stride)
+}
+
+fn detect(c: &mut Criterion) {
+    let cfg = Config::default();
+    let (frame, w, h, stride) = arena_frame(&cfg);
     let empty = vec![cfg.sim.background; stride * h as usize];
     let mut det = Detector::new(&cfg.detector, &cfg.camera).expect("detector");
     let mut out = ArmorList::default();
@@ -52,14 +58,10 @@ fn detect(c: &mut Criterion) {
 /// may partner a bar of the enemy colour, or grey at 200, which it refuses at the colour test:
 /// the cost of the pale bars on a frame full of white lights, as a ratio within one run.
 fn detect_white_lights(c: &mut Criterion) {
-    opencv::core::set_num_threads(1).expect("opencv threads");
     let cfg = Config::default();
-    let (w, h) = (cfg.camera.width, cfg.camera.height);
-    let stride = w as usize * 3;
-    let mut arena_frame = vec![0u8; stride * h as usize];
-    Arena::new(&cfg).render(0.0, &mut arena_frame, stride);
+    let (arena, w, h, stride) = arena_frame(&cfg);
     let with_lights = |level: u8| {
-        let mut f = arena_frame.clone();
+        let mut f = arena.clone();
         for k in 0..40usize {
             let (x0, y0) = (40 + (k % 10) * 136, 60 + (k / 10) * 120);
             for y in y0..y0 + 40 {
@@ -97,13 +99,9 @@ fn detect_white_lights(c: &mut Criterion) {
 /// frames of ten read a window around the last plate), the same reading the whole frame every
 /// time (`_whole`), and the letterbox alone (the network input of 384 × 288 from 1440 × 1080).
 fn detect_keypoint(c: &mut Criterion) {
-    opencv::core::set_num_threads(1).expect("opencv threads");
     let mut cfg = Config::default();
     cfg.detector.backend = hawkeye_shared::config::DetectorBackend::Keypoint;
-    let (w, h) = (cfg.camera.width, cfg.camera.height);
-    let stride = w as usize * 3;
-    let mut frame = vec![0u8; stride * h as usize];
-    Arena::new(&cfg).render(0.0, &mut frame, stride);
+    let (frame, w, h, stride) = arena_frame(&cfg);
     let mut det = Detector::new(&cfg.detector, &cfg.camera).expect("keypoint detector");
     let mut out = ArmorList::default();
     det.detect(&frame, w, h, stride as u32, ArmorColor::Red, &mut out)

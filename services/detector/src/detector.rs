@@ -75,11 +75,13 @@ impl KeypointBackend {
             cfg.keypoint_min_objectness as f32,
             cfg.keypoint_nms_iou as f32,
         );
-        if !self.model.takes_windows() {
-            self.search.set_full_every(0);
-        }
         self.read = None;
-        if let Some(window) = self.search.plan() {
+        let plan = if self.model.takes_windows() {
+            self.search.plan()
+        } else {
+            None
+        };
+        if let Some(window) = plan {
             let size = (width, height);
             self.model.detect_window(
                 image,

@@ -11,6 +11,7 @@
 //! input for a 1440 × 1080 frame) is what the network was trained on. Pixels are frame
 //! pixels.
 
+use crate::keypoint::corner_box;
 use opencv::core::Rect;
 
 /// Margin around the last plates, in the widest plate's widths, each side in x (a spinning
@@ -37,25 +38,17 @@ pub fn window_around(
     let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
     let (mut plate_w, mut plate_h) = (0f32, 0f32);
     for corners in plates {
-        let (mut plo, mut phi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
-        for p in corners
-            .iter()
-            .filter(|p| p[0].is_finite() && p[1].is_finite())
-        {
-            for k in 0..2 {
-                plo[k] = plo[k].min(p[k]);
-                phi[k] = phi[k].max(p[k]);
-            }
-        }
-        if plo[0] > phi[0] {
+        // `min` / `max` pass over NaN, so a plate of NaN corners keeps an empty box.
+        let [bx0, by0, bx1, by1] = corner_box(&corners);
+        if bx0 > bx1 {
             continue;
         }
-        plate_w = plate_w.max(phi[0] - plo[0]);
-        plate_h = plate_h.max(phi[1] - plo[1]);
-        for k in 0..2 {
-            lo[k] = lo[k].min(plo[k]);
-            hi[k] = hi[k].max(phi[k]);
-        }
+        plate_w = plate_w.max(bx1 - bx0);
+        plate_h = plate_h.max(by1 - by0);
+        (lo, hi) = (
+            [lo[0].min(bx0), lo[1].min(by0)],
+            [hi[0].max(bx1), hi[1].max(by1)],
+        );
     }
     if lo[0] > hi[0] || width < 4 || height < 4 {
         return None;
